@@ -1,0 +1,3 @@
+from livedance.cli import main
+
+raise SystemExit(main())

@@ -1,0 +1,5 @@
+"""Audio: decoding, live input, replay-as-live, MFCC/CSCC features, beats and meter."""
+
+from livedance.audio.io import AudioInfo, audio_info, load_audio, stream_audio
+
+__all__ = ["AudioInfo", "audio_info", "load_audio", "stream_audio"]
