@@ -293,8 +293,8 @@ class CSCC(FrameFeatures):
         self.n_octaves = len(octs)
 
     def _static(self, power: np.ndarray) -> np.ndarray:
-        e = np.log(np.maximum(power @ self.filters.T, _LOG_FLOOR))  # (n, 60), octave-major
-        return e.reshape(len(e), self.n_octaves, 12).mean(axis=1)
+        e = power @ self.filters.T  # (n, 60) band power densities, octave-major
+        return np.log(np.maximum(e.reshape(len(e), self.n_octaves, 12).mean(axis=1), _LOG_FLOOR))
 
 
 def mfcc(y: np.ndarray, sr: int, **kw) -> np.ndarray:
