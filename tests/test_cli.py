@@ -1,0 +1,126 @@
+"""The command line: --version, --help with examples, one-line errors, no overwrites."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+import soundfile as sf
+
+from livedance import __version__
+from livedance.cli import COMMAND_MODULES, build_parser
+
+
+def run(*args, cwd=None):
+    env = dict(os.environ, LIVEDANCE_DEBUG="0")
+    return subprocess.run([sys.executable, "-m", "livedance", *args], capture_output=True,
+                          text=True, cwd=cwd, env=env, timeout=300)
+
+
+def test_version_and_help():
+    r = run("--version")
+    assert r.returncode == 0 and __version__ in r.stdout
+    r = run("--help")
+    assert r.returncode == 0
+    for name in COMMAND_MODULES:
+        assert name in r.stdout
+
+
+def _leaf_parsers(parser, prefix=()):
+    """Every (sub-)command parser with its argv prefix."""
+    import argparse
+
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            for name, sub in action.choices.items():
+                yield prefix + (name,), sub
+                yield from _leaf_parsers(sub, prefix + (name,))
+
+
+def test_every_subcommand_help_has_an_example():
+    leaves = list(_leaf_parsers(build_parser()))
+    assert leaves
+    for argv, _ in leaves:
+        r = run(*argv, "--help")
+        assert r.returncode == 0, argv
+        assert "example:" in r.stdout and "livedance" in r.stdout.split("example:")[1], argv
+
+
+def _one_line_error(r, *needles):
+    assert r.returncode == 2, (r.returncode, r.stderr)
+    lines = [ln for ln in r.stderr.splitlines() if ln.strip()]
+    assert len(lines) == 1, r.stderr
+    assert "Traceback" not in r.stderr
+    for n in needles:
+        assert n in lines[0], (n, lines[0])
+
+
+def test_bad_inputs_give_one_line_and_exit_2(tmp_path):
+    (tmp_path / "text.mp3").write_text("not audio\n" * 50)
+    sf.write(tmp_path / "zero.wav", np.zeros(0, dtype=np.float32), 22050)
+    (tmp_path / "song.xyz").write_bytes(b"\1" * 64)
+    for name, needle in [("missing.mp3", "no such file"), ("text.mp3", "not a readable"),
+                         ("zero.wav", "no audio"), ("song.xyz", "unsupported")]:
+        r = run("features", str(tmp_path / name), "-o", str(tmp_path / "o.npy"))
+        _one_line_error(r, name, needle)
+        assert not (tmp_path / "o.npy").exists()
+    r = run("features", str(tmp_path), "-o", str(tmp_path / "o.npy"))
+    _one_line_error(r, "directory")
+
+
+def test_debug_shows_traceback(tmp_path):
+    r = run("--debug", "features", str(tmp_path / "missing.wav"), "-o", str(tmp_path / "o.npy"))
+    assert r.returncode != 0 and "Traceback" in r.stderr
+
+
+def test_features_cli_writes_and_refuses_to_overwrite(tmp_path):
+    from livedance.audio.synth import make_tune
+
+    tune = make_tune(bars=2, sr=22050)
+    sf.write(tmp_path / "t.wav", tune.y, tune.sr)
+    out, png = tmp_path / "f.npy", tmp_path / "f.png"
+    r = run("features", str(tmp_path / "t.wav"), "--kind", "cscc", "-o", str(out), "--plot",
+            str(png))
+    assert r.returncode == 0, r.stderr
+    X = np.load(out, allow_pickle=False)
+    assert X.ndim == 2 and X.shape[1] == 36 and np.isfinite(X).all()
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    before = out.read_bytes()
+    r = run("features", str(tmp_path / "t.wav"), "-o", str(out))
+    _one_line_error(r, "already exists", "--force")
+    assert out.read_bytes() == before  # the user's file is untouched
+    r = run("features", str(tmp_path / "t.wav"), "-o", str(out), "--force")
+    assert r.returncode == 0 and np.load(out).shape[1] == 39
+
+
+def test_output_into_missing_directory(tmp_path):
+    from livedance.audio.synth import click_track
+
+    sf.write(tmp_path / "c.wav", click_track(duration=1.0).y, 44100)
+    r = run("features", str(tmp_path / "c.wav"), "-o", str(tmp_path / "nodir" / "x.npy"))
+    _one_line_error(r, "does not exist")
+
+
+@pytest.mark.skipif(os.geteuid() == 0, reason="root can read any directory")
+def test_unreadable_directory(tmp_path):
+    from livedance.errors import LivedanceError, check_readable_dir
+
+    d = tmp_path / "locked"
+    d.mkdir()
+    d.chmod(0)
+    try:
+        with pytest.raises(LivedanceError, match="permission denied"):
+            check_readable_dir(d)
+    finally:
+        d.chmod(0o755)
+
+
+def test_demo_never_overwrites(tmp_path):
+    r = run("demo", cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    assert (tmp_path / "livedance-demo.png").exists() and "livedance-demo.png" in r.stdout
+    r = run("demo", cwd=tmp_path)
+    assert r.returncode == 0 and (tmp_path / "livedance-demo-1.png").exists()
