@@ -1,0 +1,101 @@
+"""Live input: lazy PortAudio, a real PulseAudio null sink captured through PortAudio, replay."""
+
+from __future__ import annotations
+
+import shutil
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+import soundfile as sf
+
+from livedance.audio.synth import click_track
+from livedance.errors import LivedanceError
+
+
+def test_nothing_imports_sounddevice_until_live_input_is_used():
+    code = ("import sys, livedance.cli, livedance.audio.features, livedance.audio.io, "
+            "livedance.audio.live; livedance.cli.build_parser(); "
+            "print('sounddevice' in sys.modules)")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert r.returncode == 0 and r.stdout.strip() == "False", r.stderr
+
+
+def test_missing_portaudio_gives_one_line_hint(monkeypatch):
+    import livedance.audio.live as live
+
+    monkeypatch.setitem(sys.modules, "sounddevice", None)  # import now raises ImportError
+    with pytest.raises(LivedanceError, match="libportaudio2") as ei:
+        live.sounddevice()
+    assert "\n" not in str(ei.value)
+
+
+def test_replay_as_live_paces_blocks_and_matches_the_file(tmp_path):
+    from livedance.audio.io import load_audio
+    from livedance.audio.live import ReplayAsLive
+
+    tr = click_track(bpm=120, duration=1.0, sr=22050)
+    sf.write(tmp_path / "c.wav", tr.y, tr.sr)
+    whole, _ = load_audio(tmp_path / "c.wav")
+    fast = np.concatenate(list(ReplayAsLive(tmp_path / "c.wav", 22050, 512,
+                                            realtime=False).blocks()))
+    np.testing.assert_array_equal(fast, whole)
+    t0 = time.perf_counter()
+    paced = list(ReplayAsLive(tmp_path / "c.wav", 22050, 512).blocks(duration=0.5))
+    took = time.perf_counter() - t0
+    assert 0.4 < took < 2.0 and sum(map(len, paced)) >= 0.5 * 22050
+    with pytest.raises(LivedanceError, match="no such file"):
+        ReplayAsLive(tmp_path / "missing.wav")
+
+
+def _pulse():
+    """A running PulseAudio with a fresh null sink, or skip with the reason."""
+    if not shutil.which("pactl") or not shutil.which("paplay"):
+        pytest.skip("PulseAudio tools (pactl, paplay) not installed")
+    if subprocess.run(["pactl", "info"], capture_output=True).returncode != 0:
+        pytest.skip("no PulseAudio server running (.ci/run starts one)")
+    try:
+        import sounddevice as sd
+    except (ImportError, OSError):
+        pytest.skip("PortAudio not installed")
+    if not any(d["name"] == "pulse" for d in sd.query_devices()):
+        pytest.skip("PortAudio has no 'pulse' device (install libasound2-plugins)")
+    return sd
+
+
+@pytest.fixture
+def null_sink():
+    _pulse()
+    name = f"ldtest{int(time.time() * 1000) % 100000}"
+    r = subprocess.run(["pactl", "load-module", "module-null-sink", f"sink_name={name}"],
+                       capture_output=True, text=True, check=True)
+    module = r.stdout.strip()
+    prev = subprocess.run(["pactl", "get-default-source"], capture_output=True, text=True)
+    subprocess.run(["pactl", "set-default-source", f"{name}.monitor"], check=True)
+    yield name
+    if prev.returncode == 0 and prev.stdout.strip():
+        subprocess.run(["pactl", "set-default-source", prev.stdout.strip()])
+    subprocess.run(["pactl", "unload-module", module])
+
+
+def test_live_input_captures_a_real_pulseaudio_monitor(tmp_path, null_sink):
+    from livedance.audio.live import LiveInput
+
+    tr = click_track(bpm=120, duration=4.0, sr=44100)
+    sf.write(tmp_path / "click.wav", tr.y, 44100)
+    with LiveInput(device="pulse", sr=44100, block_size=512) as inp:
+        player = subprocess.Popen(["paplay", f"--device={null_sink}", str(tmp_path / "click.wav")])
+        try:
+            blocks = list(inp.blocks(duration=3.0))
+        finally:
+            player.wait(timeout=10)
+    y = np.concatenate(blocks)
+    assert all(len(b) == 512 for b in blocks)
+    assert len(y) >= 3.0 * 44100 - 512
+    env = np.abs(y) > 0.2
+    onsets = np.flatnonzero(env[1:] & ~env[:-1]) / 44100.0
+    onsets = onsets[np.concatenate([[True], np.diff(onsets) > 0.1])]
+    assert len(onsets) >= 4, "no clicks captured"
+    np.testing.assert_allclose(np.median(np.diff(onsets)), 0.5, atol=0.02)  # 120 BPM
