@@ -37,6 +37,16 @@ class FigureSpan:
     def end_beat(self) -> int:
         return self.start_beat + self.n_beats
 
+    @property
+    def is_hold(self) -> bool:
+        """True for :data:`HOLD` (stay still until the next figure)."""
+        return self.label == HOLD
+
+    @property
+    def is_pose(self) -> bool:
+        """True for a figure-0 start/end pose (``"<style>-0"``)."""
+        return self.label.endswith("-0") and self.label != HOLD
+
 
 @dataclass
 class Performance:
