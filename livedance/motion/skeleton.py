@@ -1,0 +1,202 @@
+"""A humanoid skeleton: hierarchy, rest offsets, Euler orders and forward kinematics.
+
+World axes (as in BVH and Blender's BVH importer): **Y up**, the character faces **+Z**, its left
+is **+X**; lengths in metres.  The rest pose (all joint rotations zero) stands upright with the
+legs straight, the arms hanging at the sides (palms in, thumbs forward) and the feet forward.
+
+Joints (24 points; the 5 end sites carry no rotation): ``Hips`` (root, midway between the hip
+joint centres) → ``LeftUpLeg`` (hip) → ``LeftLeg`` (knee) → ``LeftFoot`` (ankle) → ``LeftToe``
+(end), the same on the right, ``Spine`` (pelvis centre) → ``Spine1`` (lower thorax) → ``Neck``
+(base of the neck) → ``Head`` (head centre) → ``HeadTop`` (end); ``LeftShoulder`` (clavicle,
+from the neck base) → ``LeftArm`` (shoulder) → ``LeftForeArm`` (elbow) → ``LeftHand`` (wrist) →
+``LeftHandEnd`` (end, knuckles), the same on the right.
+
+A pose frame ("angles") is ``(n_dof,) = 3 + 3 * n_rot`` = 60 values: root translation (m), then
+for each rotating joint in :attr:`Skeleton.rot_joints` order its Euler angles (rad) in that
+joint's order (:attr:`Skeleton.orders`), parent-relative.  This matches the channel layout of
+the BVH files written by :mod:`livedance.motion.bvh`.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from livedance.motion.rotations import euler_to_matrix
+
+#: (name, parent name or None, canonical rest offset from the parent in m, Euler order or None
+#: for an end site).  Orders keep each joint's middle angle far from gimbal lock: chosen on the
+#: ChoreoNet capture with ``bench/euler_orders.py`` (the same order for left and right, yaw first
+#: for the root, ties broken by putting the largest anatomical motion first).
+JOINTS: list[tuple[str, str | None, tuple[float, float, float], str | None]] = [
+    ("Hips", None, (0.0, 0.0, 0.0), "YXZ"),
+    ("LeftUpLeg", "Hips", (0.09, 0.0, 0.0), "XZY"),
+    ("LeftLeg", "LeftUpLeg", (0.0, -0.42, 0.0), "XZY"),
+    ("LeftFoot", "LeftLeg", (0.0, -0.41, 0.0), "XYZ"),
+    ("LeftToe", "LeftFoot", (0.0, -0.05, 0.14), None),
+    ("RightUpLeg", "Hips", (-0.09, 0.0, 0.0), "XZY"),
+    ("RightLeg", "RightUpLeg", (0.0, -0.42, 0.0), "XZY"),
+    ("RightFoot", "RightLeg", (0.0, -0.41, 0.0), "XYZ"),
+    ("RightToe", "RightFoot", (0.0, -0.05, 0.14), None),
+    ("Spine", "Hips", (0.0, 0.08, -0.03), "YZX"),
+    ("Spine1", "Spine", (0.0, 0.20, 0.0), "YZX"),
+    ("Neck", "Spine1", (0.0, 0.22, 0.0), "YZX"),
+    ("Head", "Neck", (0.0, 0.17, 0.0), "YZX"),
+    ("HeadTop", "Head", (0.0, 0.10, 0.0), None),
+    ("LeftShoulder", "Spine1", (0.0, 0.22, 0.0), "YZX"),
+    ("LeftArm", "LeftShoulder", (0.17, 0.0, 0.0), "XZY"),
+    ("LeftForeArm", "LeftArm", (0.0, -0.29, 0.0), "XZY"),
+    ("LeftHand", "LeftForeArm", (0.0, -0.26, 0.0), "ZYX"),
+    ("LeftHandEnd", "LeftHand", (0.0, -0.08, 0.0), None),
+    ("RightShoulder", "Spine1", (0.0, 0.22, 0.0), "YZX"),
+    ("RightArm", "RightShoulder", (-0.17, 0.0, 0.0), "XZY"),
+    ("RightForeArm", "RightArm", (0.0, -0.29, 0.0), "XZY"),
+    ("RightHand", "RightForeArm", (0.0, -0.26, 0.0), "ZYX"),
+    ("RightHandEnd", "RightHand", (0.0, -0.08, 0.0), None),
+]
+
+
+@dataclass
+class Skeleton:
+    """A kinematic tree.
+
+    ``names`` (J,), ``parents`` (J,) int (-1 for the root; parents precede children),
+    ``offsets`` (J, 3) m rest offsets from the parent in the parent's frame, ``orders`` (J,)
+    Euler order per joint (``""`` for an end site).  ``name`` identifies the subject.
+    """
+
+    names: list[str]
+    parents: np.ndarray
+    offsets: np.ndarray
+    orders: list[str]
+    name: str = "canonical"
+    meta: dict = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        self.parents = np.asarray(self.parents, int)
+        self.offsets = np.asarray(self.offsets, float).reshape(-1, 3)
+        n = len(self.names)
+        if not (len(self.parents) == len(self.offsets) == len(self.orders) == n):
+            raise ValueError("names, parents, offsets and orders must have the same length")
+        if n == 0 or self.parents[0] != -1 or np.any(self.parents[1:] >= np.arange(1, n)):
+            raise ValueError("parents must list the root first and each parent before its child")
+        if not self.orders[0]:
+            raise ValueError("the root must have rotation channels")
+
+    # --- structure --------------------------------------------------------------------
+    @property
+    def n_joints(self) -> int:
+        return len(self.names)
+
+    @property
+    def rot_joints(self) -> np.ndarray:
+        """Indices of the joints with rotation channels (all but the end sites)."""
+        return np.array([i for i, o in enumerate(self.orders) if o], int)
+
+    @property
+    def n_dof(self) -> int:
+        return 3 + 3 * len(self.rot_joints)
+
+    def index(self, name: str) -> int:
+        return self.names.index(name)
+
+    def children(self, j: int) -> list[int]:
+        return [int(i) for i in np.nonzero(self.parents == j)[0]]
+
+    def channel_names(self) -> list[str]:
+        """Names of the ``n_dof`` values of a pose frame, e.g. ``"LeftArm.Zrotation"``."""
+        out = [f"{self.names[0]}.{a}position" for a in "XYZ"]
+        for j in self.rot_joints:
+            out += [f"{self.names[j]}.{a}rotation" for a in self.orders[j]]
+        return out
+
+    def bone_lengths(self) -> np.ndarray:
+        """``(J,)`` length of the bone into each joint (0 for the root)."""
+        return np.linalg.norm(self.offsets, axis=1)
+
+    def height(self) -> float:
+        """Rest-pose height from the lowest to the highest joint (m)."""
+        p = self.rest_positions()
+        return float(p[:, 1].max() - p[:, 1].min())
+
+    # --- kinematics ----------------------------------------------------------------------
+    def split(self, angles: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Pose frames ``(n, n_dof)`` → root translation ``(n, 3)`` and local rotation
+        matrices ``(n, J, 3, 3)`` (identity for end sites)."""
+        a = np.atleast_2d(np.asarray(angles, float))
+        if a.shape[-1] != self.n_dof:
+            raise ValueError(f"expected {self.n_dof} values per frame, got {a.shape[-1]}")
+        n = len(a)
+        rot = np.broadcast_to(np.eye(3), (n, self.n_joints, 3, 3)).copy()
+        for k, j in enumerate(self.rot_joints):
+            rot[:, j] = euler_to_matrix(a[:, 3 + 3 * k: 6 + 3 * k], self.orders[j])
+        return a[:, :3], rot
+
+    def fk(self, angles: np.ndarray, return_rotations: bool = False):
+        """Forward kinematics: pose frames ``(n, n_dof)`` → joint world positions
+        ``(n, J, 3)`` in m (and world rotations ``(n, J, 3, 3)`` if asked)."""
+        root, local = self.split(angles)
+        return self.fk_matrices(root, local, return_rotations)
+
+    def fk_matrices(self, root: np.ndarray, local: np.ndarray, return_rotations: bool = False):
+        """FK from root translation ``(n, 3)`` and local rotations ``(n, J, 3, 3)``."""
+        n = len(root)
+        world = np.empty((n, self.n_joints, 3, 3))
+        pos = np.empty((n, self.n_joints, 3))
+        world[:, 0] = local[:, 0]
+        pos[:, 0] = root
+        for j in range(1, self.n_joints):
+            p = self.parents[j]
+            world[:, j] = world[:, p] @ local[:, j]
+            pos[:, j] = pos[:, p] + world[:, p] @ self.offsets[j]
+        return (pos, world) if return_rotations else pos
+
+    def rest_positions(self) -> np.ndarray:
+        """``(J, 3)`` joint positions of the rest pose with the root at the origin."""
+        return self.fk(np.zeros(self.n_dof))[0]
+
+    def zero_pose(self, n: int = 1) -> np.ndarray:
+        """``(n, n_dof)`` rest-pose frames with the root at rest height above the floor."""
+        a = np.zeros((n, self.n_dof))
+        a[:, 1] = -self.rest_positions()[:, 1].min()
+        return a
+
+    # --- persistence (JSON, no pickle) ---------------------------------------------------------
+    def to_dict(self) -> dict:
+        return {"name": self.name, "names": list(self.names), "parents": self.parents.tolist(),
+                "offsets": np.round(self.offsets, 6).tolist(), "orders": list(self.orders),
+                "meta": self.meta}
+
+    @classmethod
+    def from_dict(cls, d: dict) -> Skeleton:
+        return cls(list(d["names"]), np.array(d["parents"]), np.array(d["offsets"]),
+                   list(d["orders"]), d.get("name", "canonical"), dict(d.get("meta", {})))
+
+    def to_json(self) -> str:
+        return json.dumps(self.to_dict())
+
+    def with_offsets(self, offsets: np.ndarray, name: str) -> Skeleton:
+        return Skeleton(list(self.names), self.parents.copy(), np.asarray(offsets, float),
+                        list(self.orders), name, {})
+
+    def mirror_index(self) -> np.ndarray:
+        """``(J,)`` index of each joint's left/right mirror (itself for centre joints)."""
+        out = []
+        for nm in self.names:
+            m = nm.replace("Left", "#").replace("Right", "Left").replace("#", "Right")
+            out.append(self.names.index(m) if m in self.names else self.names.index(nm))
+        return np.array(out, int)
+
+
+def canonical_skeleton() -> Skeleton:
+    """The default skeleton (adult proportions, ~1.72 m) with the hierarchy of :data:`JOINTS`.
+
+    :func:`livedance.motion.mocap.average_skeleton` replaces its offsets with the mean bone
+    lengths of captured subjects; this one is used when no capture is at hand.
+    """
+    names = [j[0] for j in JOINTS]
+    parents = [-1 if j[1] is None else names.index(j[1]) for j in JOINTS]
+    return Skeleton(names, np.array(parents), np.array([j[2] for j in JOINTS]),
+                    [j[3] or "" for j in JOINTS])
