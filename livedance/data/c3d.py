@@ -4,7 +4,9 @@ Markers come back in **metres** in livedance's world axes (**Y up**; the C3D's Z
 ``(x, y, z)`` becomes ``(x, z, -y)``), labels without the subject prefix (``"vskvsk2:LFHD"`` →
 ``"LFHD"``).  Missing samples (NaN, or the all-zero / negative-residual convention of C3D) are
 filled by linear interpolation along time, with a warning that says which markers and how many
-frames were repaired; a marker that is missing throughout is dropped with a warning.
+frames were repaired; a marker that is missing throughout is dropped with a warning; isolated
+single-frame spikes (labelling glitches) are replaced by the neighbours' midpoint, with a
+warning.
 """
 
 from __future__ import annotations
@@ -107,6 +109,27 @@ def repair_markers(labels: list[str], xyz: np.ndarray, where: str = "",
     return [labels[m] for m in keep], out[:, keep], report
 
 
+def remove_spikes(labels: list[str], xyz: np.ndarray, where: str = "",
+                  threshold: float = 0.04) -> tuple[np.ndarray, int]:
+    """Replace single-frame spikes (a sample more than ``threshold`` m off the midpoint of its
+    neighbours, which themselves agree) by that midpoint; warns with what was repaired."""
+    if len(xyz) < 3:
+        return xyz, 0
+    mid = 0.5 * (xyz[2:] + xyz[:-2])
+    dev = np.linalg.norm(xyz[1:-1] - mid, axis=-1)
+    span = np.linalg.norm(xyz[2:] - xyz[:-2], axis=-1)
+    spike = (dev > threshold) & (span < 0.5 * dev)
+    n = int(spike.sum())
+    if n:
+        out = xyz.copy()
+        out[1:-1][spike] = mid[spike]
+        which = sorted({labels[i] for i in np.nonzero(spike)[1]})
+        warnings.warn(f"{where}: removed {n} single-frame marker spike(s) in {', '.join(which)}",
+                      MocapWarning, stacklevel=3)
+        return out, n
+    return xyz, 0
+
+
 def read_c3d(path: str | os.PathLike, required: tuple[str, ...] | list[str] = (),
              max_gap_fraction: float = 0.5) -> MarkerData:
     """Read marker trajectories from a C3D file.
@@ -177,6 +200,9 @@ def read_c3d(path: str | os.PathLike, required: tuple[str, ...] | list[str] = ()
     dropped_required = [m for m in required if m not in labels]
     if dropped_required:
         raise LivedanceError(f"{p}: required marker(s) {', '.join(dropped_required)} hold no data")
+    xyz, n_spikes = remove_spikes(labels, xyz, where=str(p))
+    if n_spikes:
+        report["spikes"] = n_spikes
     xyz = xyz @ ZUP_TO_YUP.T
     return MarkerData(labels, np.ascontiguousarray(xyz), rate, p, subject, report or None)
 

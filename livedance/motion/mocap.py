@@ -15,6 +15,9 @@ capture has no subject measurements):
 * elbow: ELB moved medially by 42 mm along the elbow flexion axis (shoulder–elbow–wrist plane),
   blended towards the wrist bar's axis as the arm straightens (where that plane degenerates);
 * wrist: midpoint of WRA/WRB; hand end: FIN; toe: TOE; shoulder: SHO 50 mm down the thorax axis;
+* the elbow is a hinge (the forearm frame shares the elbow flexion axis); forearm
+  pronation/supination, seen by the wrist bar WRA−WRB, is carried by the wrist joint, which
+  keeps every local rotation well below pi;
 * spine: pelvis centre (mean of the pelvis markers, rigid in the pelvis frame), lower thorax
   (T10/STRN midpoint), neck base (C7/CLAV midpoint), head centre (mean of the 4 head markers).
 
@@ -181,9 +184,9 @@ def joint_centres(m: MarkerData, skeleton: Skeleton | None = None) -> JointCentr
         "RightUpLeg": (r_kax, 0), "RightLeg": (r_kax, 0), "RightFoot": (rfoot_ref, 0),
         "Spine": (_unit(pel_left) + th_left, 0), "Spine1": (th_left, 0), "Neck": (head_left, 0),
         "Head": (head_left, 0),
-        "LeftShoulder": (th_fwd, 2), "LeftArm": (l_eax, 0), "LeftForeArm": (lbar, 2),
+        "LeftShoulder": (th_fwd, 2), "LeftArm": (l_eax, 0), "LeftForeArm": (l_eax, 0),
         "LeftHand": (lbar, 2),
-        "RightShoulder": (th_fwd, 2), "RightArm": (-r_eax, 0), "RightForeArm": (rbar, 2),
+        "RightShoulder": (th_fwd, 2), "RightArm": (-r_eax, 0), "RightForeArm": (-r_eax, 0),
         "RightHand": (rbar, 2),
     }
     names = sk.names

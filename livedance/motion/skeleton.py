@@ -48,12 +48,12 @@ JOINTS: list[tuple[str, str | None, tuple[float, float, float], str | None]] = [
     ("LeftShoulder", "Spine1", (0.0, 0.22, 0.0), "YZX"),
     ("LeftArm", "LeftShoulder", (0.17, 0.0, 0.0), "XZY"),
     ("LeftForeArm", "LeftArm", (0.0, -0.29, 0.0), "XZY"),
-    ("LeftHand", "LeftForeArm", (0.0, -0.26, 0.0), "ZYX"),
+    ("LeftHand", "LeftForeArm", (0.0, -0.26, 0.0), "YXZ"),
     ("LeftHandEnd", "LeftHand", (0.0, -0.08, 0.0), None),
     ("RightShoulder", "Spine1", (0.0, 0.22, 0.0), "YZX"),
     ("RightArm", "RightShoulder", (-0.17, 0.0, 0.0), "XZY"),
     ("RightForeArm", "RightArm", (0.0, -0.29, 0.0), "XZY"),
-    ("RightHand", "RightForeArm", (0.0, -0.26, 0.0), "ZYX"),
+    ("RightHand", "RightForeArm", (0.0, -0.26, 0.0), "YXZ"),
     ("RightHandEnd", "RightHand", (0.0, -0.08, 0.0), None),
 ]
 
