@@ -93,7 +93,10 @@ class FigureTake:
 
     ``angles``: ``(n_frames, n_dof)`` joint-angle frames in the canonical skeleton's channel
     order (root translation in m, then rotations in rad); ``fps``: frame rate (Hz);
-    ``n_beats``: beats the figure lasts; ``source``/``frames``: capture file and frame range.
+    ``n_beats``: beats the figure lasts; ``source``/``frames``: capture file and frame range
+    (start inclusive, end exclusive); ``subject``: key of the performer's skeleton in
+    :attr:`Corpus.subjects` (bone lengths of that capture); ``fk_rms``: forward-kinematics error
+    of the solved angles against the marker joint centres over the take (m), when known.
     """
 
     label: str
@@ -103,16 +106,39 @@ class FigureTake:
     n_beats: int
     source: Path | None = None
     frames: tuple[int, int] | None = None
+    subject: str | None = None
+    fk_rms: float | None = None
+
+    @property
+    def duration(self) -> float:
+        """Length in seconds."""
+        return len(self.angles) / float(self.fps)
 
 
 @dataclass
 class Corpus:
-    """Performances plus figure takes (label → takes); ``skeleton`` is the canonical one."""
+    """Performances plus figure takes (label → takes); ``skeleton`` is the canonical one
+    (a :class:`livedance.motion.skeleton.Skeleton`), ``subjects`` the per-capture skeletons,
+    ``notes`` what the reader skipped or repaired."""
 
     performances: list[Performance]
     takes: dict[str, list[FigureTake]]
     skeleton: object | None = None
     root: Path | None = None
+    subjects: dict = field(default_factory=dict)
+    notes: list[str] = field(default_factory=list)
+
+    def all_takes(self) -> list[FigureTake]:
+        return [t for label in sorted(self.takes) for t in self.takes[label]]
+
+    def find_take(self, name: str) -> FigureTake:
+        """A take by take name (``"C-3-2"``) or the first take of a label (``"C-3"``)."""
+        for t in self.all_takes():
+            if t.take == name:
+                return t
+        if self.takes.get(name):
+            return self.takes[name][0]
+        raise KeyError(name)
 
     def styles(self) -> list[str]:
         return sorted({p.style for p in self.performances})

@@ -267,9 +267,10 @@ class SolvedCapture:
 
     skeleton: Skeleton
     angles: np.ndarray
-    targets: np.ndarray
+    targets: np.ndarray | None
     error: np.ndarray
     fps: float
+    notes: tuple[str, ...] = ()
 
     @property
     def rms_error(self) -> float:
@@ -280,14 +281,19 @@ def solve(markers: MarkerData, name: str | None = None, skeleton: Skeleton | Non
           ) -> SolvedCapture:
     """Markers → subject skeleton + joint angles, with the FK reconstruction error."""
     base = skeleton or canonical_skeleton()
-    jc = joint_centres(markers, base)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", MocapWarning)
+        jc = joint_centres(markers, base)
+    notes = tuple(str(w.message) for w in caught if issubclass(w.category, MocapWarning))
+    for w in caught:
+        warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
     sk = fit_offsets(base, jc, name or (markers.source.stem if markers.source else "subject"))
     world = world_rotations(sk, jc.pos, jc.root_frame, jc.refs, chain=True)
     local = local_rotations(sk, world)
     angles = angles_from_rotations(sk, jc.pos[:, 0], local)
     fk = sk.fk(angles)
     err = np.linalg.norm(fk - jc.pos, axis=-1)
-    return SolvedCapture(sk, angles, jc.pos, err, markers.fps)
+    return SolvedCapture(sk, angles, jc.pos, err, markers.fps, notes)
 
 
 def average_skeleton(skeletons: list[Skeleton], name: str = "canonical") -> Skeleton:
