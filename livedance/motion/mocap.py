@@ -12,8 +12,10 @@ capture has no subject measurements):
 * knee, ankle: the lateral marker (KNE, ANK) moved medially by half the joint width plus the
   marker radius (57 mm, 42 mm) along the flexion axis, taken perpendicular to the foot
   (HEE→TOE) and the shank (KNE→ANK), which stay near 90° apart at any knee angle;
-* elbow: ELB moved medially by 42 mm along the elbow flexion axis (shoulder–elbow–wrist plane),
-  blended towards the wrist bar's axis as the arm straightens (where that plane degenerates);
+* elbow: ELB moved medially by 42 mm along the elbow flexion axis; where the arm is flexed the
+  axis is solved exactly (the unit vector perpendicular to both the upper arm and the forearm
+  from the resulting centre, a chord construction), towards full extension it is blended into
+  the wrist bar's axis (where the shoulder–elbow–wrist plane degenerates);
 * wrist: midpoint of WRA/WRB; hand end: FIN; toe: TOE; shoulder: SHO 50 mm down the thorax axis;
 * the elbow is a hinge (the forearm frame shares the elbow flexion axis); forearm
   pronation/supination, seen by the wrist bar WRA−WRB, is carried by the wrist joint, which
@@ -77,6 +79,25 @@ def _medial(lateral_marker, proximal, distal, offset, side: float, fallback=None
         axis = np.where(flip, -axis, axis)
         w = np.clip((s - 0.05) / 0.25, 0.0, 1.0)
         axis = _unit(w * axis + (1 - w) * fallback)
+        # where the joint is clearly flexed, solve exactly for the lateral unit vector n that
+        # is perpendicular to both bones from the joint centre M - offset n (a "chord" solution):
+        # n.a = n.b = -offset, |n| = 1
+        aa, bb = np.sum(a * a, -1), np.sum(b * b, -1)
+        ab = np.sum(a * b, -1)
+        det = aa * bb - ab ** 2
+        ok = (s[..., 0] > 0.3) & (det > 1e-12)
+        det = np.where(ok, det, 1.0)
+        alpha = -offset * (bb - ab) / det
+        beta = -offset * (aa - ab) / det
+        inplane = alpha[..., None] * a + beta[..., None] * b
+        rest = 1.0 - np.sum(inplane ** 2, -1)
+        ok &= rest > 0.05
+        gamma = np.sqrt(np.clip(rest, 0.0, None)) / np.maximum(np.linalg.norm(n, axis=-1), 1e-12)
+        lat = inplane + (side * gamma)[..., None] * n
+        # fade the exact solution in smoothly so the centre never jumps between the two
+        w2 = (ok * np.clip((s[..., 0] - 0.3) / 0.2, 0.0, 1.0)
+              * np.clip((rest - 0.05) / 0.2, 0.0, 1.0))[..., None]
+        axis = _unit(w2 * side * lat + (1 - w2) * axis)
     lateral = side * axis
     return lateral_marker - offset * lateral, lateral
 
