@@ -130,6 +130,26 @@ def remove_spikes(labels: list[str], xyz: np.ndarray, where: str = "",
     return xyz, 0
 
 
+def _expected_size(p: Path) -> tuple[int, int] | None:
+    """``(expected bytes, frames)`` from the C3D header (Intel byte order), or ``None`` when
+    the header cannot say (other byte orders, 16-bit frame counter overflow)."""
+    import struct
+
+    with open(p, "rb") as fh:
+        h = fh.read(512)
+    if len(h) < 512 or h[1] != 0x50:
+        return None
+    n_pts, n_analog, first, last = struct.unpack_from("<HHHH", h, 2)
+    scale = struct.unpack_from("<f", h, 12)[0]
+    start_block = struct.unpack_from("<H", h, 16)[0]
+    if last == 0xFFFF or start_block == 0 or not np.isfinite(scale) or last < first:
+        return None
+    word = 4 if scale < 0 else 2
+    frames = last - first + 1
+    per_frame = n_pts * 4 * word + n_analog * word
+    return (start_block - 1) * 512 + frames * per_frame, frames
+
+
 def read_c3d(path: str | os.PathLike, required: tuple[str, ...] | list[str] = (),
              max_gap_fraction: float = 0.5) -> MarkerData:
     """Read marker trajectories from a C3D file.
@@ -144,6 +164,10 @@ def read_c3d(path: str | os.PathLike, required: tuple[str, ...] | list[str] = ()
         import ezc3d
     except ImportError as exc:  # pragma: no cover - dependency declared in pyproject
         raise LivedanceError("reading C3D needs the 'ezc3d' package (pip install ezc3d)") from exc
+    exp = _expected_size(p)
+    if exp is not None and p.stat().st_size < exp[0]:
+        raise LivedanceError(f"{p}: truncated C3D file ({p.stat().st_size} of {exp[0]} bytes "
+                             f"for {exp[1]} frames)")
     try:
         c = ezc3d.c3d(str(p))
     except (OSError, RuntimeError, ValueError) as exc:

@@ -216,13 +216,14 @@ def read_bvh(path: str | os.PathLike, units: str = "m", like: Skeleton | None = 
     n_ch = sum(len(c) for c in chans)
     if len(rows) < n_frames:
         raise err(f"truncated: {len(rows)} of {n_frames} frames")
+    bad = next((ln for ln, r in rows[:n_frames] if len(r) != n_ch), None)
+    if bad is not None:
+        raise err(f"motion rows must have {n_ch} values", bad)
     try:
         data = np.array([[float(v) for v in r] for _, r in rows[:n_frames]], float)
     except ValueError as exc:
         raise err("non-numeric motion data") from exc
-    if data.ndim != 2 or (n_frames and data.shape[1] != n_ch):
-        bad = next((ln for ln, r in rows[:n_frames] if len(r) != n_ch), None)
-        raise err(f"motion rows must have {n_ch} values", bad)
+    data = data.reshape(n_frames, n_ch)
     if not np.all(np.isfinite(data)):
         raise err("motion data contains NaN or inf")
     if like is not None and list(like.parents) == parents and list(like.orders) == orders:
