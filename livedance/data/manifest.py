@@ -152,6 +152,7 @@ def load_manifest(path: str | os.PathLike, progress: bool = True, use_cache: boo
     from livedance.data.loader import solve_capture
     from livedance.motion.bvh import read_bvh
     from livedance.motion.mocap import average_skeleton
+    from livedance.motion.skeleton import canonical_skeleton
 
     p = Path(path)
     data = read_manifest(p)
@@ -170,7 +171,7 @@ def load_manifest(path: str | os.PathLike, progress: bool = True, use_cache: boo
         ext = f.suffix.lower()
         if ext == ".bvh":
             kinds.add("bvh")
-            mot = read_bvh(f, units=t.get("units", "m"))
+            mot = read_bvh(f, units=t.get("units", "m"), like=canonical_skeleton())
             sk, angles, fps = mot.skeleton, mot.angles, mot.fps
             if bvh_skeleton is None:
                 bvh_skeleton = sk
@@ -198,8 +199,6 @@ def load_manifest(path: str | os.PathLike, progress: bool = True, use_cache: boo
             angles=angles[a:b].copy(), fps=float(fps), n_beats=int(t.get("beats", 0)),
             source=f, frames=(a, b), subject=subj))
     if kinds == {"bvh", "c3d"} and bvh_skeleton is not None:
-        from livedance.motion.skeleton import canonical_skeleton
-
         ref = canonical_skeleton()
         if bvh_skeleton.names != ref.names or list(bvh_skeleton.parents) != list(ref.parents):
             raise LivedanceError(f"{p}: BVH takes with a foreign hierarchy cannot be mixed "
