@@ -158,8 +158,9 @@ def run_info(args) -> int:
         f = p["fit"]
         flag = "ok  " if f.get("ok", True) else "POOR"
         detail = "; ".join(f.get("problems", []) + f.get("notes", []))
+        err = f.get("end_pos_error_beats", 0.0)
         print(f"  {p['id']:6s} {flag} {p['figures']:3d} figures {p['beats']:4d} beats  "
-              f"start beat {f.get('start_beat', 0):3d}  end_pos {f.get('end_pos_error_beats', 0):+6.1f}"
+              f"start beat {f.get('start_beat', 0):3d}  end_pos {err:+6.1f}"
               f" beats ({f.get('end_pos_reading', '-')})" + (f"  [{detail}]" if detail else ""))
     print("\nfigures (label: instances in pieces / beats there, takes / minutes):")
     line = []

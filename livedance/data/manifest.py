@@ -45,13 +45,17 @@ from __future__ import annotations
 
 import json
 import os
-import tomllib
 from pathlib import Path
 
 import numpy as np
 
 from livedance.data.corpus import FigureSpan, FigureTake, Performance
 from livedance.errors import LivedanceError, check_readable_file
+
+try:  # Python >= 3.11
+    import tomllib
+except ModuleNotFoundError:  # pragma: no cover - Python 3.10: JSON manifests only
+    tomllib = None
 
 MANIFEST_VERSION = 1
 
@@ -62,10 +66,12 @@ def read_manifest(path: str | os.PathLike) -> dict:
     try:
         text = p.read_text(encoding="utf-8")
         if p.suffix.lower() == ".toml":
+            if tomllib is None:
+                raise LivedanceError(f"{p}: TOML manifests need Python 3.11+ (use JSON)")
             data = tomllib.loads(text)
         else:
             data = json.loads(text)
-    except (UnicodeDecodeError, json.JSONDecodeError, tomllib.TOMLDecodeError) as exc:
+    except (UnicodeDecodeError, ValueError) as exc:  # JSON and TOML decode errors
         kind = "TOML" if p.suffix.lower() == ".toml" else "JSON"
         raise LivedanceError(f"{p}: not valid {kind} ({exc})") from exc
     if not isinstance(data, dict):

@@ -122,7 +122,6 @@ def joint_centres(m: MarkerData, skeleton: Skeleton | None = None) -> JointCentr
         where = m.source or "markers"
         raise LivedanceError(f"{where}: missing required marker(s) {', '.join(missing)}")
     g = m.get
-    n = m.n_frames
     # --- pelvis ------------------------------------------------------------------------------
     lasi, rasi, lpsi, rpsi = g("LFWT"), g("RFWT"), g("LBWT"), g("RBWT")
     asis = 0.5 * (lasi + rasi)
