@@ -159,6 +159,16 @@ def read_beats(path: str | os.PathLike) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _audio_duration(path: Path) -> float | None:
+    """Length of an audio file in s from its container header (PyAV: quiet and fast on mp3),
+    else from libsndfile; ``None`` if neither can tell."""
+    try:
+        import av
+
+        with av.open(str(path)) as c:
+            if c.duration:
+                return c.duration / 1e6
+    except Exception:  # noqa: BLE001 - any decoder failure: fall back to libsndfile
+        pass
     from livedance.audio.io import audio_info
 
     try:
