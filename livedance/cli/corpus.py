@@ -205,12 +205,9 @@ def run_export(args) -> int:
     sk = c.subjects.get(t.subject) if t.subject else None
     angles = t.angles
     if args.canonical or sk is None:
-        canon = c.skeleton
-        if sk is not None:  # keep the feet on the floor: scale the root by the leg lengths
-            ratio = canon.height() / sk.height()
-            angles = angles.copy()
-            angles[:, :3] *= ratio
-        sk = canon
+        if sk is not None:  # keep the feet on the floor: scale the root by the hip heights
+            angles = c.skeleton.retarget(angles, sk)
+        sk = c.skeleton
     write_bvh(out, sk, angles, t.fps, units=args.units)
     print(f"{out}: {t.take} ({t.label}), {len(angles)} frames at {t.fps:g} fps, "
           f"{t.n_beats} beats, skeleton {sk.name}")

@@ -153,6 +153,18 @@ class Skeleton:
             pos[:, j] = pos[:, p] + world[:, p] @ self.offsets[j]
         return (pos, world) if return_rotations else pos
 
+    def hip_height(self) -> float:
+        """Rest-pose height of the root above the lowest joint (m)."""
+        p = self.rest_positions()
+        return float(p[0, 1] - p[:, 1].min())
+
+    def retarget(self, angles: np.ndarray, source: Skeleton) -> np.ndarray:
+        """Pose frames of ``source`` for this skeleton: joint angles unchanged, the root
+        translation scaled by the ratio of hip heights so the feet stay on the floor."""
+        a = np.array(angles, float, copy=True)
+        a[..., :3] *= self.hip_height() / source.hip_height()
+        return a
+
     def rest_positions(self) -> np.ndarray:
         """``(J, 3)`` joint positions of the rest pose with the root at the origin."""
         return self.fk(np.zeros(self.n_dof))[0]
