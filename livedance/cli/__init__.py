@@ -21,6 +21,7 @@ COMMAND_MODULES = [
     "demo",
     "features",
     "devices",
+    "corpus",
 ]
 
 
