@@ -30,14 +30,16 @@ def register(sub):
         ),
     )
     csub = p.add_subparsers(dest="corpus_command", metavar="SUBCOMMAND")
-    pi = csub.add_parser("info", help="summarise a corpus",
-                         description="Summarise a corpus: per style and per figure label.")
+    pi = add_command(csub, "info", help="summarise a corpus",
+                     example="livedance corpus info ../shared/data/choreonet --json",
+                     description="Summarise a corpus: per style and per figure label.")
     pi.add_argument("dir", help="corpus folder or manifest")
     pi.add_argument("--json", action="store_true", help="print JSON instead of a table")
     pi.add_argument("--no-cache", action="store_true", help="do not read or write the cache")
     pi.set_defaults(func=run_info)
-    pe = csub.add_parser("export-bvh", help="write one take of a figure as BVH",
-                         description="Write one figure take as BVH (Y up, metres by default).")
+    pe = add_command(csub, "export-bvh", help="write one take of a figure as BVH",
+                     example="livedance corpus export-bvh ../shared/data/choreonet C-3 -o c3.bvh",
+                     description="Write one figure take as BVH (Y up, metres by default).")
     pe.add_argument("dir", help="corpus folder or manifest")
     pe.add_argument("label", help="figure label (first take) or take name, e.g. C-3 or C-3-2")
     pe.add_argument("-o", "--output", required=True, help="output .bvh file")
