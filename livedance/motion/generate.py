@@ -112,7 +112,7 @@ def expected_durations(transmat: np.ndarray, n_frames: int) -> np.ndarray:
     Largest-remainder rounding, every state at least one frame when ``n_frames ≥ n_states``.
     Returns ``(n_states,)`` int summing to ``n_frames``.
     """
-    a = np.clip(np.diag(np.asarray(transmat, dtype=float)), 0.0, 1.0)
+    a = np.clip(np.nan_to_num(np.diag(np.asarray(transmat, dtype=float)), nan=1.0), 0.0, 1.0)
     absorbing = a > 0.999
     sigma = 1.0 / (1.0 - np.where(absorbing, 0.0, a))
     sigma[absorbing] = np.median(sigma[~absorbing]) if (~absorbing).any() else 1.0

@@ -1,0 +1,437 @@
+"""From a choreography (figures on the beat grid) to joint angles on the music's beats.
+
+Figures are learned and generated on a **beat-normalised grid**: every take is resampled to
+:data:`FRAMES_PER_BEAT` frames per beat (its beats are evenly spaced in the capture), with its
+root made relative to where the take starts (position and heading).  A song's choreography is
+laid on the same grid — figure ``f`` covers grid frames ``[FPB·b_f, FPB·(b_f + n_f))`` for its
+beat span — and generated there, jointly for all figures, so transitions are smooth.  The grid
+is then warped onto the music's real beat times (cubic interpolation at the output rate), which
+puts every beat of every figure on a beat of the music whatever the tempo and its changes.
+
+Generation (:class:`MotionGenerator`): ``method="mlpg"`` (default) solves maximum-likelihood
+parameter generation (:func:`~livedance.motion.generate.mlpg`) with the figure's mean trajectory
+as the static stream and its H^d state Gaussians over ``[Δ, Δ²]`` as the dynamic streams; near
+figure boundaries the static stream is loosened so that the dynamics carry the transition.
+``method="thesis"`` is §6.3.2: per-figure state sampling with oversampling, added to the mean
+trajectory, then cubic boundary smoothing.  ``variation`` scales the random part (0 = the mean
+performance); the generator is seeded.
+
+Afterwards the feet are put on the floor and planted: the root height is offset so the lowest
+foot point sits at :data:`FOOT_CLEARANCE`, and while a foot is in contact (low and slow) the root
+is moved against that foot's horizontal slip, which removes skating by construction.  The dancer
+is steered back toward the centre of the floor when a figure would take it beyond
+``floor_radius`` (a gradual turn over that figure), so the root never drifts off.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.interpolate import CubicSpline
+from scipy.ndimage import gaussian_filter1d
+
+from livedance.motion.generate import (
+    dynamic_features,
+    expected_durations,
+    mlpg,
+    resample_rows,
+    smooth_boundaries,
+    thesis_generate,
+)
+
+#: Grid frames per beat on which figures are modelled and generated.
+FRAMES_PER_BEAT = 24
+#: Height (m) of the lowest foot joint above the floor when the foot is flat.
+FOOT_CLEARANCE = 0.03
+#: Amplitude of the variation at ``variation=1``, as a fraction of each channel's spread.
+VARIATION_SCALE = 0.15
+_ROOT_XZ, _ROOT_Y, _YAW = (0, 2), 1, 3
+
+
+# --------------------------------------------------------------------------------------------
+# training-side representation
+# --------------------------------------------------------------------------------------------
+def rot_y(theta: np.ndarray, xz: np.ndarray) -> np.ndarray:
+    """Rotate horizontal vectors ``(..., 2)`` (x, z) by ``theta`` rad about +Y."""
+    c, s = np.cos(theta), np.sin(theta)
+    x, z = xz[..., 0], xz[..., 1]
+    return np.stack([c * x + s * z, -s * x + c * z], axis=-1)
+
+
+def relative_root(x: np.ndarray) -> np.ndarray:
+    """Model frames ``(n, D)`` with the root made relative to frame 0 (position, heading)."""
+    out = np.array(x, dtype=float, copy=True)
+    yaw0 = out[0, _YAW]
+    out[:, [0, 2]] = rot_y(-yaw0, out[:, [0, 2]] - out[0, [0, 2]])
+    out[:, _YAW] -= yaw0
+    return out
+
+
+def figure_frames(angles: np.ndarray, n_beats: int, skeleton, source=None) -> np.ndarray:
+    """A take's pose frames ``(n, n_dof)`` → beat-normalised model frames ``(n_beats·FPB, D)``.
+
+    The take is retargeted to ``skeleton`` (from the performer's ``source`` skeleton), mapped
+    to the model representation (:func:`livedance.motion.features.to_model`), made
+    root-relative and resampled to :data:`FRAMES_PER_BEAT` frames per beat.
+    """
+    from livedance.motion.features import to_model
+
+    a = np.asarray(angles, dtype=float)
+    if source is not None:
+        a = skeleton.retarget(a, source)
+    x = relative_root(to_model(a, skeleton))
+    return resample_rows(x, max(2, int(n_beats) * FRAMES_PER_BEAT))
+
+
+def dance_features(frames: np.ndarray) -> np.ndarray:
+    """H^d features of model frames ``(n, D)``: ``[Δ, Δ²]`` → ``(n, 2D)`` (thesis 3.4–3.6)."""
+    D = frames.shape[1]
+    return dynamic_features(frames)[:, D:]
+
+
+# --------------------------------------------------------------------------------------------
+# what the generator needs of a figure model
+# --------------------------------------------------------------------------------------------
+@dataclass
+class FigureMotion:
+    """Generation view of one figure's H^d model.
+
+    ``transmat (P, P)``; ``means (P, 2D)`` and ``covars (P, 2D, 2D)`` over ``[Δ, Δ²]`` of the
+    D model channels per grid frame; ``mean_traj (L, D)`` the figure's mean trajectory on the
+    grid (``L = n_beats · FPB``).
+    """
+
+    label: str
+    n_beats: int
+    transmat: np.ndarray
+    means: np.ndarray
+    covars: np.ndarray
+    mean_traj: np.ndarray
+
+    @classmethod
+    def from_hmm(cls, label: str, hmm, mean_traj: np.ndarray, n_beats: int) -> FigureMotion:
+        """From a fitted :class:`livedance.learn.hmm.LeftToRightHMM` (single Gaussian)."""
+        means = np.asarray(hmm.means_)[:, 0]
+        cov = np.asarray(hmm.covars_)[:, 0]
+        if cov.ndim == 2:  # diagonal
+            cov = np.einsum("pi,ij->pij", cov, np.eye(cov.shape[1]))
+        return cls(label, int(n_beats), np.asarray(hmm.transmat_), means, cov,
+                   np.asarray(mean_traj, dtype=float))
+
+    @property
+    def n_channels(self) -> int:
+        return self.mean_traj.shape[1]
+
+
+@dataclass
+class Motion:
+    """Generated motion: ``angles (T, n_dof)`` Euler pose frames at ``fps`` starting at ``t0`` s.
+
+    ``labels (T,)`` the figure at each frame, ``beat (T,)`` the fractional beat index (from the
+    song's first beat), ``boundaries`` interior figure boundary times (s).
+    """
+
+    angles: np.ndarray
+    fps: float
+    t0: float
+    labels: np.ndarray
+    beat: np.ndarray
+    boundaries: np.ndarray
+    info: dict = field(default_factory=dict)
+
+    @property
+    def times(self) -> np.ndarray:
+        return self.t0 + np.arange(len(self.angles)) / self.fps
+
+
+# --------------------------------------------------------------------------------------------
+# generation
+# --------------------------------------------------------------------------------------------
+@dataclass
+class _Span:
+    label: str
+    g0: int  # first grid frame
+    n: int  # grid frames
+    model: FigureMotion | None
+
+
+class MotionGenerator:
+    """Generate joint angles for a choreography, on the beat.
+
+    Parameters
+    ----------
+    skeleton: the canonical :class:`~livedance.motion.skeleton.Skeleton` to animate.
+    models: ``label → FigureMotion``.
+    fps: output frame rate (Hz).
+    method: ``"mlpg"`` (default) or ``"thesis"``.
+    variation: scale of the random variation (0 = the mean performance).
+    static_std: (m, rad) standard deviation of the mean-trajectory (static) stream inside
+        figures; loosened ×``boundary_loosen`` within half a beat of each boundary.
+    floor_radius: metres from the centre beyond which the dancer is steered back.
+    foot_lock: plant the feet (root correction against foot slip) and keep them on the floor.
+    seed: random seed.
+    """
+
+    def __init__(self, skeleton, models: dict[str, FigureMotion], fps: float = 60.0,
+                 method: str = "mlpg", variation: float = 1.0,
+                 static_std: tuple[float, float] = (0.02, 0.05), boundary_loosen: float = 20.0,
+                 floor_radius: float = 1.5, foot_lock: bool = True, seed: int | None = 0):
+        if method not in ("mlpg", "thesis"):
+            raise ValueError(f"method must be 'mlpg' or 'thesis', got {method!r}")
+        if variation < 0:
+            raise ValueError("variation must be >= 0")
+        self.skeleton, self.models, self.fps = skeleton, models, float(fps)
+        self.method, self.variation = method, float(variation)
+        self.static_std, self.boundary_loosen = static_std, boundary_loosen
+        self.floor_radius, self.foot_lock, self.seed = floor_radius, foot_lock, seed
+
+    # --- grid layout --------------------------------------------------------------------
+    def _spans(self, figures) -> list[_Span]:
+        spans, g = [], None
+        for label, start_beat, n_beats in figures:
+            g0 = int(start_beat) * FRAMES_PER_BEAT
+            if g is not None and g0 != g:
+                raise ValueError("figures must be contiguous (each starts where the previous "
+                                 "ends)")
+            n = int(n_beats) * FRAMES_PER_BEAT
+            if n <= 0:
+                raise ValueError(f"figure {label} has no beats")
+            spans.append(_Span(label, g0, n, self.models.get(label)))
+            g = g0 + n
+        if not spans:
+            raise ValueError("empty choreography")
+        return spans
+
+    # --- composition of figure-relative roots into one floor path ------------------------
+    def _compose(self, spans: list[_Span], rng) -> list[np.ndarray]:
+        """Each span's mean trajectory (resampled to its length) in floor coordinates."""
+        D = self.skeleton.n_dof
+        rest = None
+        out = []
+        pos, yaw = np.zeros(2), 0.0
+        last = None
+        for sp in spans:
+            if sp.model is None:  # HOLD or a figure without motion: stand still
+                if last is None:
+                    rest = np.zeros(D) if rest is None else rest
+                    rest[_ROOT_Y] = self.skeleton.hip_height() + FOOT_CLEARANCE
+                    last = rest
+                out.append(np.repeat(last[None], sp.n, axis=0))
+                continue
+            m = resample_rows(sp.model.mean_traj, sp.n)
+            d_end = m[-1, [0, 2]]
+            turn = 0.0
+            if self.floor_radius and np.hypot(*pos) > self.floor_radius and np.hypot(*d_end) > 0.1:
+                # gradual turn over this figure so that its net travel points to the centre
+                want = np.arctan2(-pos[0], -pos[1])  # heading of the direction to the centre
+                have = np.arctan2(*rot_y(yaw, d_end))
+                turn = float(np.clip(np.angle(np.exp(1j * (have - want))), -np.pi / 2,
+                                     np.pi / 2))
+            ramp = yaw + turn * np.linspace(0.0, 1.0, sp.n)
+            step = np.diff(m[:, [0, 2]], axis=0, prepend=m[:1, [0, 2]])
+            g = m.copy()
+            g[:, [0, 2]] = pos + np.cumsum(rot_y(ramp, step), axis=0)
+            g[:, _YAW] = m[:, _YAW] + ramp
+            out.append(g)
+            pos, yaw = g[-1, [0, 2]], float(g[-1, _YAW])
+            last = g[-1].copy()
+            last[_YAW] = g[-1, _YAW]
+        return out
+
+    # --- the two generators on the grid -------------------------------------------------
+    def _grid_mlpg(self, spans, composed, rng) -> np.ndarray:
+        D = self.skeleton.n_dof
+        G = sum(sp.n for sp in spans)
+        means = np.zeros((G, 3, D))
+        var = np.full((G, 3, D), np.inf)
+        s_lin, s_rot = self.static_std
+        sstd = np.full(D, s_rot)
+        sstd[:3] = s_lin
+        half = FRAMES_PER_BEAT // 2
+        g = 0
+        for sp, comp in zip(spans, composed):
+            sl = slice(g, g + sp.n)
+            means[sl, 0] = comp
+            loosen = np.ones(sp.n)
+            k = np.arange(sp.n)
+            edge = np.minimum(k, sp.n - 1 - k)
+            ramp = np.clip(1.0 - edge / max(half, 1), 0.0, 1.0)
+            if g > 0:
+                loosen += (self.boundary_loosen - 1.0) * ramp * (k < sp.n / 2)
+            if g + sp.n < G:
+                loosen += (self.boundary_loosen - 1.0) * ramp * (k >= sp.n / 2)
+            var[sl, 0] = (sstd[None] * loosen[:, None]) ** 2
+            if sp.model is None:
+                var[sl, 1:] = 1e-6  # still: velocity and acceleration zero
+                means[sl, 1:] = 0.0
+                var[sl, 0] = (sstd[None] * 0.2) ** 2
+            else:
+                mdl = sp.model
+                states = np.repeat(np.arange(len(mdl.transmat)),
+                                   expected_durations(mdl.transmat, sp.n))
+                mu = mdl.means[states]  # (n, 2D) in the figure's own root frame
+                v = np.einsum("pii->pi", mdl.covars)[states]
+                mu, v = self._rotate_dynamics(mu, v, comp[:, _YAW] - mdl_yaw(sp, comp))
+                means[sl, 1], means[sl, 2] = mu[:, :D], mu[:, D:]
+                var[sl, 1], var[sl, 2] = v[:, :D], v[:, D:]
+            g += sp.n
+        var[:, 1:] = np.maximum(var[:, 1:], 1e-10)
+        if self.variation > 0:
+            means[:, 0] += self._smooth_deviation(spans, composed, rng)
+        return mlpg(means, var)
+
+    def _smooth_deviation(self, spans, composed, rng) -> np.ndarray:
+        """Seeded, smooth random deviation of the static target ``(G, D)``.
+
+        Per figure and channel: Gaussian noise low-passed with a one-beat correlation time,
+        scaled to ``variation × VARIATION_SCALE ×`` the channel's spread within the figure
+        (channels that do not move in a figure do not vary), tapered to zero at the figure's
+        ends so figures still join.
+        """
+        parts = []
+        for sp, comp in zip(spans, composed):
+            if sp.model is None:
+                parts.append(np.zeros_like(comp))
+                continue
+            z = gaussian_filter1d(rng.standard_normal(comp.shape), FRAMES_PER_BEAT / 2.0,
+                                  axis=0, mode="reflect")
+            z /= np.maximum(z.std(axis=0, keepdims=True), 1e-9)
+            spread = comp.std(axis=0)
+            taper = np.sin(np.pi * (np.arange(sp.n) + 0.5) / sp.n)[:, None]
+            parts.append(self.variation * VARIATION_SCALE * spread * z * taper)
+        return np.concatenate(parts)
+
+    def _rotate_dynamics(self, mu, v, yaw):
+        """Rotate the root's horizontal Δ/Δ² statistics from figure to floor coordinates."""
+        D = self.skeleton.n_dof
+        mu = mu.copy()
+        v = v.copy()
+        for off in (0, D):
+            mu[:, [off, off + 2]] = rot_y(yaw, mu[:, [off, off + 2]])
+            iso = 0.5 * (v[:, off] + v[:, off + 2])  # isotropic: rotation-invariant
+            v[:, off] = v[:, off + 2] = iso
+        return mu, v
+
+    def _grid_thesis(self, spans, composed, rng) -> np.ndarray:
+        parts = []
+        bounds = []
+        g = 0
+        for sp, comp in zip(spans, composed):
+            if sp.model is None:
+                parts.append(comp)
+            else:
+                mdl = sp.model
+                yaw = comp[:, _YAW] - mdl_yaw(sp, comp)
+                mu, cov = mdl.means, mdl.covars
+                x = thesis_generate(mu, cov, mdl.transmat, sp.n, mdl.mean_traj,
+                                    oversample=4, variation=self.variation, rng=rng)
+                # compose the generated (figure-relative) root like the mean trajectory
+                dev = x - resample_rows(mdl.mean_traj, sp.n)
+                dev[:, [0, 2]] = rot_y(yaw, dev[:, [0, 2]])
+                parts.append(comp + dev)
+            g += sp.n
+            bounds.append(g)
+        return smooth_boundaries(np.concatenate(parts), bounds[:-1], FRAMES_PER_BEAT // 4)
+
+    # --- public -------------------------------------------------------------------------
+    def generate(self, figures, beats: np.ndarray, t_start: float | None = None,
+                 t_end: float | None = None) -> Motion:
+        """Joint angles for ``figures`` = ``[(label, start_beat, n_beats), ...]``.
+
+        ``beats``: the song's beat times (s), ``start_beat`` indexes them.  Output frames cover
+        ``[t_start, t_end)`` (default: the choreography's span) at ``fps``.
+        """
+        from livedance.data.corpus import beat_time
+        from livedance.motion.features import from_model
+
+        beats = np.asarray(beats, dtype=float)
+        if len(beats) < 2:
+            raise ValueError("need at least two beats")
+        spans = self._spans(figures)
+        rng = np.random.default_rng(self.seed)
+        composed = self._compose(spans, rng)
+        grid = (self._grid_mlpg if self.method == "mlpg" else self._grid_thesis)(
+            spans, composed, rng)
+        # warp the grid onto the music's beat times
+        g_first = spans[0].g0
+        G = len(grid)
+        b0 = g_first / FRAMES_PER_BEAT
+        b1 = b0 + G / FRAMES_PER_BEAT
+        t_a = beat_time(beats, b0) if t_start is None else float(t_start)
+        t_b = beat_time(beats, b1) if t_end is None else float(t_end)
+        n_out = max(1, int(np.floor((t_b - t_a) * self.fps + 1e-9)))
+        t = t_a + np.arange(n_out) / self.fps
+        bidx = _time_to_beat(beats, t)
+        gpos = np.clip((bidx - b0) * FRAMES_PER_BEAT, 0, G - 1)
+        x = CubicSpline(np.arange(G), grid, axis=0)(gpos)
+        angles = from_model(x, self.skeleton)
+        if self.foot_lock:
+            angles = self._feet(angles)
+        starts = np.array([sp.g0 for sp in spans]) / FRAMES_PER_BEAT
+        which = np.clip(np.searchsorted(starts, bidx, side="right") - 1, 0, len(spans) - 1)
+        labels = np.array([sp.label for sp in spans])[which]
+        inner = [beat_time(beats, s) for s in starts[1:]]
+        return Motion(angles, self.fps, t_a, labels, bidx, np.array(inner),
+                      {"method": self.method, "variation": self.variation, "seed": self.seed})
+
+    def _feet(self, angles: np.ndarray) -> np.ndarray:
+        return plant_feet(self.skeleton, angles, self.fps)
+
+
+def mdl_yaw(sp: _Span, comp: np.ndarray) -> np.ndarray:
+    """Yaw of the figure's own (relative) mean trajectory, resampled to the span."""
+    return resample_rows(sp.model.mean_traj[:, [_YAW]], sp.n)[:, 0]
+
+
+def _time_to_beat(beats: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """Fractional beat index of times ``t`` (linear between beats, extrapolated at the ends)."""
+    idx = np.interp(t, beats, np.arange(len(beats), dtype=float))
+    p0 = beats[1] - beats[0]
+    p1 = beats[-1] - beats[-2]
+    idx = np.where(t < beats[0], (t - beats[0]) / p0, idx)
+    return np.where(t > beats[-1], len(beats) - 1 + (t - beats[-1]) / p1, idx)
+
+
+def foot_joints(skeleton) -> dict[str, list[int]]:
+    """Ankle and toe joint indices per side."""
+    names = skeleton.names
+    return {side: [names.index(f"{side}Foot"), names.index(f"{side}Toe")]
+            for side in ("Left", "Right")}
+
+
+def plant_feet(skeleton, angles: np.ndarray, fps: float, contact_margin: float = 0.04,
+               contact_speed: float = 1.0, smooth: float = 1.0) -> np.ndarray:
+    """Put the feet on the floor and stop the support foot from sliding, by moving the root.
+
+    ``angles (T, n_dof)`` → corrected copy.  Height: the root is offset so that the lowest
+    foot joint's 5th-percentile height is :data:`FOOT_CLEARANCE` (and never sinks below half
+    of it).  Slip: in every frame the support foot is the lower of the two (ties broken by the
+    slower); while it is within ``contact_margin`` of the clearance height and slower than
+    ``contact_speed`` m/s it is planted: the root's horizontal velocity is corrected by minus
+    that foot's velocity, lightly smoothed (``smooth`` frames) so the correction does not jerk.
+    The free foot keeps its motion (a ballroom foot brushes the floor while it steps).
+    """
+    a = np.array(angles, dtype=float, copy=True)
+    pos = skeleton.fk(a)
+    feet = foot_joints(skeleton)
+    low = np.stack([pos[:, j, 1].min(axis=1) for j in feet.values()], axis=1)  # (T, 2)
+    lowest = low.min(axis=1)
+    lift = FOOT_CLEARANCE - np.percentile(lowest, 5)
+    lift_t = np.maximum(lift, FOOT_CLEARANCE * 0.5 - lowest)
+    lift_t = gaussian_filter1d(lift_t, 3.0) if len(lift_t) > 6 else lift_t
+    lift_t = np.maximum(lift_t, lift)
+    a[:, 1] += lift_t
+    low = low + lift_t[:, None]
+    fxz = np.stack([pos[:, j][:, :, [0, 2]].mean(axis=1) for j in feet.values()], axis=1)
+    vel = np.gradient(fxz, axis=0)  # (T, 2, 2) m per frame
+    speed = np.linalg.norm(vel, axis=2) * fps
+    support = np.argmin(low + 0.01 * speed, axis=1)  # (T,)
+    t = np.arange(len(a))
+    s_low, s_speed = low[t, support], speed[t, support]
+    planted = (s_low < FOOT_CLEARANCE + contact_margin) & (s_speed < contact_speed)
+    corr = -vel[t, support] * planted[:, None]  # (T, 2)
+    if smooth > 0 and len(corr) > 6:
+        corr = gaussian_filter1d(corr, smooth, axis=0)
+    a[:, [0, 2]] += np.cumsum(corr, axis=0)
+    return a
