@@ -145,9 +145,10 @@ def thesis_generate(
     posture channels (as the thesis trains H^d); ``mean_traj (L, D)``: the figure's mean
     trajectory.  ``K = oversample``: ``K·n_frames`` frames are distributed over the states by
     (6.17), one Gaussian draw per frame (``variation`` scales the deviation from the state
-    mean), then averaged down by ``K``.  The generated Δ stream is integrated and its deviation
-    from the mean trajectory's own Δ (detrended to vanish at both ends, so figures still join)
-    is added to the mean trajectory.
+    mean), then averaged down by ``K``.  The generated first differences are summed with the
+    mean trajectory: the Δ draws' deviation from their state means is integrated (and
+    detrended to vanish at both ends, so figures still join) and added to the mean trajectory,
+    which carries the figure's shape; ``variation=0`` gives the mean trajectory itself.
     """
     rng = np.random.default_rng() if rng is None else rng
     mu = np.asarray(state_means, dtype=float)
@@ -159,12 +160,10 @@ def thesis_generate(
     L = np.linalg.cholesky(np.asarray(state_covars, dtype=float)
                            + 1e-9 * np.eye(D2)[None])  # (P, 2D, 2D)
     z = rng.standard_normal((len(states), D2))
-    x = mu[states] + variation * np.einsum("tij,tj->ti", L[states], z)
+    x = variation * np.einsum("tij,tj->ti", L[states], z)  # draws minus the state means
     x = x.reshape(n_frames, K, D2).mean(axis=1)  # down-sample by K
     base = resample_rows(np.asarray(mean_traj, dtype=float), n_frames)
-    d_gen = x[:, :D]
-    d_mean = dynamic_features(base)[:, D : 2 * D]
-    dev = np.cumsum(d_gen - d_mean, axis=0)
+    dev = np.cumsum(x[:, :D], axis=0)
     ramp = np.linspace(0.0, 1.0, n_frames)[:, None]
     dev = dev - dev[:1] - ramp * (dev[-1:] - dev[:1])
     return base + dev

@@ -226,7 +226,7 @@ class MotionGenerator:
                 # gradual turn over this figure so that its net travel points to the centre
                 want = np.arctan2(-pos[0], -pos[1])  # heading of the direction to the centre
                 have = np.arctan2(*rot_y(yaw, d_end))
-                turn = float(np.clip(np.angle(np.exp(1j * (have - want))), -np.pi / 2,
+                turn = float(np.clip(np.angle(np.exp(1j * (want - have))), -np.pi / 2,
                                      np.pi / 2))
             ramp = yaw + turn * np.linspace(0.0, 1.0, sp.n)
             step = np.diff(m[:, [0, 2]], axis=0, prepend=m[:1, [0, 2]])
