@@ -154,7 +154,7 @@ _BONE_RADII = {
     "clavicle": (0.048, 0.052),
 }
 _JOINT_BALL = {  # radius of the ball drawn at a joint of this category
-    "shoulder": 0.056, "elbow": 0.044, "wrist": 0.034, "hip": 0.072, "knee": 0.060,
+    "shoulder": 0.056, "elbow": 0.044, "wrist": 0.034, "hip": 0.060, "knee": 0.060,
     "ankle": 0.046, "neck": 0.050, "hand_end": 0.026, "toe": 0.030,
 }
 
@@ -179,14 +179,16 @@ class AvatarStyle:
     fill: float = 0.55
     rim: float = 0.9
     ambient: float = 0.45
-    segments: int = 18                # around each capsule
-    rings: int = 7                    # per hemisphere
-    shadow_size: int = 1024
-    samples: int = 4                  # MSAA samples (capped at the driver's maximum)
+    segments: int = 16                # around each capsule
+    rings: int = 5                    # per hemisphere
+    shadow_size: int = 256
+    samples: int = 4                  # anti-aliasing samples per pixel on the figure (0/1: off)
+    aa: str = "ssaa"                  # "ssaa": 2x2 supersampled figure box; "msaa": MSAA box
 
 
 def _lin(c: Sequence[float]) -> np.ndarray:
-    return np.power(np.asarray(c, dtype=np.float64), 2.2)
+    """sRGB-ish colour → linear (the shaders encode with gamma 2.0)."""
+    return np.power(np.asarray(c, dtype=np.float64), 2.0)
 
 
 @dataclass
@@ -410,17 +412,15 @@ def build_layout(
         if c == "toe" and not ch[j]:
             continue  # toe tip is the foot capsule's end
         r = _JOINT_BALL[c] * s
-        col = jcol
-        if c in ("hand_end",):
-            col = skin
-        if c == "ankle":
-            col = shoes
-        if c == "hip" and has_torso:
-            col = trousers
+        # ball joints in the colour of their limb, a little darker (a wooden mannequin's look)
+        col = {"hand_end": skin, "ankle": shoes, "toe": shoes, "neck": skin,
+               "wrist": skin, "elbow": skin}.get(c, jcol)
+        if c in ("hip", "knee"):
+            col = trousers * 1.25
         if c == "shoulder" and has_torso:
-            col = shirt
-        if c == "neck":
-            col = skin
+            col = shirt * 0.9
+        if c in ("wrist", "elbow"):
+            col = skin * 0.82
         add({j: 1}, {j: 1}, (r, r, r), (r, r, r), tint(col, sides[j]))
 
     # torso volume
@@ -580,6 +580,12 @@ def look_at(eye: np.ndarray, target: np.ndarray, up=(0.0, 1.0, 0.0)) -> np.ndarr
     return m
 
 
+def _set(prog, name: str, value) -> None:
+    """Set a uniform if the compiled program kept it."""
+    if name in prog:
+        prog[name].value = value
+
+
 def _gl(m: np.ndarray) -> bytes:
     return np.ascontiguousarray(m.T, dtype=np.float32).tobytes()
 
@@ -595,8 +601,8 @@ class Camera:
     """
 
     azimuth: float = 18.0
-    elevation: float = 10.0
-    distance: float = 2.6
+    elevation: float = 9.0
+    distance: float = 2.1
     fov: float = 36.0
     pan: np.ndarray = field(default_factory=lambda: np.zeros(2))
     follow: bool = True
@@ -727,60 +733,123 @@ class AvatarRenderer:
         ctx, st = self.ctx, self.style
         w, h = self.size
         self._samples = int(min(max(st.samples, 0), ctx.max_samples))
-        self.prog_mesh = ctx.program(vertex_shader=shaders.MESH_VS, fragment_shader=shaders.MESH_FS)
-        self.prog_depth = ctx.program(vertex_shader=shaders.MESH_VS,
-                                      fragment_shader=shaders.DEPTH_FS)
-        self.prog_floor = ctx.program(vertex_shader=shaders.FLOOR_VS,
-                                      fragment_shader=shaders.FLOOR_FS)
-        self.prog_bg = ctx.program(vertex_shader=shaders.BG_VS, fragment_shader=shaders.BG_FS)
-        self.prog_ov = ctx.program(vertex_shader=shaders.OVERLAY_VS,
-                                   fragment_shader=shaders.OVERLAY_FS)
+        if self._samples < 2:
+            self._samples = 0
+        self._ssaa = st.aa == "ssaa" and self._samples > 0
+        if st.aa not in ("ssaa", "msaa"):
+            raise LivedanceError(f"unknown anti-aliasing mode {st.aa!r} (ssaa or msaa)")
+        self._objs: list = []
+
+        def keep(o):
+            self._objs.append(o)
+            return o
+
+        def prog(vs, fs):
+            return keep(ctx.program(vertex_shader=vs, fragment_shader=fs))
+
+        self.prog_mesh = prog(shaders.MESH_VS, shaders.MESH_FS)
+        self.prog_depth = prog(shaders.MESH_VS, shaders.DEPTH_FS)
+        self.prog_floor = prog(shaders.FLOOR_VS, shaders.FLOOR_FS)
+        self.prog_shadow = prog(shaders.SHADOW_VS, shaders.SHADOW_FS)
+        self.prog_decal = prog(shaders.DECAL_VS, shaders.DECAL_FS)
+        self.prog_bg = prog(shaders.BG_VS, shaders.BG_FS)
+        self.prog_ov = prog(shaders.OVERLAY_VS, shaders.OVERLAY_FS)
+
+        # the figure: one instanced unit-sphere mesh, one draw call
         verts, idx = capsule_mesh(st.segments, st.rings)
         self.n_triangles_per_instance = len(idx) // 3
-        self._vbo = ctx.buffer(verts.tobytes())
-        self._ibo = ctx.buffer(idx.tobytes())
-        self._max_inst = 256
-        self._inst = ctx.buffer(reserve=self._max_inst * 21 * 4, dynamic=True)
-        fmt_i = "3f 3f 3f 3f 3f 3f 3f/i"
+        vbo, ibo = keep(ctx.buffer(verts.tobytes())), keep(ctx.buffer(idx.tobytes()))
+        self._inst = keep(ctx.buffer(reserve=256 * 21 * 4, dynamic=True))
         names_i = ["i_a", "i_b", "i_ra", "i_rb", "i_sa", "i_sb", "i_col"]
-        self.vao_mesh = ctx.vertex_array(
-            self.prog_mesh, [(self._vbo, "3f 1f", "in_p", "in_e"), (self._inst, fmt_i, *names_i)],
-            self._ibo)
-        self.vao_depth = ctx.vertex_array(
+        self.vao_mesh = keep(ctx.vertex_array(
+            self.prog_mesh,
+            [(vbo, "3f 1f", "in_p", "in_e"), (self._inst, "3f 3f 3f 3f 3f 3f 3f/i", *names_i)],
+            ibo))
+        self.vao_depth = keep(ctx.vertex_array(
             self.prog_depth,
-            [(self._vbo, "3f 1f", "in_p", "in_e"), (self._inst, "3f 3f 3f 3f 3f 3f 12x/i",
-                                                     *names_i[:6])],
-            self._ibo)
-        quad = np.array([-1, -1, 1, -1, 1, 1, -1, -1, 1, 1, -1, 1], dtype=np.float32)
-        self._quad = ctx.buffer(quad.tobytes())
-        self.vao_floor = ctx.vertex_array(self.prog_floor, [(self._quad, "2f", "in_xz")])
-        tri = np.array([-1, -1, 3, -1, -1, 3], dtype=np.float32)
-        self._tri = ctx.buffer(tri.tobytes())
-        self.vao_bg = ctx.vertex_array(self.prog_bg, [(self._tri, "2f", "in_xy")])
-        uv = np.array([0, 0, 1, 0, 1, 1, 0, 0, 1, 1, 0, 1], dtype=np.float32)
-        self._uv = ctx.buffer(uv.tobytes())
-        self.vao_ov = ctx.vertex_array(self.prog_ov, [(self._uv, "2f", "in_uv")])
+            [(vbo, "3f 1f", "in_p", "in_e"),
+             (self._inst, "3f 3f 3f 3f 3f 3f 12x/i", *names_i[:6])], ibo))
+        quad = keep(ctx.buffer(np.array([-1, -1, 1, -1, 1, 1, -1, -1, 1, 1, -1, 1],
+                                        dtype=np.float32).tobytes()))
+        uv = keep(ctx.buffer(np.array([0, 0, 1, 0, 1, 1, 0, 0, 1, 1, 0, 1],
+                                      dtype=np.float32).tobytes()))
+        self.vao_ov = keep(ctx.vertex_array(self.prog_ov, [(uv, "2f", "in_uv")]))
+        self.vao_shadow = keep(ctx.vertex_array(self.prog_shadow, [(quad, "2f", "in_xz")]))
+        self._decal_buf = keep(ctx.buffer(reserve=4 * 4 * 4, dynamic=True))
+        self.vao_decal = keep(ctx.vertex_array(
+            self.prog_decal, [(quad, "2f", "in_xz"), (self._decal_buf, "4f/i", "i_foot")]))
+        # floor: a grid (fog and checker filter width are per vertex)
+        g = np.linspace(-1.0, 1.0, 33, dtype=np.float32)
+        gx, gz = np.meshgrid(g, g, indexing="xy")
+        grid = keep(ctx.buffer(np.stack([gx, gz], -1).reshape(-1, 2).tobytes()))
+        i, k = np.meshgrid(np.arange(32), np.arange(32), indexing="ij")
+        v0 = i * 33 + k
+        gidx = np.stack([v0, v0 + 33, v0 + 1, v0 + 1, v0 + 33, v0 + 34], -1).astype(np.int32)
+        self.vao_floor = keep(ctx.vertex_array(self.prog_floor, [(grid, "2f", "in_xz")],
+                                               keep(ctx.buffer(gidx.tobytes()))))
+        # sky: a strip of 32 rows, colour per vertex
+        yy = np.linspace(-1.0, 1.0, 33, dtype=np.float32)
+        strip = np.stack([np.stack([-np.ones_like(yy), yy], -1),
+                          np.stack([np.ones_like(yy), yy], -1)], 1).reshape(-1, 2)
+        self._bg_n = len(strip)
+        self.vao_bg = keep(ctx.vertex_array(self.prog_bg,
+                                            [(keep(ctx.buffer(strip.tobytes())), "2f", "in_xy")]))
 
-        # shadow map
+        # shadow: a low-resolution coverage mask of the body seen from the key light; bilinear
+        # sampling gives the floor shadow its soft edge
         n = st.shadow_size
-        self.shadow_tex = ctx.depth_texture((n, n))
-        self.shadow_tex.compare_func = "<="
-        self.shadow_tex.filter = (moderngl.LINEAR, moderngl.LINEAR)
-        self.shadow_tex.repeat_x = self.shadow_tex.repeat_y = False
-        self.shadow_fbo = ctx.framebuffer(depth_attachment=self.shadow_tex)
+        self.mask_tex = keep(ctx.texture((n, n), 1))
+        self.mask_tex.repeat_x = self.mask_tex.repeat_y = False
+        self.mask_tex.filter = (moderngl.LINEAR, moderngl.LINEAR)
+        self.shadow_fbo = keep(ctx.framebuffer(color_attachments=[self.mask_tex]))
 
-        # off-screen targets: MSAA colour+depth, resolved into a plain RGB8 buffer
-        if self._samples > 1:
-            self.msaa_fbo = ctx.framebuffer(
-                color_attachments=[ctx.renderbuffer((w, h), 4, samples=self._samples)],
-                depth_attachment=ctx.depth_renderbuffer((w, h), samples=self._samples))
-        else:
-            self.msaa_fbo = None
-        self.resolve_fbo = ctx.framebuffer(
-            color_attachments=[ctx.renderbuffer((w, h), 4)],
-            depth_attachment=None if self._samples > 1 else ctx.depth_renderbuffer((w, h)))
+        # main off-screen target (no MSAA: floor and sky are smooth, the checker is filtered)
+        self.main_fbo = keep(ctx.framebuffer(
+            color_attachments=[keep(ctx.renderbuffer((w, h), 4))],
+            depth_attachment=keep(ctx.depth_renderbuffer((w, h)))))
+        # the figure is drawn with MSAA into a buffer the size of its bounding box, resolved and
+        # blended over the scene (premultiplied alpha): anti-aliased silhouettes at a fraction
+        # of full-screen MSAA's cost on a software rasteriser
+        self._fig_cap = (0, 0)
+        self._fig: tuple | None = None
+        self._fig_objs: list = []
         self._frame = np.empty((h, w, 3), dtype=np.uint8)
         self._set_static_uniforms()
+
+    def _figure_target(self, bw: int, bh: int):
+        """Render fbo, resolve fbo and texture for a figure box of ``bw`` × ``bh`` pixels.
+
+        MSAA: a multisampled fbo resolved into a texture of the box size.  SSAA: a texture of
+        twice the box size in each direction, averaged 2x2 by one bilinear fetch per pixel when
+        it is blended over the scene.
+        """
+        import moderngl
+
+        cw, ch = self._fig_cap
+        if bw > cw or bh > ch:
+            for o in self._fig_objs:
+                o.release()
+            cw = min(self.size[0], max(cw, (bw + 63) // 64 * 64))
+            ch = min(self.size[1], max(ch, (bh + 63) // 64 * 64))
+            ctx = self.ctx
+            if self._ssaa:
+                tex = ctx.texture((2 * cw, 2 * ch), 4)
+                tex.filter = (moderngl.LINEAR, moderngl.LINEAR)
+                db = ctx.depth_renderbuffer((2 * cw, 2 * ch))
+                fb = ctx.framebuffer(color_attachments=[tex], depth_attachment=db)
+                self._fig = (fb, fb, tex)
+                self._fig_objs = [fb, db, tex]
+            else:
+                rb = ctx.renderbuffer((cw, ch), 4, samples=self._samples)
+                db = ctx.depth_renderbuffer((cw, ch), samples=self._samples)
+                ms = ctx.framebuffer(color_attachments=[rb], depth_attachment=db)
+                tex = ctx.texture((cw, ch), 4)
+                tex.filter = (moderngl.NEAREST, moderngl.NEAREST)
+                res = ctx.framebuffer(color_attachments=[tex])
+                self._fig = (ms, res, tex)
+                self._fig_objs = [ms, res, tex, rb, db]
+            self._fig_cap = (cw, ch)
+        return self._fig
 
     def _set_static_uniforms(self) -> None:
         st = self.style
@@ -791,19 +860,27 @@ class AvatarRenderer:
             "u_rim_col": lin((1.0, 0.97, 0.92)) * st.rim,
             "u_sky": lin((0.70, 0.76, 0.88)) * st.ambient,
             "u_ground": lin((0.55, 0.50, 0.45)) * st.ambient * 0.6,
-            "u_fog_col": lin(st.bg_bottom),
-            "u_shadow_texel": np.full(2, 1.0 / st.shadow_size),
+            "u_fog_col": np.asarray(st.bg_bottom, dtype=np.float64),
+            "u_bg_top": np.asarray(st.bg_top, dtype=np.float64),
+            "u_contact_col": np.asarray(st.contact, dtype=np.float64),
         }
-        for prog in (self.prog_mesh, self.prog_floor):
+        for prog in (self.prog_mesh, self.prog_floor, self.prog_bg, self.prog_decal):
             for k, v in vals.items():
-                if k in prog:
-                    prog[k].value = tuple(float(x) for x in v)
-        self.prog_floor["u_tile"].value = float(st.tile)
-        self.prog_floor["u_floor_a"].value = tuple(lin(st.floor_a))
-        self.prog_floor["u_floor_b"].value = tuple(lin(st.floor_b))
-        self.prog_floor["u_contact_col"].value = tuple(lin(st.contact) * 0.9)
-        self.prog_bg["u_bg_top"].value = tuple(st.bg_top)
-        self.prog_bg["u_bg_bottom"].value = tuple(st.bg_bottom)
+                _set(prog, k, tuple(float(x) for x in v))
+        _set(self.prog_floor, "u_tile", float(st.tile))
+        _set(self.prog_shadow, "u_shadow_mask", 1)
+        # the floor's lighting is constant: final colours of its squares, lit and shadowed
+        sky = lin((0.70, 0.76, 0.88)) * st.ambient * 0.9
+        key = lin((1.0, 0.95, 0.88)) * st.key * 0.80
+        lit = []
+        for name, base in (("a", st.floor_a), ("b", st.floor_b)):
+            out = []
+            for k in (1.0, 0.2):
+                c = lin(base) * (sky + key * k)
+                out.append(np.sqrt(np.clip(c / (1.0 + 0.2 * c), 0.0, 1.0)))
+            _set(self.prog_floor, f"u_lit_{name}", tuple(float(x) for x in out[0]))
+            lit.append(out[1].mean() / out[0].mean())
+        _set(self.prog_shadow, "u_strength", float(1.0 - np.mean(lit)))
 
     def _make_layout(self, P: np.ndarray) -> None:
         self.layout = build_layout(self.parents, self.names, P, self.style, self._scale)
@@ -885,7 +962,7 @@ class AvatarRenderer:
 
     def draw(self, positions, caption: str | None = None, dt: float | None = None,
              fbo=None, flip: bool = True) -> None:
-        """Draw one pose into ``fbo`` (default: the off-screen MSAA target).
+        """Draw one pose into ``fbo`` (default: the off-screen target; a window passes its screen).
 
         ``dt``: seconds since the previous pose (camera smoothing, contact speed); ``None``
         uses 1/60.  ``flip`` renders upside-down so that reading the pixels gives top-down rows.
@@ -897,56 +974,142 @@ class AvatarRenderer:
             self._make_layout(P)
         dt = 1.0 / 60.0 if dt is None else float(dt)
         vp, lvp, eye, tgt, (key, fill, rim), feet = self._update_scene(P, dt)
+        self._last_vp = vp
         inst = self.layout.instances(P)
         self._inst.write(inst.tobytes())
         n = len(inst)
         ctx = self.ctx
         flipv = -1.0 if flip else 1.0
+        s = self.layout.scale
+        w, h = self.size
+        fy = float(self.floor_y)
 
-        # 1. shadow pass
+        # 1. coverage mask of the body seen from the key light
         self.shadow_fbo.use()
-        self.shadow_fbo.clear(depth=1.0)
-        ctx.enable_only(moderngl.DEPTH_TEST)
+        self.shadow_fbo.clear(0.0, 0.0, 0.0, 0.0)
+        ctx.enable_only(moderngl.NOTHING)
         self.prog_depth["u_vp"].write(_gl(lvp))
         self.prog_depth["u_flip"].value = 1.0
         self.vao_depth.render(moderngl.TRIANGLES, instances=n)
 
-        # 2. colour pass
-        target = fbo if fbo is not None else (self.msaa_fbo or self.resolve_fbo)
+        # 2. the scene: floor, shadow and contact decals, sky (where nothing was drawn)
+        target = fbo if fbo is not None else self.main_fbo
         target.use()
-        ctx.viewport = (0, 0, *self.size)
+        ctx.viewport = (0, 0, w, h)
         target.clear(depth=1.0)
-        ctx.enable_only(moderngl.NOTHING)
-        self.prog_bg["u_flip"].value = flipv
-        self.vao_bg.render(moderngl.TRIANGLES)
-        ctx.enable_only(moderngl.DEPTH_TEST | moderngl.CULL_FACE)
-        ctx.front_face = "cw" if flip else "ccw"
-        self.shadow_tex.use(location=0)
-        s = self.layout.scale
-        common = {
-            "u_vp": _gl(vp), "u_light_vp": _gl(lvp),
-        }
-        vals = {
-            "u_flip": flipv, "u_eye": tuple(eye), "u_key_dir": tuple(key),
-            "u_fill_dir": tuple(fill), "u_rim_dir": tuple(rim), "u_target": tuple(tgt),
-            "u_fog_near": 4.0 * s, "u_fog_far": 14.0 * s, "u_shadow": 0,
-        }
-        for prog in (self.prog_mesh, self.prog_floor):
-            for k, v in common.items():
-                prog[k].write(v)
-            for k, v in vals.items():
-                if k in prog:
-                    prog[k].value = v
-        self.prog_floor["u_center"].value = (float(tgt[0]), float(self.floor_y), float(tgt[2]))
-        self.prog_floor["u_half"].value = 20.0 * s
-        self.prog_floor["u_feet"].write(feet.astype(np.float32).tobytes())
-        self.vao_mesh.render(moderngl.TRIANGLES, instances=n)
-        ctx.disable(moderngl.CULL_FACE)
+        ctx.enable_only(moderngl.DEPTH_TEST)
+        pf = self.prog_floor
+        pf["u_vp"].write(_gl(vp))
+        pix = 2.0 * math.tan(math.radians(self.camera.fov) / 2) / h
+        for k, v in (("u_flip", flipv), ("u_center", (float(tgt[0]), fy, float(tgt[2]))),
+                     ("u_eye", tuple(float(x) for x in eye)), ("u_half", 20.0 * s),
+                     ("u_fog_near", 4.0 * s), ("u_fog_far", 14.0 * s), ("u_pix", pix)):
+            _set(pf, k, v)
         self.vao_floor.render(moderngl.TRIANGLES)
+        ctx.enable_only(moderngl.BLEND)
+        ctx.blend_func = moderngl.ONE, moderngl.ONE_MINUS_SRC_ALPHA
+        # shadow rectangle: the body's footprint cast along the key light onto the floor
+        cast = P - np.outer((P[:, 1] - fy) / max(key[1], 0.2), key)
+        pts = np.vstack([P, cast])[:, [0, 2]]
+        lo, hi = pts.min(0) - 0.3 * s, pts.max(0) + 0.3 * s
+        self.mask_tex.use(location=1)
+        ps = self.prog_shadow
+        ps["u_vp"].write(_gl(vp))
+        ps["u_light_vp"].write(_gl(lvp))
+        ps["u_flip"].value = flipv
+        ps["u_rect"].value = (float(lo[0]), float(lo[1]), float(hi[0]), float(hi[1]))
+        ps["u_floor_y"].value = fy
+        self.vao_shadow.render(moderngl.TRIANGLES)
+        nf = int(np.count_nonzero(feet[:, 2] > 0))
+        if nf:
+            self._decal_buf.write(np.ascontiguousarray(feet[feet[:, 2] > 0], np.float32).tobytes())
+            pd = self.prog_decal
+            pd["u_vp"].write(_gl(vp))
+            pd["u_flip"].value = flipv
+            pd["u_floor_y"].value = fy
+            self.vao_decal.render(moderngl.TRIANGLES, instances=nf)
+        ctx.enable_only(moderngl.DEPTH_TEST)
+        ctx.depth_func = "<="
+        pb = self.prog_bg
+        pb["u_flip"].value = flipv
+        pb["u_eye"].value = tuple(float(x) for x in eye)
+        pb["u_inv_vp"].write(_gl(np.linalg.inv(vp)))
+        self.vao_bg.render(moderngl.TRIANGLE_STRIP, vertices=self._bg_n)
+        ctx.depth_func = "<"
 
-        # 3. caption
+        # 3. the figure
+        pm = self.prog_mesh
+        for k, v in (("u_eye", tuple(float(x) for x in eye)), ("u_key_dir", tuple(key)),
+                     ("u_fill_dir", tuple(fill)), ("u_rim_dir", tuple(rim)),
+                     ("u_target", tuple(float(x) for x in tgt)), ("u_fog_near", 4.0 * s),
+                     ("u_fog_far", 14.0 * s)):
+            _set(pm, k, v)
+        ctx.front_face = "cw" if flip else "ccw"
+        box = self._figure_box(inst, vp) if self._samples else None
+        if box is None:
+            pm["u_vp"].write(_gl(vp))
+            pm["u_flip"].value = flipv
+            ctx.enable_only(moderngl.DEPTH_TEST | moderngl.CULL_FACE)
+            self.vao_mesh.render(moderngl.TRIANGLES, instances=n)
+        elif box[2] > box[0] and box[3] > box[1]:
+            x0, y0, x1, y1 = box
+            bw, bh = x1 - x0, y1 - y0
+            ms, res, tex = self._figure_target(bw, bh)
+            cw, ch = self._fig_cap
+            k = 2 if self._ssaa else 1
+            # clip-space map of the box (unflipped pixel rows, bottom-up) onto the small
+            # target; the shader's flip comes after it, so the small image is flipped like
+            # the main one
+            sx, sy = w / bw, h / bh
+            cx, cy = (x0 + x1) / w - 1.0, (y0 + y1) / h - 1.0
+            T = np.array([[sx, 0, 0, -sx * cx], [0, sy, 0, -sy * cy], [0, 0, 1, 0],
+                          [0, 0, 0, 1.0]])
+            ms.use()
+            ctx.viewport = (0, 0, k * bw, k * bh)
+            ms.clear(0.0, 0.0, 0.0, 0.0, depth=1.0, viewport=(0, 0, k * bw, k * bh))
+            pm["u_vp"].write(_gl(T @ vp))
+            pm["u_flip"].value = flipv
+            ctx.enable_only(moderngl.DEPTH_TEST | moderngl.CULL_FACE)
+            self.vao_mesh.render(moderngl.TRIANGLES, instances=n)
+            if res is not ms:
+                ctx.copy_framebuffer(res, ms)
+            target.use()
+            ctx.viewport = (0, 0, w, h)
+            ctx.enable_only(moderngl.BLEND)
+            ctx.blend_func = moderngl.ONE, moderngl.ONE_MINUS_SRC_ALPHA
+            tex.use(location=3)
+            po = self.prog_ov
+            po["u_tex"].value = 3
+            po["u_vflip"].value = 1.0 if flip else 0.0
+            po["u_uvscale"].value = (bw / cw, bh / ch)
+            po["u_rect"].value = (2 * x0 / w - 1, 2 * y0 / h - 1, 2 * x1 / w - 1, 2 * y1 / h - 1)
+            po["u_flip"].value = flipv
+            self.vao_ov.render(moderngl.TRIANGLES)
+        ctx.enable_only(moderngl.NOTHING)
+
+        # 4. caption
         if caption:
             self._draw_overlay(caption, flipv)
+
+    def _figure_box(self, inst: np.ndarray, vp: np.ndarray) -> tuple[int, int, int, int] | None:
+        """Pixel box ``(x0, y0, x1, y1)`` (GL rows, bottom-up, clipped) around the figure, or
+        ``None`` when part of it is behind the camera (then it is drawn without the box)."""
+        pts = np.vstack([inst[:, 0:3], inst[:, 3:6]]).astype(np.float64)
+        rad = np.concatenate([inst[:, 6:12].max(1), inst[:, 6:12].max(1)])
+        X = np.c_[pts, np.ones(len(pts))] @ vp.T
+        if np.any(X[:, 3] <= 1e-3):
+            return None
+        w, h = self.size
+        ndc = X[:, :2] / X[:, 3:4]
+        f = h / (2.0 * math.tan(math.radians(self.camera.fov) / 2))
+        r_px = rad * f / X[:, 3] + 3.0
+        px = (ndc[:, 0] + 1) * 0.5 * w
+        py = (ndc[:, 1] + 1) * 0.5 * h
+        x0 = int(max(0, math.floor((px - r_px).min())))
+        x1 = int(min(w, math.ceil((px + r_px).max())))
+        y0 = int(max(0, math.floor((py - r_px).min())))
+        y1 = int(min(h, math.ceil((py + r_px).max())))
+        return x0, y0, max(x0, x1), max(y0, y1)
 
     def _draw_overlay(self, text: str, flipv: float, corner: str = "tl") -> None:
         """Blend ``text`` in a corner (``'tl'`` or ``'tr'``); textures are cached per corner."""
@@ -974,6 +1137,8 @@ class AvatarRenderer:
         self.prog_ov["u_tex"].value = 1
         self.prog_ov["u_rect"].value = rect
         self.prog_ov["u_flip"].value = flipv
+        self.prog_ov["u_vflip"].value = 1.0
+        self.prog_ov["u_uvscale"].value = (1.0, 1.0)
         self.vao_ov.render(moderngl.TRIANGLES)
         self.ctx.disable(moderngl.BLEND)
 
@@ -984,9 +1149,7 @@ class AvatarRenderer:
         The returned array is reused by the next call: copy it to keep it.
         """
         self.draw(positions, caption, dt)
-        if self.msaa_fbo is not None:
-            self.ctx.copy_framebuffer(self.resolve_fbo, self.msaa_fbo)
-        self.resolve_fbo.read_into(self._frame, components=3, alignment=1)
+        self.main_fbo.read_into(self._frame, components=3, alignment=1)
         return self._frame
 
     def render_sequence(self, poses: Iterable[np.ndarray], fps: float = 60.0,
@@ -1039,15 +1202,15 @@ class AvatarRenderer:
 
     def release(self) -> None:
         """Free the GL objects (and the context if the renderer made it)."""
-        for obj in (self.vao_mesh, self.vao_depth, self.vao_floor, self.vao_bg, self.vao_ov,
-                    self._vbo, self._ibo, self._inst, self._quad, self._tri, self._uv,
-                    self.shadow_fbo, self.shadow_tex, self.resolve_fbo, self.prog_mesh,
-                    self.prog_depth, self.prog_floor, self.prog_bg, self.prog_ov):
+        for obj in reversed(self._objs):
             obj.release()
-        if self.msaa_fbo is not None:
-            self.msaa_fbo.release()
+        self._objs = []
+        for o in self._fig_objs:
+            o.release()
+        self._fig_objs, self._fig, self._fig_cap = [], None, (0, 0)
         for _, tex, _ in self._overlays.values():
             tex.release()
+        self._overlays = {}
         if self._own_ctx:
             self.ctx.release()
 
@@ -1078,7 +1241,6 @@ def _text_image(text: str, px: int) -> np.ndarray:
     img[:, :, 3] = 120
     for k, ln in enumerate(lines):
         org = (pad, pad // 2 + lh * k + px)
-        cv2.putText(img, ln, org, font, sc, (0, 0, 0, 255), th + 2, cv2.LINE_AA)
         cv2.putText(img, ln, org, font, sc, (255, 255, 255, 255), th, cv2.LINE_AA)
     return img
 
@@ -1192,7 +1354,7 @@ class AvatarWindow:
                 elif k == pg.K_f:
                     cam.follow = not cam.follow
                 elif k == pg.K_r:
-                    cam.azimuth, cam.elevation, cam.distance = 18.0, 10.0, 2.6
+                    cam.azimuth, cam.elevation, cam.distance = 18.0, 9.0, 2.1
                     cam.pan = np.zeros(2)
                     cam.follow = True
                 elif k == pg.K_LEFT:

@@ -8,9 +8,6 @@ shader.
 
 # Shared lighting / shadow code, pasted into the fragment shaders.
 _COMMON = """
-uniform sampler2DShadow u_shadow;
-uniform mat4 u_light_vp;
-uniform vec2 u_shadow_texel;
 uniform vec3 u_eye;
 uniform vec3 u_key_dir;     // towards the key light (unit)
 uniform vec3 u_fill_dir;
@@ -20,31 +17,16 @@ uniform vec3 u_fill_col;
 uniform vec3 u_rim_col;
 uniform vec3 u_sky;
 uniform vec3 u_ground;
-uniform vec3 u_fog_col;     // linear
+uniform vec3 u_fog_col;     // sRGB colour of the horizon
 uniform vec3 u_target;      // what the camera looks at (world)
 uniform float u_fog_near;
 uniform float u_fog_far;
 
-const vec2 TAPS[8] = vec2[](
-    vec2(-0.613, 0.617), vec2(0.170, -0.040), vec2(-0.299, -0.792), vec2(0.646, 0.400),
-    vec2(0.778, -0.568), vec2(-0.889, -0.157), vec2(0.132, 0.876), vec2(-0.063, -0.290));
-
-float shadow_at(vec3 wpos, float bias, float radius, int taps) {
-    vec4 lp = u_light_vp * vec4(wpos, 1.0);
-    vec3 c = lp.xyz / lp.w * 0.5 + 0.5;
-    if (c.x <= 0.0 || c.x >= 1.0 || c.y <= 0.0 || c.y >= 1.0 || c.z >= 1.0) return 1.0;
-    float s = 0.0;
-    for (int i = 0; i < taps; ++i)
-        s += texture(u_shadow, vec3(c.xy + TAPS[i] * u_shadow_texel * radius, c.z - bias));
-    return s / float(taps);
-}
-
 vec3 finish(vec3 lin, vec3 wpos) {
+    // tone-map (gentle highlight roll-off), gamma 2.0, then fog towards the horizon colour
+    vec3 c = sqrt(clamp(lin / (1.0 + 0.2 * lin), 0.0, 1.0));
     float d = length(wpos.xz - u_target.xz);
-    float fog = smoothstep(u_fog_near, u_fog_far, d);
-    lin = mix(lin, u_fog_col, fog);
-    lin = lin / (1.0 + 0.22 * lin);               // gentle highlight roll-off
-    return pow(clamp(lin, 0.0, 1.0), vec3(1.0 / 2.2));
+    return mix(c, u_fog_col, smoothstep(u_fog_near, u_fog_far, d));
 }
 """
 
@@ -102,12 +84,13 @@ void main() {
     vec3 v = normalize(u_eye - v_pos);
     if (dot(n, v) < 0.0) n = -n;
     vec3 alb = v_col;
-    float sh = shadow_at(v_pos + n * 0.01, 0.0015, 1.2, 4);
+    float sh = 1.0;
     float kd = max(dot(n, u_key_dir), 0.0);
     float fd = max(dot(n, u_fill_dir), 0.0);
     vec3 h = normalize(u_key_dir + v);
     float spec = pow(max(dot(n, h), 0.0), 40.0) * 0.35 * sh;
-    float rim = pow(1.0 - max(dot(n, v), 0.0), 2.5) * (0.35 + 0.65 * max(dot(n, u_rim_dir), 0.0));
+    float fr = 1.0 - max(dot(n, v), 0.0);
+    float rim = fr * fr * fr * (0.35 + 0.65 * max(dot(n, u_rim_dir), 0.0));
     vec3 amb = mix(u_ground, u_sky, n.y * 0.5 + 0.5);
     vec3 lin = alb * (amb + u_key_col * kd * sh + u_fill_col * fd)
              + u_key_col * spec + u_rim_col * rim;
@@ -118,7 +101,8 @@ void main() {
 
 DEPTH_FS = """
 #version 330
-void main() {}
+out float f_mask;
+void main() { f_mask = 1.0; }
 """
 
 FLOOR_VS = """
@@ -126,73 +110,137 @@ FLOOR_VS = """
 uniform mat4 u_vp;
 uniform float u_flip;
 uniform vec3 u_center;   // world point under the camera target (y = floor height)
-uniform float u_half;    // half-size of the floor quad (m)
-in vec2 in_xz;
-out vec3 v_pos;
+uniform vec3 u_eye;
+uniform float u_half;    // half-size of the floor grid (m)
+uniform float u_fog_near;
+uniform float u_fog_far;
+uniform float u_pix;     // size of a pixel at 1 m from the eye (m)
+uniform float u_tile;
+in vec2 in_xz;           // grid vertex in [-1, 1]^2
+out vec2 v_p;            // position in checker squares
+out float v_w;           // pixel footprint in squares (anti-aliasing width)
+out float v_fog;
 void main() {
     vec3 w = vec3(u_center.x + in_xz.x * u_half, u_center.y, u_center.z + in_xz.y * u_half);
-    v_pos = w;
+    v_p = w.xz / u_tile;
+    float dist = length(w - u_eye);
+    float h = max(u_eye.y - w.y, 0.05);
+    v_w = u_pix * dist / u_tile * (0.35 + 0.65 * dist / h);
+    v_fog = smoothstep(u_fog_near, u_fog_far, length(w.xz - u_center.xz));
     gl_Position = u_vp * vec4(w, 1.0);
     gl_Position.y *= u_flip;
 }
 """
 
-FLOOR_FS = (
-    """
+FLOOR_FS = """
 #version 330
-in vec3 v_pos;
+in vec2 v_p;
+in float v_w;
+in float v_fog;
 out vec4 f_color;
-uniform float u_tile;       // checker square size (m)
-uniform vec3 u_floor_a;     // linear colours of the two squares
-uniform vec3 u_floor_b;
-uniform vec4 u_feet[4];     // (x, z, radius, contact 0..1) of the feet
-uniform vec3 u_contact_col;
-"""
-    + _COMMON
-    + """
+uniform vec3 u_lit_a;             // final sRGB colours of the two squares
+uniform vec3 u_lit_b;
+uniform vec3 u_fog_col;
 void main() {
-    vec2 p = v_pos.xz / u_tile;
-    vec2 w = max(fwidth(p), vec2(1e-4));
-    vec2 i = 2.0 * (abs(fract((p - 0.5 * w) * 0.5) - 0.5) - abs(fract((p + 0.5 * w) * 0.5) - 0.5)) / w;
-    float chk = 0.5 - 0.5 * i.x * i.y;
-    vec3 alb = mix(u_floor_a, u_floor_b, chk);
-    float sh = shadow_at(v_pos, 0.002, 2.2, 8);
-    float ao = 1.0;
-    vec3 glow = vec3(0.0);
-    for (int k = 0; k < 4; ++k) {
-        vec4 ft = u_feet[k];
-        if (ft.z <= 0.0) continue;
-        float d = length(v_pos.xz - ft.xy) / ft.z;
-        ao *= 1.0 - 0.45 * exp(-d * d * 1.5);
-        float ring = exp(-pow((d - 1.25) * 5.0, 2.0)) + 0.35 * exp(-d * d * 0.8);
-        glow += u_contact_col * ring * ft.w;
-    }
-    vec3 lin = alb * (u_sky * 0.9 + u_key_col * max(u_key_dir.y, 0.0) * sh) * ao + glow;
-    f_color = vec4(finish(lin, v_pos), 1.0);
+    // box-filtered checker: triangle waves whose sign is the square parity
+    vec2 t = abs(fract(v_p * 0.5) * 4.0 - 2.0) - 1.0;        // in [-1, 1]
+    vec2 c = clamp(t / (2.0 * v_w), -1.0, 1.0);
+    float chk = 0.5 + 0.5 * c.x * c.y;
+    f_color = vec4(mix(mix(u_lit_a, u_lit_b, chk), u_fog_col, v_fog), 1.0);
 }
 """
-)
+
+# Soft shadow: a floor rectangle under the body darkening by the key light's coverage mask.
+SHADOW_VS = """
+#version 330
+uniform mat4 u_vp;
+uniform mat4 u_light_vp;
+uniform float u_flip;
+uniform vec4 u_rect;      // x0, z0, x1, z1 on the floor (m)
+uniform float u_floor_y;
+in vec2 in_xz;
+out vec2 v_luv;
+void main() {
+    vec2 xz = mix(u_rect.xy, u_rect.zw, in_xz * 0.5 + 0.5);
+    vec3 w = vec3(xz.x, u_floor_y + 0.0005, xz.y);
+    vec4 lp = u_light_vp * vec4(w, 1.0);
+    v_luv = lp.xy / lp.w * 0.5 + 0.5;
+    gl_Position = u_vp * vec4(w, 1.0);
+    gl_Position.y *= u_flip;
+}
+"""
+
+SHADOW_FS = """
+#version 330
+uniform sampler2D u_shadow_mask;   // 1 where the body blocks the key light
+uniform float u_strength;
+in vec2 v_luv;
+out vec4 f_color;
+void main() {
+    f_color = vec4(0.0, 0.0, 0.0, u_strength * texture(u_shadow_mask, v_luv).r);
+}
+"""
+
+# Contact decals: one instanced quad per foot, blended (premultiplied) over the floor.
+DECAL_VS = """
+#version 330
+uniform mat4 u_vp;
+uniform float u_flip;
+uniform float u_floor_y;
+in vec2 in_xz;              // quad corner in [-1, 1]^2
+in vec4 i_foot;             // x, z, radius, contact 0..1
+out vec2 v_q;
+out float v_on;
+void main() {
+    v_q = in_xz * 1.7;
+    v_on = i_foot.w;
+    vec3 w = vec3(i_foot.x + v_q.x * i_foot.z, u_floor_y + 0.001, i_foot.y + v_q.y * i_foot.z);
+    gl_Position = u_vp * vec4(w, 1.0);
+    gl_Position.y *= u_flip;
+}
+"""
+
+DECAL_FS = """
+#version 330
+in vec2 v_q;
+in float v_on;
+out vec4 f_color;
+uniform vec3 u_contact_col;   // sRGB glow colour
+void main() {
+    float d2 = dot(v_q, v_q);
+    float a = max(1.0 - d2 * 0.5, 0.0);            // contact darkening under the foot
+    float dark = 0.45 * a * a;
+    float d = sqrt(d2);
+    float rg = max(1.0 - abs(d - 1.25) * 5.0, 0.0); // ring around a planted foot
+    float glow = (rg * rg * (3.0 - 2.0 * rg) + 0.25 * a) * v_on;
+    f_color = vec4(u_contact_col * glow * 0.8, dark * (1.0 - 0.5 * v_on));
+}
+"""
 
 BG_VS = """
 #version 330
 uniform float u_flip;
-in vec2 in_xy;
-out float v_y;
+uniform mat4 u_inv_vp;
+uniform vec3 u_eye;
+uniform vec3 u_bg_top;     // sRGB, straight up
+uniform vec3 u_fog_col;    // sRGB, at the horizon (= the floor's fog)
+in vec2 in_xy;             // a strip of rows over the screen: colour per vertex
+out vec3 v_col;
 void main() {
-    v_y = in_xy.y * 0.5 + 0.5;
-    gl_Position = vec4(in_xy, 0.9999, 1.0);
+    vec4 far = u_inv_vp * vec4(in_xy, 1.0, 1.0);
+    vec3 d = normalize(far.xyz / far.w - u_eye);
+    v_col = mix(u_fog_col, u_bg_top, smoothstep(-0.02, 0.3, d.y));
+    gl_Position = vec4(in_xy, 1.0, 1.0);
     gl_Position.y *= u_flip;
 }
 """
 
 BG_FS = """
 #version 330
-in float v_y;
+in vec3 v_col;
 out vec4 f_color;
-uniform vec3 u_bg_top;     // sRGB
-uniform vec3 u_bg_bottom;
 void main() {
-    f_color = vec4(mix(u_bg_bottom, u_bg_top, smoothstep(0.0, 1.0, v_y)), 1.0);
+    f_color = vec4(v_col, 1.0);
 }
 """
 
@@ -213,9 +261,12 @@ void main() {
 OVERLAY_FS = """
 #version 330
 uniform sampler2D u_tex;
+uniform float u_vflip;     // 1: the texture's rows are top-down
+uniform vec2 u_uvscale;    // used part of the texture
 in vec2 v_uv;
 out vec4 f_color;
 void main() {
-    f_color = texture(u_tex, vec2(v_uv.x, 1.0 - v_uv.y));
+    vec2 uv = vec2(v_uv.x, mix(v_uv.y, 1.0 - v_uv.y, u_vflip)) * u_uvscale;
+    f_color = texture(u_tex, uv);
 }
 """
