@@ -79,7 +79,7 @@ def _split_side(name: str) -> tuple[str, int]:
     low = [t.lower() for t in tokens]
     side = 0
     rest: list[str] = []
-    for t, lt in zip(tokens, low):
+    for lt in low:
         if lt in ("left", "l", "lft"):
             side = 1
         elif lt in ("right", "r", "rgt", "rt"):
@@ -98,7 +98,7 @@ def _split_side(name: str) -> tuple[str, int]:
         ):
             side = 1 if rest[0][0] == "l" else -1
             rest[0] = cand
-    return "_".join(rest), side
+    return "".join(rest), side
 
 
 def classify_joints(names: Sequence[str], parents: Sequence[int]) -> tuple[list[str], np.ndarray]:
@@ -128,16 +128,9 @@ def classify_joints(names: Sequence[str], parents: Sequence[int]) -> tuple[list[
         if cat == "head" and pc == "head":
             cat = "head_end"
         if cat == "shoulder" and pc == "shoulder":
-            cat = "elbow"  # CMU: LeftShoulder (clavicle) -> LeftArm
+            cats[p] = "clavicle"  # CMU: LeftShoulder (clavicle) -> LeftArm (shoulder)
         cats.append(cat)
         sides[j] = side
-    # CMU-style: a "shoulder" whose child is also a shoulder-ish joint is a clavicle
-    for j, c in enumerate(cats):
-        p = parents[j]
-        if c == "elbow" and p >= 0 and cats[p] == "shoulder":
-            pp = parents[p]
-            if pp >= 0 and cats[pp] == "shoulder":
-                cats[pp] = "clavicle"
     return cats, sides
 
 
@@ -712,7 +705,8 @@ class AvatarRenderer:
 
         self._own_ctx = ctx is None
         self.ctx = create_headless_context() if ctx is None else ctx
-        self._init_gl()
+        with self.ctx:
+            self._init_gl()
 
     @staticmethod
     def _is_tree(parents: np.ndarray) -> bool:
@@ -967,9 +961,13 @@ class AvatarRenderer:
         ``dt``: seconds since the previous pose (camera smoothing, contact speed); ``None``
         uses 1/60.  ``flip`` renders upside-down so that reading the pixels gives top-down rows.
         """
+        P = self._check_pose(positions)
+        with self.ctx:  # make this renderer's context current (several may exist)
+            self._draw(P, caption, dt, fbo, flip)
+
+    def _draw(self, P, caption, dt, fbo, flip) -> None:
         import moderngl
 
-        P = self._check_pose(positions)
         if self.layout is None:
             self._make_layout(P)
         dt = 1.0 / 60.0 if dt is None else float(dt)
@@ -1149,7 +1147,8 @@ class AvatarRenderer:
         The returned array is reused by the next call: copy it to keep it.
         """
         self.draw(positions, caption, dt)
-        self.main_fbo.read_into(self._frame, components=3, alignment=1)
+        with self.ctx:
+            self.main_fbo.read_into(self._frame, components=3, alignment=1)
         return self._frame
 
     def render_sequence(self, poses: Iterable[np.ndarray], fps: float = 60.0,
@@ -1202,6 +1201,12 @@ class AvatarRenderer:
 
     def release(self) -> None:
         """Free the GL objects (and the context if the renderer made it)."""
+        with self.ctx:
+            self._release()
+        if self._own_ctx:
+            self.ctx.release()
+
+    def _release(self) -> None:
         for obj in reversed(self._objs):
             obj.release()
         self._objs = []
@@ -1211,8 +1216,6 @@ class AvatarRenderer:
         for _, tex, _ in self._overlays.values():
             tex.release()
         self._overlays = {}
-        if self._own_ctx:
-            self.ctx.release()
 
     def __enter__(self) -> AvatarRenderer:
         return self
@@ -1272,7 +1275,7 @@ class AvatarWindow:
             pygame.display.gl_set_attribute(pygame.GL_CONTEXT_PROFILE_MASK,
                                             pygame.GL_CONTEXT_PROFILE_CORE)
             pygame.display.gl_set_attribute(pygame.GL_DEPTH_SIZE, 24)
-            flags = pygame.OPENGL | pygame.DOUBLEBUF | pygame.RESIZABLE
+            flags = pygame.OPENGL | pygame.DOUBLEBUF
             pygame.display.set_mode(size, flags, vsync=1 if vsync else 0)
             ctx = moderngl.create_context()
         except Exception as exc:  # noqa: BLE001 - one line for the user
@@ -1292,16 +1295,14 @@ class AvatarWindow:
         self._fps_text = ""
         self._fps_shown_at = 0.0
         self.captured: list[Path] = []
+        self.shown = 0
 
     # -- drawing -----------------------------------------------------------------------------
 
     def show(self, positions, caption: str | None = None, dt: float | None = None) -> None:
-        """Draw one pose and present it (resolving MSAA into the window's back buffer)."""
+        """Draw one pose off-screen, add the fps counter, copy it to the window and flip."""
         r = self.renderer
         r.draw(positions, caption, dt=dt, flip=False)
-        src = r.msaa_fbo or r.resolve_fbo
-        self.ctx.copy_framebuffer(self.ctx.screen, src)
-        self.ctx.screen.use()
         now = time.perf_counter()
         self._times.append(now)
         self._times = [t for t in self._times if now - t < 1.0]
@@ -1310,15 +1311,18 @@ class AvatarWindow:
         if now - self._fps_shown_at > 0.25:
             self._fps_text = f"{self.fps:4.0f} fps"
             self._fps_shown_at = now
+        r.main_fbo.use()
         r._draw_overlay(self._fps_text, 1.0, corner="tr")
+        self.ctx.copy_framebuffer(self.ctx.screen, r.main_fbo)
         self.pg.display.flip()
+        self.shown += 1
 
     def capture(self, path: str | os.PathLike | None = None) -> Path:
-        """Write the window's current image as a PNG; returns its path."""
+        """Write the window's last image (with its fps counter) as a PNG; returns its path."""
         import cv2
 
         w, h = self.renderer.size
-        buf = self.ctx.screen.read(viewport=(0, 0, w, h), components=3, alignment=1)
+        buf = self.renderer.main_fbo.read(components=3, alignment=1)
         img = np.frombuffer(buf, dtype=np.uint8).reshape(h, w, 3)[::-1]
         if path is None:
             while True:
