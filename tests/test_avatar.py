@@ -40,7 +40,7 @@ def _srgb(c):
 
 def test_classify_joint_names():
     cats, sides = avatar.classify_joints(tf.NAMES, tf.PARENTS)
-    d = dict(zip(tf.NAMES, zip(cats, sides)))
+    d = dict(zip(tf.NAMES, zip(cats, sides, strict=False), strict=False))
     assert d["l_knee"] == ("knee", 1) and d["r_knee"] == ("knee", -1)
     assert d["head"][0] == "head" and d["head_end"][0] == "head_end"
     assert d["l_hand"][0] == "hand_end" and d["r_wrist"] == ("wrist", -1)
@@ -100,7 +100,7 @@ def test_deterministic_and_pose_dependent():
     try:
         a = [r1.render(tf.pose(t), dt=1 / 60).copy() for t in (0.0, 0.02, 0.04)]
         b = [r2.render(tf.pose(t), dt=1 / 60).copy() for t in (0.0, 0.02, 0.04)]
-        for x, y in zip(a, b):
+        for x, y in zip(a, b, strict=False):
             np.testing.assert_array_equal(x, y)
         r1.reset()
         other = r1.render(tf.pose(0.6), dt=0.0)
