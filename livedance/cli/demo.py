@@ -49,7 +49,7 @@ def run(args) -> int:
     fig, axes = plt.subplots(3, 1, figsize=(11, 7), dpi=100, sharex=True)
     t = np.arange(len(tune.y)) / tune.sr
     axes[0].plot(t, tune.y, lw=0.3, color="0.3")
-    for b, pos in zip(tune.beats, tune.beat_in_bar, strict=False):
+    for b, pos in zip(tune.beats, tune.beat_in_bar):
         axes[0].axvline(b, color="crimson" if pos == 1 else "0.6", lw=1.4 if pos == 1 else 0.6)
     axes[0].set_title(f"tune at {args.bpm:g} BPM in {args.meter}/4: beats (grey), bar lines (red)")
     z = M[:, :13].T
