@@ -123,8 +123,8 @@ def test_caption_changes_corner_only(rnd):
 
 
 def test_unnamed_skeleton_and_antialiasing_modes():
-    for style in (avatar.AvatarStyle(samples=0), avatar.AvatarStyle(aa="ssaa"),
-                  avatar.AvatarStyle(aa="msaa", samples=2)):
+    for style in (avatar.AvatarStyle(aa="none"), avatar.AvatarStyle(aa="ssaa"),
+                  avatar.AvatarStyle(aa="msaa", samples=2), avatar.AvatarStyle(aa="msaa")):
         try:
             r = avatar.AvatarRenderer(tf.PARENTS, None, size=(160, 120), style=style)
         except LivedanceError as exc:
@@ -235,3 +235,16 @@ def test_window_opens_and_captures(tmp_path):
     assert blue.sum() > 100  # the figure's shirt is on screen, the right way up:
     ys = np.nonzero(blue)[0]
     assert ys.mean() < 240 * 0.75
+
+
+def test_antialiasing_modes_agree_away_from_edges():
+    """The MSAA/SSAA figure box lands exactly where the plain render puts the figure."""
+    imgs = {}
+    for aa in ("none", "edge", "msaa", "ssaa"):
+        r = _renderer(size=(320, 240), style=avatar.AvatarStyle(aa=aa))
+        imgs[aa] = r.render(tf.pose(0.5), dt=0.0).astype(int)
+        r.release()
+    for aa in ("edge", "msaa", "ssaa"):
+        d = np.abs(imgs[aa] - imgs["none"]).max(-1)
+        assert (d > 40).mean() < 0.01, aa   # only silhouette pixels differ
+        assert (d > 0).sum() > 20, aa       # ... and they do

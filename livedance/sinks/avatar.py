@@ -175,8 +175,9 @@ class AvatarStyle:
     segments: int = 16                # around each capsule
     rings: int = 5                    # per hemisphere
     shadow_size: int = 256
-    samples: int = 4                  # anti-aliasing samples per pixel on the figure (0/1: off)
-    aa: str = "ssaa"                  # "ssaa": 2x2 supersampled figure box; "msaa": MSAA box
+    aa: str = "edge"                  # figure anti-aliasing: "edge" (silhouette fade, cheapest),
+    #                                   "msaa" / "ssaa" (multi/super-sampled figure box), "none"
+    samples: int = 4                  # samples per pixel for "msaa" (2 or 4); "ssaa" is 2x2
 
 
 def _lin(c: Sequence[float]) -> np.ndarray:
@@ -726,12 +727,15 @@ class AvatarRenderer:
 
         ctx, st = self.ctx, self.style
         w, h = self.size
-        self._samples = int(min(max(st.samples, 0), ctx.max_samples))
-        if self._samples < 2:
+        if st.aa not in ("edge", "msaa", "ssaa", "none"):
+            raise LivedanceError(f"unknown anti-aliasing mode {st.aa!r} (edge, msaa, ssaa, none)")
+        self._samples = int(min(max(st.samples, 0), ctx.max_samples)) if st.aa == "msaa" else 0
+        if st.aa == "ssaa":
+            self._samples = 4
+        elif self._samples < 2:
             self._samples = 0
-        self._ssaa = st.aa == "ssaa" and self._samples > 0
-        if st.aa not in ("ssaa", "msaa"):
-            raise LivedanceError(f"unknown anti-aliasing mode {st.aa!r} (ssaa or msaa)")
+        self._ssaa = st.aa == "ssaa"
+        self._edge_aa = st.aa == "edge"
         self._objs: list = []
 
         def keep(o):
@@ -1044,10 +1048,19 @@ class AvatarRenderer:
             _set(pm, k, v)
         ctx.front_face = "cw" if flip else "ccw"
         box = self._figure_box(inst, vp) if self._samples else None
+        _set(pm, "u_edge_aa", 1.0 if self._edge_aa else 0.0)
         if box is None:
             pm["u_vp"].write(_gl(vp))
             pm["u_flip"].value = flipv
-            ctx.enable_only(moderngl.DEPTH_TEST | moderngl.CULL_FACE)
+            if self._edge_aa:
+                # silhouettes blend over what is behind them: draw far to near
+                c = 0.5 * (inst[:, 0:3] + inst[:, 3:6])
+                order = np.argsort(-np.linalg.norm(c - eye, axis=1), kind="stable")
+                self._inst.write(inst[order].tobytes())
+                ctx.enable_only(moderngl.DEPTH_TEST | moderngl.CULL_FACE | moderngl.BLEND)
+                ctx.blend_func = moderngl.SRC_ALPHA, moderngl.ONE_MINUS_SRC_ALPHA
+            else:
+                ctx.enable_only(moderngl.DEPTH_TEST | moderngl.CULL_FACE)
             self.vao_mesh.render(moderngl.TRIANGLES, instances=n)
         elif box[2] > box[0] and box[3] > box[1]:
             x0, y0, x1, y1 = box

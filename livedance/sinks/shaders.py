@@ -76,13 +76,16 @@ in vec3 v_pos;
 in vec3 v_n;
 in vec3 v_col;
 out vec4 f_color;
+uniform float u_edge_aa;   // 1: fade the silhouette over ~1.5 px (blended, sorted far to near)
 """
     + _COMMON
     + """
 void main() {
     vec3 n = normalize(v_n);
     vec3 v = normalize(u_eye - v_pos);
-    if (dot(n, v) < 0.0) n = -n;
+    float ndv = dot(n, v);
+    float cover = mix(1.0, clamp(ndv / max(1.5 * fwidth(ndv), 1e-4), 0.0, 1.0), u_edge_aa);
+    if (ndv < 0.0) n = -n;
     vec3 alb = v_col;
     float sh = 1.0;
     float kd = max(dot(n, u_key_dir), 0.0);
@@ -94,7 +97,7 @@ void main() {
     vec3 amb = mix(u_ground, u_sky, n.y * 0.5 + 0.5);
     vec3 lin = alb * (amb + u_key_col * kd * sh + u_fill_col * fd)
              + u_key_col * spec + u_rim_col * rim;
-    f_color = vec4(finish(lin, v_pos), 1.0);
+    f_color = vec4(finish(lin, v_pos), cover);
 }
 """
 )
