@@ -33,7 +33,8 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from livedance.sinks import avatar, testfigure as tf  # noqa: E402
+from livedance.sinks import avatar  # noqa: E402
+from livedance.sinks import testfigure as tf  # noqa: E402
 from livedance.sinks.video import write_video  # noqa: E402
 
 FPS = 60.0
@@ -156,7 +157,7 @@ def main(argv=None) -> int:
         cam = avatar.AvatarRenderer(tf.PARENTS, tf.NAMES, size=size)
         cam.render(P[0])
         stick = StickFigure(size, cam)
-        sw, sc = timed(lambda i: stick(P[i]), n)
+        sw, sc = timed(lambda i, stick=stick: stick(P[i]), n)
         f_cv = line("baseline: cv2 stick figure", sw, sc)
         cam.release()
         results = {}

@@ -147,7 +147,7 @@ _BONE_RADII = {
     "clavicle": (0.048, 0.052),
 }
 _JOINT_BALL = {  # radius of the ball drawn at a joint of this category
-    "shoulder": 0.056, "elbow": 0.044, "wrist": 0.034, "hip": 0.060, "knee": 0.060,
+    "shoulder": 0.056, "elbow": 0.044, "wrist": 0.034, "hip": 0.052, "knee": 0.060,
     "ankle": 0.046, "neck": 0.050, "hand_end": 0.026, "toe": 0.030,
 }
 
@@ -409,8 +409,10 @@ def build_layout(
         # ball joints in the colour of their limb, a little darker (a wooden mannequin's look)
         col = {"hand_end": skin, "ankle": shoes, "toe": shoes, "neck": skin,
                "wrist": skin, "elbow": skin}.get(c, jcol)
-        if c in ("hip", "knee"):
+        if c == "knee":
             col = trousers * 1.25
+        if c == "hip":
+            col = trousers
         if c == "shoulder" and has_torso:
             col = shirt * 0.9
         if c in ("wrist", "elbow"):
@@ -867,6 +869,7 @@ class AvatarRenderer:
                 _set(prog, k, tuple(float(x) for x in v))
         _set(self.prog_floor, "u_tile", float(st.tile))
         _set(self.prog_shadow, "u_shadow_mask", 1)
+        _set(self.prog_shadow, "u_texel", (1.0 / st.shadow_size, 1.0 / st.shadow_size))
         # the floor's lighting is constant: final colours of its squares, lit and shadowed
         sky = lin((0.70, 0.76, 0.88)) * st.ambient * 0.9
         key = lin((1.0, 0.95, 0.88)) * st.key * 0.80

@@ -177,10 +177,16 @@ SHADOW_FS = """
 #version 330
 uniform sampler2D u_shadow_mask;   // 1 where the body blocks the key light
 uniform float u_strength;
+uniform vec2 u_texel;              // blur offset (mask texels)
 in vec2 v_luv;
 out vec4 f_color;
 void main() {
-    f_color = vec4(0.0, 0.0, 0.0, u_strength * texture(u_shadow_mask, v_luv).r);
+    // four bilinear taps: a soft (tent-filtered) penumbra from the low-resolution mask
+    float m = texture(u_shadow_mask, v_luv + vec2(-u_texel.x, -u_texel.y)).r
+            + texture(u_shadow_mask, v_luv + vec2(u_texel.x, -u_texel.y)).r
+            + texture(u_shadow_mask, v_luv + vec2(-u_texel.x, u_texel.y)).r
+            + texture(u_shadow_mask, v_luv + vec2(u_texel.x, u_texel.y)).r;
+    f_color = vec4(0.0, 0.0, 0.0, u_strength * 0.25 * m);
 }
 """
 
