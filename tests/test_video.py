@@ -158,3 +158,22 @@ def test_rendered_clip_round_trip(tmp_path):
         assert diff < 6   # lossy, but the same picture
     finally:
         r.release()
+
+
+def test_export_dance_checks_path_first_and_writes(tmp_path):
+    from livedance.sinks import testfigure as tf
+    from livedance.sinks.video import export_dance
+
+    with pytest.raises(LivedanceError, match="does not exist"):
+        export_dance(tmp_path / "no" / "d.mp4", tf.PARENTS, tf.poses(2), 30)
+    try:
+        info = export_dance(tmp_path / "d.mp4", tf.PARENTS, tf.poses(12, 30.0), 30.0,
+                            names=tf.NAMES, size=(160, 90),
+                            captions=lambda i: f"beat {i // 6 + 1}",
+                            audio=np.zeros(16000, np.float32), audio_rate=16000)
+    except LivedanceError as exc:
+        if "OpenGL" in str(exc):
+            pytest.skip(str(exc))
+        raise
+    assert info.n_frames == 12 and info.duration == pytest.approx(0.4)
+    assert probe_video(tmp_path / "d.mp4").audio_samples >= 0.4 * 16000

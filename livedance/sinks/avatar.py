@@ -9,11 +9,22 @@ a floor-contact cue.  Without names every bone is a capsule of the same radius a
 leaf gets a head.
 
 Geometry is one instanced unit-sphere mesh split at its equator: each instance is a tapered
-capsule with an elliptical cross-section (bones, joint balls, torso, head), so the whole figure
-is one draw call (plus one for its shadow-map pass), the floor is one quad, the background one
-triangle.  Rendering: 4× MSAA, soft key/fill/rim lighting with hemispheric ambient, a PCF shadow
-map of the key light, a procedural anti-aliased checker floor with fog, contact glow under
-planted feet, and a camera that follows the dancer with exponential smoothing.
+capsule with an elliptical cross-section (bones, joint balls, torso, head, nose), so the whole
+figure is one draw call (plus one for its shadow pass); the floor is one grid, the sky one strip,
+the shadow and the contact cues one quad each.  No per-vertex Python: per frame the CPU computes
+``(n_instances, 21)`` floats with a few matrix products.
+
+Rendering, tuned for a software rasteriser (Mesa llvmpipe): soft key/fill/rim lighting with a
+hemispheric ambient and gentle tone mapping; a box-filtered (anti-aliased) checker floor with
+fog into a sky gradient; a soft floor shadow of the key light (a low-resolution coverage mask
+of the body seen from the light, tent-filtered); a contact glow and darkening under planted
+feet; silhouette anti-aliasing (``AvatarStyle.aa``: ``"edge"`` fades the silhouette over
+~1.5 px with the figure drawn far to near, ``"msaa"``/``"ssaa"`` multi/super-sample a box around
+the figure); a camera that orbits a target following the dancer with exponential smoothing.
+There is no self-shadowing on the body.
+
+Headless rendering uses an EGL context (``libegl1``, ``libgl1-mesa-dri`` on Debian/Ubuntu);
+:class:`AvatarWindow` opens a pygame OpenGL window (needs a display; ``xvfb-run`` works).
 
 >>> r = AvatarRenderer(parents, names, size=(1280, 720))            # doctest: +SKIP
 >>> rgb = r.render(positions, caption="fig 3  beat 2")               # (720, 1280, 3) uint8
@@ -665,6 +676,8 @@ class AvatarRenderer:
     floor_y: height of the floor (m); ``None`` puts it under the lowest foot of the first pose.
     style, camera: :class:`AvatarStyle`, :class:`Camera`.
     ctx: an existing moderngl context (a window's); default a headless EGL context.
+    scale: body scale (1 = a 1.75 m person) for the part radii and the camera distance;
+        default estimated from the head-to-foot path through the skeleton in ``rest``.
     """
 
     def __init__(

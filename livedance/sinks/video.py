@@ -23,7 +23,7 @@ import numpy as np
 
 from livedance.errors import LivedanceError, atomic_output, check_output_path, check_readable_file
 
-__all__ = ["VideoInfo", "write_video", "probe_video", "VIDEO_EXTENSIONS"]
+__all__ = ["VideoInfo", "write_video", "probe_video", "export_dance", "VIDEO_EXTENSIONS"]
 
 #: Containers written (all MP4-family: H.264 + AAC).
 VIDEO_EXTENSIONS = (".mp4", ".m4v", ".mov")
@@ -349,3 +349,45 @@ def probe_video(path: str | os.PathLike, decode_audio: bool = True) -> VideoInfo
     except IndexError as exc:
         raise LivedanceError(f"{p}: has no video stream") from exc
     return VideoInfo(p, n, fps, w, h, n / fps if fps else 0.0, rate, chans, samples)
+
+
+def export_dance(
+    path: str | os.PathLike,
+    parents,
+    poses,
+    fps: float = 60.0,
+    names=None,
+    audio: str | os.PathLike | np.ndarray | None = None,
+    audio_rate: int | None = None,
+    audio_start: float = 0.0,
+    captions=None,
+    size: tuple[int, int] = (1280, 720),
+    style=None,
+    camera=None,
+    floor_y: float | None = 0.0,
+    force: bool = False,
+    progress: Callable[[int], None] | None = None,
+    **video_kw,
+) -> VideoInfo:
+    """Render joint positions with the mannequin and write them as an MP4 with the song.
+
+    ``poses``: ``(T, J, 3)`` array or an iterable of ``(J, 3)`` joint positions (m, Y up) at
+    ``fps``; ``captions``: per-frame strings or a function of the frame index (e.g. current
+    figure and beat).  Other arguments as :class:`~livedance.sinks.avatar.AvatarRenderer` and
+    :func:`write_video`.  The output path is checked before anything is rendered.
+    """
+    from livedance.sinks.avatar import AvatarRenderer
+
+    p = Path(path)
+    if p.suffix.lower() not in VIDEO_EXTENSIONS:
+        raise LivedanceError(
+            f"{p}: unsupported video file extension '{p.suffix or '(none)'}' "
+            f"(use {', '.join(VIDEO_EXTENSIONS)})")
+    check_output_path(p, force=force)
+    r = AvatarRenderer(parents, names, size=size, style=style, camera=camera, floor_y=floor_y)
+    try:
+        return write_video(p, r.render_sequence(poses, fps, captions=captions), fps,
+                           audio=audio, audio_rate=audio_rate, audio_start=audio_start,
+                           force=force, progress=progress, **video_kw)
+    finally:
+        r.release()
