@@ -778,10 +778,13 @@ class AvatarRenderer:
             self.prog_mesh,
             [(vbo, "3f 1f", "in_p", "in_e"), (self._inst, "3f 3f 3f 3f 3f 3f 3f/i", *names_i)],
             ibo))
+        # the shadow mask is low-resolution: a coarser mesh is enough there
+        sv, si = capsule_mesh(8, 3)
+        svbo, sibo = keep(ctx.buffer(sv.tobytes())), keep(ctx.buffer(si.tobytes()))
         self.vao_depth = keep(ctx.vertex_array(
             self.prog_depth,
-            [(vbo, "3f 1f", "in_p", "in_e"),
-             (self._inst, "3f 3f 3f 3f 3f 3f 12x/i", *names_i[:6])], ibo))
+            [(svbo, "3f 1f", "in_p", "in_e"),
+             (self._inst, "3f 3f 3f 3f 3f 3f 12x/i", *names_i[:6])], sibo))
         quad = keep(ctx.buffer(np.array([-1, -1, 1, -1, 1, 1, -1, -1, 1, 1, -1, 1],
                                         dtype=np.float32).tobytes()))
         uv = keep(ctx.buffer(np.array([0, 0, 1, 0, 1, 1, 0, 0, 1, 1, 0, 1],
@@ -1014,7 +1017,22 @@ class AvatarRenderer:
         target = fbo if fbo is not None else self.main_fbo
         target.use()
         ctx.viewport = (0, 0, w, h)
-        target.clear(depth=1.0)
+        fog = self.style.bg_bottom
+        target.clear(fog[0], fog[1], fog[2], 1.0, depth=1.0)
+        # sky: only above the horizon (a software rasteriser pays for every covered pixel)
+        fwd = tgt - eye
+        fwd_h = np.array([fwd[0], 0.0, fwd[2]])
+        fwd_h /= max(np.linalg.norm(fwd_h), 1e-9)
+        hz = vp @ np.r_[eye + fwd_h * 30.0 * s, 1.0]
+        ylo = float(np.clip(hz[1] / hz[3] - 0.02, -1.0, 1.0)) if hz[3] > 0 else -1.0
+        ctx.enable_only(moderngl.NOTHING)
+        pb = self.prog_bg
+        pb["u_flip"].value = flipv
+        pb["u_eye"].value = tuple(float(x) for x in eye)
+        pb["u_inv_vp"].write(_gl(np.linalg.inv(vp)))
+        _set(pb, "u_ylo", ylo)
+        if ylo < 1.0:
+            self.vao_bg.render(moderngl.TRIANGLE_STRIP, vertices=self._bg_n)
         ctx.enable_only(moderngl.DEPTH_TEST)
         pf = self.prog_floor
         pf["u_vp"].write(_gl(vp))
@@ -1047,13 +1065,6 @@ class AvatarRenderer:
             pd["u_floor_y"].value = fy
             self.vao_decal.render(moderngl.TRIANGLES, instances=nf)
         ctx.enable_only(moderngl.DEPTH_TEST)
-        ctx.depth_func = "<="
-        pb = self.prog_bg
-        pb["u_flip"].value = flipv
-        pb["u_eye"].value = tuple(float(x) for x in eye)
-        pb["u_inv_vp"].write(_gl(np.linalg.inv(vp)))
-        self.vao_bg.render(moderngl.TRIANGLE_STRIP, vertices=self._bg_n)
-        ctx.depth_func = "<"
 
         # 3. the figure
         pm = self.prog_mesh

@@ -233,13 +233,15 @@ uniform mat4 u_inv_vp;
 uniform vec3 u_eye;
 uniform vec3 u_bg_top;     // sRGB, straight up
 uniform vec3 u_fog_col;    // sRGB, at the horizon (= the floor's fog)
+uniform float u_ylo;       // NDC row of the horizon: the strip covers [u_ylo, 1]
 in vec2 in_xy;             // a strip of rows over the screen: colour per vertex
 out vec3 v_col;
 void main() {
-    vec4 far = u_inv_vp * vec4(in_xy, 1.0, 1.0);
+    vec2 xy = vec2(in_xy.x, mix(u_ylo, 1.0, in_xy.y * 0.5 + 0.5));
+    vec4 far = u_inv_vp * vec4(xy, 1.0, 1.0);
     vec3 d = normalize(far.xyz / far.w - u_eye);
     v_col = mix(u_fog_col, u_bg_top, smoothstep(-0.02, 0.3, d.y));
-    gl_Position = vec4(in_xy, 1.0, 1.0);
+    gl_Position = vec4(xy, 1.0, 1.0);
     gl_Position.y *= u_flip;
 }
 """
