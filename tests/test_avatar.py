@@ -146,6 +146,12 @@ def test_bad_inputs(rnd):
         avatar.AvatarRenderer(tf.PARENTS, ["a"], size=(64, 64))
     with pytest.raises(LivedanceError, match="root"):
         avatar.AvatarRenderer([0, 0], size=(64, 64))
+    with pytest.raises(LivedanceError, match="metres"):
+        r = _renderer(size=(64, 64))
+        try:
+            r.render(tf.pose(0.0) * 1000.0)   # millimetres
+        finally:
+            r.release()
 
 
 def test_save_png_atomic_and_refuses_overwrite(rnd, tmp_path):

@@ -326,7 +326,11 @@ def build_layout(
             scale = _tree_path_length(parents, rest, top, bottom) / 1.62
         else:
             scale = 1.0
-        scale = float(np.clip(scale, 0.05, 50.0))
+        if scale > 10.0:
+            raise LivedanceError(
+                f"skeleton is {1.62 * scale:.0f} units from head to foot: joint positions must "
+                "be in metres (divide millimetres by 1000)")
+        scale = float(np.clip(scale, 0.05, 10.0))
     s = scale
 
     skin, shirt, trousers = _lin(style.skin), _lin(style.shirt), _lin(style.trousers)
@@ -614,19 +618,35 @@ class Camera:
     pan: np.ndarray = field(default_factory=lambda: np.zeros(2))
     follow: bool = True
     follow_tau: float = 0.6
+    deadzone: float = 0.25
     target: np.ndarray | None = None
+    goal: np.ndarray | None = None
 
     def reset(self) -> None:
         self.target = None
+        self.goal = None
 
-    def update(self, desired: np.ndarray, dt: float) -> np.ndarray:
-        """Move the smoothed target towards ``desired`` over ``dt`` seconds; returns it."""
+    def update(self, desired: np.ndarray, dt: float, scale: float = 1.0) -> np.ndarray:
+        """Move the smoothed target towards ``desired`` over ``dt`` seconds; returns it.
+
+        The camera re-aims only once the dancer is more than ``deadzone`` body scales from
+        where it aims (horizontally), then glides there (time constant ``follow_tau``) and
+        stops: dancing on the spot leaves the camera still.
+        """
         desired = np.asarray(desired, dtype=np.float64)
         if self.target is None:
             self.target = desired.copy()
+            self.goal = desired.copy()
         elif self.follow:
+            off = desired - self.goal
+            if math.hypot(off[0], off[2]) > self.deadzone * scale or abs(off[1]) > 0.5 * scale:
+                self.goal = desired.copy()
             k = 1.0 - math.exp(-max(dt, 0.0) / max(self.follow_tau, 1e-6))
-            self.target = self.target + (desired - self.target) * k
+            step = (self.goal - self.target) * k
+            if np.abs(self.goal - self.target).max() < 1e-4 * scale:
+                self.target = self.goal.copy()
+            else:
+                self.target = self.target + step
         return self.target
 
     def eye_and_target(self, scale: float) -> tuple[np.ndarray, np.ndarray]:
@@ -819,6 +839,9 @@ class AvatarRenderer:
         self.mask_tex.filter = (moderngl.LINEAR, moderngl.LINEAR)
         self.shadow_fbo = keep(ctx.framebuffer(color_attachments=[self.mask_tex]))
 
+        # cached floor + sky for the current camera
+        self.bg_fbo = keep(ctx.framebuffer(color_attachments=[keep(ctx.renderbuffer((w, h), 4))]))
+        self._bg_key = None
         # main off-screen target (no MSAA: floor and sky are smooth, the checker is filtered)
         self.main_fbo = keep(ctx.framebuffer(
             color_attachments=[keep(ctx.renderbuffer((w, h), 4))],
@@ -934,7 +957,7 @@ class AvatarRenderer:
         s = lay.scale
         # camera target: root over the floor, at ~55 % of the body height
         desired = np.array([P[lay.root, 0], self.floor_y + 0.93 * s, P[lay.root, 2]])
-        self.camera.update(desired, dt)
+        self.camera.update(desired, dt, s)
         eye, tgt = self.camera.eye_and_target(s)
         w, h = self.size
         view = look_at(eye, tgt)
@@ -1017,31 +1040,16 @@ class AvatarRenderer:
         target = fbo if fbo is not None else self.main_fbo
         target.use()
         ctx.viewport = (0, 0, w, h)
-        fog = self.style.bg_bottom
-        target.clear(fog[0], fog[1], fog[2], 1.0, depth=1.0)
-        # sky: only above the horizon (a software rasteriser pays for every covered pixel)
-        fwd = tgt - eye
-        fwd_h = np.array([fwd[0], 0.0, fwd[2]])
-        fwd_h /= max(np.linalg.norm(fwd_h), 1e-9)
-        hz = vp @ np.r_[eye + fwd_h * 30.0 * s, 1.0]
-        ylo = float(np.clip(hz[1] / hz[3] - 0.02, -1.0, 1.0)) if hz[3] > 0 else -1.0
-        ctx.enable_only(moderngl.NOTHING)
-        pb = self.prog_bg
-        pb["u_flip"].value = flipv
-        pb["u_eye"].value = tuple(float(x) for x in eye)
-        pb["u_inv_vp"].write(_gl(np.linalg.inv(vp)))
-        _set(pb, "u_ylo", ylo)
-        if ylo < 1.0:
-            self.vao_bg.render(moderngl.TRIANGLE_STRIP, vertices=self._bg_n)
-        ctx.enable_only(moderngl.DEPTH_TEST)
-        pf = self.prog_floor
-        pf["u_vp"].write(_gl(vp))
-        pix = 2.0 * math.tan(math.radians(self.camera.fov) / 2) / h
-        for k, v in (("u_flip", flipv), ("u_center", (float(tgt[0]), fy, float(tgt[2]))),
-                     ("u_eye", tuple(float(x) for x in eye)), ("u_half", 20.0 * s),
-                     ("u_fog_near", 4.0 * s), ("u_fog_far", 14.0 * s), ("u_pix", pix)):
-            _set(pf, k, v)
-        self.vao_floor.render(moderngl.TRIANGLES)
+        # floor and sky depend on the camera only: re-drawn into a cached image when it moves
+        key_bg = (tuple(np.round(eye, 7)), tuple(np.round(tgt, 7)), flip, fy)
+        if key_bg != self._bg_key:
+            self._draw_background(vp, eye, tgt, flipv, fy, s)
+            self._bg_key = key_bg
+        target.use()
+        ctx.viewport = (0, 0, w, h)
+        target.clear(depth=1.0)
+        ctx.copy_framebuffer(target, self.bg_fbo)  # colour only: the depth stays cleared
+        target.use()
         ctx.enable_only(moderngl.BLEND)
         ctx.blend_func = moderngl.ONE, moderngl.ONE_MINUS_SRC_ALPHA
         # shadow rectangle: the body's footprint cast along the key light onto the floor
@@ -1128,6 +1136,39 @@ class AvatarRenderer:
         # 4. caption
         if caption:
             self._draw_overlay(caption, flipv)
+
+    def _draw_background(self, vp, eye, tgt, flipv, fy, s) -> None:
+        """Sky (above the horizon only) and floor into :attr:`bg_fbo`."""
+        import moderngl
+
+        ctx = self.ctx
+        w, h = self.size
+        self.bg_fbo.use()
+        ctx.viewport = (0, 0, w, h)
+        fog = self.style.bg_bottom
+        self.bg_fbo.clear(fog[0], fog[1], fog[2], 1.0)
+        # a software rasteriser pays for every covered pixel: no overdraw between sky and floor
+        fwd = tgt - eye
+        fwd_h = np.array([fwd[0], 0.0, fwd[2]])
+        fwd_h /= max(np.linalg.norm(fwd_h), 1e-9)
+        hz = vp @ np.r_[eye + fwd_h * 30.0 * s, 1.0]
+        ylo = float(np.clip(hz[1] / hz[3] - 0.02, -1.0, 1.0)) if hz[3] > 0 else -1.0
+        ctx.enable_only(moderngl.NOTHING)
+        pb = self.prog_bg
+        pb["u_flip"].value = flipv
+        pb["u_eye"].value = tuple(float(x) for x in eye)
+        pb["u_inv_vp"].write(_gl(np.linalg.inv(vp)))
+        _set(pb, "u_ylo", ylo)
+        if ylo < 1.0:
+            self.vao_bg.render(moderngl.TRIANGLE_STRIP, vertices=self._bg_n)
+        pf = self.prog_floor
+        pf["u_vp"].write(_gl(vp))
+        pix = 2.0 * math.tan(math.radians(self.camera.fov) / 2) / h
+        for k, v in (("u_flip", flipv), ("u_center", (float(tgt[0]), fy, float(tgt[2]))),
+                     ("u_eye", tuple(float(x) for x in eye)), ("u_half", 20.0 * s),
+                     ("u_fog_near", 4.0 * s), ("u_fog_far", 14.0 * s), ("u_pix", pix)):
+            _set(pf, k, v)
+        self.vao_floor.render(moderngl.TRIANGLES)
 
     def _figure_box(self, inst: np.ndarray, vp: np.ndarray) -> tuple[int, int, int, int] | None:
         """Pixel box ``(x0, y0, x1, y1)`` (GL rows, bottom-up, clipped) around the figure, or
