@@ -185,13 +185,16 @@ def main(argv=None) -> int:
             rt_stick = (n / FPS) / ws
             print(f"  {'baseline: cv2 stick figure export':<44s} {rt_stick:6.2f}x real time"
                   f"   cpu {1000 * cs / n:6.1f} ms/frame")
-            for label, style in (("mannequin export, edge AA (default)", avatar.AvatarStyle()),
-                                 ("mannequin export, 4x MSAA", avatar.AvatarStyle(aa="msaa"))):
+            for label, style, preset in (
+                    ("mannequin export, edge AA (default)", avatar.AvatarStyle(), "superfast"),
+                    ("mannequin export, edge AA, x264 ultrafast", avatar.AvatarStyle(),
+                     "ultrafast"),
+                    ("mannequin export, 4x MSAA", avatar.AvatarStyle(aa="msaa"), "superfast")):
                 r = avatar.AvatarRenderer(tf.PARENTS, tf.NAMES, size=size, style=style)
                 r.render(P[0])
                 w0, c0 = time.perf_counter(), time.process_time()
                 write_video(Path(td) / "m.mp4", r.render_sequence(P[:n], FPS), FPS,
-                            audio=song, audio_rate=sr, force=True)
+                            audio=song, audio_rate=sr, force=True, preset=preset)
                 wm, cm = time.perf_counter() - w0, time.process_time() - c0
                 r.release()
                 rt = (n / FPS) / wm
