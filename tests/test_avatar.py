@@ -254,3 +254,19 @@ def test_antialiasing_modes_agree_away_from_edges():
         d = np.abs(imgs[aa] - imgs["none"]).max(-1)
         assert (d > 40).mean() < 0.01, aa   # only silhouette pixels differ
         assert (d > 0).sum() > 20, aa       # ... and they do
+
+
+def test_camera_starts_in_front_of_the_dancer_whatever_its_heading():
+    P = tf.pose(0.0)
+    c, s_ = np.cos(np.pi / 2), np.sin(np.pi / 2)
+    R = np.array([[c, 0, s_], [0, 1, 0], [-s_, 0, c]])    # the dancer now faces +X
+    shirts = []
+    for pose in (P, P @ R.T):
+        r = _renderer()
+        img = r.render(pose, dt=0.0).astype(int)
+        blue = (img[..., 2] - img[..., 0] > 60) & (img[..., 2] > 120)
+        ys, xs = np.nonzero(blue)
+        shirts.append((blue.sum(), xs.mean(), ys.mean()))
+        r.release()
+    (n0, x0, y0), (n1, x1, y1) = shirts
+    assert abs(n1 - n0) < 0.1 * n0 and abs(x1 - x0) < 3 and abs(y1 - y0) < 3

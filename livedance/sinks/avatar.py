@@ -605,7 +605,9 @@ def _gl(m: np.ndarray) -> bytes:
 class Camera:
     """Orbit camera around a target that follows the dancer.
 
-    ``azimuth`` (deg, 0 = looking along −Z from +Z, i.e. at the front of a dancer facing +Z),
+    ``azimuth`` (deg, 0 = looking along −Z from +Z, i.e. at the front of a dancer facing +Z;
+    with ``relative_to_facing`` it is counted from the dancer's facing direction at the first
+    frame of a clip, so the camera starts in front of the dancer whatever the skeleton's axes),
     ``elevation`` (deg above the horizon), ``distance`` (in body scales: 1 ≈ 1.75 m body),
     ``pan`` (m, added to the target in the camera's right/up axes), ``fov`` (vertical, deg).
     ``follow_tau`` (s) is the time constant of the exponential smoothing of the target.
@@ -619,6 +621,7 @@ class Camera:
     follow: bool = True
     follow_tau: float = 0.6
     deadzone: float = 0.25
+    relative_to_facing: bool = True   # azimuth counted from the dancer's facing at clip start
     target: np.ndarray | None = None
     goal: np.ndarray | None = None
 
@@ -735,7 +738,7 @@ class AvatarRenderer:
         self._foot_contact = np.zeros(4)
         self._prev_feet: np.ndarray | None = None
         self._overlays: dict = {}
-        self._last_frame_time: float | None = None
+        self._az_base: float | None = None
         if rest is not None:
             self._make_layout(self._check_pose(rest))
 
@@ -957,6 +960,12 @@ class AvatarRenderer:
         s = lay.scale
         # camera target: root over the floor, at ~55 % of the body height
         desired = np.array([P[lay.root, 0], self.floor_y + 0.93 * s, P[lay.root, 2]])
+        if self.camera.target is None and self.camera.relative_to_facing:
+            # first frame of a clip: orbit angle counted from where the dancer faces
+            if self._az_base is None:
+                self._az_base = self.camera.azimuth
+            f = lay.facing(P)
+            self.camera.azimuth = self._az_base + math.degrees(math.atan2(f[0], f[2]))
         self.camera.update(desired, dt, s)
         eye, tgt = self.camera.eye_and_target(s)
         w, h = self.size
