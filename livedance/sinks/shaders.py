@@ -91,13 +91,16 @@ void main() {
     float kd = max(dot(n, u_key_dir), 0.0);
     float fd = max(dot(n, u_fill_dir), 0.0);
     vec3 h = normalize(u_key_dir + v);
-    float spec = pow(max(dot(n, h), 0.0), 40.0) * 0.35 * sh;
+    float sp = max(dot(n, h), 0.0);
+    sp *= sp; sp *= sp; sp *= sp;                 // ^8
+    float spec = sp * sp * sp * sp * sp * 0.35 * sh; // ^40 without pow()
     float fr = 1.0 - max(dot(n, v), 0.0);
     float rim = fr * fr * fr * (0.35 + 0.65 * max(dot(n, u_rim_dir), 0.0));
     vec3 amb = mix(u_ground, u_sky, n.y * 0.5 + 0.5);
     vec3 lin = alb * (amb + u_key_col * kd * sh + u_fill_col * fd)
              + u_key_col * spec + u_rim_col * rim;
-    f_color = vec4(finish(lin, v_pos), cover);
+    // (no fog: the dancer is always near the camera's target)
+    f_color = vec4(sqrt(clamp(lin / (1.0 + 0.2 * lin), 0.0, 1.0)), cover);
 }
 """
 )
