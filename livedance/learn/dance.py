@@ -1,0 +1,113 @@
+"""Dance-figure models H^d (thesis §6.2.1, §5.3, §6.1.3, §6.3.2).
+
+One left-to-right HMM per figure with a single full-covariance Gaussian per state, trained on
+the figure's motion feature frames ``(n_frames, d)`` from all its takes.  The number of states
+is picked where the average training log-likelihood per frame saturates (§5.3): the smallest
+candidate that reaches ``saturation`` of the gain between the smallest and the largest
+candidate.  The mean trajectory of a figure is the average of its takes after linear
+time-normalisation to their median length (§6.1.3).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from livedance.learn.exchange import resample_rows
+from livedance.learn.hmm import LeftToRightHMM
+
+
+def mean_trajectory(takes: list[np.ndarray], n: int | None = None) -> np.ndarray:
+    """Average of ``takes`` (each ``(n_i, d)``) time-normalised to ``n`` frames (median n_i)."""
+    if n is None:
+        n = int(np.median([len(t) for t in takes]))
+    return np.mean([resample_rows(np.asarray(t, dtype=np.float64), n) for t in takes], axis=0)
+
+
+class DanceFigureModels:
+    """H^d: ``label → LeftToRightHMM`` (full covariance) + mean trajectories.
+
+    Parameters
+    ----------
+    candidates: numbers of states tried per figure.
+    saturation: fraction of the log-likelihood gain at which the curve counts as saturated.
+    min_covar: variance floor (squared feature units); needed, takes are few and short.
+
+    Fitted: ``labels_``, ``models_``, ``n_states_`` (list), ``curves_ (N, n_candidates)``
+    average log-likelihood per frame for each candidate (``nan`` where not tried),
+    ``mean_traj_`` (list of ``(L_j, d')`` arrays).
+    """
+
+    def __init__(self, candidates: tuple[int, ...] = (2, 3, 4, 6, 8, 10), saturation: float = 0.9,
+                 min_covar: float = 1e-3, n_iter: int = 5, random_state: int = 0):
+        self.candidates = tuple(candidates)
+        self.saturation = saturation
+        self.min_covar = min_covar
+        self.n_iter = n_iter
+        self.random_state = random_state
+
+    def _fit_one(self, seqs: list[np.ndarray]) -> tuple[LeftToRightHMM, int, np.ndarray]:
+        shortest = min(len(s) for s in seqs)
+        curve = np.full(len(self.candidates), np.nan)
+        fitted = {}
+        for c, n in enumerate(self.candidates):
+            if n > shortest:
+                break
+            m = LeftToRightHMM(n, emission="gaussian", min_covar=self.min_covar,
+                               n_iter=self.n_iter, random_state=self.random_state).fit(seqs)
+            frames = sum(len(s) for s in seqs)
+            curve[c] = sum(m.score(s) for s in seqs) / frames
+            fitted[n] = m
+        ok = np.flatnonzero(np.isfinite(curve))
+        if len(ok) == 0:
+            m = LeftToRightHMM(1, emission="gaussian", min_covar=self.min_covar,
+                               n_iter=self.n_iter).fit(seqs)
+            return m, 1, curve
+        lo, hi = curve[ok[0]], np.nanmax(curve)
+        target = lo + self.saturation * (hi - lo)
+        pick = next(i for i in ok if curve[i] >= target - 1e-12)
+        n = self.candidates[pick]
+        return fitted[n], n, curve
+
+    def fit(self, features: dict[str, list[np.ndarray]],
+            trajectories: dict[str, list[np.ndarray]] | None = None) -> DanceFigureModels:
+        """``features[label]``: motion feature arrays of the takes; ``trajectories[label]``: the
+        posture arrays to average (defaults to the features)."""
+        self.labels_, self.models_, self.n_states_, curves, self.mean_traj_ = [], [], [], [], []
+        for label in sorted(features):
+            seqs = [np.asarray(s, dtype=np.float64) for s in features[label] if len(s) >= 2]
+            if not seqs:
+                continue
+            m, n, curve = self._fit_one(seqs)
+            self.labels_.append(label)
+            self.models_.append(m)
+            self.n_states_.append(n)
+            curves.append(curve)
+            src = (trajectories or features)[label]
+            self.mean_traj_.append(mean_trajectory(src))
+        self.curves_ = np.array(curves).reshape(len(curves), len(self.candidates))
+        return self
+
+    def model(self, label: str) -> LeftToRightHMM:
+        return self.models_[self.labels_.index(label)]
+
+    def generate(self, label: str, n_frames: int, rng: np.random.Generator | None = None,
+                 oversample: int = 4) -> np.ndarray:
+        """Feature frames ``(n_frames, d)`` along the states (§6.3.2, eq. 6.17).
+
+        ``K·n_frames`` frames are shared among the states in proportion to their expected
+        durations, drawn from each state's Gaussian (its mean when ``rng`` is None), and
+        averaged back down by ``K = oversample``.
+        """
+        m = self.model(label)
+        K = max(1, int(oversample))
+        total = n_frames * K
+        dur = m.expected_durations()
+        share = np.floor(total * dur / dur.sum()).astype(int)
+        share[-1] += total - share.sum()
+        states = np.repeat(np.arange(m.n_states), share)
+        mu = m.means_[states, 0]
+        if rng is not None:
+            L = np.linalg.cholesky(m.covars_[:, 0])
+            z = rng.standard_normal(mu.shape)
+            mu = mu + np.einsum("tij,tj->ti", L[states], z)
+        return mu.reshape(n_frames, K, -1).mean(axis=1)

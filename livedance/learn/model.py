@@ -1,0 +1,234 @@
+"""The trained livedance model: style classifier + H^m + C + X (+ H^d), training and synthesis.
+
+:func:`prepare_songs` turns :class:`~livedance.data.corpus.Performance` objects into the
+arrays the models learn from (cached CSCC/MFCC), :func:`train_model` fits every model, and
+:meth:`DanceModel.choreograph` makes a figure sequence for a new song.
+"""
+
+from __future__ import annotations
+
+from collections import Counter
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from livedance.data.corpus import HOLD, Performance, beat_time
+from livedance.learn.choreo import ChoreographyModel
+from livedance.learn.dance import DanceFigureModels
+from livedance.learn.decode import SCENARIOS, Segment, beat_frames, build_lattice
+from livedance.learn.exchange import ExchangeableFigures
+from livedance.learn.features import pool_frames, standardise
+from livedance.learn.measure import MeasureModels
+from livedance.learn.style import StyleClassifier
+
+#: Default hyper-parameters (saved in every model file).
+DEFAULT_CONFIG = {
+    "pool": 5,  # CSCC frames averaged per model frame: 100 fps → 20 fps
+    "acoustic_weight": 0.05,  # = 1/20 fps: acoustic log-likelihoods in nats per second
+    "position_share": 0.05,  # in-bar positions where ≥ 5 % of training figures start are nodes
+    "min_beats": 2,
+    "max_beats": 16,
+    "hm_n_mix": 2,
+    "hm_states_per_beat": 0.5,
+    "hm_max_states": 6,
+    "hm_n_iter": 6,
+    "style_n_mix": 4,
+    "style_n_states": 3,
+    "x_n_frames": 12,
+    "x_max_clusters": 8,
+    "x_min_count": 1,
+    "bigram_alpha": 0.5,
+}
+
+
+@dataclass
+class SongData:
+    """A performance with its model-ready features.
+
+    ``X (T, 36)``: CSCC pooled to ``fps`` and standardised per song; ``mfcc (n, 39)`` at 100 fps.
+    """
+
+    perf: Performance
+    X: np.ndarray
+    mfcc: np.ndarray
+    fps: float
+
+
+def song_matrix(cscc: np.ndarray, pool: int) -> np.ndarray:
+    """Model frames of a song's CSCC ``(n, 36)`` at 100 fps: pooled, then z-scored per song."""
+    return standardise(pool_frames(cscc, pool))
+
+
+def prepare_songs(performances: list[Performance], pool: int = DEFAULT_CONFIG["pool"],
+                  n_jobs: int = 2, progress=None) -> list[SongData]:
+    """Features of every performance with audio (cached, ``n_jobs`` processes)."""
+    from livedance.learn.features import many_song_features
+
+    perfs = [p for p in performances if p.audio is not None and p.figures]
+    feats = many_song_features([p.audio for p in perfs], n_jobs=n_jobs, progress=progress)
+    return [SongData(p, song_matrix(f["cscc"], pool), f["mfcc"], 100.0 / pool)
+            for p, f in zip(perfs, feats)]
+
+
+def figure_frames(song: SongData, start_beat: int, end_beat: int) -> tuple[int, int]:
+    f = beat_frames(song.perf.beats, np.array([start_beat, end_beat]), song.fps)
+    return int(np.clip(f[0], 0, len(song.X))), int(np.clip(f[1], 0, len(song.X)))
+
+
+def beat_labels(figures, n: int) -> np.ndarray:
+    """Label of the figure covering each beat ``0..n-1`` (``""`` where none)."""
+    out = np.full(n, "", dtype=object)
+    for f in figures:
+        out[max(0, f.start_beat):min(n, f.end_beat)] = f.label
+    return out
+
+
+def bar_spans(perf: Performance, start: int, end: int) -> list[tuple[int, int]]:
+    """``(downbeat, next downbeat)`` beat-index pairs of the bars starting in ``[start, end)``."""
+    db = np.flatnonzero(np.asarray(perf.beat_in_bar) == 1)
+    db = db[(db >= start) & (db < end)]
+    nxt = np.append(db[1:], end)
+    return [(int(a), int(min(b, end))) for a, b in zip(db, nxt) if b > a]
+
+
+@dataclass
+class DanceModel:
+    """Everything :func:`train_model` learns; see the module docstring of each part."""
+
+    config: dict
+    style: StyleClassifier
+    measure: MeasureModels
+    choreo: ChoreographyModel
+    exchange: ExchangeableFigures
+    meters: dict[str, int]
+    positions: dict[int, list[int]]
+    dance: DanceFigureModels | None = None
+    info: dict = field(default_factory=dict)
+
+    @property
+    def fps(self) -> float:
+        return 100.0 / self.config["pool"]
+
+    def style_labels(self, style: str) -> list[str]:
+        return [lab for lab in self.choreo.style_labels(style) if lab in self.measure.labels_]
+
+    def groups(self, labels: list[str]) -> np.ndarray:
+        """``(N, N)`` bool exchangeable indicator restricted to ``labels``."""
+        return np.array([[self.exchange.exchangeable(a, b) for b in labels] for a in labels])
+
+    def classify(self, mfcc: np.ndarray) -> tuple[str, float]:
+        st, conf, _ = self.style.predict(mfcc)
+        return st, conf
+
+    def lattice(self, X: np.ndarray, beats: np.ndarray, beat_in_bar: np.ndarray, style: str,
+                start: int = 0, end: int | None = None):
+        labels = self.style_labels(style)
+        meter = int(np.max(beat_in_bar)) if len(beat_in_bar) else self.meters.get(style, 4)
+        positions = set(self.positions.get(meter, [1]))
+        end = len(beats) if end is None else end
+        return build_lattice(X, self.fps, beats, beat_in_bar, start, end, positions, labels,
+                             self.measure, self.choreo, self.config["acoustic_weight"])
+
+    def choreograph(self, X: np.ndarray, beats: np.ndarray, beat_in_bar: np.ndarray, style: str,
+                    scenario: str = "best", seed: int = 0, start: int | None = None,
+                    end: int | None = None, lattice=None) -> list[Segment]:
+        """Figure sequence for song frames ``X`` (see :func:`song_matrix`) on its beats.
+
+        Figures start on the first downbeat (or ``start``) and tile the beats up to ``end``.
+        """
+        if scenario not in SCENARIOS:
+            raise ValueError(f"unknown scenario {scenario!r}")
+        if start is None:
+            db = np.flatnonzero(np.asarray(beat_in_bar) == 1)
+            start = int(db[0]) if len(db) else 0
+        lat = lattice or self.lattice(X, beats, beat_in_bar, style, start, end)
+        rng = np.random.default_rng(seed)
+        groups = self.groups(lat.labels) if scenario == "exchangeable" else None
+        return lat.decode(scenario, rng, groups)
+
+
+def learn_positions(perfs: list[Performance], share: float) -> dict[int, list[int]]:
+    """In-bar positions (1 = downbeat) where at least ``share`` of the figures start, per meter."""
+    counts: dict[int, Counter] = {}
+    for p in perfs:
+        meter = int(np.max(p.beat_in_bar)) if len(p.beat_in_bar) else p.meter
+        c = counts.setdefault(meter, Counter())
+        for f in p.figures:
+            if 0 <= f.start_beat < len(p.beat_in_bar):
+                c[int(p.beat_in_bar[f.start_beat])] += 1
+    out = {}
+    for meter, c in counts.items():
+        tot = sum(c.values())
+        out[meter] = sorted({1} | {pos for pos, n in c.items() if n >= share * tot})
+    return out
+
+
+def train_model(songs: list[SongData], config: dict | None = None, dance_features=None,
+                dance_trajectories=None, progress=None) -> DanceModel:
+    """Fit the style classifier, H^m, C and X on ``songs`` (and H^d on ``dance_features``,
+    ``label → list of (n, d) arrays``, when given).  ``progress(step_name)`` is called per part.
+    """
+    cfg = dict(DEFAULT_CONFIG)
+    cfg.update(config or {})
+    tick = progress or (lambda name: None)
+    perfs = [s.perf for s in songs]
+
+    style = StyleClassifier(n_states=cfg["style_n_states"], n_mix=cfg["style_n_mix"],
+                            pool=4).fit([s.mfcc for s in songs], [p.style for p in perfs])
+    tick("style classifier")
+
+    examples: dict[str, list[np.ndarray]] = {}
+    nbeats: dict[str, list[int]] = {}
+    for s in songs:
+        for f in s.perf.figures:
+            a, b = figure_frames(s, f.start_beat, f.end_beat)
+            if b - a >= 2:
+                examples.setdefault(f.label, []).append(s.X[a:b])
+                nbeats.setdefault(f.label, []).append(f.n_beats)
+    measure = MeasureModels(states_per_beat=cfg["hm_states_per_beat"],
+                            max_states=cfg["hm_max_states"], n_mix=cfg["hm_n_mix"],
+                            n_iter=cfg["hm_n_iter"]).fit(examples, nbeats)
+    tick("measure models H^m")
+
+    choreo = ChoreographyModel(alpha=cfg["bigram_alpha"], min_beats=cfg["min_beats"],
+                               max_beats=cfg["max_beats"]).fit(
+        [[(f.label, f.n_beats) for f in p.figures] for p in perfs], [p.style for p in perfs])
+    tick("choreography model C")
+
+    pieces = []
+    for s in songs:
+        p = s.perf
+        start, end = p.figures[0].start_beat, p.figures[-1].end_beat
+        lab = beat_labels(p.figures, len(p.beats) + 64)
+        mats, labs = [], []
+        for a, b in bar_spans(p, start, end):
+            fa, fb = figure_frames(s, a, b)
+            if fb - fa >= 2 and lab[a]:
+                mats.append(s.X[fa:fb, :12])
+                labs.append(lab[a])
+        pieces.append((mats, labs))
+    exchange = ExchangeableFigures(n_frames=cfg["x_n_frames"], max_clusters=cfg["x_max_clusters"],
+                                   min_count=cfg["x_min_count"]).fit(pieces)
+    tick("exchangeable figures X")
+
+    dance = None
+    if dance_features:
+        dance = DanceFigureModels().fit(dance_features, dance_trajectories)
+        tick("dance figure models H^d")
+
+    meters = {}
+    for st in sorted({p.style for p in perfs}):
+        ms = [int(np.max(p.beat_in_bar)) for p in perfs if p.style == st and len(p.beat_in_bar)]
+        meters[st] = Counter(ms).most_common(1)[0][0] if ms else 4
+    positions = learn_positions(perfs, cfg["position_share"])
+    info = {"n_songs": len(songs), "songs": [p.id for p in perfs],
+            "hold_label": HOLD, "n_labels": len(choreo.labels_)}
+    return DanceModel(cfg, style, measure, choreo, exchange, meters, positions, dance, info)
+
+
+def segments_to_json(segments: list[Segment], beats: np.ndarray, first_beat: int = 0) -> list[dict]:
+    """Figures as the JSON rows of ``livedance choreograph`` (beats counted from ``first_beat``)."""
+    return [{"label": s.label, "start_beat": int(s.start_beat - first_beat),
+             "n_beats": int(s.n_beats),
+             "start_s": round(beat_time(beats, s.start_beat), 3),
+             "end_s": round(beat_time(beats, s.end_beat), 3)} for s in segments]
