@@ -44,10 +44,11 @@ class Segment:
         return self.start_beat + self.n_beats
 
 
-def boundaries(beat_in_bar: np.ndarray, start: int, end: int, positions: set[int]) -> np.ndarray:
-    """Lattice nodes: ``start``, ``end`` and every beat in between whose position is allowed."""
+def boundaries(meter: int, start: int, end: int, offsets: set[int]) -> np.ndarray:
+    """Lattice nodes: ``start``, ``end`` and every beat ``b`` in between whose offset
+    ``(b - start) mod meter`` is allowed (0 = a bar line counted from the first figure)."""
     b = np.arange(start + 1, end)
-    keep = np.isin(np.asarray(beat_in_bar)[b] if len(b) else b, list(positions))
+    keep = np.isin((b - start) % max(1, meter), list(offsets))
     return np.unique(np.concatenate([[start], b[keep], [end]])).astype(int)
 
 
@@ -233,15 +234,15 @@ def beat_frames(beats: np.ndarray, idx: np.ndarray, fps: float) -> np.ndarray:
     return np.array([int(round(beat_time(beats, float(i)) * fps)) for i in idx], dtype=int)
 
 
-def build_lattice(X: np.ndarray, fps: float, beats: np.ndarray, beat_in_bar: np.ndarray,
-                  start: int, end: int, positions: set[int], labels: list[str],
+def build_lattice(X: np.ndarray, fps: float, beats: np.ndarray, meter: int,
+                  start: int, end: int, offsets: set[int], labels: list[str],
                   measure, choreo, acoustic_weight: float) -> Lattice:
     """Lattice for beats ``start..end`` (end exclusive) of a song with features ``X (T, d)``.
 
-    ``measure``: fitted :class:`~livedance.learn.measure.MeasureModels`; ``choreo``: fitted
+    Nodes are :func:`boundaries` with in-bar ``offsets``.  ``measure``: fitted :class:`~livedance.learn.measure.MeasureModels`; ``choreo``: fitted
     :class:`~livedance.learn.choreo.ChoreographyModel`; ``labels``: the style's figures.
     """
-    nodes = boundaries(beat_in_bar, start, end, positions)
+    nodes = boundaries(meter, start, end, offsets)
     ci = choreo.index(labels)
     durations = choreo.durations_
     dur_pos = {int(d): k for k, d in enumerate(durations)}

@@ -104,17 +104,23 @@ class ExchangeableFigures:
     n_frames: each measure's chroma matrix is time-normalised to this many frames before DTW.
     max_clusters: largest number of clusters tried per piece.
     min_count: two figures are exchangeable when they share a cluster on at least this many
-        measure pairs (1 = the thesis' rule).
+        measure pairs (1 = the thesis' rule) ...
+    min_lift: ... and at least ``min_lift`` times as often as chance (clusters of the same
+        sizes drawn at random).  ``0`` is the thesis' rule; with only 2–3 clusters per piece
+        and ~20 figures per piece it makes nearly every pair of a style exchangeable, so the
+        default asks for 1.5× chance.
 
     Fitted: ``labels_``, ``indicator_ (N, N)`` bool (``x_j(i)`` = ``indicator_[j, i]``),
-    ``counts_ (N, N)`` co-clustered measure pairs, ``n_clusters_`` per piece.
+    ``counts_ (N, N)`` co-clustered measure pairs, ``lift_`` their ratio to chance,
+    ``n_clusters_`` per piece.
     """
 
     def __init__(self, n_frames: int = 12, max_clusters: int = 8, min_count: int = 1,
-                 random_state: int = 0):
+                 min_lift: float = 1.5, random_state: int = 0):
         self.n_frames = n_frames
         self.max_clusters = max_clusters
         self.min_count = min_count
+        self.min_lift = min_lift
         self.random_state = random_state
 
     def fit(self, pieces: list[tuple[list[np.ndarray], list[str]]]) -> ExchangeableFigures:
@@ -123,6 +129,7 @@ class ExchangeableFigures:
         pos = {lab: i for i, lab in enumerate(labels)}
         N = len(labels)
         counts = np.zeros((N, N))
+        expected = np.zeros((N, N))
         self.n_clusters_ = []
         for mats, labs in pieces:
             if not mats:
@@ -133,6 +140,9 @@ class ExchangeableFigures:
             cl, k, _ = spectral_clusters(S, self.max_clusters, self.random_state)
             self.n_clusters_.append(k)
             idx = np.array([pos[lab] for lab in labs])
+            n_i = np.bincount(idx, minlength=N).astype(float)
+            frac2 = (np.bincount(cl, minlength=k) / len(cl)) ** 2
+            expected += np.outer(n_i, n_i) * frac2.sum()
             for c in range(k):
                 members = idx[cl == c]
                 if len(members) == 0:
@@ -141,7 +151,9 @@ class ExchangeableFigures:
                 counts += np.outer(h, h)
         self.labels_ = labels
         self.counts_ = counts
-        ind = counts >= self.min_count
+        with np.errstate(divide="ignore", invalid="ignore"):
+            self.lift_ = np.where(expected > 0, counts / expected, 0.0)
+        ind = (counts >= self.min_count) & (self.lift_ >= self.min_lift)
         np.fill_diagonal(ind, True)
         self.indicator_ = ind
         return self

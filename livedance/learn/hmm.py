@@ -205,7 +205,12 @@ class LeftToRightHMM:
             lengths = [len(s) for s in sequences]
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")
-                model.fit(X, lengths)
+                try:
+                    model.fit(X, lengths)
+                except ValueError:  # scaling underflow on an odd sequence: log-space instead
+                    model = self._hmmlearn_model()
+                    model.implementation = "log"
+                    model.fit(X, lengths)
             self.monitor_ = model.monitor_
             self.startprob_ = np.asarray(model.startprob_, dtype=float)
             self.transmat_ = np.asarray(model.transmat_, dtype=float)

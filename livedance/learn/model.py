@@ -37,6 +37,7 @@ DEFAULT_CONFIG = {
     "x_n_frames": 12,
     "x_max_clusters": 8,
     "x_min_count": 1,
+    "x_min_lift": 1.5,
     "bigram_alpha": 0.5,
 }
 
@@ -52,6 +53,22 @@ class SongData:
     X: np.ndarray
     mfcc: np.ndarray
     fps: float
+
+
+def label_key(label: str, style: str) -> str:
+    """Model-internal figure name: :data:`HOLD` is shared by all styles, so it becomes
+    ``"<style>-HOLD"`` (every other label already starts with its style)."""
+    return f"{style}-{HOLD}" if label == HOLD else label
+
+
+def display_label(key: str) -> str:
+    """Inverse of :func:`label_key` (``"R-HOLD"`` → ``"HOLD"``)."""
+    return HOLD if key.endswith(f"-{HOLD}") else key
+
+
+def song_labels(perf: Performance) -> list[tuple[str, int, int]]:
+    """``(label key, start_beat, n_beats)`` of a performance's figures."""
+    return [(label_key(f.label, perf.style), f.start_beat, f.n_beats) for f in perf.figures]
 
 
 def song_matrix(cscc: np.ndarray, pool: int) -> np.ndarray:
@@ -76,10 +93,14 @@ def figure_frames(song: SongData, start_beat: int, end_beat: int) -> tuple[int, 
 
 
 def beat_labels(figures, n: int) -> np.ndarray:
-    """Label of the figure covering each beat ``0..n-1`` (``""`` where none)."""
+    """Label of the figure covering each beat ``0..n-1`` (``""`` where none).
+
+    ``figures``: ``(label, start_beat, n_beats)`` tuples or objects with those attributes.
+    """
     out = np.full(n, "", dtype=object)
     for f in figures:
-        out[max(0, f.start_beat):min(n, f.end_beat)] = f.label
+        lab, a, nb = f if isinstance(f, tuple) else (f.label, f.start_beat, f.n_beats)
+        out[max(0, a):min(n, a + nb)] = lab
     return out
 
 
@@ -123,10 +144,10 @@ class DanceModel:
     def lattice(self, X: np.ndarray, beats: np.ndarray, beat_in_bar: np.ndarray, style: str,
                 start: int = 0, end: int | None = None):
         labels = self.style_labels(style)
-        meter = int(np.max(beat_in_bar)) if len(beat_in_bar) else self.meters.get(style, 4)
-        positions = set(self.positions.get(meter, [1]))
+        meter = self.meters.get(style) or (int(np.max(beat_in_bar)) if len(beat_in_bar) else 4)
+        offsets = set(self.positions.get(meter, [0]))
         end = len(beats) if end is None else end
-        return build_lattice(X, self.fps, beats, beat_in_bar, start, end, positions, labels,
+        return build_lattice(X, self.fps, beats, meter, start, end, offsets, labels,
                              self.measure, self.choreo, self.config["acoustic_weight"])
 
     def choreograph(self, X: np.ndarray, beats: np.ndarray, beat_in_bar: np.ndarray, style: str,
@@ -147,19 +168,44 @@ class DanceModel:
         return lat.decode(scenario, rng, groups)
 
 
+def exchange_pieces(songs: list[SongData]) -> list[tuple[list[np.ndarray], list[str]]]:
+    """Per piece: static chroma ``(n, 12)`` of every measure of its choreography, and the figure
+    on each measure's first beat (measures = ``meter`` beats from the first figure)."""
+    pieces = []
+    for s in songs:
+        p = s.perf
+        ref = song_labels(p)
+        start, end = ref[0][1], ref[-1][1] + ref[-1][2]
+        meter = int(np.max(p.beat_in_bar)) if len(p.beat_in_bar) else p.meter
+        lab = beat_labels(ref, end + 1)
+        mats, labs = [], []
+        for a in range(start, end, meter):
+            fa, fb = figure_frames(s, a, min(a + meter, end))
+            if fb - fa >= 2 and lab[a]:
+                mats.append(s.X[fa:fb, :12])
+                labs.append(lab[a])
+        pieces.append((mats, labs))
+    return pieces
+
+
 def learn_positions(perfs: list[Performance], share: float) -> dict[int, list[int]]:
-    """In-bar positions (1 = downbeat) where at least ``share`` of the figures start, per meter."""
+    """Beat offsets within the bar, counted from the first figure's start, where at least
+    ``share`` of the training figures start, per meter (0 = on the choreography's bar line).
+
+    Offsets are relative to the first figure rather than to the tracked downbeats because the
+    tracker's bar phase and the choreographer's disagree on some pieces.
+    """
     counts: dict[int, Counter] = {}
     for p in perfs:
         meter = int(np.max(p.beat_in_bar)) if len(p.beat_in_bar) else p.meter
         c = counts.setdefault(meter, Counter())
+        first = p.figures[0].start_beat
         for f in p.figures:
-            if 0 <= f.start_beat < len(p.beat_in_bar):
-                c[int(p.beat_in_bar[f.start_beat])] += 1
+            c[int((f.start_beat - first) % meter)] += 1
     out = {}
     for meter, c in counts.items():
         tot = sum(c.values())
-        out[meter] = sorted({1} | {pos for pos, n in c.items() if n >= share * tot})
+        out[meter] = sorted({0} | {pos for pos, n in c.items() if n >= share * tot})
     return out
 
 
@@ -180,11 +226,11 @@ def train_model(songs: list[SongData], config: dict | None = None, dance_feature
     examples: dict[str, list[np.ndarray]] = {}
     nbeats: dict[str, list[int]] = {}
     for s in songs:
-        for f in s.perf.figures:
-            a, b = figure_frames(s, f.start_beat, f.end_beat)
+        for lab, b0, nb in song_labels(s.perf):
+            a, b = figure_frames(s, b0, b0 + nb)
             if b - a >= 2:
-                examples.setdefault(f.label, []).append(s.X[a:b])
-                nbeats.setdefault(f.label, []).append(f.n_beats)
+                examples.setdefault(lab, []).append(s.X[a:b])
+                nbeats.setdefault(lab, []).append(nb)
     measure = MeasureModels(states_per_beat=cfg["hm_states_per_beat"],
                             max_states=cfg["hm_max_states"], n_mix=cfg["hm_n_mix"],
                             n_iter=cfg["hm_n_iter"]).fit(examples, nbeats)
@@ -192,23 +238,13 @@ def train_model(songs: list[SongData], config: dict | None = None, dance_feature
 
     choreo = ChoreographyModel(alpha=cfg["bigram_alpha"], min_beats=cfg["min_beats"],
                                max_beats=cfg["max_beats"]).fit(
-        [[(f.label, f.n_beats) for f in p.figures] for p in perfs], [p.style for p in perfs])
+        [[(lab, nb) for lab, _, nb in song_labels(p)] for p in perfs], [p.style for p in perfs])
     tick("choreography model C")
 
-    pieces = []
-    for s in songs:
-        p = s.perf
-        start, end = p.figures[0].start_beat, p.figures[-1].end_beat
-        lab = beat_labels(p.figures, len(p.beats) + 64)
-        mats, labs = [], []
-        for a, b in bar_spans(p, start, end):
-            fa, fb = figure_frames(s, a, b)
-            if fb - fa >= 2 and lab[a]:
-                mats.append(s.X[fa:fb, :12])
-                labs.append(lab[a])
-        pieces.append((mats, labs))
+    pieces = exchange_pieces(songs)
     exchange = ExchangeableFigures(n_frames=cfg["x_n_frames"], max_clusters=cfg["x_max_clusters"],
-                                   min_count=cfg["x_min_count"]).fit(pieces)
+                                   min_count=cfg["x_min_count"],
+                                   min_lift=cfg["x_min_lift"]).fit(pieces)
     tick("exchangeable figures X")
 
     dance = None
@@ -228,7 +264,7 @@ def train_model(songs: list[SongData], config: dict | None = None, dance_feature
 
 def segments_to_json(segments: list[Segment], beats: np.ndarray, first_beat: int = 0) -> list[dict]:
     """Figures as the JSON rows of ``livedance choreograph`` (beats counted from ``first_beat``)."""
-    return [{"label": s.label, "start_beat": int(s.start_beat - first_beat),
+    return [{"label": display_label(s.label), "start_beat": int(s.start_beat - first_beat),
              "n_beats": int(s.n_beats),
              "start_s": round(beat_time(beats, s.start_beat), 3),
              "end_s": round(beat_time(beats, s.end_beat), 3)} for s in segments]
