@@ -20,6 +20,10 @@ from livedance.errors import LivedanceError
 COMMAND_MODULES = [
     "demo",
     "features",
+    "classify",
+    "choreograph",
+    "train",
+    "evaluate",
 ]
 
 

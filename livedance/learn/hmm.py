@@ -181,7 +181,10 @@ class LeftToRightHMM:
             model.means_ = self.means_[:, 0].copy()
             model.covars_ = self.covars_[:, 0].copy()
         else:
+            # MAP covariance update (v = (min_covar + S) / (N + 1)): hmmlearn's GMMHMM does not
+            # apply min_covar in its M-step, and its default prior lets variances collapse
             model = _gmmhmm_class()(n_mix=self.n_mix, covariance_type="diag", params="stmcw",
+                                    covars_prior=-1.0, covars_weight=self.min_covar / 2.0,
                                     **common)
             model.means_ = self.means_.copy()
             model.covars_ = self.covars_.copy()
@@ -212,15 +215,22 @@ class LeftToRightHMM:
                     model.implementation = "log"
                     model.fit(X, lengths)
             self.monitor_ = model.monitor_
-            self.startprob_ = np.asarray(model.startprob_, dtype=float)
-            self.transmat_ = np.asarray(model.transmat_, dtype=float)
+            init_A = self.transmat_
+            A = np.asarray(model.transmat_, dtype=float)
+            # states EM never visited get an all-zero (or NaN) row: keep their initial row
+            bad = ~np.isfinite(A).all(axis=1) | (np.abs(A.sum(axis=1) - 1.0) > 1e-6)
+            A[bad] = init_A[bad]
+            self.transmat_ = A / A.sum(axis=1, keepdims=True)
             if self.full:
                 self.means_ = np.asarray(model.means_)[:, None, :]
                 self.covars_ = np.asarray(model.covars_)[:, None, :, :]
             else:
                 self.means_ = np.asarray(model.means_)
-                self.covars_ = np.asarray(model.covars_)
-                self.weights_ = np.asarray(model.weights_)
+                self.covars_ = np.maximum(np.asarray(model.covars_), self.min_covar)
+                w = np.maximum(np.asarray(model.weights_), 1e-6)
+                self.weights_ = w / w.sum(axis=1, keepdims=True)
+            if not all(np.isfinite(getattr(self, k)).all() for k in self._ARRAYS):
+                self._init_params(sequences)  # EM diverged: fall back to the segmental estimate
         self._prepare()
         return self
 
@@ -277,9 +287,15 @@ class LeftToRightHMM:
 
     # --- generation ---------------------------------------------------------------------
     def expected_durations(self) -> np.ndarray:
-        """Expected frames in each state, ``1 / (1 - a_ii)`` (6.17); ``(n,)``."""
+        """Expected frames in each state, ``1 / (1 - a_ii)`` (6.17); ``(n,)``.
+
+        The last state has no exit (``a_ii = 1``); it gets the mean of the other states.
+        """
         a = np.clip(np.diag(self.transmat_), 0.0, 1.0 - 1e-6)
-        return 1.0 / (1.0 - a)
+        d = 1.0 / (1.0 - a)
+        if self.n_states > 1:
+            d[-1] = d[:-1].mean()
+        return d
 
     # --- (de)serialisation -------------------------------------------------------------
     _ARRAYS = ("startprob_", "transmat_", "weights_", "means_", "covars_")

@@ -1,0 +1,62 @@
+"""``livedance classify``: the dance style of a song (MFCC HMM per style, thesis §5.2.1)."""
+
+from __future__ import annotations
+
+from livedance.cli import add_command
+
+
+def register(sub):
+    p = add_command(
+        sub,
+        "classify",
+        help="tell the dance style of a song (cha-cha, rumba, tango, waltz)",
+        example="livedance classify song.mp3 --start 30 --duration 30",
+        description=(
+            "Classify a window of audio with one MFCC HMM per dance style.  Prints the style and "
+            "a confidence: the share of 2-s segments of the window whose own best style is the "
+            "winner."
+        ),
+    )
+    p.add_argument("song", help="audio file")
+    p.add_argument("--model", help="model file (default: models/default.ldm)")
+    p.add_argument("--start", type=float, default=0.0, help="window start in s (0)")
+    p.add_argument("--duration", type=float, help="window length in s (default: to the end)")
+    p.add_argument("--windows", type=float, metavar="S",
+                   help="also classify consecutive windows of S seconds")
+    p.set_defaults(func=run)
+    return p
+
+
+def load(model_arg):
+    from livedance.errors import LivedanceError
+    from livedance.learn.modelfile import default_model_path, load_model
+
+    path = model_arg or default_model_path()
+    from pathlib import Path
+
+    if model_arg is None and not Path(path).exists():
+        raise LivedanceError(f"{path}: no default model; train one with 'livedance train CORPUS "
+                             f"-o {path}' or pass --model")
+    return load_model(path)
+
+
+def run(args) -> int:
+    from livedance.audio.io import load_audio
+    from livedance.data.corpus import STYLES
+    from livedance.errors import LivedanceError
+    from livedance.learn.features import SR, compute_features
+
+    model = load(args.model)
+    if args.start < 0 or (args.duration is not None and args.duration <= 0):
+        raise LivedanceError("--start must be >= 0 and --duration > 0")
+    y, sr = load_audio(args.song, sr=SR, offset=args.start, duration=args.duration)
+    mfcc = compute_features(y, sr, ("mfcc",))["mfcc"]
+    if len(mfcc) < model.style.seg_frames * model.style.pool:
+        raise LivedanceError(f"{args.song}: window too short to classify (needs at least "
+                             f"{model.style.segment_s:g} s)")
+    st, conf, _ = model.style.predict(mfcc)
+    print(f"{args.song}: {STYLES.get(st, st)} ({st}), confidence {conf:.2f}")
+    if args.windows:
+        for t, wst, wc in model.style.predict_windows(mfcc, args.windows):
+            print(f"  {args.start + t:7.1f} s  {STYLES.get(wst, wst):8s} {wc:.2f}")
+    return 0

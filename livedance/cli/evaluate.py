@@ -1,0 +1,74 @@
+"""``livedance evaluate``: cross-validated objective evaluation of the choreographies (§6.4)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from livedance.cli import add_command
+from livedance.cli.common import output_path
+
+
+def register(sub):
+    p = add_command(
+        sub,
+        "evaluate",
+        help="cross-validate choreography synthesis and style classification by piece",
+        example="livedance evaluate ../shared/data/choreonet --folds 5 --json cv.json "
+                "--plots cv_plots",
+        description=(
+            "Split the pieces into folds, train on the others, choreograph each held-out piece "
+            "with the five scenarios and score every measure against the expert's figure: "
+            "L0 exact, L1 exchangeable, L2 same piece, L3 no match (penalty 0-3; thesis "
+            "§6.4.1).  Also style accuracy and confusion."
+        ),
+    )
+    p.add_argument("corpus", help="corpus directory (ChoreoNet layout)")
+    p.add_argument("--folds", type=int, default=5, help="number of folds (5)")
+    p.add_argument("--seed", type=int, default=0, help="fold shuffling and scenario seed (0)")
+    p.add_argument("--json", metavar="FILE", help="write the full results as JSON")
+    p.add_argument("--plots", metavar="DIR", help="write the L0-L3 confusion (Fig. 6.5), level "
+                                                   "histogram (Fig. 6.6) and style confusion PNGs")
+    p.add_argument("--jobs", type=int, default=2, help="processes for feature extraction (2)")
+    p.add_argument("--force", action="store_true", help="overwrite output files")
+    p.set_defaults(func=run)
+    return p
+
+
+def run(args) -> int:
+    from tqdm import tqdm
+
+    from livedance.cli.train import load_training_songs
+    from livedance.errors import LivedanceError, atomic_write_bytes
+    from livedance.learn import evaluation as ev
+
+    if args.folds < 2:
+        raise LivedanceError("--folds must be at least 2")
+    js = output_path(args.json, args.force) if args.json else None
+    plots = None
+    if args.plots:
+        plots = Path(args.plots)
+        if plots.exists() and not plots.is_dir():
+            raise LivedanceError(f"{plots}: exists and is not a directory")
+        plots.mkdir(parents=True, exist_ok=True)
+        names = [plots / f"confusion_{s}.png" for s in ("best", "exchangeable")]
+        names += [plots / "levels.png", plots / "style_confusion.png"]
+        for n in names:
+            output_path(n, args.force)
+    with tqdm(total=args.folds, desc="evaluating", unit="fold", leave=False) as bar:
+        songs = load_training_songs(args.corpus, args.jobs, bar)
+        res = ev.cross_validate(songs, args.folds, args.seed, progress=lambda k: bar.update(1))
+    pairs = res.pop("_pairs")
+    print(ev.format_report(res))
+    if js:
+        atomic_write_bytes(js, (json.dumps(res, indent=1) + "\n").encode())
+        print(f"{js}: results written")
+    if plots:
+        for sc in ("best", "exchangeable"):
+            ev.plot_confusion(pairs[sc], f"{sc} path: reference vs synthesised figures "
+                              "(cf. thesis Fig. 6.5)", plots / f"confusion_{sc}.png")
+        ev.plot_levels(res, plots / "levels.png")
+        ev.plot_style_confusion(res, plots / "style_confusion.png")
+        print(f"{plots}: confusion_best.png, confusion_exchangeable.png, levels.png, "
+              f"style_confusion.png")
+    return 0

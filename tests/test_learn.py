@@ -1,0 +1,209 @@
+"""Learning models and choreography synthesis on synthetic performances (small, fast)."""
+
+from __future__ import annotations
+
+import json
+import zipfile
+
+import numpy as np
+import pytest
+
+from livedance.errors import LivedanceError
+from livedance.learn.choreo import ChoreographyModel
+from livedance.learn.dance import DanceFigureModels, mean_trajectory
+from livedance.learn.decode import SCENARIOS, boundaries
+from livedance.learn.exchange import ExchangeableFigures, dtw_scores, spectral_clusters
+from livedance.learn.hmm import (
+    LeftToRightHMM,
+    span_logliks,
+    stack_models,
+    stacked_frame_loglik,
+)
+from livedance.learn.model import train_model
+from livedance.learn.modelfile import load_model, save_model
+from livedance.learn.synthetic import synthetic_songs
+
+
+def _seqs(rng, n=5, d=4, states=3):
+    return [np.concatenate([rng.normal(3 * k, 1, (int(rng.integers(15, 30)), d))
+                            for k in range(states)]) for _ in range(n)]
+
+
+@pytest.mark.parametrize("emission", ["gaussian", "gmm"])
+def test_hmm_topology_score_matches_hmmlearn(emission):
+    rng = np.random.default_rng(0)
+    seqs = _seqs(rng)
+    m = LeftToRightHMM(3, emission=emission, n_mix=2, skip=True, n_iter=5).fit(seqs)
+    A = m.transmat_
+    assert np.allclose(np.tril(A, -1), 0) and np.allclose(np.triu(A, 3), 0)  # left-to-right
+    assert m.startprob_[0] == pytest.approx(1.0)
+    ref = m._hmmlearn_model().score(seqs[0])
+    assert m.score(seqs[0]) == pytest.approx(ref, rel=1e-9)
+    # the state means follow the segments of the data (uniform-segmentation init + EM)
+    mu = m.means_[:, 0, 0] if emission == "gaussian" else (m.weights_ * m.means_[:, :, 0]).sum(1)
+    assert np.all(np.diff(mu) > 1.5)
+    again = LeftToRightHMM.from_arrays(m.to_arrays())
+    assert again.score(seqs[1]) == pytest.approx(m.score(seqs[1]))
+
+
+def test_span_logliks_equal_single_scores():
+    rng = np.random.default_rng(1)
+    seqs = _seqs(rng)
+    ms = [LeftToRightHMM(3, "gmm", n_mix=1, skip=True, n_iter=2).fit(seqs),
+          LeftToRightHMM(2, "gmm", n_mix=2, n_iter=2).fit(seqs)]
+    X = seqs[0]
+    logA, logpi, last = stack_models(ms)
+    sp = span_logliks(stacked_frame_loglik(ms, X), logA, logpi, last, np.array([0, 7]), len(X))
+    for k, m in enumerate(ms):
+        assert sp[0, k, len(X) - 1] == pytest.approx(m.score_end(X))
+        assert sp[1, k, 19] == pytest.approx(m.score_end(X[7:27]))
+    assert np.isneginf(sp[1, 0, len(X) - 1])  # runs past the end
+
+
+def test_min_covar_keeps_degenerate_data_proper():
+    X = np.zeros((40, 3))  # constant features: variances would collapse
+    m = LeftToRightHMM(2, "gmm", n_mix=2, min_covar=1e-2).fit([X, X])
+    assert np.all(m.covars_ >= 1e-2 - 1e-12) and np.isfinite(m.score(X))
+
+
+def test_choreography_model_bigram_and_durations():
+    seqs = [[("C-1", 4), ("C-2", 8), ("C-1", 4), ("C-2", 8)], [("C-1", 4), ("C-2", 8)],
+            [("W-1", 3), ("W-2", 6)]]
+    c = ChoreographyModel(alpha=0.1).fit(seqs, ["C", "C", "W"])
+    i1, i2, w1 = c.index(["C-1", "C-2", "W-1"])
+    T = np.exp(c.log_trans_)
+    assert np.allclose(T.sum(axis=1), 1.0)
+    assert T[i1, i2] > 0.9 and T[i1, w1] < 1e-6  # the other style is (almost) impossible
+    pi_c = np.exp(c.log_init_[c.index(c.style_labels("C"))])
+    assert np.exp(c.log_init_[i1]) / pi_c.sum() > 0.9
+    d = list(c.durations_)
+    assert np.exp(c.log_dur_[i2, d.index(8)]) > 0.5
+    assert np.isneginf(c.log_dur_[i1, d.index(3)])  # 3 beats never seen in this style
+
+
+def test_dtw_and_spectral_clusters_find_two_melodies():
+    rng = np.random.default_rng(2)
+    a, b = rng.normal(0, 1, (10, 12)), rng.normal(0, 1, (10, 12))
+    mats = np.stack([(a if k % 2 else b) + 0.1 * rng.normal(size=(10, 12)) for k in range(12)])
+    S = dtw_scores(mats)
+    assert np.allclose(S, S.T) and np.allclose(np.diag(S), 0)
+    lab, k, sil = spectral_clusters(S, 5)
+    assert k == 2 and sil > 0.5
+    assert len(set(lab[::2])) == 1 and len(set(lab[1::2])) == 1 and lab[0] != lab[1]
+
+
+def test_exchangeable_groups_follow_shared_melodies():
+    rng = np.random.default_rng(3)
+    a, b = rng.normal(0, 1, (10, 12)), rng.normal(0, 1, (10, 12))
+    # figures X-1 and X-2 are danced on melody a, X-3 on melody b
+    labs = ["X-1", "X-3", "X-2", "X-3"] * 4
+    mats = [(a if lab != "X-3" else b) + 0.1 * rng.normal(size=(10, 12)) for lab in labs]
+    x = ExchangeableFigures(min_lift=1.2).fit([(mats, labs)])
+    assert x.exchangeable("X-1", "X-2") and not x.exchangeable("X-1", "X-3")
+    assert set(x.group("X-3")) == {"X-3"}
+
+
+def test_dance_figure_states_from_saturation_and_generation():
+    rng = np.random.default_rng(4)
+    # 4 clearly different postures per take: the log-likelihood saturates at 4 states
+    takes = [np.concatenate([rng.normal(5 * k, 0.3, (20, 3)) for k in range(4)])
+             for _ in range(3)]
+    h = DanceFigureModels(candidates=(2, 3, 4, 6, 8), saturation=0.95).fit({"C-1": takes})
+    assert h.n_states_[0] == 4
+    curve = h.curves_[0]
+    assert curve[2] > curve[1] > curve[0]
+    g = h.generate("C-1", 40, np.random.default_rng(0))
+    assert g.shape == (40, 3) and g[0, 0] < 2 and g[-1, 0] > 13
+    mt = mean_trajectory([np.linspace(0, 1, 10)[:, None], np.linspace(0, 1, 30)[:, None]])
+    assert mt.shape == (20, 1) and np.allclose(mt[:, 0], np.linspace(0, 1, 20))
+
+
+@pytest.fixture(scope="module")
+def trained():
+    songs = synthetic_songs(n_songs=5, n_figures=4, figures_per_song=12, seed=0)
+    train = [s for s in songs if not s.perf.id.endswith("4")]
+    test = [s for s in songs if s.perf.id.endswith("4")]
+    return train_model(train), test
+
+
+def test_models_learn_figures_and_style_from_music(trained):
+    model, test = trained
+    for s in test:
+        p = s.perf
+        st, conf = model.classify(s.mfcc)
+        assert st == p.style and conf > 0.8
+        ref = [(f.label, f.start_beat, f.n_beats) for f in p.figures]
+        end = p.figures[-1].end_beat
+        got = {}
+        for sc in SCENARIOS:
+            segs = model.choreograph(s.X, p.beats, p.beat_in_bar, st, sc, seed=1, start=0,
+                                     end=end)
+            # contiguous, on the lattice, covering the span
+            assert segs[0].start_beat == 0 and segs[-1].end_beat == end
+            assert all(a.end_beat == b.start_beat for a, b in zip(segs, segs[1:]))
+            assert all(2 <= g.n_beats <= 16 for g in segs)
+            assert all(g.start_beat % p.meter == 0 for g in segs)
+            hyp = [(g.label, g.start_beat, g.n_beats) for g in segs]
+            got[sc] = sum(h in ref for h in hyp) / len(ref)
+        assert got["best"] == 1.0 and got["acoustic"] > 0.9
+        assert got["transition"] < 0.7  # ignores the music
+
+
+def test_scenarios_are_seeded(trained):
+    model, test = trained
+    p = test[0].perf
+    for sc in ("likely", "exchangeable", "transition"):
+        a = model.choreograph(test[0].X, p.beats, p.beat_in_bar, p.style, sc, seed=5)
+        b = model.choreograph(test[0].X, p.beats, p.beat_in_bar, p.style, sc, seed=5)
+        assert a == b
+    walks = {tuple(g.label for g in model.choreograph(test[0].X, p.beats, p.beat_in_bar,
+                                                      p.style, "transition", seed=k))
+             for k in range(4)}
+    assert len(walks) > 1
+
+
+def test_boundaries_offsets():
+    nodes = boundaries(4, 3, 20, {0, 2})
+    assert list(nodes) == [3, 5, 7, 9, 11, 13, 15, 17, 19, 20]
+
+
+def test_model_file_roundtrip_and_validation(trained, tmp_path):
+    model, test = trained
+    path = tmp_path / "m.ldm"
+    size = save_model(model, path)
+    assert size == path.stat().st_size
+    with zipfile.ZipFile(path) as z:
+        assert all(n.endswith(".npy") for n in z.namelist())
+        meta = json.loads(np.load(z.open("__meta__.npy"), allow_pickle=False).tobytes())
+    assert meta["format"] == "livedance-model" and meta["version"] == 1
+    again = load_model(path)
+    p = test[0].perf
+    for sc in ("best", "exchangeable"):
+        a = model.choreograph(test[0].X, p.beats, p.beat_in_bar, p.style, sc, seed=2)
+        b = again.choreograph(test[0].X, p.beats, p.beat_in_bar, p.style, sc, seed=2)
+        assert a == b
+    # truncated
+    bad = tmp_path / "trunc.ldm"
+    bad.write_bytes(path.read_bytes()[: size // 2])
+    with pytest.raises(LivedanceError, match="trunc.ldm"):
+        load_model(bad)
+    # wrong file
+    wrong = tmp_path / "wrong.ldm"
+    wrong.write_bytes(b"hello, not a model")
+    with pytest.raises(LivedanceError, match="not a livedance model"):
+        load_model(wrong)
+    # tampered: one array changed, archive otherwise valid
+    with np.load(path, allow_pickle=False) as z:
+        arrays = {k: z[k] for k in z.files}
+    arrays["c.log_init"] = arrays["c.log_init"] + 0.1
+    tam = tmp_path / "tampered.ldm"
+    with open(tam, "wb") as fh:
+        np.savez(fh, **arrays)
+    with pytest.raises(LivedanceError, match="checksum"):
+        load_model(tam)
+    # other npz
+    other = tmp_path / "other.ldm"
+    with open(other, "wb") as fh:
+        np.savez(fh, a=np.zeros(3))
+    with pytest.raises(LivedanceError, match="no metadata"):
+        load_model(other)
