@@ -110,10 +110,10 @@ def cross_validate(songs: list[SongData], folds: int = 5, seed: int = 0,
         train_times.append(time.time() - t)
         for i, s in test:
             p = s.perf
-            st, conf = model.classify(s.mfcc)
+            st, conf = model.classify(s.mfcc, p.beats, p.beat_in_bar)
             if st in styles:
                 style_conf[styles.index(p.style), styles.index(st)] += 1
-            for _, wst, _ in model.style.predict_windows(s.mfcc, 30.0):
+            for _, wst, _ in model.style.predict_windows(s.mfcc, 30.0, p.beats, p.beat_in_bar):
                 if wst in styles:
                     win_conf[styles.index(p.style), styles.index(wst)] += 1
             ref = song_labels(p)

@@ -15,12 +15,16 @@ length.  ``min_covar`` is added to every variance, so a state seen on few frames
 
 from __future__ import annotations
 
+import logging
 import warnings
 
 import numpy as np
 from scipy.special import logsumexp
 
 _LOG2PI = np.log(2.0 * np.pi)
+
+# hmmlearn logs "Model is not converging" on tiny log-likelihood dips of converged fits
+logging.getLogger("hmmlearn.base").setLevel(logging.ERROR)
 
 
 def left_to_right_transmat(n_states: int, stay: float | np.ndarray = 0.8, skip: bool = False,

@@ -34,6 +34,7 @@ DEFAULT_CONFIG = {
     "hm_n_iter": 6,
     "style_n_mix": 4,
     "style_n_states": 3,
+    "style_rhythm_weight": 1.0,  # 0 = the thesis' MFCC-only classifier
     "x_n_frames": 12,
     "x_max_clusters": 8,
     "x_min_count": 1,
@@ -137,8 +138,10 @@ class DanceModel:
         """``(N, N)`` bool exchangeable indicator restricted to ``labels``."""
         return np.array([[self.exchange.exchangeable(a, b) for b in labels] for a in labels])
 
-    def classify(self, mfcc: np.ndarray) -> tuple[str, float]:
-        st, conf, _ = self.style.predict(mfcc)
+    def classify(self, mfcc: np.ndarray, beats: np.ndarray | None = None,
+                 beat_in_bar: np.ndarray | None = None) -> tuple[str, float]:
+        """Style code and confidence of MFCC frames (and their beats, for the rhythm term)."""
+        st, conf, _ = self.style.predict(mfcc, beats, beat_in_bar)
         return st, conf
 
     def lattice(self, X: np.ndarray, beats: np.ndarray, beat_in_bar: np.ndarray, style: str,
@@ -220,7 +223,8 @@ def train_model(songs: list[SongData], config: dict | None = None, dance_feature
     perfs = [s.perf for s in songs]
 
     style = StyleClassifier(n_states=cfg["style_n_states"], n_mix=cfg["style_n_mix"],
-                            pool=4).fit([s.mfcc for s in songs], [p.style for p in perfs])
+                            pool=4, rhythm_weight=cfg["style_rhythm_weight"]).fit(
+        [s.mfcc for s in songs], [p.style for p in perfs], [(p.beats, p.beat_in_bar) for p in perfs])
     tick("style classifier")
 
     examples: dict[str, list[np.ndarray]] = {}

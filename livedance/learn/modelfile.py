@@ -57,6 +57,8 @@ def model_to_arrays(model) -> tuple[dict[str, np.ndarray], dict]:
         _hmm_arrays(f"style.{i}", m, arrays)
     arrays["style.mean"] = st.mean_
     arrays["style.scale"] = st.scale_
+    arrays["style.meter_logp"] = st.meter_logp_
+    arrays["style.tempo"] = st.tempo_
     for i, m in enumerate(model.measure.models_):
         _hmm_arrays(f"hm.{i}", m, arrays)
     c = model.choreo
@@ -74,7 +76,8 @@ def model_to_arrays(model) -> tuple[dict[str, np.ndarray], dict]:
         "livedance": __version__,
         "config": model.config,
         "style": {"styles": st.styles_, "n_states": st.n_states, "n_mix": st.n_mix,
-                  "segment_s": st.segment_s, "pool": st.pool},
+                  "segment_s": st.segment_s, "pool": st.pool,
+                  "rhythm_weight": st.rhythm_weight},
         "hm": {"labels": model.measure.labels_},
         "c": {"labels": c.labels_, "style_of": c.style_of_, "order": c.order,
               "alpha": c.alpha},
@@ -150,10 +153,12 @@ def load_model(path: str | os.PathLike):
         cfg = meta["config"]
         sm = meta["style"]
         style = StyleClassifier(n_states=sm["n_states"], n_mix=sm["n_mix"],
-                                segment_s=sm["segment_s"], pool=sm["pool"])
+                                segment_s=sm["segment_s"], pool=sm["pool"],
+                                rhythm_weight=sm["rhythm_weight"])
         style.styles_ = list(sm["styles"])
         style.models_ = [_hmm_from(f"style.{i}", arrays) for i in range(len(style.styles_))]
         style.mean_, style.scale_ = arrays["style.mean"], arrays["style.scale"]
+        style.meter_logp_, style.tempo_ = arrays["style.meter_logp"], arrays["style.tempo"]
         measure = MeasureModels()
         measure.labels_ = list(meta["hm"]["labels"])
         measure.models_ = [_hmm_from(f"hm.{i}", arrays) for i in range(len(measure.labels_))]

@@ -1,9 +1,16 @@
 """Dance-style classifier (thesis §5.2.1): one MFCC HMM per style, classifying a window of audio.
 
 Each style's left-to-right HMM (diagonal Gaussian mixtures) is trained on ``segment_s``-long
-MFCC segments cut from that style's training songs.  A window is cut into such segments; the
-style with the largest summed log-likelihood wins, and the confidence is the share of segments
+MFCC segments cut from that style's training songs.  A window is cut into such segments and
+each style scored by the mean segment log-likelihood; the confidence is the share of segments
 whose own best style is the winner.
+
+Extension beyond the thesis (``rhythm_weight > 0``, on by default): when the window's beats are
+given, ``rhythm_weight × [log P(meter | style) + log N(log tempo | style)]`` is added, the meter
+and tempo statistics being learned from the training songs' beats.  Ballroom styles are defined
+by tempo and metre (waltz 3/4 at ~87 BPM, rumba ~65–95, cha-cha ~115–125), which 28 pieces of
+MFCCs alone do not separate (about 60 % in cross-validation; see ``bench/learn_eval.py``).
+``rhythm_weight = 0`` is the thesis' MFCC-only classifier.
 """
 
 from __future__ import annotations
@@ -31,8 +38,9 @@ class StyleClassifier:
     fps = 100.0
 
     def __init__(self, n_states: int = 3, n_mix: int = 4, segment_s: float = 2.0, pool: int = 4,
-                 max_segments: int = 40, min_covar: float = 1e-2, n_iter: int = 6,
-                 random_state: int = 0):
+                 max_segments: int = 15, min_covar: float = 1e-2, n_iter: int = 6,
+                 rhythm_weight: float = 1.0, random_state: int = 0):
+        self.rhythm_weight = rhythm_weight
         self.n_states = n_states
         self.n_mix = n_mix
         self.segment_s = segment_s
@@ -59,8 +67,10 @@ class StyleClassifier:
             idx = np.linspace(0, k - 1, limit).round().astype(int)
         return [X[i * n:(i + 1) * n] for i in idx]
 
-    def fit(self, mfccs: list[np.ndarray], styles: list[str]) -> StyleClassifier:
-        """``mfccs[k] (n, 39)`` at 100 fps with style ``styles[k]``."""
+    def fit(self, mfccs: list[np.ndarray], styles: list[str],
+            beats: list[tuple[np.ndarray, np.ndarray]] | None = None) -> StyleClassifier:
+        """``mfccs[k] (n, 39)`` at 100 fps with style ``styles[k]``; ``beats[k]`` =
+        ``(beat times, beat_in_bar)`` of song ``k`` for the rhythm statistics (optional)."""
         allX = np.concatenate([pool_frames(m, self.pool) for m in mfccs])
         self.mean_ = allX.mean(axis=0)
         sd = allX.std(axis=0)
@@ -76,7 +86,35 @@ class StyleClassifier:
                                    min_covar=self.min_covar, n_iter=self.n_iter,
                                    random_state=self.random_state)
             self.models_.append(model.fit(segs))
+        # rhythm statistics: P(meter | style) (meters 2..4, add-0.5) and log-tempo Gaussians
+        S = len(self.styles_)
+        self.meter_logp_ = np.zeros((S, 3))
+        self.tempo_ = np.zeros((S, 2))  # mean and std of log(BPM)
+        if beats is not None:
+            for k, st in enumerate(self.styles_):
+                rows = [rhythm_of(*b) for b, s in zip(beats, styles) if s == st]
+                rows = [r for r in rows if r is not None]
+                cnt = np.full(3, 0.5)
+                for m, _ in rows:
+                    if 2 <= m <= 4:
+                        cnt[m - 2] += 1
+                self.meter_logp_[k] = np.log(cnt / cnt.sum())
+                lt = np.log([bpm for _, bpm in rows]) if rows else np.array([np.log(100.0)])
+                self.tempo_[k] = [lt.mean(), max(0.08, lt.std() if len(lt) > 1 else 0.15)]
+        else:
+            self.tempo_[:, 1] = np.inf
         return self
+
+    def rhythm_scores(self, beats: np.ndarray, beat_in_bar: np.ndarray) -> np.ndarray:
+        """``log P(meter | style) + log N(log BPM | style)`` per style ``(n_styles,)``."""
+        r = rhythm_of(beats, beat_in_bar)
+        if r is None or not np.all(np.isfinite(self.tempo_[:, 1])):
+            return np.zeros(len(self.styles_))
+        m, bpm = r
+        mu, sd = self.tempo_[:, 0], self.tempo_[:, 1]
+        lt = -0.5 * ((np.log(bpm) - mu) / sd) ** 2 - np.log(sd) - 0.5 * np.log(2 * np.pi)
+        lm = self.meter_logp_[:, m - 2] if 2 <= m <= 4 else np.zeros(len(self.styles_))
+        return lm + lt
 
     def segment_scores(self, mfcc: np.ndarray) -> np.ndarray:
         """log-likelihood of every segment under every style → ``(n_segments, n_styles)``."""
@@ -92,25 +130,48 @@ class StyleClassifier:
         # what the left-to-right models were trained to explain
         return sp
 
-    def predict(self, mfcc: np.ndarray) -> tuple[str, float, np.ndarray]:
-        """Style of a window ``(n, 39)``: ``(style, confidence in [0, 1], summed scores)``."""
+    def predict(self, mfcc: np.ndarray, beats: np.ndarray | None = None,
+                beat_in_bar: np.ndarray | None = None) -> tuple[str, float, np.ndarray]:
+        """Style of a window ``(n, 39)``: ``(style, confidence in [0, 1], scores)``.
+
+        ``beats``/``beat_in_bar`` of the window add the rhythm term (``rhythm_weight``).
+        """
         sc = self.segment_scores(mfcc)
         sc = np.where(np.isfinite(sc), sc, -1e12)
-        total = sc.sum(axis=0)
+        total = sc.mean(axis=0) / self.seg_frames  # nats per frame
+        if beats is not None and beat_in_bar is not None and self.rhythm_weight > 0:
+            total = total + self.rhythm_weight * self.rhythm_scores(beats, beat_in_bar)
         best = int(np.argmax(total))
-        votes = np.argmax(sc, axis=1)
+        votes = np.argmax(sc + (total - sc.mean(axis=0))[None, :], axis=1)
         conf = float(np.mean(votes == best))
         return self.styles_[best], conf, total
 
-    def predict_windows(self, mfcc: np.ndarray, window_s: float = 30.0
+    def predict_windows(self, mfcc: np.ndarray, window_s: float = 30.0,
+                        beats: np.ndarray | None = None, beat_in_bar: np.ndarray | None = None
                         ) -> list[tuple[float, str, float]]:
-        """Classify consecutive windows: ``[(start_s, style, confidence), …]``."""
+        """Classify consecutive windows: ``[(start_s, style, confidence), …]`` (``beats`` in s
+        from the start of ``mfcc``, optional)."""
         w = int(window_s * self.fps)
         out = []
         for a in range(0, max(1, len(mfcc) - w // 2), w):
             seg = mfcc[a:a + w]
             if len(seg) < self.seg_frames * self.pool:
                 break
-            st, conf, _ = self.predict(seg)
+            b = bb = None
+            if beats is not None and beat_in_bar is not None:
+                m = (beats >= a / self.fps) & (beats < (a + w) / self.fps)
+                b, bb = beats[m], np.asarray(beat_in_bar)[m]
+            st, conf, _ = self.predict(seg, b, bb)
             out.append((a / self.fps, st, conf))
         return out
+
+
+def rhythm_of(beats: np.ndarray, beat_in_bar: np.ndarray) -> tuple[int, float] | None:
+    """``(meter, BPM)`` of a beat sequence (median inter-beat interval), or ``None``."""
+    beats = np.asarray(beats, dtype=float)
+    if len(beats) < 4:
+        return None
+    ibi = float(np.median(np.diff(beats)))
+    if ibi <= 0:
+        return None
+    return int(np.max(beat_in_bar)), 60.0 / ibi
