@@ -12,9 +12,14 @@ capture has no subject measurements):
 * knee, ankle: the lateral marker (KNE, ANK) moved medially by half the joint width plus the
   marker radius (57 mm, 42 mm) along the flexion axis, taken perpendicular to the foot
   (HEE→TOE) and the shank (KNE→ANK), which stay near 90° apart at any knee angle;
-* elbow: ELB moved medially by 42 mm along the elbow flexion axis (shoulder–elbow–wrist plane),
-  blended towards the wrist bar's axis as the arm straightens (where that plane degenerates);
+* elbow: ELB moved medially by 42 mm along the elbow flexion axis; where the arm is flexed the
+  axis is solved exactly (the unit vector perpendicular to both the upper arm and the forearm
+  from the resulting centre, a chord construction), towards full extension it is blended into
+  the wrist bar's axis (where the shoulder–elbow–wrist plane degenerates);
 * wrist: midpoint of WRA/WRB; hand end: FIN; toe: TOE; shoulder: SHO 50 mm down the thorax axis;
+* the elbow is a hinge (the forearm frame shares the elbow flexion axis); forearm
+  pronation/supination, seen by the wrist bar WRA−WRB, is carried by the wrist joint, which
+  keeps every local rotation well below pi;
 * spine: pelvis centre (mean of the pelvis markers, rigid in the pelvis frame), lower thorax
   (T10/STRN midpoint), neck base (C7/CLAV midpoint), head centre (mean of the 4 head markers).
 
@@ -74,6 +79,25 @@ def _medial(lateral_marker, proximal, distal, offset, side: float, fallback=None
         axis = np.where(flip, -axis, axis)
         w = np.clip((s - 0.05) / 0.25, 0.0, 1.0)
         axis = _unit(w * axis + (1 - w) * fallback)
+        # where the joint is clearly flexed, solve exactly for the lateral unit vector n that
+        # is perpendicular to both bones from the joint centre M - offset n (a "chord" solution):
+        # n.a = n.b = -offset, |n| = 1
+        aa, bb = np.sum(a * a, -1), np.sum(b * b, -1)
+        ab = np.sum(a * b, -1)
+        det = aa * bb - ab ** 2
+        ok = (s[..., 0] > 0.3) & (det > 1e-12)
+        det = np.where(ok, det, 1.0)
+        alpha = -offset * (bb - ab) / det
+        beta = -offset * (aa - ab) / det
+        inplane = alpha[..., None] * a + beta[..., None] * b
+        rest = 1.0 - np.sum(inplane ** 2, -1)
+        ok &= rest > 0.05
+        gamma = np.sqrt(np.clip(rest, 0.0, None)) / np.maximum(np.linalg.norm(n, axis=-1), 1e-12)
+        lat = inplane + (side * gamma)[..., None] * n
+        # fade the exact solution in smoothly so the centre never jumps between the two
+        w2 = (ok * np.clip((s[..., 0] - 0.3) / 0.2, 0.0, 1.0)
+              * np.clip((rest - 0.05) / 0.2, 0.0, 1.0))[..., None]
+        axis = _unit(w2 * side * lat + (1 - w2) * axis)
     lateral = side * axis
     return lateral_marker - offset * lateral, lateral
 
@@ -98,7 +122,6 @@ def joint_centres(m: MarkerData, skeleton: Skeleton | None = None) -> JointCentr
         where = m.source or "markers"
         raise LivedanceError(f"{where}: missing required marker(s) {', '.join(missing)}")
     g = m.get
-    n = m.n_frames
     # --- pelvis ------------------------------------------------------------------------------
     lasi, rasi, lpsi, rpsi = g("LFWT"), g("RFWT"), g("LBWT"), g("RBWT")
     asis = 0.5 * (lasi + rasi)
@@ -181,9 +204,9 @@ def joint_centres(m: MarkerData, skeleton: Skeleton | None = None) -> JointCentr
         "RightUpLeg": (r_kax, 0), "RightLeg": (r_kax, 0), "RightFoot": (rfoot_ref, 0),
         "Spine": (_unit(pel_left) + th_left, 0), "Spine1": (th_left, 0), "Neck": (head_left, 0),
         "Head": (head_left, 0),
-        "LeftShoulder": (th_fwd, 2), "LeftArm": (l_eax, 0), "LeftForeArm": (lbar, 2),
+        "LeftShoulder": (th_fwd, 2), "LeftArm": (l_eax, 0), "LeftForeArm": (l_eax, 0),
         "LeftHand": (lbar, 2),
-        "RightShoulder": (th_fwd, 2), "RightArm": (-r_eax, 0), "RightForeArm": (rbar, 2),
+        "RightShoulder": (th_fwd, 2), "RightArm": (-r_eax, 0), "RightForeArm": (-r_eax, 0),
         "RightHand": (rbar, 2),
     }
     names = sk.names
@@ -264,9 +287,10 @@ class SolvedCapture:
 
     skeleton: Skeleton
     angles: np.ndarray
-    targets: np.ndarray
+    targets: np.ndarray | None
     error: np.ndarray
     fps: float
+    notes: tuple[str, ...] = ()
 
     @property
     def rms_error(self) -> float:
@@ -277,14 +301,19 @@ def solve(markers: MarkerData, name: str | None = None, skeleton: Skeleton | Non
           ) -> SolvedCapture:
     """Markers → subject skeleton + joint angles, with the FK reconstruction error."""
     base = skeleton or canonical_skeleton()
-    jc = joint_centres(markers, base)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", MocapWarning)
+        jc = joint_centres(markers, base)
+    notes = tuple(str(w.message) for w in caught if issubclass(w.category, MocapWarning))
+    for w in caught:
+        warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
     sk = fit_offsets(base, jc, name or (markers.source.stem if markers.source else "subject"))
     world = world_rotations(sk, jc.pos, jc.root_frame, jc.refs, chain=True)
     local = local_rotations(sk, world)
     angles = angles_from_rotations(sk, jc.pos[:, 0], local)
     fk = sk.fk(angles)
     err = np.linalg.norm(fk - jc.pos, axis=-1)
-    return SolvedCapture(sk, angles, jc.pos, err, markers.fps)
+    return SolvedCapture(sk, angles, jc.pos, err, markers.fps, notes)
 
 
 def average_skeleton(skeletons: list[Skeleton], name: str = "canonical") -> Skeleton:

@@ -48,12 +48,12 @@ JOINTS: list[tuple[str, str | None, tuple[float, float, float], str | None]] = [
     ("LeftShoulder", "Spine1", (0.0, 0.22, 0.0), "YZX"),
     ("LeftArm", "LeftShoulder", (0.17, 0.0, 0.0), "XZY"),
     ("LeftForeArm", "LeftArm", (0.0, -0.29, 0.0), "XZY"),
-    ("LeftHand", "LeftForeArm", (0.0, -0.26, 0.0), "ZYX"),
+    ("LeftHand", "LeftForeArm", (0.0, -0.26, 0.0), "YXZ"),
     ("LeftHandEnd", "LeftHand", (0.0, -0.08, 0.0), None),
     ("RightShoulder", "Spine1", (0.0, 0.22, 0.0), "YZX"),
     ("RightArm", "RightShoulder", (-0.17, 0.0, 0.0), "XZY"),
     ("RightForeArm", "RightArm", (0.0, -0.29, 0.0), "XZY"),
-    ("RightHand", "RightForeArm", (0.0, -0.26, 0.0), "ZYX"),
+    ("RightHand", "RightForeArm", (0.0, -0.26, 0.0), "YXZ"),
     ("RightHandEnd", "RightHand", (0.0, -0.08, 0.0), None),
 ]
 
@@ -152,6 +152,18 @@ class Skeleton:
             world[:, j] = world[:, p] @ local[:, j]
             pos[:, j] = pos[:, p] + world[:, p] @ self.offsets[j]
         return (pos, world) if return_rotations else pos
+
+    def hip_height(self) -> float:
+        """Rest-pose height of the root above the lowest joint (m)."""
+        p = self.rest_positions()
+        return float(p[0, 1] - p[:, 1].min())
+
+    def retarget(self, angles: np.ndarray, source: Skeleton) -> np.ndarray:
+        """Pose frames of ``source`` for this skeleton: joint angles unchanged, the root
+        translation scaled by the ratio of hip heights so the feet stay on the floor."""
+        a = np.array(angles, float, copy=True)
+        a[..., :3] *= self.hip_height() / source.hip_height()
+        return a
 
     def rest_positions(self) -> np.ndarray:
         """``(J, 3)`` joint positions of the rest pose with the root at the origin."""
