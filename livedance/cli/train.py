@@ -25,6 +25,8 @@ def register(sub):
                                   "beats/)")
     p.add_argument("-o", "--output", required=True, help="output model file (.ldm)")
     p.add_argument("--jobs", type=int, default=2, help="processes for feature extraction (2)")
+    p.add_argument("--no-motion", action="store_true",
+                   help="skip the dance-figure motion models H^d (no capture needed)")
     p.add_argument("--force", action="store_true", help="overwrite the output file")
     p.set_defaults(func=run)
     return p
@@ -51,27 +53,51 @@ def load_training_songs(corpus: str, jobs: int, bar=None):
     return prepare_songs(perfs, n_jobs=jobs, progress=(bar.update if bar else None))
 
 
+def load_takes(corpus: str):
+    """Figure takes and skeleton of a corpus (solved captures are cached by the corpus reader);
+    ``({}, None)`` when the corpus has no motion capture."""
+    import warnings
+
+    from livedance.data.loader import load_corpus
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        c = load_corpus(corpus, progress=False)
+    return c.takes, c.skeleton
+
+
 def run(args) -> int:
     from tqdm import tqdm
 
-    from livedance.learn.model import train_model
+    from livedance.learn.model import dance_training_data, train_model
     from livedance.learn.modelfile import save_model
 
     out = output_path(args.output, args.force)
     t0 = time.time()
-    with tqdm(total=5, desc="training", unit="step", leave=False) as bar:
+    with tqdm(total=7, desc="training", unit="step", leave=False) as bar:
         songs = load_training_songs(args.corpus, args.jobs, bar)
         t_feat = time.time() - t0
+        feats = trajs = None
+        if not args.no_motion:
+            takes, skeleton = load_takes(args.corpus)
+            if takes:
+                feats, trajs, _ = dance_training_data(takes, skeleton,
+                                                      4)
+        bar.update(1)
+        t_motion = time.time() - t0 - t_feat
 
         def tick(name):
             bar.set_postfix_str(name)
             bar.update(1)
 
-        model = train_model(songs, progress=tick)
+        model = train_model(songs, dance_features=feats, dance_trajectories=trajs,
+                            progress=tick, n_jobs=args.jobs)
         model.info["train_seconds"] = round(time.time() - t0, 2)
         size = save_model(model, out)
         bar.update(1)
     n_fig = len(model.measure.labels_)
-    print(f"{out}: {len(songs)} pieces, {len(model.style.styles_)} styles, {n_fig} figures; "
-          f"{size / 1e6:.2f} MB; {time.time() - t0:.1f} s ({t_feat:.1f} s audio features)")
+    n_hd = len(model.dance.labels_) if model.dance is not None else 0
+    print(f"{out}: {len(songs)} pieces, {len(model.style.styles_)} styles, {n_fig} figures "
+          f"({n_hd} with motion models); {size / 1e6:.2f} MB; {time.time() - t0:.1f} s "
+          f"({t_feat:.1f} s audio features, {t_motion:.1f} s motion)")
     return 0

@@ -2,9 +2,8 @@
 
 One left-to-right HMM per figure with a single full-covariance Gaussian per state, trained on
 the figure's motion feature frames ``(n_frames, d)`` from all its takes.  The number of states
-is picked where the average training log-likelihood per frame saturates (§5.3): the smallest
-candidate that reaches ``saturation`` of the gain between the smallest and the largest
-candidate.  The mean trajectory of a figure is the average of its takes after linear
+is picked where the average training log-likelihood per frame starts to saturate (§5.3): the
+knee of the curve (:func:`saturation_point`).  The mean trajectory of a figure is the average of its takes after linear
 time-normalisation to their median length (§6.1.3).
 """
 
@@ -21,6 +20,28 @@ def mean_trajectory(takes: list[np.ndarray], n: int | None = None) -> np.ndarray
     if n is None:
         n = int(np.median([len(t) for t in takes]))
     return np.mean([resample_rows(np.asarray(t, dtype=np.float64), n) for t in takes], axis=0)
+
+
+def saturation_point(n: np.ndarray, ll: np.ndarray, saturation: float = 0.9,
+                     min_knee: float = 0.05) -> int:
+    """Index of the candidate where the log-likelihood curve ``ll(n)`` starts to saturate.
+
+    The knee (Kneedle): with both axes scaled to [0, 1], the point furthest above the chord
+    from the first to the last candidate.  When the curve has no knee (that distance below
+    ``min_knee``: it grows about linearly or is flat), the smallest candidate reaching
+    ``saturation`` of the total gain.
+    """
+    if len(n) <= 2:
+        return int(np.argmax(ll)) if len(n) else 0
+    x = (n - n[0]) / max(n[-1] - n[0], 1e-12)
+    span = ll.max() - ll[0]
+    if span <= 1e-12:
+        return 0
+    y = (ll - ll[0]) / span
+    d = y - x
+    if d.max() >= min_knee:
+        return int(np.argmax(d))
+    return int(np.flatnonzero(y >= saturation - 1e-12)[0])
 
 
 class DanceFigureModels:
@@ -62,9 +83,8 @@ class DanceFigureModels:
             m = LeftToRightHMM(1, emission="gaussian", min_covar=self.min_covar,
                                n_iter=self.n_iter).fit(seqs)
             return m, 1, curve
-        lo, hi = curve[ok[0]], np.nanmax(curve)
-        target = lo + self.saturation * (hi - lo)
-        pick = next(i for i in ok if curve[i] >= target - 1e-12)
+        pick = saturation_point(np.array(self.candidates)[ok], curve[ok], self.saturation)
+        pick = ok[pick]
         n = self.candidates[pick]
         return fitted[n], n, curve
 

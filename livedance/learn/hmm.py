@@ -227,7 +227,12 @@ class LeftToRightHMM:
             self.transmat_ = A / A.sum(axis=1, keepdims=True)
             if self.full:
                 self.means_ = np.asarray(model.means_)[:, None, :]
-                self.covars_ = np.asarray(model.covars_)[:, None, :, :]
+                C = np.asarray(model.covars_, dtype=float)
+                C = 0.5 * (C + np.swapaxes(C, 1, 2))
+                w, V = np.linalg.eigh(C)  # floor the eigenvalues: hmmlearn's full M-step
+                w = np.maximum(w, self.min_covar)  # does not apply min_covar
+                C = np.einsum("nij,nj,nkj->nik", V, w, V)
+                self.covars_ = C[:, None, :, :]
             else:
                 self.means_ = np.asarray(model.means_)
                 self.covars_ = np.maximum(np.asarray(model.covars_), self.min_covar)

@@ -40,7 +40,37 @@ DEFAULT_CONFIG = {
     "x_min_count": 1,
     "x_min_lift": 1.5,
     "bigram_alpha": 0.5,
+    "hd_pool": 4,  # motion frames averaged per H^d frame: 80 Hz capture → 20 Hz
+    "hd_min_covar": 0.05,  # on z-scored, PCA-projected motion features
+    "hd_components": 12,  # principal components of the motion features H^d models
 }
+
+
+def dance_training_data(takes: dict, skeleton, pool: int = 4
+                        ) -> tuple[dict[str, list[np.ndarray]], dict[str, list[np.ndarray]], float]:
+    """H^d training arrays from figure takes (``label → [FigureTake]``, angles ``(n, n_dof)``).
+
+    Features (§6.1.3): ``[Δf, Δ²f]`` of the model pose representation
+    (:func:`livedance.motion.features.to_model`) after averaging ``pool`` frames; trajectories:
+    the pooled model pose frames themselves (for the mean trajectory).  Returns
+    ``(features, trajectories, fps)``.
+    """
+    from livedance.motion.features import euler_features, to_model
+
+    feats: dict[str, list[np.ndarray]] = {}
+    trajs: dict[str, list[np.ndarray]] = {}
+    fps = 0.0
+    for label, tks in takes.items():
+        for tk in tks:
+            a = np.asarray(tk.angles, dtype=np.float64)
+            if len(a) < 2 * pool:
+                continue
+            x = to_model(a, skeleton) if skeleton is not None else a
+            x = pool_frames(x, pool)
+            fps = tk.fps / pool
+            feats.setdefault(label, []).append(euler_features(x))
+            trajs.setdefault(label, []).append(x)
+    return feats, trajs, fps
 
 
 @dataclass
@@ -212,21 +242,15 @@ def learn_positions(perfs: list[Performance], share: float) -> dict[int, list[in
     return out
 
 
-def train_model(songs: list[SongData], config: dict | None = None, dance_features=None,
-                dance_trajectories=None, progress=None) -> DanceModel:
-    """Fit the style classifier, H^m, C and X on ``songs`` (and H^d on ``dance_features``,
-    ``label → list of (n, d) arrays``, when given).  ``progress(step_name)`` is called per part.
-    """
-    cfg = dict(DEFAULT_CONFIG)
-    cfg.update(config or {})
-    tick = progress or (lambda name: None)
+def _fit_style(songs: list[SongData], cfg: dict) -> StyleClassifier:
     perfs = [s.perf for s in songs]
+    return StyleClassifier(n_states=cfg["style_n_states"], n_mix=cfg["style_n_mix"], pool=4,
+                           rhythm_weight=cfg["style_rhythm_weight"]).fit(
+        [s.mfcc for s in songs], [p.style for p in perfs],
+        [(p.beats, p.beat_in_bar) for p in perfs])
 
-    style = StyleClassifier(n_states=cfg["style_n_states"], n_mix=cfg["style_n_mix"],
-                            pool=4, rhythm_weight=cfg["style_rhythm_weight"]).fit(
-        [s.mfcc for s in songs], [p.style for p in perfs], [(p.beats, p.beat_in_bar) for p in perfs])
-    tick("style classifier")
 
+def _fit_measure(songs: list[SongData], cfg: dict) -> MeasureModels:
     examples: dict[str, list[np.ndarray]] = {}
     nbeats: dict[str, list[int]] = {}
     for s in songs:
@@ -235,26 +259,90 @@ def train_model(songs: list[SongData], config: dict | None = None, dance_feature
             if b - a >= 2:
                 examples.setdefault(lab, []).append(s.X[a:b])
                 nbeats.setdefault(lab, []).append(nb)
-    measure = MeasureModels(states_per_beat=cfg["hm_states_per_beat"],
-                            max_states=cfg["hm_max_states"], n_mix=cfg["hm_n_mix"],
-                            n_iter=cfg["hm_n_iter"]).fit(examples, nbeats)
-    tick("measure models H^m")
+    return MeasureModels(states_per_beat=cfg["hm_states_per_beat"],
+                         max_states=cfg["hm_max_states"], n_mix=cfg["hm_n_mix"],
+                         n_iter=cfg["hm_n_iter"]).fit(examples, nbeats)
 
+
+def _fit_exchange(songs: list[SongData], cfg: dict) -> ExchangeableFigures:
+    return ExchangeableFigures(n_frames=cfg["x_n_frames"], max_clusters=cfg["x_max_clusters"],
+                               min_count=cfg["x_min_count"],
+                               min_lift=cfg["x_min_lift"]).fit(exchange_pieces(songs))
+
+
+def _fit_dance(features: dict, trajectories: dict | None, cfg: dict) -> DanceFigureModels:
+    allf = np.concatenate([f for v in features.values() for f in v])
+    mu, sd = allf.mean(axis=0), allf.std(axis=0)
+    sd = np.where(sd > 1e-9, sd, 1.0)
+    # full covariances need few dimensions: project the z-scored features on their leading
+    # principal components (``hd_components``)
+    _, _, Vt = np.linalg.svd((allf - mu) / sd, full_matrices=False)
+    P = Vt[: cfg["hd_components"]]
+    z = {k: [((f - mu) / sd) @ P.T for f in v] for k, v in features.items()}
+    dance = DanceFigureModels(min_covar=cfg["hd_min_covar"]).fit(z, trajectories)
+    dance.feature_mean_, dance.feature_scale_, dance.components_ = mu, sd, P
+    return dance
+
+
+_JOBS: dict = {}  # what forked training workers read (set just before the pool starts)
+
+
+def _run_part(name: str):
+    """Fit one part → ``(model, seconds)``."""
+    import time
+
+    from threadpoolctl import threadpool_limits
+
+    j = _JOBS
+    t = time.perf_counter()
+    with threadpool_limits(1):
+        if name == "style classifier":
+            m = _fit_style(j["songs"], j["cfg"])
+        elif name == "measure models H^m":
+            m = _fit_measure(j["songs"], j["cfg"])
+        elif name == "exchangeable figures X":
+            m = _fit_exchange(j["songs"], j["cfg"])
+        else:
+            m = _fit_dance(j["features"], j["trajectories"], j["cfg"])
+    return m, round(time.perf_counter() - t, 2)
+
+
+def train_model(songs: list[SongData], config: dict | None = None, dance_features=None,
+                dance_trajectories=None, progress=None, n_jobs: int = 1) -> DanceModel:
+    """Fit the style classifier, H^m, C and X on ``songs`` (and H^d on ``dance_features``,
+    ``label → list of (n, d) arrays``, when given).  ``progress(step_name)`` is called per part;
+    ``n_jobs = 2`` fits the parts in two forked processes (results are identical).
+    """
+    import multiprocessing as mp
+    from concurrent.futures import ProcessPoolExecutor, as_completed
+
+    cfg = dict(DEFAULT_CONFIG)
+    cfg.update(config or {})
+    tick = progress or (lambda name: None)
+    perfs = [s.perf for s in songs]
+    parts = ["style classifier", "measure models H^m", "exchangeable figures X"]
+    if dance_features:
+        parts.insert(0, "dance figure models H^d")
+    _JOBS.update(songs=songs, cfg=cfg, features=dance_features, trajectories=dance_trajectories)
+    fitted: dict = {}
+    seconds: dict = {}
+    try:
+        if n_jobs > 1 and "fork" in mp.get_all_start_methods():
+            with ProcessPoolExecutor(n_jobs, mp_context=mp.get_context("fork")) as ex:
+                futs = {ex.submit(_run_part, name): name for name in parts}
+                for f in as_completed(futs):
+                    fitted[futs[f]], seconds[futs[f]] = f.result()
+                    tick(futs[f])
+        else:
+            for name in parts:
+                fitted[name], seconds[name] = _run_part(name)
+                tick(name)
+    finally:
+        _JOBS.clear()
     choreo = ChoreographyModel(alpha=cfg["bigram_alpha"], min_beats=cfg["min_beats"],
                                max_beats=cfg["max_beats"]).fit(
         [[(lab, nb) for lab, _, nb in song_labels(p)] for p in perfs], [p.style for p in perfs])
     tick("choreography model C")
-
-    pieces = exchange_pieces(songs)
-    exchange = ExchangeableFigures(n_frames=cfg["x_n_frames"], max_clusters=cfg["x_max_clusters"],
-                                   min_count=cfg["x_min_count"],
-                                   min_lift=cfg["x_min_lift"]).fit(pieces)
-    tick("exchangeable figures X")
-
-    dance = None
-    if dance_features:
-        dance = DanceFigureModels().fit(dance_features, dance_trajectories)
-        tick("dance figure models H^d")
 
     meters = {}
     for st in sorted({p.style for p in perfs}):
@@ -262,8 +350,10 @@ def train_model(songs: list[SongData], config: dict | None = None, dance_feature
         meters[st] = Counter(ms).most_common(1)[0][0] if ms else 4
     positions = learn_positions(perfs, cfg["position_share"])
     info = {"n_songs": len(songs), "songs": [p.id for p in perfs],
-            "hold_label": HOLD, "n_labels": len(choreo.labels_)}
-    return DanceModel(cfg, style, measure, choreo, exchange, meters, positions, dance, info)
+            "hold_label": HOLD, "n_labels": len(choreo.labels_), "part_seconds": seconds}
+    return DanceModel(cfg, fitted["style classifier"], fitted["measure models H^m"], choreo,
+                      fitted["exchangeable figures X"], meters, positions,
+                      fitted.get("dance figure models H^d"), info)
 
 
 def segments_to_json(segments: list[Segment], beats: np.ndarray, first_beat: int = 0) -> list[dict]:

@@ -93,6 +93,9 @@ def model_to_arrays(model) -> tuple[dict[str, np.ndarray], dict]:
             _hmm_arrays(f"hd.{i}", m, arrays)
             arrays[f"hd.{i}.mean_traj"] = d.mean_traj_[i]
         arrays["hd.curves"] = d.curves_
+        arrays["hd.feature_mean"] = d.feature_mean_
+        arrays["hd.feature_scale"] = d.feature_scale_
+        arrays["hd.components"] = d.components_
         meta["hd"] = {"labels": d.labels_, "n_states": d.n_states_,
                       "candidates": list(d.candidates), "info": getattr(d, "info_", {})}
     return arrays, meta
@@ -185,6 +188,9 @@ def load_model(path: str | os.PathLike):
             dance.models_ = [_hmm_from(f"hd.{i}", arrays) for i in range(len(dance.labels_))]
             dance.mean_traj_ = [arrays[f"hd.{i}.mean_traj"] for i in range(len(dance.labels_))]
             dance.curves_ = arrays["hd.curves"]
+            dance.feature_mean_ = arrays["hd.feature_mean"]
+            dance.feature_scale_ = arrays["hd.feature_scale"]
+            dance.components_ = arrays["hd.components"]
             dance.info_ = hd.get("info", {})
         meters = {k: int(v) for k, v in meta["meters"].items()}
         positions = {int(k): [int(x) for x in v] for k, v in meta["positions"].items()}
