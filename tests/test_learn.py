@@ -140,7 +140,7 @@ def test_models_learn_figures_and_style_from_music(trained):
                                      end=end)
             # contiguous, on the lattice, covering the span
             assert segs[0].start_beat == 0 and segs[-1].end_beat == end
-            assert all(a.end_beat == b.start_beat for a, b in zip(segs, segs[1:]))
+            assert all(a.end_beat == b.start_beat for a, b in zip(segs, segs[1:], strict=False))
             assert all(2 <= g.n_beats <= 16 for g in segs)
             assert all(g.start_beat % p.meter == 0 for g in segs)
             hyp = [(g.label, g.start_beat, g.n_beats) for g in segs]

@@ -29,7 +29,9 @@ def register(sub):
     p.add_argument("--json", metavar="FILE", help="write the full results as JSON")
     p.add_argument("--plots", metavar="DIR", help="write the L0-L3 confusion (Fig. 6.5), level "
                                                    "histogram (Fig. 6.6) and style confusion PNGs")
-    p.add_argument("--jobs", type=int, default=2, help="processes for feature extraction (2)")
+    p.add_argument("--oracle-style", action="store_true",
+                   help="choreograph with the true style (isolates the figure models)")
+    p.add_argument("--jobs", type=int, default=2, help="processes for features and training (2)")
     p.add_argument("--force", action="store_true", help="overwrite output files")
     p.set_defaults(func=run)
     return p
@@ -57,7 +59,8 @@ def run(args) -> int:
             output_path(n, args.force)
     with tqdm(total=args.folds, desc="evaluating", unit="fold", leave=False) as bar:
         songs = load_training_songs(args.corpus, args.jobs, bar)
-        res = ev.cross_validate(songs, args.folds, args.seed, progress=lambda k: bar.update(1))
+        res = ev.cross_validate(songs, args.folds, args.seed, progress=lambda k: bar.update(1),
+                                oracle_style=args.oracle_style, n_jobs=args.jobs)
     pairs = res.pop("_pairs")
     print(ev.format_report(res))
     if js:

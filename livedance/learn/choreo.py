@@ -43,7 +43,7 @@ class ChoreographyModel:
         N = len(labels)
         pos = {lab: i for i, lab in enumerate(labels)}
         style_of: dict[str, str] = {}
-        for seq, st in zip(sequences, styles):
+        for seq, st in zip(sequences, styles, strict=False):
             for lab, _ in seq:
                 style_of.setdefault(lab, st)
         big = np.zeros((N, N))
@@ -59,13 +59,13 @@ class ChoreographyModel:
             if not idx:
                 continue
             init[idx[0]] += 1
-            for lab_i, (_, n) in zip(idx, seq):
+            for lab_i, (_, n) in zip(idx, seq, strict=False):
                 uni[lab_i] += 1
                 if n in dpos:
                     dcount[lab_i, dpos[n]] += 1
-            for a, b in zip(idx[:-1], idx[1:]):
+            for a, b in zip(idx[:-1], idx[1:], strict=False):
                 big[a, b] += 1
-            for a, b, c in zip(idx[:-2], idx[1:-1], idx[2:]):
+            for a, b, c in zip(idx[:-2], idx[1:-1], idx[2:], strict=False):
                 tri[(a, b, c)] = tri.get((a, b, c), 0) + 1
         # style unigram (each label's probability within its own style)
         style_arr = np.array([style_of[lab] for lab in labels])

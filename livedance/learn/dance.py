@@ -3,8 +3,8 @@
 One left-to-right HMM per figure with a single full-covariance Gaussian per state, trained on
 the figure's motion feature frames ``(n_frames, d)`` from all its takes.  The number of states
 is picked where the average training log-likelihood per frame starts to saturate (§5.3): the
-knee of the curve (:func:`saturation_point`).  The mean trajectory of a figure is the average of its takes after linear
-time-normalisation to their median length (§6.1.3).
+knee of the curve (:func:`saturation_point`).  The mean trajectory of a figure is the average
+of its takes after linear time-normalisation to their median length (§6.1.3).
 """
 
 from __future__ import annotations

@@ -2,10 +2,11 @@
 
 The thesis decodes one figure per measure on the lattice of Fig. 6.3.  Here a figure lasts
 2–16 beats, so the lattice nodes are *boundaries*: beat indices on which a figure may start
-(bar lines, and the other in-bar positions where the training figures start, e.g. beat 3 of a
-4/4 bar), from the first to the last beat of the span.  A segment joins two boundaries whose
-distance in beats is an allowed figure length.  A path of segments covers the span without gap
-or overlap: each figure starts where the previous one ends.  Its score is
+(bar lines counted from the first figure, and the other in-bar offsets where the training
+figures start, e.g. the third beat of a 4/4 bar), from the first to the last beat of the
+span.  A segment joins two boundaries whose distance in beats is an allowed figure length.
+A path of segments covers the span without gap or overlap: each figure starts where the
+previous one ends.  Its score is
 
     Σ_t  log a(l_{t-1}, l_t)  +  w · log P(F^m_t | h^m_{l_t})  +  log P(n_beats_t | l_t)
 
@@ -239,7 +240,8 @@ def build_lattice(X: np.ndarray, fps: float, beats: np.ndarray, meter: int,
                   measure, choreo, acoustic_weight: float) -> Lattice:
     """Lattice for beats ``start..end`` (end exclusive) of a song with features ``X (T, d)``.
 
-    Nodes are :func:`boundaries` with in-bar ``offsets``.  ``measure``: fitted :class:`~livedance.learn.measure.MeasureModels`; ``choreo``: fitted
+    Nodes are :func:`boundaries` with in-bar ``offsets``.  ``measure``: fitted
+    :class:`~livedance.learn.measure.MeasureModels`; ``choreo``: fitted
     :class:`~livedance.learn.choreo.ChoreographyModel`; ``labels``: the style's figures.
     """
     nodes = boundaries(meter, start, end, offsets)

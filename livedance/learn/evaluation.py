@@ -79,8 +79,12 @@ class Assessor:
 
 def cross_validate(songs: list[SongData], folds: int = 5, seed: int = 0,
                    scenarios: tuple[str, ...] = SCENARIOS, config: dict | None = None,
-                   progress=None) -> dict:
-    """Run the §6.4 evaluation; returns a JSON-ready dict (see :func:`format_report`)."""
+                   progress=None, oracle_style: bool = False, n_jobs: int = 1) -> dict:
+    """Run the §6.4 evaluation; returns a JSON-ready dict (see :func:`format_report`).
+
+    ``oracle_style``: choreograph with the true style instead of the classifier's (isolates
+    the figure models from style errors); ``n_jobs``: processes per fold's training.
+    """
     from livedance.learn.exchange import ExchangeableFigures
     from livedance.learn.model import DEFAULT_CONFIG
 
@@ -101,12 +105,12 @@ def cross_validate(songs: list[SongData], folds: int = 5, seed: int = 0,
     win_conf = np.zeros((len(styles), len(styles)), dtype=int)
     train_times = []
     for k in range(folds):
-        train = [s for s, f in zip(songs, fold_of) if f != k]
-        test = [(i, s) for i, (s, f) in enumerate(zip(songs, fold_of)) if f == k]
+        train = [s for s, f in zip(songs, fold_of, strict=False) if f != k]
+        test = [(i, s) for i, (s, f) in enumerate(zip(songs, fold_of, strict=False)) if f == k]
         if not test or not train:
             continue
         t = time.time()
-        model = train_model(train, cfg)
+        model = train_model(train, cfg, n_jobs=n_jobs)
         train_times.append(time.time() - t)
         for i, s in test:
             p = s.perf
@@ -116,6 +120,8 @@ def cross_validate(songs: list[SongData], folds: int = 5, seed: int = 0,
             for _, wst, _ in model.style.predict_windows(s.mfcc, 30.0, p.beats, p.beat_in_bar):
                 if wst in styles:
                     win_conf[styles.index(p.style), styles.index(wst)] += 1
+            if oracle_style:
+                st = p.style
             ref = song_labels(p)
             meter = model.meters.get(p.style, int(np.max(p.beat_in_bar)))
             mstarts = measure_starts(ref, meter)
@@ -136,14 +142,15 @@ def cross_validate(songs: list[SongData], folds: int = 5, seed: int = 0,
                     syn_at = beat_labels(syn, end + 1)[mstarts]
                 else:
                     syn_at = np.full(len(mstarts), "", dtype=object)
-                lv = np.array([assess.level(r, h) for r, h in zip(ref_at, syn_at)], dtype=int)
+                lv = np.array([assess.level(r, h)
+                               for r, h in zip(ref_at, syn_at, strict=True)], dtype=int)
                 counts[sc] += np.bincount(lv, minlength=4)
-                pairs[sc] += [(r, h, int(v)) for r, h, v in zip(ref_at, syn_at, lv)]
+                pairs[sc] += [(r, h, int(v)) for r, h, v in zip(ref_at, syn_at, lv, strict=False)]
                 row["penalty"][sc] = int(lv.sum())
             per_song.append(row)
         if progress:
             progress(k)
-    result = {"folds": folds, "seed": seed, "n_songs": len(songs),
+    result = {"folds": folds, "seed": seed, "n_songs": len(songs), "oracle_style": oracle_style,
               "unit": "measure (bar of meter beats from the reference's first figure)",
               "scenarios": {}, "per_song": per_song,
               "train_seconds_per_fold": [round(x, 2) for x in train_times],
@@ -183,7 +190,7 @@ def format_report(res: dict) -> str:
     lines.append(f"style accuracy (whole piece): {100 * st['accuracy']:.1f} %; "
                  f"30-s windows: {100 * st['window_30s_accuracy']:.1f} %")
     lines.append("style confusion (rows = true " + " ".join(st["styles"]) + "):")
-    for s, row in zip(st["styles"], st["confusion"]):
+    for s, row in zip(st["styles"], st["confusion"], strict=False):
         lines.append(f"  {s}: " + " ".join(f"{v:3d}" for v in row))
     lines.append(f"mean exchangeable group size |G_j| = {res['exchangeable_group_size']:.2f}; "
                  f"{res['seconds']:.0f} s in all")

@@ -47,7 +47,7 @@ class MeasureModels:
 
     def fit(self, examples: dict[str, list[np.ndarray]], beats: dict[str, list[int]]
             ) -> MeasureModels:
-        """``examples[label]``: frame arrays ``(n, d)``; ``beats[label]``: their lengths in beats."""
+        """``examples[label]``: frame arrays ``(n, d)``; ``beats[label]``: lengths in beats."""
         self.labels_, self.models_ = [], []
         for label in sorted(examples):
             seqs = [X for X in examples[label] if len(X) >= 2]

@@ -115,7 +115,7 @@ def prepare_songs(performances: list[Performance], pool: int = DEFAULT_CONFIG["p
     perfs = [p for p in performances if p.audio is not None and p.figures]
     feats = many_song_features([p.audio for p in perfs], n_jobs=n_jobs, progress=progress)
     return [SongData(p, song_matrix(f["cscc"], pool), f["mfcc"], 100.0 / pool)
-            for p, f in zip(perfs, feats)]
+            for p, f in zip(perfs, feats, strict=False)]
 
 
 def figure_frames(song: SongData, start_beat: int, end_beat: int) -> tuple[int, int]:
@@ -140,7 +140,7 @@ def bar_spans(perf: Performance, start: int, end: int) -> list[tuple[int, int]]:
     db = np.flatnonzero(np.asarray(perf.beat_in_bar) == 1)
     db = db[(db >= start) & (db < end)]
     nxt = np.append(db[1:], end)
-    return [(int(a), int(min(b, end))) for a, b in zip(db, nxt) if b > a]
+    return [(int(a), int(min(b, end))) for a, b in zip(db, nxt, strict=False) if b > a]
 
 
 @dataclass

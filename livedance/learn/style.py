@@ -79,7 +79,7 @@ class StyleClassifier:
         self.models_ = []
         for st in self.styles_:
             segs = []
-            for m, s in zip(mfccs, styles):
+            for m, s in zip(mfccs, styles, strict=False):
                 if s == st:
                     segs += self._segments(self._prep(m), self.max_segments)
             model = LeftToRightHMM(self.n_states, emission="gmm", n_mix=self.n_mix, skip=False,
@@ -92,7 +92,7 @@ class StyleClassifier:
         self.tempo_ = np.zeros((S, 2))  # mean and std of log(BPM)
         if beats is not None:
             for k, st in enumerate(self.styles_):
-                rows = [rhythm_of(*b) for b, s in zip(beats, styles) if s == st]
+                rows = [rhythm_of(*b) for b, s in zip(beats, styles, strict=False) if s == st]
                 rows = [r for r in rows if r is not None]
                 cnt = np.full(3, 0.5)
                 for m, _ in rows:
