@@ -207,3 +207,25 @@ def test_model_file_roundtrip_and_validation(trained, tmp_path):
         np.savez(fh, a=np.zeros(3))
     with pytest.raises(LivedanceError, match="no metadata"):
         load_model(other)
+
+
+def test_figure_motion_from_dance_models(tmp_path):
+    rng = np.random.default_rng(5)
+    songs = synthetic_songs(n_songs=2, figures_per_song=6, seed=3)
+    # a posture trajectory per figure: a ramp on channel 0, its [Δ, Δ²] as features
+    trajs, feats = {}, {}
+    for k, lab in enumerate(["C-1", "C-2"]):
+        for _ in range(3):
+            x = np.linspace(0, 1 + k, 30)[:, None] * np.ones((1, 4)) + 0.01 * rng.normal(
+                size=(30, 4))
+            d = np.gradient(x, axis=0)
+            trajs.setdefault(lab, []).append(x)
+            feats.setdefault(lab, []).append(np.hstack([d, np.gradient(d, axis=0)]))
+    model = train_model(songs, {"hd_components": 3}, dance_features=feats,
+                        dance_trajectories=trajs)
+    m = model.figure_motion("C-2", 45, np.random.default_rng(0))
+    assert m.shape == (45, 4)
+    assert m[0, 0] == pytest.approx(0.0, abs=0.2) and m[-1, 0] == pytest.approx(2.0, abs=0.2)
+    save_model(model, tmp_path / "hd.ldm")
+    again = load_model(tmp_path / "hd.ldm")
+    assert np.allclose(again.figure_motion("C-2", 45), model.figure_motion("C-2", 45))

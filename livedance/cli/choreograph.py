@@ -47,23 +47,26 @@ def run(args) -> int:
     out = output_path(args.output, args.force) if args.output else None
     model = load(args.model)
     feats = song_features(args.song, ("cscc", "mfcc"), SR)
+    from livedance.audio.io import load_audio
+
+    y, sr = load_audio(args.song, sr=SR)
+    beats, beat_in_bar = track_beats(y, sr)
     if args.style:
         if args.style not in model.style.styles_:
             raise LivedanceError(f"--style {args.style}: the model knows "
                                  f"{', '.join(model.style.styles_)}")
         style, conf = args.style, 1.0
     else:
-        style, conf = model.classify(feats["mfcc"])
-    from livedance.audio.io import load_audio
-
-    y, sr = load_audio(args.song, sr=SR)
-    beats, beat_in_bar = track_beats(y, sr)
+        style, conf = model.classify(feats["mfcc"], beats, beat_in_bar)
     beat_in_bar = with_meter(beat_in_bar, model.meters.get(style, int(beat_in_bar.max())))
     X = song_matrix(feats["cscc"], model.config["pool"])
     segs = model.choreograph(X, beats, beat_in_bar, style, args.scenario, args.seed)
     if not segs:
         raise LivedanceError(f"{args.song}: too few beats to place a figure")
-    doc = {"song": str(args.song), "style": style, "style_confidence": round(conf, 3),
+    from livedance.data.corpus import STYLES
+
+    doc = {"song": str(args.song), "style": style, "style_name": STYLES.get(style, style),
+           "style_confidence": round(conf, 3),
            "scenario": args.scenario, "seed": args.seed,
            "figures": segments_to_json(segs, beats)}
     text = json.dumps(doc, indent=1)

@@ -12,9 +12,9 @@ def register(sub):
         help="tell the dance style of a song (cha-cha, rumba, tango, waltz)",
         example="livedance classify song.mp3 --start 30 --duration 30",
         description=(
-            "Classify a window of audio with one MFCC HMM per dance style.  Prints the style and "
-            "a confidence: the share of 2-s segments of the window whose own best style is the "
-            "winner."
+            "Classify a window of audio with one MFCC HMM per dance style, plus the tracked "
+            "meter and tempo (--no-rhythm: MFCC only, as the thesis).  Prints the style and a "
+            "confidence: the share of 2-s segments of the window whose own best style wins."
         ),
     )
     p.add_argument("song", help="audio file")
@@ -23,6 +23,8 @@ def register(sub):
     p.add_argument("--duration", type=float, help="window length in s (default: to the end)")
     p.add_argument("--windows", type=float, metavar="S",
                    help="also classify consecutive windows of S seconds")
+    p.add_argument("--no-rhythm", action="store_true",
+                   help="MFCC only (the thesis' classifier): ignore the tracked meter and tempo")
     p.set_defaults(func=run)
     return p
 
@@ -54,9 +56,14 @@ def run(args) -> int:
     if len(mfcc) < model.style.seg_frames * model.style.pool:
         raise LivedanceError(f"{args.song}: window too short to classify (needs at least "
                              f"{model.style.segment_s:g} s)")
-    st, conf, _ = model.style.predict(mfcc)
+    beats = bib = None
+    if model.style.rhythm_weight > 0 and not args.no_rhythm:
+        from livedance.learn.beatsource import track_beats
+
+        beats, bib = track_beats(y, sr)
+    st, conf, _ = model.style.predict(mfcc, beats, bib)
     print(f"{args.song}: {STYLES.get(st, st)} ({st}), confidence {conf:.2f}")
     if args.windows:
-        for t, wst, wc in model.style.predict_windows(mfcc, args.windows):
+        for t, wst, wc in model.style.predict_windows(mfcc, args.windows, beats, bib):
             print(f"  {args.start + t:7.1f} s  {STYLES.get(wst, wst):8s} {wc:.2f}")
     return 0

@@ -78,11 +78,11 @@ def run(args) -> int:
         songs = load_training_songs(args.corpus, args.jobs, bar)
         t_feat = time.time() - t0
         feats = trajs = None
+        hd_fps = 0.0
         if not args.no_motion:
             takes, skeleton = load_takes(args.corpus)
             if takes:
-                feats, trajs, _ = dance_training_data(takes, skeleton,
-                                                      4)
+                feats, trajs, hd_fps = dance_training_data(takes, skeleton, 4)
         bar.update(1)
         t_motion = time.time() - t0 - t_feat
 
@@ -93,6 +93,7 @@ def run(args) -> int:
         model = train_model(songs, dance_features=feats, dance_trajectories=trajs,
                             progress=tick, n_jobs=args.jobs)
         model.info["train_seconds"] = round(time.time() - t0, 2)
+        model.info["hd_fps"] = hd_fps
         size = save_model(model, out)
         bar.update(1)
     n_fig = len(model.measure.labels_)
