@@ -271,8 +271,9 @@ def build_lattice(X: np.ndarray, fps: float, beats: np.ndarray, meter: int,
         row = np.searchsorted(starts_nodes, pa)
         ok = lens >= 1
         k = np.clip(lens - 1, 0, max_len - 1)
-        ac = np.where(ok[:, None], sp[row, :, k], -np.inf) * acoustic_weight
-        ac = np.where(np.isfinite(ac), ac, -1e9)  # a span too short for a model: heavily penalised
+        raw = np.where(ok[:, None], sp[row, :, k], -np.inf)
+        # a span too short for a model (-inf) is heavily penalised, whatever the weight
+        ac = np.where(np.isfinite(raw), raw * acoustic_weight, -1e9)
     T = choreo.log_trans_[np.ix_(ci, ci)]
     T = T - np.logaddexp.reduce(T, axis=1, keepdims=True)
     I = choreo.log_init_[ci]
