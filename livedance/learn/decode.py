@@ -273,7 +273,8 @@ def build_lattice(X: np.ndarray, fps: float, beats: np.ndarray, meter: int,
         k = np.clip(lens - 1, 0, max_len - 1)
         raw = np.where(ok[:, None], sp[row, :, k], -np.inf)
         # a span too short for a model (-inf) is heavily penalised, whatever the weight
-        ac = np.where(np.isfinite(raw), raw * acoustic_weight, -1e9)
+        with np.errstate(invalid="ignore"):
+            ac = np.where(np.isfinite(raw), raw * acoustic_weight, -1e9)
     T = choreo.log_trans_[np.ix_(ci, ci)]
     T = T - np.logaddexp.reduce(T, axis=1, keepdims=True)
     I = choreo.log_init_[ci]
