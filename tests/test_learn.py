@@ -229,3 +229,27 @@ def test_figure_motion_from_dance_models(tmp_path):
     save_model(model, tmp_path / "hd.ldm")
     again = load_model(tmp_path / "hd.ldm")
     assert np.allclose(again.figure_motion("C-2", 45), model.figure_motion("C-2", 45))
+
+
+def test_trigram_token_passing_equals_viterbi_on_a_bigram(trained):
+    model, test = trained
+    p = test[0].perf
+    lat = model.lattice(test[0].X, p.beats, p.beat_in_bar, p.style, 0, p.figures[-1].end_beat)
+    N = lat.n_labels
+    tri = np.full((N + 1, N + 1, N), -np.inf)
+    tri[:, :N] = lat.log_trans[None]  # P(k | h, i) = a(i, k): a bigram written as a trigram
+    tri[N, :N] = lat.log_trans
+    tri[N, N] = lat.log_init
+    assert lat.viterbi_trigram(tri) == lat.viterbi()
+
+
+def test_trigram_model_decodes(trained):
+    _, test = trained
+    songs = synthetic_songs(n_songs=5, n_figures=4, figures_per_song=12, seed=0)
+    model = train_model([s for s in songs if not s.perf.id.endswith("4")], {"ngram_order": 3})
+    s = test[0]
+    p = s.perf
+    segs = model.choreograph(s.X, p.beats, p.beat_in_bar, p.style, "best", start=0,
+                             end=p.figures[-1].end_beat)
+    ref = [(f.label, f.start_beat, f.n_beats) for f in p.figures]
+    assert [(g.label, g.start_beat, g.n_beats) for g in segs] == ref

@@ -120,6 +120,28 @@ class ChoreographyModel:
             out[(int(a), int(b))][1].append(float(n))
         return {k: (np.array(v[0]), np.array(v[1]), float(sum(v[1]))) for k, v in out.items()}
 
+    def log_trigram(self, idx: np.ndarray, log_trans: np.ndarray, log_init: np.ndarray,
+                    beta: float = 1.0) -> np.ndarray:
+        """Interpolated trigram over labels ``idx`` → ``(N+1, N+1, N)`` (index N = start).
+
+        ``P(k | h, i) = (c(h,i,k) + β a(i,k)) / (c(h,i) + β)`` with the (restricted) bigram
+        ``a = exp(log_trans)``; ``[N, N] = log_init``, ``[N, i] = log_trans[i]``.
+        """
+        N = len(idx)
+        pos = {int(g): n for n, g in enumerate(idx)}
+        A = np.exp(log_trans)
+        C = np.zeros((N, N, N))
+        for a, b, c, n in self.trigrams_:
+            if int(a) in pos and int(b) in pos and int(c) in pos:
+                C[pos[int(a)], pos[int(b)], pos[int(c)]] += n
+        P = (C + beta * A[None, :, :]) / (C.sum(axis=2, keepdims=True) + beta)
+        out = np.full((N + 1, N + 1, N), -np.inf)
+        with np.errstate(divide="ignore"):
+            out[:N, :N] = np.log(P)
+        out[N, :N] = log_trans
+        out[N, N] = log_init
+        return out
+
     def sequence_log_prob(self, labels: list[str]) -> float:
         """log P of a label sequence under the bigram (with the initial distribution)."""
         idx = self.index(labels)

@@ -153,6 +153,47 @@ class Lattice:
             j = int(i)
         return path[::-1]
 
+    def viterbi_trigram(self, log_tri: np.ndarray) -> list[tuple[int, int, int]]:
+        """Best path under a trigram figure model (token passing with 2-figure histories).
+
+        ``log_tri (N+1, N+1, N)``: ``log P(l_j | l_h, l_i)``, index ``N`` = sentence start
+        (``[N, N]`` holds ``π``, ``[N, i]`` the bigram row of the first figure).  Each node
+        keeps one token per (previous, current) figure pair: exact Viterbi on the trigram.
+        """
+        N, B = self.n_labels, len(self.nodes)
+        end = self.end_node(0)
+        if end == 0:
+            return []
+        phi = np.full((B, N + 1, N + 1), -np.inf)
+        phi[0, N, N] = 0.0
+        back_p = np.full((B, N + 1, N), -1, dtype=int)
+        back_h = np.full((B, N + 1, N), -1, dtype=int)
+        inc_all = self._incoming()
+        for e in range(1, end + 1):
+            inc = inc_all[e]
+            if len(inc) == 0:
+                continue
+            emit = self.ac[inc] + self.log_dur[:, self.pd[inc]].T  # (n_in, N)
+            cand = (phi[self.pa[inc]][:, :, :, None] + log_tri[None]
+                    + emit[:, None, None, :])  # (n_in, h, i, j)
+            flat = np.moveaxis(cand, 0, 1).reshape(-1, N + 1, N)  # rows: h * n_in + p
+            pick = np.argmax(flat, axis=0)  # (i, j)
+            phi[e, :, :N] = np.take_along_axis(flat, pick[None], axis=0)[0]
+            back_h[e] = pick // len(inc)
+            back_p[e] = inc[pick % len(inc)]
+        i, j = np.unravel_index(int(np.argmax(phi[end, :, :N])), (N + 1, N))
+        if not np.isfinite(phi[end, i, j]):
+            return []
+        path, e = [], end
+        while True:
+            p, h = back_p[e, i, j], back_h[e, i, j]
+            path.append((int(self.pa[p]), e, int(j)))
+            e = int(self.pa[p])
+            if i == N:
+                break
+            i, j = h, i
+        return path[::-1]
+
     def path_score(self, path: list[tuple[int, int, int]]) -> float:
         """Total score of a path under the full model (transitions + weighted acoustic + length)."""
         s, prev = 0.0, None
@@ -214,7 +255,8 @@ class Lattice:
                ) -> list[Segment]:
         """Run one scenario → figures as :class:`Segment` (beats)."""
         if scenario == "best":
-            path = self.viterbi()
+            tri = getattr(self, "log_tri", None)
+            path = self.viterbi() if tri is None else self.viterbi_trigram(tri)
         elif scenario == "likely":
             path = self.viterbi(rng=rng, likely=True)
         elif scenario == "exchangeable":
@@ -279,4 +321,7 @@ def build_lattice(X: np.ndarray, fps: float, beats: np.ndarray, meter: int,
     T = T - np.logaddexp.reduce(T, axis=1, keepdims=True)
     I = choreo.log_init_[ci]
     I = I - np.logaddexp.reduce(I)
-    return Lattice(labels, nodes, pa, pe, pd, ac, T, I, choreo.log_dur_[ci], durations)
+    lat = Lattice(labels, nodes, pa, pe, pd, ac, T, I, choreo.log_dur_[ci], durations)
+    if getattr(choreo, "order", 2) == 3:
+        lat.log_tri = choreo.log_trigram(ci, T, I)
+    return lat

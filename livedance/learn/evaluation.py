@@ -26,7 +26,6 @@ from livedance.learn.decode import SCENARIOS
 from livedance.learn.model import (
     SongData,
     beat_labels,
-    display_label,
     exchange_pieces,
     song_labels,
     train_model,
@@ -203,7 +202,11 @@ def plot_confusion(pairs: list[tuple[str, str, int]], title: str, path) -> None:
     from livedance.errors import atomic_output
 
     plt = pyplot()
-    labels = sorted({r for r, _, _ in pairs} | {h for _, h, _ in pairs if h})
+    def natural(lab: str):
+        st, _, rest = lab.partition("-")
+        return (st, int(rest) if rest.isdigit() else 10**6, rest)
+
+    labels = sorted({r for r, _, _ in pairs} | {h for _, h, _ in pairs if h}, key=natural)
     pos = {lab: i for i, lab in enumerate(labels)}
     n = len(labels)
     cnt = np.zeros((n, n))
@@ -222,7 +225,7 @@ def plot_confusion(pairs: list[tuple[str, str, int]], title: str, path) -> None:
     size = max(6.0, min(18.0, 0.12 * n + 3))
     fig, ax = plt.subplots(figsize=(size, size), dpi=100)
     ax.imshow(img, interpolation="nearest")
-    ticks = [display_label(lab) if not lab.endswith("HOLD") else lab for lab in labels]
+    ticks = list(labels)  # HOLD stays style-qualified here (R-HOLD ≠ W-HOLD)
     ax.set_xticks(range(n), ticks, rotation=90, fontsize=max(3, 8 - n // 30))
     ax.set_yticks(range(n), ticks, fontsize=max(3, 8 - n // 30))
     ax.set_xlabel("synthesised figure")

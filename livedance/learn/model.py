@@ -40,6 +40,7 @@ DEFAULT_CONFIG = {
     "x_min_count": 1,
     "x_min_lift": 1.5,
     "bigram_alpha": 0.5,
+    "ngram_order": 2,  # 3: best path by token passing on the interpolated trigram
     "hd_pool": 4,  # motion frames averaged per H^d frame: 80 Hz capture → 20 Hz
     "hd_min_covar": 0.05,  # on z-scored, PCA-projected motion features
     "hd_components": 12,  # principal components of the motion features H^d models
@@ -358,7 +359,8 @@ def train_model(songs: list[SongData], config: dict | None = None, dance_feature
                 tick(name)
     finally:
         _JOBS.clear()
-    choreo = ChoreographyModel(alpha=cfg["bigram_alpha"], min_beats=cfg["min_beats"],
+    choreo = ChoreographyModel(order=cfg["ngram_order"], alpha=cfg["bigram_alpha"],
+                               min_beats=cfg["min_beats"],
                                max_beats=cfg["max_beats"]).fit(
         [[(lab, nb) for lab, _, nb in song_labels(p)] for p in perfs], [p.style for p in perfs])
     tick("choreography model C")
