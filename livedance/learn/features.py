@@ -2,7 +2,7 @@
 
 Decoding an mp3 and computing its CSCC/MFCC frames costs about 1.5 s per 3-minute song; training
 and cross-validation reuse the same songs many times, so the frames are cached as ``.npy`` files
-(no pickle) under ``$LIVEDANCE_CACHE`` (default ``~/.cache/livedance/features``), keyed by the
+(no pickle) under ``$LIVEDANCE_CACHE/features`` (default ``~/.cache/livedance/features``), keyed by the
 file's absolute path, size, modification time and the extraction parameters.
 """
 
@@ -25,7 +25,7 @@ def cache_dir() -> Path | None:
     env = os.environ.get("LIVEDANCE_CACHE")
     if env and env.lower() in ("off", "0", "none"):
         return None
-    d = Path(env) if env else Path.home() / ".cache" / "livedance" / "features"
+    d = (Path(env) if env else Path.home() / ".cache" / "livedance") / "features"
     try:
         d.mkdir(parents=True, exist_ok=True)
     except OSError:
