@@ -253,3 +253,14 @@ def test_trigram_model_decodes(trained):
                              end=p.figures[-1].end_beat)
     ref = [(f.label, f.start_beat, f.n_beats) for f in p.figures]
     assert [(g.label, g.start_beat, g.n_beats) for g in segs] == ref
+
+
+def test_span_end_off_the_grid_still_decodes(trained):
+    """The song may end between grid nodes: the path stops at the last reachable node."""
+    model, test = trained
+    p = test[0].perf
+    end = p.figures[-1].end_beat
+    for sc in SCENARIOS:
+        segs = model.choreograph(test[0].X, p.beats, p.beat_in_bar, p.style, sc, seed=0,
+                                 start=0, end=end + 1)
+        assert segs and segs[-1].end_beat == end

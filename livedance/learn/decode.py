@@ -301,6 +301,12 @@ def build_lattice(X: np.ndarray, fps: float, beats: np.ndarray, meter: int,
                 pe.append(e)
                 pd.append(dur_pos[dist])
     pa, pe, pd = (np.array(v, dtype=int) for v in (pa, pe, pd))
+    # keep only lengths some figure of this style can take (else the end may look reachable
+    # through a length no figure has)
+    usable = np.isfinite(choreo.log_dur_[ci]).any(axis=0)
+    if len(pd):
+        keep = usable[pd]
+        pa, pe, pd = pa[keep], pe[keep], pd[keep]
     frames = beat_frames(beats, nodes, fps)
     frames = np.clip(frames, 0, max(len(X), 1))
     N = len(labels)

@@ -163,7 +163,7 @@ def cross_validate(songs: list[SongData], folds: int = 5, seed: int = 0,
             "L0": int(c[0]), "L1": int(c[1]), "L2": int(c[2]), "L3": int(c[3]),
             "measures": n, "penalty": pen,
             "penalty_per_measure": round(pen / max(n, 1), 4),
-            "L0_L2_percent": round(100.0 * (n - c[3]) / max(n, 1), 2),
+            "L0_L2_percent": round(float(100.0 * (n - c[3]) / max(n, 1)), 2),
         }
     acc = np.trace(style_conf) / max(style_conf.sum(), 1)
     wacc = np.trace(win_conf) / max(win_conf.sum(), 1)

@@ -137,12 +137,13 @@ class StyleClassifier:
         ``beats``/``beat_in_bar`` of the window add the rhythm term (``rhythm_weight``).
         """
         sc = self.segment_scores(mfcc)
-        sc = np.where(np.isfinite(sc), sc, -1e12)
-        total = sc.mean(axis=0) / self.seg_frames  # nats per frame
+        sc = np.where(np.isfinite(sc), sc, -1e12) / self.seg_frames  # nats per frame
+        rhythm = np.zeros(len(self.styles_))
         if beats is not None and beat_in_bar is not None and self.rhythm_weight > 0:
-            total = total + self.rhythm_weight * self.rhythm_scores(beats, beat_in_bar)
+            rhythm = self.rhythm_weight * self.rhythm_scores(beats, beat_in_bar)
+        total = sc.mean(axis=0) + rhythm
         best = int(np.argmax(total))
-        votes = np.argmax(sc + (total - sc.mean(axis=0))[None, :], axis=1)
+        votes = np.argmax(sc + rhythm[None, :], axis=1)
         conf = float(np.mean(votes == best))
         return self.styles_[best], conf, total
 
