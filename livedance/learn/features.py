@@ -2,8 +2,8 @@
 
 Decoding an mp3 and computing its CSCC/MFCC frames costs about 1.5 s per 3-minute song; training
 and cross-validation reuse the same songs many times, so the frames are cached as ``.npy`` files
-(no pickle) under ``$LIVEDANCE_CACHE/features`` (default ``~/.cache/livedance/features``), keyed by the
-file's absolute path, size, modification time and the extraction parameters.
+(no pickle) under ``$LIVEDANCE_CACHE/features`` (default ``~/.cache/livedance/features``),
+keyed by the file's absolute path, size, modification time and the extraction parameters.
 """
 
 from __future__ import annotations
