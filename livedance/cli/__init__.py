@@ -22,6 +22,10 @@ COMMAND_MODULES = [
     "features",
     "devices",
     "corpus",
+    "classify",
+    "choreograph",
+    "train",
+    "evaluate",
 ]
 
 

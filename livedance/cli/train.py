@@ -1,0 +1,104 @@
+"""``livedance train``: learn every model from a corpus and write a ``.ldm`` model file."""
+
+from __future__ import annotations
+
+import time
+
+from livedance.cli import add_command
+from livedance.cli.common import output_path
+
+
+def register(sub):
+    p = add_command(
+        sub,
+        "train",
+        help="train the style classifier, figure, choreography and exchangeable-figure models",
+        example="livedance train ../shared/data/choreonet -o models/mine.ldm",
+        description=(
+            "Train on a ChoreoNet-layout corpus directory: the MFCC style classifier (§5.2.1), "
+            "the musical-measure HMMs H^m, the figure bigram C and the exchangeable figures X "
+            "(thesis ch. 6).\nAudio features are cached (LIVEDANCE_CACHE, default "
+            "~/.cache/livedance/features).  Writes a versioned, checksummed model archive."
+        ),
+    )
+    p.add_argument("corpus", help="corpus directory (ChoreoNet layout: choreography/, music/, "
+                                  "beats/)")
+    p.add_argument("-o", "--output", required=True, help="output model file (.ldm)")
+    p.add_argument("--jobs", type=int, default=2, help="processes for feature extraction (2)")
+    p.add_argument("--no-motion", action="store_true",
+                   help="skip the dance-figure motion models H^d (no capture needed)")
+    p.add_argument("--force", action="store_true", help="overwrite the output file")
+    p.set_defaults(func=run)
+    return p
+
+
+def load_training_songs(corpus: str, jobs: int, bar=None):
+    """Performances of a corpus directory with their (cached) features."""
+    import warnings
+
+    from livedance.data.choreonet import ChoreoNetWarning, load_performances
+    from livedance.errors import LivedanceError
+    from livedance.learn.model import prepare_songs
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", ChoreoNetWarning)
+        perfs = load_performances(corpus)
+    perfs = [p for p in perfs if p.audio is not None and p.figures]
+    if len(perfs) < 2:
+        raise LivedanceError(f"{corpus}: needs at least 2 performances with music, found "
+                             f"{len(perfs)}")
+    if bar is not None:
+        bar.total = len(perfs) + bar.total
+        bar.refresh()
+    return prepare_songs(perfs, n_jobs=jobs, progress=(bar.update if bar else None))
+
+
+def load_takes(corpus: str):
+    """Figure takes and skeleton of a corpus (solved captures are cached by the corpus reader);
+    ``({}, None)`` when the corpus has no motion capture."""
+    import warnings
+
+    from livedance.data.loader import load_corpus
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        c = load_corpus(corpus, progress=False)
+    return c.takes, c.skeleton
+
+
+def run(args) -> int:
+    from tqdm import tqdm
+
+    from livedance.learn.model import dance_training_data, train_model
+    from livedance.learn.modelfile import save_model
+
+    out = output_path(args.output, args.force)
+    t0 = time.time()
+    with tqdm(total=7, desc="training", unit="step", leave=False) as bar:
+        songs = load_training_songs(args.corpus, args.jobs, bar)
+        t_feat = time.time() - t0
+        feats = trajs = None
+        hd_fps = 0.0
+        if not args.no_motion:
+            takes, skeleton = load_takes(args.corpus)
+            if takes:
+                feats, trajs, hd_fps = dance_training_data(takes, skeleton, 4)
+        bar.update(1)
+        t_motion = time.time() - t0 - t_feat
+
+        def tick(name):
+            bar.set_postfix_str(name)
+            bar.update(1)
+
+        model = train_model(songs, dance_features=feats, dance_trajectories=trajs,
+                            progress=tick, n_jobs=args.jobs)
+        model.info["train_seconds"] = round(time.time() - t0, 2)
+        model.info["hd_fps"] = hd_fps
+        size = save_model(model, out)
+        bar.update(1)
+    n_fig = len(model.measure.labels_)
+    n_hd = len(model.dance.labels_) if model.dance is not None else 0
+    print(f"{out}: {len(songs)} pieces, {len(model.style.styles_)} styles, {n_fig} figures "
+          f"({n_hd} with motion models); {size / 1e6:.2f} MB; {time.time() - t0:.1f} s "
+          f"({t_feat:.1f} s audio features, {t_motion:.1f} s motion)")
+    return 0
