@@ -24,6 +24,7 @@ COMMAND_MODULES = [
     "corpus",
     "classify",
     "choreograph",
+    "render",
     "train",
     "evaluate",
 ]

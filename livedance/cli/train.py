@@ -55,7 +55,7 @@ def load_training_songs(corpus: str, jobs: int, bar=None):
 
 def load_takes(corpus: str):
     """Figure takes and skeleton of a corpus (solved captures are cached by the corpus reader);
-    ``({}, None)`` when the corpus has no motion capture."""
+    and per-performer skeletons; ``({}, None, {})`` when the corpus has no motion capture."""
     import warnings
 
     from livedance.data.loader import load_corpus
@@ -63,7 +63,7 @@ def load_takes(corpus: str):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         c = load_corpus(corpus, progress=False)
-    return c.takes, c.skeleton
+    return c.takes, c.skeleton, c.subjects
 
 
 def run(args) -> int:
@@ -78,11 +78,12 @@ def run(args) -> int:
         songs = load_training_songs(args.corpus, args.jobs, bar)
         t_feat = time.time() - t0
         feats = trajs = None
+        takes: dict = {}
         hd_fps = 0.0
         if not args.no_motion:
-            takes, skeleton = load_takes(args.corpus)
+            takes, skeleton, subjects = load_takes(args.corpus)
             if takes:
-                feats, trajs, hd_fps = dance_training_data(takes, skeleton, 4)
+                feats, trajs, hd_fps = dance_training_data(takes, skeleton, subjects)
         bar.update(1)
         t_motion = time.time() - t0 - t_feat
 
@@ -93,7 +94,9 @@ def run(args) -> int:
         model = train_model(songs, dance_features=feats, dance_trajectories=trajs,
                             progress=tick, n_jobs=args.jobs)
         model.info["train_seconds"] = round(time.time() - t0, 2)
-        model.info["hd_fps"] = hd_fps
+        model.info["hd_frames_per_beat"] = hd_fps
+        if not args.no_motion and takes:
+            model.info["skeleton"] = skeleton.to_dict()
         size = save_model(model, out)
         bar.update(1)
     n_fig = len(model.measure.labels_)

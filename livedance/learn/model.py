@@ -47,31 +47,30 @@ DEFAULT_CONFIG = {
 }
 
 
-def dance_training_data(takes: dict, skeleton, pool: int = 4
+def dance_training_data(takes: dict, skeleton, subjects: dict | None = None
                         ) -> tuple[dict[str, list[np.ndarray]], dict[str, list[np.ndarray]], float]:
     """H^d training arrays from figure takes (``label → [FigureTake]``, angles ``(n, n_dof)``).
 
-    Features (§6.1.3): ``[Δf, Δ²f]`` of the model pose representation
-    (:func:`livedance.motion.features.to_model`) after averaging ``pool`` frames; trajectories:
-    the pooled model pose frames themselves (for the mean trajectory).  Returns
-    ``(features, trajectories, fps)``.
+    Every take is put on the beat-normalised grid of :mod:`livedance.motion.synthesize`
+    (retargeted to ``skeleton`` from its performer's skeleton in ``subjects``, model pose
+    representation, root relative to the take's start, ``FRAMES_PER_BEAT`` frames per beat).
+    Features (§6.1.3, eqs. 3.4–3.6): ``[Δf, Δ²f]`` of those frames; trajectories: the frames
+    themselves (for the mean trajectory).  Returns ``(features, trajectories, frames_per_beat)``.
     """
-    from livedance.motion.features import euler_features, to_model
+    from livedance.motion.synthesize import FRAMES_PER_BEAT, dance_features, figure_frames
 
     feats: dict[str, list[np.ndarray]] = {}
     trajs: dict[str, list[np.ndarray]] = {}
-    fps = 0.0
+    subjects = subjects or {}
     for label, tks in takes.items():
         for tk in tks:
             a = np.asarray(tk.angles, dtype=np.float64)
-            if len(a) < 2 * pool:
+            if len(a) < 8 or not tk.n_beats:
                 continue
-            x = to_model(a, skeleton) if skeleton is not None else a
-            x = pool_frames(x, pool)
-            fps = tk.fps / pool
-            feats.setdefault(label, []).append(euler_features(x))
+            x = figure_frames(a, tk.n_beats, skeleton, subjects.get(tk.subject))
+            feats.setdefault(label, []).append(dance_features(x))
             trajs.setdefault(label, []).append(x)
-    return feats, trajs, fps
+    return feats, trajs, float(FRAMES_PER_BEAT)
 
 
 @dataclass

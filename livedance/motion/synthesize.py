@@ -119,9 +119,36 @@ class FigureMotion:
         return cls(label, int(n_beats), np.asarray(hmm.transmat_), means, cov,
                    np.asarray(mean_traj, dtype=float))
 
+    @classmethod
+    def from_projected_hmm(cls, label: str, hmm, mean_traj: np.ndarray, components: np.ndarray,
+                           scale: np.ndarray, offset: np.ndarray) -> FigureMotion:
+        """From an HMM fitted on projected features ``z = ((f − offset) / scale) @ componentsᵀ``.
+
+        Means map back exactly; covariances as ``scale² · diag(Cᵀ Σ C)`` (the diagonal is all
+        MLPG uses), plus 1 % of each feature's scale² for the variance the projection dropped.
+        """
+        C = np.asarray(components, dtype=float)  # (k, F)
+        sd = np.asarray(scale, dtype=float)
+        mz = np.asarray(hmm.means_)[:, 0]  # (P, k)
+        Sz = np.asarray(hmm.covars_)[:, 0]  # (P, k, k)
+        means = (mz @ C) * sd + np.asarray(offset, dtype=float)
+        var = np.einsum("ki,pkl,li->pi", C, Sz, C) * sd**2 + 0.01 * sd**2
+        cov = np.einsum("pi,ij->pij", var, np.eye(len(sd)))
+        n_beats = max(1, int(round(len(mean_traj) / FRAMES_PER_BEAT)))
+        return cls(label, n_beats, np.asarray(hmm.transmat_), means, cov,
+                   np.asarray(mean_traj, dtype=float))
+
     @property
     def n_channels(self) -> int:
         return self.mean_traj.shape[1]
+
+
+def motions_from_dance_models(dance) -> dict[str, FigureMotion]:
+    """``label → FigureMotion`` of a fitted :class:`livedance.learn.dance.DanceFigureModels`
+    trained on projected grid features (see :func:`FigureMotion.from_projected_hmm`)."""
+    return {lab: FigureMotion.from_projected_hmm(lab, m, mt, dance.components_,
+                                                 dance.feature_scale_, dance.feature_mean_)
+            for lab, m, mt in zip(dance.labels_, dance.models_, dance.mean_traj_)}
 
 
 @dataclass

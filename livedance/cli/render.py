@@ -1,0 +1,161 @@
+"""``livedance render``: a song → choreography → motion on the beat → an MP4 with the song."""
+
+from __future__ import annotations
+
+from livedance.cli import add_command
+
+
+def register(sub):
+    from livedance.learn.decode import SCENARIOS
+
+    p = add_command(
+        sub,
+        "render",
+        help="render the avatar dancing to a song as an H.264 MP4 with the song's audio",
+        example="livedance render song.mp3 -o dance.mp4 --scenario likely --seed 2 "
+                "--start 30 --duration 20",
+        description=(
+            "Track the song's beats, classify its style, choose figures (thesis §6.3.1 "
+            "scenarios), generate their motion from the dance-figure HMMs on the music's beats "
+            "(MLPG by default, or the thesis' sampler) and render the mannequin dancing, with "
+            "the song as the audio track and a caption of the figure and beat."
+        ),
+    )
+    p.add_argument("song", help="audio file (mp3, wav, flac, ogg)")
+    p.add_argument("-o", "--output", required=True, help="output .mp4")
+    p.add_argument("--model", help="model file (default: models/default.ldm)")
+    p.add_argument("--scenario", choices=SCENARIOS, default="best", help="synthesis scenario")
+    p.add_argument("--seed", type=int, default=0, help="random seed (figures and variation)")
+    p.add_argument("--style", help="force a style code (C, R, T) instead of classifying")
+    p.add_argument("--start", type=float, default=0.0, help="start of the clip in the song (s)")
+    p.add_argument("--duration", type=float, help="length of the clip (s; default: to the end)")
+    p.add_argument("--method", choices=["mlpg", "thesis"], default="mlpg",
+                   help="motion generation: MLPG (default) or the thesis' sampler (§6.3.2)")
+    p.add_argument("--variation", type=float, default=0.5,
+                   help="random variation of the figures (0 = the mean performance; 0.5)")
+    p.add_argument("--fps", type=float, default=60.0, help="video frame rate (60)")
+    p.add_argument("--size", default="1280x720", help="video size WxH (1280x720)")
+    p.add_argument("--no-caption", action="store_true", help="no figure/beat caption")
+    p.add_argument("--bvh", help="also write the motion as BVH")
+    p.add_argument("--json", dest="json_out", help="also write the choreography as JSON")
+    p.add_argument("--force", action="store_true", help="overwrite output files")
+    p.set_defaults(func=run)
+    return p
+
+
+def parse_size(text: str) -> tuple[int, int]:
+    from livedance.errors import LivedanceError
+
+    try:
+        w, h = (int(v) for v in text.lower().split("x"))
+    except ValueError:
+        raise LivedanceError(f"--size {text!r}: expected WIDTHxHEIGHT, e.g. 1280x720") from None
+    if not (64 <= w <= 7680 and 64 <= h <= 4320) or w % 2 or h % 2:
+        raise LivedanceError(f"--size {text}: width and height must be even, 64..7680 x 64..4320")
+    return w, h
+
+
+def model_skeleton(model):
+    """The skeleton the model's motion was learned on (stored at training), else canonical."""
+    from livedance.motion.skeleton import Skeleton, canonical_skeleton
+
+    d = model.info.get("skeleton") if isinstance(model.info, dict) else None
+    return Skeleton.from_dict(d) if d else canonical_skeleton()
+
+
+def dance_song(song, model, figures: list[dict], method: str = "mlpg", variation: float = 0.5,
+               seed: int = 0, fps: float = 60.0, start: float = 0.0,
+               duration: float | None = None):
+    """Motion for the choreography rows ``figures`` of ``song`` → :class:`Motion`.
+
+    Only the figures overlapping ``[start, start + duration)`` are generated; frames cover
+    exactly that window (clipped to the danced part of the song).
+    """
+    from livedance.errors import LivedanceError
+    from livedance.learn.model import label_key
+    from livedance.motion.synthesize import MotionGenerator, motions_from_dance_models
+
+    if model.dance is None:
+        raise LivedanceError("the model has no dance-figure (motion) models; retrain it with "
+                             "motion capture")
+    motions = motions_from_dance_models(model.dance)
+    keys = [label_key(f["label"], song.style) for f in figures]
+    if not any(k in motions for k in keys):
+        have = sorted({k.split("-")[0] for k in motions})
+        raise LivedanceError(
+            f"{song.path}: the model has no motion capture of {song.style} figures (the "
+            f"training corpus has none); pass --style with one of {', '.join(have)}")
+    end = start + duration if duration is not None else figures[-1]["end_s"]
+    t_a = max(start, figures[0]["start_s"])
+    t_b = min(end, figures[-1]["end_s"])
+    if t_b <= t_a:
+        raise LivedanceError(f"{song.path}: nothing is danced between {start:g} s and {end:g} s "
+                             f"(the dance spans {figures[0]['start_s']:g}–"
+                             f"{figures[-1]['end_s']:g} s)")
+    sel = [(k, f["start_beat"], f["n_beats"]) for k, f in zip(keys, figures)
+           if f["end_s"] > t_a and f["start_s"] < t_b]
+    gen = MotionGenerator(model_skeleton(model), motions, fps=fps, method=method,
+                          variation=variation, seed=seed)
+    return gen.generate(sel, song.beats, t_start=t_a, t_end=t_b)
+
+
+def run(args) -> int:
+    import numpy as np
+
+    from livedance.cli.classify import load
+    from livedance.cli.common import output_path
+    from livedance.errors import LivedanceError, atomic_write_bytes
+    from livedance.learn.model import display_label
+    from livedance.learn.song import analyse_song, choreograph_song, choreography_document
+    from livedance.sinks.video import export_dance
+
+    out = output_path(args.output, args.force)
+    if out.suffix.lower() != ".mp4":
+        raise LivedanceError(f"{out}: the video is written as MP4; name it .mp4")
+    bvh = output_path(args.bvh, args.force) if args.bvh else None
+    js = output_path(args.json_out, args.force) if args.json_out else None
+    size = parse_size(args.size)
+    if args.start < 0 or (args.duration is not None and args.duration <= 0):
+        raise LivedanceError("--start must be >= 0 and --duration > 0")
+    if not 10 <= args.fps <= 120:
+        raise LivedanceError("--fps must be between 10 and 120")
+    if args.variation < 0:
+        raise LivedanceError("--variation must be >= 0")
+    model = load(args.model)
+    song = analyse_song(args.song, model, args.style)
+    if args.start >= song.duration:
+        raise LivedanceError(f"--start {args.start:g}: the song is {song.duration:.1f} s long")
+    figures = choreograph_song(song, model, args.scenario, args.seed)
+    motion = dance_song(song, model, figures, args.method, args.variation, args.seed,
+                        args.fps, args.start, args.duration)
+    sk = model_skeleton(model)
+    poses = sk.fk(motion.angles)
+    bar = song.beat_in_bar
+    n_b = len(song.beats)
+
+    def caption(i: int) -> str:
+        b = motion.beat[i]
+        k = int(np.floor(b + 1e-6))
+        pos = int(bar[k]) if 0 <= k < n_b else (k % max(1, int(bar.max()))) + 1
+        return f"{display_label(str(motion.labels[i]))}   beat {pos}"
+
+    print(f"{args.song}: style {song.style} ({song.confidence:.0%}), "
+          f"{60.0 / np.median(np.diff(song.beats)):.0f} BPM, {len(figures)} figures; "
+          f"rendering {len(poses)} frames ({len(poses) / args.fps:.1f} s from {motion.t0:.1f} s)")
+    info = export_dance(out, sk.parents, poses, fps=args.fps, names=sk.names, audio=args.song,
+                        audio_start=motion.t0, captions=None if args.no_caption else caption,
+                        size=size, force=args.force)
+    print(f"{out}: {info.frames if hasattr(info, 'frames') else len(poses)} frames, "
+          f"{len(poses) / args.fps:.1f} s, H.264 with the song's audio")
+    if bvh:
+        from livedance.motion.bvh import write_bvh
+
+        write_bvh(bvh, sk, motion.angles, args.fps)
+        print(f"{bvh}: motion as BVH ({len(motion.angles)} frames at {args.fps:g} fps)")
+    if js:
+        import json
+
+        doc = choreography_document(song, figures, args.scenario, args.seed)
+        atomic_write_bytes(js, (json.dumps(doc, indent=1) + "\n").encode())
+        print(f"{js}: choreography")
+    return 0

@@ -1,0 +1,81 @@
+"""A new song through the trained models: beats, style, and a choreography (thesis §6.3.1).
+
+:func:`analyse_song` decodes the song once and computes what the models need (CSCC and MFCC
+frames, beats with bar positions, the style); :func:`choreograph_song` decodes a figure
+sequence on its beat/bar lattice with one of the five scenarios.  ``livedance choreograph``,
+``livedance render`` and ``livedance demo`` all go through these two functions.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+
+import numpy as np
+
+from livedance.errors import LivedanceError
+
+
+@dataclass
+class SongAnalysis:
+    """``y``: mono audio at ``sr`` Hz; ``beats`` (n,) s; ``beat_in_bar`` (n,) 1 = downbeat;
+    ``style``/``confidence`` from the classifier (or forced); ``feats``: ``{"cscc", "mfcc"}``."""
+
+    path: str
+    y: np.ndarray
+    sr: int
+    beats: np.ndarray
+    beat_in_bar: np.ndarray
+    style: str
+    confidence: float
+    feats: dict
+
+    @property
+    def duration(self) -> float:
+        return len(self.y) / float(self.sr)
+
+
+def analyse_song(path: str | os.PathLike, model, style: str | None = None) -> SongAnalysis:
+    """Decode ``path`` and compute its beats, features and style for ``model``."""
+    from livedance.audio.io import load_audio
+    from livedance.learn.beatsource import track_beats, with_meter
+    from livedance.learn.features import SR, compute_features
+
+    y, sr = load_audio(path, sr=SR)
+    feats = compute_features(y, sr, ("cscc", "mfcc"))
+    beats, beat_in_bar = track_beats(y, sr)
+    if style:
+        if style not in model.style.styles_:
+            raise LivedanceError(f"--style {style}: the model knows "
+                                 f"{', '.join(model.style.styles_)}")
+        conf = 1.0
+    else:
+        style, conf = model.classify(feats["mfcc"], beats, beat_in_bar)
+    beat_in_bar = with_meter(beat_in_bar, model.meters.get(style, int(beat_in_bar.max())))
+    return SongAnalysis(str(path), y, sr, beats, beat_in_bar, style, float(conf), feats)
+
+
+def choreograph_song(song: SongAnalysis, model, scenario: str = "best", seed: int = 0
+                     ) -> list[dict]:
+    """Figure rows ``{label, start_beat, n_beats, start_s, end_s}`` (beats from the first
+    tracked beat) for ``song`` with the given scenario; raises if no figure fits."""
+    from livedance.learn.model import segments_to_json, song_matrix
+
+    X = song_matrix(song.feats["cscc"], model.config["pool"])
+    segs = model.choreograph(X, song.beats, song.beat_in_bar, song.style, scenario, seed)
+    if not segs:
+        raise LivedanceError(f"{song.path}: too few beats to place a figure")
+    return segments_to_json(segs, song.beats)
+
+
+def choreography_document(song: SongAnalysis, figures: list[dict], scenario: str,
+                          seed: int) -> dict:
+    """The JSON document ``livedance choreograph`` writes."""
+    from livedance.data.corpus import STYLES
+
+    return {"song": song.path, "style": song.style,
+            "style_name": STYLES.get(song.style, song.style),
+            "style_confidence": round(song.confidence, 3), "scenario": scenario, "seed": seed,
+            "tempo_bpm": round(60.0 / float(np.median(np.diff(song.beats))), 1)
+            if len(song.beats) > 1 else None,
+            "figures": figures}
