@@ -118,9 +118,14 @@ def test_unreadable_directory(tmp_path):
         d.chmod(0o755)
 
 
-def test_demo_never_overwrites(tmp_path):
-    r = run("demo", cwd=tmp_path)
+def test_demo_renders_a_dance_and_never_overwrites(tmp_path):
+    import av
+
+    r = run("demo", "--seconds", "3", "--size", "320x180", cwd=tmp_path)
     assert r.returncode == 0, r.stderr
-    assert (tmp_path / "livedance-demo.png").exists() and "livedance-demo.png" in r.stdout
-    r = run("demo", cwd=tmp_path)
-    assert r.returncode == 0 and (tmp_path / "livedance-demo-1.png").exists()
+    video = tmp_path / "livedance-demo.mp4"
+    assert video.exists() and "livedance-demo.mp4" in r.stdout
+    with av.open(str(video)) as c:
+        assert c.streams.video[0].frames >= 170 and len(c.streams.audio) == 1
+    r = run("demo", "--seconds", "3", "--size", "320x180", cwd=tmp_path)
+    assert r.returncode == 0 and (tmp_path / "livedance-demo-1.mp4").exists()

@@ -1,4 +1,9 @@
-"""``livedance demo``: the main job on an embedded default (nothing is downloaded)."""
+"""``livedance demo``: the main job on an embedded default (nothing is downloaded).
+
+Synthesises a cha-cha-like tune with the package itself, then runs the whole chain on it with
+the shipped model: beats, style, choreography, motion on the beat, and an MP4 of the avatar
+dancing to the tune.
+"""
 
 from __future__ import annotations
 
@@ -12,60 +17,80 @@ def register(sub):
     p = add_command(
         sub,
         "demo",
-        help="make a tune, analyse it and write the result (no downloads needed)",
-        example="livedance demo            # writes ./livedance-demo.png",
+        help="make a tune and render the avatar dancing to it (no downloads needed)",
+        example="livedance demo            # writes ./livedance-demo.mp4",
         description=(
-            "Synthesise a short dance tune with the package itself, analyse it (MFCC and CSCC "
-            "features, the beat grid it was made with) and write a picture of the analysis.\n"
-            "Never overwrites: picks livedance-demo-1.png etc. if the name is taken, unless -o "
+            "Synthesise a short dance tune with the package itself, track its beats, choose "
+            "figures with the shipped model, generate their motion on the beat and render an "
+            "MP4 of the avatar dancing to the tune (with the tune as audio).\n"
+            "Never overwrites: picks livedance-demo-1.mp4 etc. if the name is taken, unless -o "
             "is given (then --force is needed to overwrite)."
         ),
     )
-    p.add_argument("-o", "--output", help="output PNG (default: ./livedance-demo.png)")
-    p.add_argument("--bpm", type=float, default=120.0, help="tempo of the tune (120)")
-    p.add_argument("--meter", type=int, choices=[3, 4], default=4, help="beats per bar (4)")
+    p.add_argument("-o", "--output", help="output MP4 (default: ./livedance-demo.mp4)")
+    p.add_argument("--model", help="model file (default: the shipped models/default.ldm)")
+    p.add_argument("--bpm", type=float, default=122.0, help="tempo of the tune (122)")
+    p.add_argument("--seconds", type=float, default=12.0, help="length of the clip (12)")
+    p.add_argument("--seed", type=int, default=1, help="random seed (tune, figures, variation)")
+    p.add_argument("--size", default="960x540", help="video size WxH (960x540)")
     p.add_argument("--force", action="store_true", help="overwrite the -o file if it exists")
     p.set_defaults(func=run)
     return p
 
 
 def run(args) -> int:
+    import tempfile
+    import time
+
     import numpy as np
 
-    from livedance.audio.features import CSCC, MFCC
+    from livedance.audio.io import write_audio
     from livedance.audio.synth import make_tune
-    from livedance.cli.common import pyplot
-    from livedance.errors import LivedanceError, atomic_output
+    from livedance.cli.classify import load
+    from livedance.cli.render import dance_song, model_skeleton, parse_size
+    from livedance.errors import LivedanceError
+    from livedance.learn.model import display_label
+    from livedance.learn.song import analyse_song, choreograph_song
+    from livedance.sinks.video import export_dance
 
-    if not 40 <= args.bpm <= 240:
-        raise LivedanceError(f"--bpm {args.bpm:g}: choose a tempo between 40 and 240")
-    out = output_path(args.output, args.force) if args.output else fresh_path("livedance-demo",
-                                                                              ".png")
-    tune = make_tune(bpm=args.bpm, meter=args.meter, bars=8, sr=22050, seed=1)
-    mf, cs = MFCC(tune.sr), CSCC(tune.sr)
-    M, C = mf.process(tune.y), cs.process(tune.y)
+    if not 60 <= args.bpm <= 200:
+        raise LivedanceError(f"--bpm {args.bpm:g}: choose a tempo between 60 and 200")
+    if not 2 <= args.seconds <= 120:
+        raise LivedanceError("--seconds must be between 2 and 120")
+    out = output_path(args.output, args.force) if args.output else fresh_path(
+        "livedance-demo", ".mp4")
+    size = parse_size(args.size)
+    t0 = time.time()
+    model = load(args.model)
+    bars = int(np.ceil((args.seconds + 4.0) * args.bpm / 60.0 / 4)) + 1
+    tune = make_tune(bpm=args.bpm, meter=4, bars=bars, sr=22050, seed=args.seed)
+    with tempfile.TemporaryDirectory() as tmp:
+        wav = Path(tmp) / "livedance-demo-tune.wav"
+        write_audio(wav, tune.y, tune.sr)
+        song = analyse_song(wav, model)
+        style_note = f"style {song.style} ({song.confidence:.0%})"
+        if song.style not in {k.split("-")[0] for k in (model.dance.labels_ if model.dance
+                                                        else [])}:
+            style_note += ", dancing cha-cha (the model has no capture of that style)"
+            song = analyse_song(wav, model, style="C")
+        figures = choreograph_song(song, model, "best", args.seed)
+        start = figures[0]["start_s"]
+        motion = dance_song(song, model, figures, "mlpg", 0.5, args.seed, 60.0, start,
+                            args.seconds)
+        sk = model_skeleton(model)
+        poses = sk.fk(motion.angles)
+        bar = song.beat_in_bar
 
-    plt = pyplot()
-    fig, axes = plt.subplots(3, 1, figsize=(11, 7), dpi=100, sharex=True)
-    t = np.arange(len(tune.y)) / tune.sr
-    axes[0].plot(t, tune.y, lw=0.3, color="0.3")
-    for b, pos in zip(tune.beats, tune.beat_in_bar):
-        axes[0].axvline(b, color="crimson" if pos == 1 else "0.6", lw=1.4 if pos == 1 else 0.6)
-    axes[0].set_title(f"tune at {args.bpm:g} BPM in {args.meter}/4: beats (grey), bar lines (red)")
-    z = M[:, :13].T
-    z = (z - z.mean(1, keepdims=True)) / (z.std(1, keepdims=True) + 1e-9)
-    axes[1].imshow(z, aspect="auto", origin="lower", cmap="magma",
-                   extent=(0, len(M) / mf.fps, -0.5, 12.5))
-    axes[1].set_title("MFCC (12 cepstra + log energy, z-scored)")
-    axes[2].imshow(C[:, :12].T, aspect="auto", origin="lower", cmap="magma",
-                   extent=(0, len(C) / cs.fps, -0.5, 11.5))
-    axes[2].set_yticks(range(12), list("C.D.EF.G.A.B"))
-    axes[2].set_title("CSCC chroma (C..B): the chord changes on every bar line")
-    axes[2].set_xlabel("time (s)")
-    fig.tight_layout()
-    with atomic_output(out) as tmp:
-        fig.savefig(tmp, format="png")
-    plt.close(fig)
-    print(f"demo: analysed a {len(tune.y) / tune.sr:.1f} s tune "
-          f"({len(tune.beats)} beats, {len(M)} MFCC frames); picture written to {Path(out)}")
+        def caption(i: int) -> str:
+            k = int(np.floor(motion.beat[i] + 1e-6))
+            pos = int(bar[k]) if 0 <= k < len(bar) else 1
+            return f"{display_label(str(motion.labels[i]))}   beat {pos}"
+
+        export_dance(out, sk.parents, poses, fps=60.0, names=sk.names, audio=wav,
+                     audio_start=motion.t0, captions=caption, size=size, force=args.force)
+    tempo = 60.0 / np.median(np.diff(song.beats))
+    print(f"demo: made a {args.bpm:g} BPM tune, tracked {len(song.beats)} beats "
+          f"({tempo:.0f} BPM), {style_note}; {len(figures)} figures; "
+          f"rendered {len(poses) / 60.0:.1f} s in {time.time() - t0:.0f} s")
+    print(f"demo: the video is {Path(out).resolve()}")
     return 0
