@@ -194,7 +194,8 @@ class MotionGenerator:
     method: ``"mlpg"`` (default) or ``"thesis"``.
     variation: scale of the random variation (0 = the mean performance).
     static_std: (m, rad) standard deviation of the mean-trajectory (static) stream inside
-        figures; loosened ×``boundary_loosen`` within half a beat of each boundary.
+        figures; loosened ×``boundary_loosen`` within half a beat of each boundary.  Tight by
+        default (``bench/motion.py``: looser targets smooth the steps away and lower the BAS).
     floor_radius: metres from the centre beyond which the dancer is steered back.
     foot_lock: plant the feet (root correction against foot slip) and keep them on the floor.
     seed: random seed.
@@ -202,7 +203,7 @@ class MotionGenerator:
 
     def __init__(self, skeleton, models: dict[str, FigureMotion], fps: float = 60.0,
                  method: str = "mlpg", variation: float = 1.0,
-                 static_std: tuple[float, float] = (0.02, 0.05), boundary_loosen: float = 20.0,
+                 static_std: tuple[float, float] = (0.002, 0.004), boundary_loosen: float = 20.0,
                  floor_radius: float = 1.5, foot_lock: bool = True, seed: int | None = 0):
         if method not in ("mlpg", "thesis"):
             raise ValueError(f"method must be 'mlpg' or 'thesis', got {method!r}")
@@ -427,8 +428,8 @@ def foot_joints(skeleton) -> dict[str, list[int]]:
             for side in ("Left", "Right")}
 
 
-def plant_feet(skeleton, angles: np.ndarray, fps: float, contact_margin: float = 0.04,
-               contact_speed: float = 1.0, smooth: float = 1.0) -> np.ndarray:
+def plant_feet(skeleton, angles: np.ndarray, fps: float, contact_margin: float = 0.06,
+               contact_speed: float = 1.5, smooth: float = 1.0) -> np.ndarray:
     """Put the feet on the floor and stop the support foot from sliding, by moving the root.
 
     ``angles (T, n_dof)`` → corrected copy.  Height: the root is offset so that the lowest
