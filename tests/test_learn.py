@@ -264,3 +264,16 @@ def test_span_end_off_the_grid_still_decodes(trained):
         segs = model.choreograph(test[0].X, p.beats, p.beat_in_bar, p.style, sc, seed=0,
                                  start=0, end=end + 1)
         assert segs and segs[-1].end_beat == end
+
+
+def test_given_segmentation_decodes_labels_only(trained):
+    model, test = trained
+    s = test[0]
+    p = s.perf
+    seg = np.array([f.start_beat for f in p.figures] + [p.figures[-1].end_beat])
+    lat = model.lattice(s.X, p.beats, p.beat_in_bar, p.style, 0, int(seg[-1]), segments=seg)
+    for sc in SCENARIOS:
+        out = lat.decode(sc, np.random.default_rng(0), model.groups(lat.labels))
+        assert [g.start_beat for g in out] == list(seg[:-1])
+    best = lat.decode("best", np.random.default_rng(0))
+    assert [g.label for g in best] == [f.label for f in p.figures]

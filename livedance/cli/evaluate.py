@@ -31,6 +31,9 @@ def register(sub):
                                                    "histogram (Fig. 6.6) and style confusion PNGs")
     p.add_argument("--oracle-style", action="store_true",
                    help="choreograph with the true style (isolates the figure models)")
+    p.add_argument("--segmentation", choices=["free", "reference"], default="free",
+                   help="free: decode figure boundaries on the beat lattice (default); "
+                        "reference: the expert's boundaries are given (the thesis' setting)")
     p.add_argument("--jobs", type=int, default=2, help="processes for features and training (2)")
     p.add_argument("--force", action="store_true", help="overwrite output files")
     p.set_defaults(func=run)
@@ -60,7 +63,8 @@ def run(args) -> int:
     with tqdm(total=args.folds, desc="evaluating", unit="fold", leave=False) as bar:
         songs = load_training_songs(args.corpus, args.jobs, bar)
         res = ev.cross_validate(songs, args.folds, args.seed, progress=lambda k: bar.update(1),
-                                oracle_style=args.oracle_style, n_jobs=args.jobs)
+                                oracle_style=args.oracle_style, n_jobs=args.jobs,
+                                segmentation=args.segmentation)
     pairs = res.pop("_pairs")
     print(ev.format_report(res))
     if js:

@@ -277,19 +277,9 @@ def beat_frames(beats: np.ndarray, idx: np.ndarray, fps: float) -> np.ndarray:
     return np.array([int(round(beat_time(beats, float(i)) * fps)) for i in idx], dtype=int)
 
 
-def build_lattice(X: np.ndarray, fps: float, beats: np.ndarray, meter: int,
-                  start: int, end: int, offsets: set[int], labels: list[str],
-                  measure, choreo, acoustic_weight: float) -> Lattice:
-    """Lattice for beats ``start..end`` (end exclusive) of a song with features ``X (T, d)``.
-
-    Nodes are :func:`boundaries` with in-bar ``offsets``.  ``measure``: fitted
-    :class:`~livedance.learn.measure.MeasureModels`; ``choreo``: fitted
-    :class:`~livedance.learn.choreo.ChoreographyModel`; ``labels``: the style's figures.
-    """
-    nodes = boundaries(meter, start, end, offsets)
-    ci = choreo.index(labels)
-    durations = choreo.durations_
-    dur_pos = {int(d): k for k, d in enumerate(durations)}
+def _segments(nodes: np.ndarray, durations: np.ndarray, usable: np.ndarray):
+    """Segment start/end node indices and length index of every allowed (usable) length."""
+    dur_pos = {int(d): k for k, d in enumerate(durations) if usable[k]}
     pa, pe, pd = [], [], []
     for a in range(len(nodes)):
         for e in range(a + 1, len(nodes)):
@@ -300,13 +290,36 @@ def build_lattice(X: np.ndarray, fps: float, beats: np.ndarray, meter: int,
                 pa.append(a)
                 pe.append(e)
                 pd.append(dur_pos[dist])
-    pa, pe, pd = (np.array(v, dtype=int) for v in (pa, pe, pd))
-    # keep only lengths some figure of this style can take (else the end may look reachable
-    # through a length no figure has)
-    usable = np.isfinite(choreo.log_dur_[ci]).any(axis=0)
-    if len(pd):
-        keep = usable[pd]
-        pa, pe, pd = pa[keep], pe[keep], pd[keep]
+    return tuple(np.array(v, dtype=int) for v in (pa, pe, pd))
+
+
+def build_lattice(X: np.ndarray, fps: float, beats: np.ndarray, meter: int,
+                  start: int, end: int, offsets: set[int], labels: list[str],
+                  measure, choreo, acoustic_weight: float,
+                  segments: np.ndarray | None = None) -> Lattice:
+    """Lattice for beats ``start..end`` (end exclusive) of a song with features ``X (T, d)``.
+
+    Nodes are :func:`boundaries` with in-bar ``offsets``.  ``measure``: fitted
+    :class:`~livedance.learn.measure.MeasureModels`; ``choreo``: fitted
+    :class:`~livedance.learn.choreo.ChoreographyModel`; ``labels``: the style's figures.
+    ``segments``: given boundary beats (the thesis' setting, where the measure segmentation
+    is common to analysis and synthesis): then the only segments join consecutive boundaries
+    and the length term is dropped (it is not a choice).
+    """
+    ci = choreo.index(labels)
+    log_dur = choreo.log_dur_[ci]
+    if segments is not None:
+        nodes = np.asarray(segments, dtype=int)
+        dists = np.diff(nodes)
+        durations = np.unique(dists)
+        pa = np.arange(len(nodes) - 1)
+        pe = pa + 1
+        pd = np.searchsorted(durations, dists)
+        log_dur = np.zeros((len(labels), len(durations)))
+    else:
+        nodes = boundaries(meter, start, end, offsets)
+        durations = choreo.durations_
+        pa, pe, pd = _segments(nodes, durations, np.isfinite(log_dur).any(axis=0))
     frames = beat_frames(beats, nodes, fps)
     frames = np.clip(frames, 0, max(len(X), 1))
     N = len(labels)
@@ -327,7 +340,7 @@ def build_lattice(X: np.ndarray, fps: float, beats: np.ndarray, meter: int,
     T = T - np.logaddexp.reduce(T, axis=1, keepdims=True)
     I = choreo.log_init_[ci]
     I = I - np.logaddexp.reduce(I)
-    lat = Lattice(labels, nodes, pa, pe, pd, ac, T, I, choreo.log_dur_[ci], durations)
+    lat = Lattice(labels, nodes, pa, pe, pd, ac, T, I, log_dur, durations)
     if getattr(choreo, "order", 2) == 3:
         lat.log_tri = choreo.log_trigram(ci, T, I)
     return lat

@@ -78,11 +78,16 @@ class Assessor:
 
 def cross_validate(songs: list[SongData], folds: int = 5, seed: int = 0,
                    scenarios: tuple[str, ...] = SCENARIOS, config: dict | None = None,
-                   progress=None, oracle_style: bool = False, n_jobs: int = 1) -> dict:
+                   progress=None, oracle_style: bool = False, n_jobs: int = 1,
+                   segmentation: str = "free") -> dict:
     """Run the §6.4 evaluation; returns a JSON-ready dict (see :func:`format_report`).
 
     ``oracle_style``: choreograph with the true style instead of the classifier's (isolates
-    the figure models from style errors); ``n_jobs``: processes per fold's training.
+    the figure models from style errors); ``n_jobs``: processes per fold's training;
+    ``segmentation``: ``"free"`` (the decoder places the figure boundaries on the beat
+    lattice) or ``"reference"`` (the expert's boundaries are given and only the labels are
+    decoded — the thesis' setting, where measures are segmented for both analysis and
+    synthesis).
     """
     from livedance.learn.exchange import ExchangeableFigures
     from livedance.learn.model import DEFAULT_CONFIG
@@ -130,7 +135,11 @@ def cross_validate(songs: list[SongData], folds: int = 5, seed: int = 0,
                    "style_confidence": round(conf, 3), "fold": int(k),
                    "measures": int(len(mstarts)), "penalty": {}}
             if model.style_labels(st):
-                lat = model.lattice(s.X, p.beats, p.beat_in_bar, st, ref[0][1], end)
+                segs_ref = None
+                if segmentation == "reference":
+                    segs_ref = np.array([b for _, b, _ in ref] + [end])
+                lat = model.lattice(s.X, p.beats, p.beat_in_bar, st, ref[0][1], end,
+                                    segments=segs_ref)
             else:
                 lat = None
             for sc in scenarios:
@@ -150,6 +159,7 @@ def cross_validate(songs: list[SongData], folds: int = 5, seed: int = 0,
         if progress:
             progress(k)
     result = {"folds": folds, "seed": seed, "n_songs": len(songs), "oracle_style": oracle_style,
+              "segmentation": segmentation,
               "unit": "measure (bar of meter beats from the reference's first figure)",
               "scenarios": {}, "per_song": per_song,
               "train_seconds_per_fold": [round(x, 2) for x in train_times],
@@ -178,7 +188,9 @@ def cross_validate(songs: list[SongData], folds: int = 5, seed: int = 0,
 def format_report(res: dict) -> str:
     """The evaluation table as text."""
     lines = [f"cross-validation: {res['folds']} folds by piece, {res['n_songs']} pieces; "
-             f"unit = {res['unit']}",
+             f"unit = {res['unit']}; style = "
+             f"{'true' if res.get('oracle_style') else 'classified'}; figure boundaries = "
+             f"{res.get('segmentation', 'free')}",
              f"{'scenario':<13}{'L0':>6}{'L1':>6}{'L2':>6}{'L3':>6}{'L0-L2 %':>9}"
              f"{'penalty':>9}{'per measure':>13}"]
     for sc, r in res["scenarios"].items():

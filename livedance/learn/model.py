@@ -195,13 +195,15 @@ class DanceModel:
         return st, conf
 
     def lattice(self, X: np.ndarray, beats: np.ndarray, beat_in_bar: np.ndarray, style: str,
-                start: int = 0, end: int | None = None):
+                start: int = 0, end: int | None = None, segments: np.ndarray | None = None):
+        """Decoding lattice of a song (``segments``: given boundary beats, see
+        :func:`~livedance.learn.decode.build_lattice`)."""
         labels = self.style_labels(style)
         meter = self.meters.get(style) or (int(np.max(beat_in_bar)) if len(beat_in_bar) else 4)
         offsets = set(self.positions.get(meter, [0]))
         end = len(beats) if end is None else end
         return build_lattice(X, self.fps, beats, meter, start, end, offsets, labels,
-                             self.measure, self.choreo, self.config["acoustic_weight"])
+                             self.measure, self.choreo, self.config["acoustic_weight"], segments)
 
     def choreograph(self, X: np.ndarray, beats: np.ndarray, beat_in_bar: np.ndarray, style: str,
                     scenario: str = "best", seed: int = 0, start: int | None = None,
