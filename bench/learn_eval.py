@@ -2,8 +2,9 @@
 
     python bench/learn_eval.py [--folds 5] [--data ../shared/data]
 
-Prints the L0–L3 table per scenario for (a) the full pipeline (classified style) and (b) the
-true style, each scenario's penalty as a ratio of the only-transition baseline measured in the
+Prints the L0–L3 table per scenario for (a) the full pipeline (classified style), (b) the
+true style and (c) the true style with the expert's figure boundaries given (the thesis'
+setting), each scenario's penalty as a ratio of the only-transition baseline measured in the
 same run, and the style accuracy with the MFCC-only classifier (thesis) against the
 MFCC + rhythm default and the majority-class baseline.
 """
@@ -52,6 +53,11 @@ def main() -> int:
     print("\n== true style (figure models alone) ==")
     print(format_report(oracle))
     print("penalty / only-transition penalty:", ratios(oracle))
+    given = cross_validate(songs, a.folds, a.seed, oracle_style=True, n_jobs=2,
+                           segmentation="reference")
+    print("\n== true style, expert's figure boundaries given (thesis setting) ==")
+    print(format_report(given))
+    print("penalty / only-transition penalty:", ratios(given))
     mfcc_only = cross_validate(songs, a.folds, a.seed, scenarios=("best",),
                                config={"style_rhythm_weight": 0.0}, n_jobs=2)
     styles = [s.perf.style for s in songs]
