@@ -55,8 +55,9 @@ def song_features(path: str | os.PathLike, kinds: tuple[str, ...] = ("cscc", "mf
                   sr: int = SR) -> dict[str, np.ndarray]:
     """Frames of an audio file per kind (``"cscc"``, ``"mfcc"``), from the cache when present."""
     from livedance.audio.io import load_audio
+    from livedance.errors import check_readable_file
 
-    p = Path(path)
+    p = check_readable_file(path)
     cdir = cache_dir()
     out: dict[str, np.ndarray] = {}
     missing = []
