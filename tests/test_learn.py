@@ -112,8 +112,6 @@ def test_dance_figure_states_from_saturation_and_generation():
     assert h.n_states_[0] == 4
     curve = h.curves_[0]
     assert curve[2] > curve[1] > curve[0]
-    g = h.generate("C-1", 40, np.random.default_rng(0))
-    assert g.shape == (40, 3) and g[0, 0] < 2 and g[-1, 0] > 13
     mt = mean_trajectory([np.linspace(0, 1, 10)[:, None], np.linspace(0, 1, 30)[:, None]])
     assert mt.shape == (20, 1) and np.allclose(mt[:, 0], np.linspace(0, 1, 20))
 
@@ -209,26 +207,38 @@ def test_model_file_roundtrip_and_validation(trained, tmp_path):
         load_model(other)
 
 
-def test_figure_motion_from_dance_models(tmp_path):
+def test_motion_models_survive_the_model_file(tmp_path):
+    """H^d trained on grid features maps back to generator figures, also after save/load."""
+    from livedance.motion.skeleton import canonical_skeleton
+    from livedance.motion.synthesize import FRAMES_PER_BEAT, MotionGenerator, dance_features
+
     rng = np.random.default_rng(5)
+    sk = canonical_skeleton()
     songs = synthetic_songs(n_songs=2, figures_per_song=6, seed=3)
-    # a posture trajectory per figure: a ramp on channel 0, its [Δ, Δ²] as features
     trajs, feats = {}, {}
+    n = 4 * FRAMES_PER_BEAT
     for k, lab in enumerate(["C-1", "C-2"]):
         for _ in range(3):
-            x = np.linspace(0, 1 + k, 30)[:, None] * np.ones((1, 4)) + 0.01 * rng.normal(
-                size=(30, 4))
-            d = np.gradient(x, axis=0)
+            x = np.zeros((n, sk.n_dof))
+            x[:, 1] = sk.hip_height() + 0.02 * np.sin(np.linspace(0, 8 * np.pi, n))
+            x[:, 10] = (k + 1) * 0.3 * np.sin(np.linspace(0, 4 * np.pi, n))
+            x += 0.001 * rng.normal(size=x.shape)
             trajs.setdefault(lab, []).append(x)
-            feats.setdefault(lab, []).append(np.hstack([d, np.gradient(d, axis=0)]))
+            feats.setdefault(lab, []).append(dance_features(x))
     model = train_model(songs, {"hd_components": 3}, dance_features=feats,
                         dance_trajectories=trajs)
-    m = model.figure_motion("C-2", 45, np.random.default_rng(0))
-    assert m.shape == (45, 4)
-    assert m[0, 0] == pytest.approx(0.0, abs=0.2) and m[-1, 0] == pytest.approx(2.0, abs=0.2)
+    model.info["skeleton"] = sk.to_dict()
     save_model(model, tmp_path / "hd.ldm")
     again = load_model(tmp_path / "hd.ldm")
-    assert np.allclose(again.figure_motion("C-2", 45), model.figure_motion("C-2", 45))
+    mo, ma = model.motions(), again.motions()
+    assert set(mo) == {"C-1", "C-2"} and mo["C-1"].n_beats == 4
+    for lab in mo:
+        np.testing.assert_allclose(ma[lab].means, mo[lab].means)
+        np.testing.assert_allclose(ma[lab].mean_traj, mo[lab].mean_traj)
+    beats = np.arange(0, 10, 0.5)
+    out = MotionGenerator(again.skeleton(), ma, variation=0.0).generate(
+        [("C-1", 0, 4), ("C-2", 4, 4)], beats)
+    assert out.angles.shape == (240, sk.n_dof) and np.isfinite(out.angles).all()
 
 
 def test_trigram_token_passing_equals_viterbi_on_a_bigram(trained):

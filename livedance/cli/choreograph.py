@@ -39,40 +39,17 @@ def register(sub):
 
 def run(args) -> int:
     from livedance.cli.classify import load
-    from livedance.errors import LivedanceError, atomic_write_bytes
-    from livedance.learn.beatsource import track_beats, with_meter
-    from livedance.learn.features import SR, song_features
-    from livedance.learn.model import segments_to_json, song_matrix
+    from livedance.errors import atomic_write_bytes
+    from livedance.learn.song import analyse_song, choreograph_song, choreography_document
 
     out = output_path(args.output, args.force) if args.output else None
     model = load(args.model)
-    feats = song_features(args.song, ("cscc", "mfcc"), SR)
-    from livedance.audio.io import load_audio
-
-    y, sr = load_audio(args.song, sr=SR)
-    beats, beat_in_bar = track_beats(y, sr)
-    if args.style:
-        if args.style not in model.style.styles_:
-            raise LivedanceError(f"--style {args.style}: the model knows "
-                                 f"{', '.join(model.style.styles_)}")
-        style, conf = args.style, 1.0
-    else:
-        style, conf = model.classify(feats["mfcc"], beats, beat_in_bar)
-    beat_in_bar = with_meter(beat_in_bar, model.meters.get(style, int(beat_in_bar.max())))
-    X = song_matrix(feats["cscc"], model.config["pool"])
-    segs = model.choreograph(X, beats, beat_in_bar, style, args.scenario, args.seed)
-    if not segs:
-        raise LivedanceError(f"{args.song}: too few beats to place a figure")
-    from livedance.data.corpus import STYLES
-
-    doc = {"song": str(args.song), "style": style, "style_name": STYLES.get(style, style),
-           "style_confidence": round(conf, 3),
-           "scenario": args.scenario, "seed": args.seed,
-           "figures": segments_to_json(segs, beats)}
-    text = json.dumps(doc, indent=1)
+    song = analyse_song(args.song, model, args.style)
+    figures = choreograph_song(song, model, args.scenario, args.seed)
+    text = json.dumps(choreography_document(song, figures, args.scenario, args.seed), indent=1)
     if out:
         atomic_write_bytes(out, (text + "\n").encode())
-        print(f"{out}: {len(segs)} figures, style {style}, scenario {args.scenario}")
+        print(f"{out}: {len(figures)} figures, style {song.style}, scenario {args.scenario}")
     else:
         print(text)
     return 0

@@ -47,7 +47,7 @@ def run(args) -> int:
     from livedance.audio.io import write_audio
     from livedance.audio.synth import make_tune
     from livedance.cli.classify import load
-    from livedance.cli.render import dance_song, model_skeleton, parse_size
+    from livedance.cli.render import dance_song, parse_size
     from livedance.errors import LivedanceError
     from livedance.learn.model import display_label
     from livedance.learn.song import analyse_song, choreograph_song
@@ -77,7 +77,7 @@ def run(args) -> int:
         start = figures[0]["start_s"]
         motion = dance_song(song, model, figures, "mlpg", 0.5, args.seed, 60.0, start,
                             args.seconds)
-        sk = model_skeleton(model)
+        sk = model.skeleton()
         poses = sk.fk(motion.angles)
         bar = song.beat_in_bar
 

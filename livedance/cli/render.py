@@ -55,14 +55,6 @@ def parse_size(text: str) -> tuple[int, int]:
     return w, h
 
 
-def model_skeleton(model):
-    """The skeleton the model's motion was learned on (stored at training), else canonical."""
-    from livedance.motion.skeleton import Skeleton, canonical_skeleton
-
-    d = model.info.get("skeleton") if isinstance(model.info, dict) else None
-    return Skeleton.from_dict(d) if d else canonical_skeleton()
-
-
 def dance_song(song, model, figures: list[dict], method: str = "mlpg", variation: float = 0.5,
                seed: int = 0, fps: float = 60.0, start: float = 0.0,
                duration: float | None = None):
@@ -73,12 +65,12 @@ def dance_song(song, model, figures: list[dict], method: str = "mlpg", variation
     """
     from livedance.errors import LivedanceError
     from livedance.learn.model import label_key
-    from livedance.motion.synthesize import MotionGenerator, motions_from_dance_models
+    from livedance.motion.synthesize import MotionGenerator
 
     if model.dance is None:
         raise LivedanceError("the model has no dance-figure (motion) models; retrain it with "
                              "motion capture")
-    motions = motions_from_dance_models(model.dance)
+    motions = model.motions()
     keys = [label_key(f["label"], song.style) for f in figures]
     if not any(k in motions for k in keys):
         have = sorted({k.split("-")[0] for k in motions})
@@ -94,7 +86,7 @@ def dance_song(song, model, figures: list[dict], method: str = "mlpg", variation
                              f"{figures[-1]['end_s']:g} s)")
     sel = [(k, f["start_beat"], f["n_beats"]) for k, f in zip(keys, figures)
            if f["end_s"] > t_a and f["start_s"] < t_b]
-    gen = MotionGenerator(model_skeleton(model), motions, fps=fps, method=method,
+    gen = MotionGenerator(model.skeleton(), motions, fps=fps, method=method,
                           variation=variation, seed=seed)
     return gen.generate(sel, song.beats, t_start=t_a, t_end=t_b)
 
@@ -128,7 +120,7 @@ def run(args) -> int:
     figures = choreograph_song(song, model, args.scenario, args.seed)
     motion = dance_song(song, model, figures, args.method, args.variation, args.seed,
                         args.fps, args.start, args.duration)
-    sk = model_skeleton(model)
+    sk = model.skeleton()
     poses = sk.fk(motion.angles)
     bar = song.beat_in_bar
     n_b = len(song.beats)

@@ -109,25 +109,3 @@ class DanceFigureModels:
 
     def model(self, label: str) -> LeftToRightHMM:
         return self.models_[self.labels_.index(label)]
-
-    def generate(self, label: str, n_frames: int, rng: np.random.Generator | None = None,
-                 oversample: int = 4) -> np.ndarray:
-        """Feature frames ``(n_frames, d)`` along the states (§6.3.2, eq. 6.17).
-
-        ``K·n_frames`` frames are shared among the states in proportion to their expected
-        durations, drawn from each state's Gaussian (its mean when ``rng`` is None), and
-        averaged back down by ``K = oversample``.
-        """
-        m = self.model(label)
-        K = max(1, int(oversample))
-        total = n_frames * K
-        dur = m.expected_durations()
-        share = np.floor(total * dur / dur.sum()).astype(int)
-        share[-1] += total - share.sum()
-        states = np.repeat(np.arange(m.n_states), share)
-        mu = m.means_[states, 0]
-        if rng is not None:
-            L = np.linalg.cholesky(m.covars_[:, 0])
-            z = rng.standard_normal(mu.shape)
-            mu = mu + np.einsum("tij,tj->ti", L[states], z)
-        return mu.reshape(n_frames, K, -1).mean(axis=1)

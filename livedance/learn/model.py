@@ -168,24 +168,19 @@ class DanceModel:
         """``(N, N)`` bool exchangeable indicator restricted to ``labels``."""
         return np.array([[self.exchange.exchangeable(a, b) for b in labels] for a in labels])
 
-    def figure_motion(self, label: str, n_frames: int, rng: np.random.Generator | None = None
-                      ) -> np.ndarray:
-        """Pose frames ``(n_frames, n_dof)`` for one figure (thesis §6.3.2).
+    def motions(self) -> dict:
+        """``label key → FigureMotion`` for :class:`livedance.motion.synthesize.MotionGenerator`
+        (H^d mapped back from its principal components); empty without motion models."""
+        from livedance.motion.synthesize import motions_from_dance_models
 
-        The figure's mean trajectory, time-normalised to ``n_frames``, plus the first
-        differences generated along H^d's states (eq. 6.17, oversampled ×4), mapped back from
-        the principal components.  Frames are in :func:`livedance.motion.features.to_model`
-        representation at ``info["hd_fps"]`` Hz (convert with ``from_model``).
-        """
-        from livedance.learn.exchange import resample_rows
+        return motions_from_dance_models(self.dance) if self.dance is not None else {}
 
-        d = self.dance
-        if d is None or label not in d.labels_:
-            raise KeyError(f"no dance-figure model for {label!r}")
-        g = d.generate(label, n_frames, rng)  # (n, k) principal components
-        full = (g @ d.components_) * d.feature_scale_ + d.feature_mean_  # [Δf, Δ²f]
-        mean = resample_rows(d.mean_traj_[d.labels_.index(label)], n_frames)
-        return mean + full[:, : mean.shape[1]]
+    def skeleton(self):
+        """The skeleton the motion was learned on (stored at training), else the canonical."""
+        from livedance.motion.skeleton import Skeleton, canonical_skeleton
+
+        d = self.info.get("skeleton") if isinstance(self.info, dict) else None
+        return Skeleton.from_dict(d) if d else canonical_skeleton()
 
     def classify(self, mfcc: np.ndarray, beats: np.ndarray | None = None,
                  beat_in_bar: np.ndarray | None = None) -> tuple[str, float]:

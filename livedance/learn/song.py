@@ -39,10 +39,10 @@ def analyse_song(path: str | os.PathLike, model, style: str | None = None) -> So
     """Decode ``path`` and compute its beats, features and style for ``model``."""
     from livedance.audio.io import load_audio
     from livedance.learn.beatsource import track_beats, with_meter
-    from livedance.learn.features import SR, compute_features
+    from livedance.learn.features import SR, song_features
 
     y, sr = load_audio(path, sr=SR)
-    feats = compute_features(y, sr, ("cscc", "mfcc"))
+    feats = song_features(path, ("cscc", "mfcc"), SR)  # cached by file content
     beats, beat_in_bar = track_beats(y, sr)
     if style:
         if style not in model.style.styles_:
