@@ -1,0 +1,518 @@
+"""Beat, tempo and bar-line tracking: a bar-pointer state space, online and offline.
+
+The model (after Krebs, Böck & Widmer 2015, "An efficient state-space model for joint tempo and
+meter tracking") is a hidden Markov model whose state is *(meter, beat in bar, tempo, position
+in beat)*: meters 3 and 4; tempo is a beat interval of ``N`` frames (log-spaced integers between
+``min_bpm`` and ``max_bpm``); the position advances one frame per frame, and only when it wraps
+onto the next beat may the tempo change (probability ``exp(-lambda |N/N' - 1|)``, plus a small
+floor so that a sudden tempo step can be followed) and, at a bar line, the meter
+(``meter_change``).  Observations are the onset cues of :class:`~livedance.audio.onset.OnsetFeatures`:
+
+* on the first ``1/obs_lambda`` of a beat the broadband flux is expected high (likelihood ratio
+  ``(1 + z)^beat_gain`` against the rest, with ``z`` the flux over its recent mean);
+* on a downbeat, in addition, low-band flux (kick, bass) is expected high, and
+  ``harm_window`` frames after it the harmonic-change cue (chords change on bar lines).
+
+:class:`OnlineBeatTracker` filters the state forward (strictly causal) and reports after every
+block the beats so far, the predicted next beat and downbeat, tempo, position in bar, meter and
+a confidence.  :class:`OfflineBeatTracker` decodes the whole file with Viterbi.  Everything is
+vectorised over the states; transitions are a shift plus a small ``tempi x tempi`` matrix at
+beat boundaries, so the cost per frame is ``O(states)``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from livedance.audio.onset import ANALYSIS_SR, OnsetFeatures
+
+__all__ = [
+    "BarStateSpace",
+    "BeatEvent",
+    "BeatReport",
+    "BeatResult",
+    "ObservationModel",
+    "OfflineBeatTracker",
+    "OnlineBeatTracker",
+]
+
+
+# --------------------------------------------------------------------------- state space
+class BarStateSpace:
+    """States of the bar pointer, laid out so that positions of one (meter, beat, tempo) are
+    contiguous.
+
+    Attributes (all ``(n_states,)`` unless stated): ``meter``, ``beat`` (0-based beat in bar),
+    ``tempo`` (index into ``intervals``), ``pos`` (frames since the beat), ``since_bar``
+    (frames since the bar line); ``intervals`` ``(n_tempi,)`` beat intervals in frames;
+    ``first[m]``/``last[m]`` ``(m, n_tempi)`` state indices of position 0 / last position of
+    each beat of meter ``m``.
+    """
+
+    def __init__(self, fps: float, min_bpm: float, max_bpm: float, n_tempi: int | None,
+                 meters: tuple[int, ...] = (3, 4)):
+        lo = int(np.floor(60.0 * fps / max_bpm))
+        hi = int(np.ceil(60.0 * fps / min_bpm))
+        iv = np.arange(lo, hi + 1)
+        if n_tempi is not None and n_tempi < len(iv):
+            iv = np.unique(np.round(np.geomspace(lo, hi, n_tempi)).astype(int))
+        self.fps = fps
+        self.intervals = iv
+        self.meters = tuple(meters)
+        K = len(iv)
+        meter, beat, tempo, pos, since = [], [], [], [], []
+        self.first: dict[int, np.ndarray] = {}
+        self.last: dict[int, np.ndarray] = {}
+        off = 0
+        for m in self.meters:
+            first = np.zeros((m, K), dtype=np.int64)
+            last = np.zeros((m, K), dtype=np.int64)
+            for b in range(m):
+                for k, n in enumerate(iv):
+                    first[b, k] = off
+                    last[b, k] = off + n - 1
+                    meter.append(np.full(n, m))
+                    beat.append(np.full(n, b))
+                    tempo.append(np.full(n, k))
+                    pos.append(np.arange(n))
+                    since.append(b * n + np.arange(n))
+                    off += n
+            self.first[m] = first
+            self.last[m] = last
+        self.meter = np.concatenate(meter)
+        self.beat = np.concatenate(beat)
+        self.tempo = np.concatenate(tempo)
+        self.pos = np.concatenate(pos)
+        self.since_bar = np.concatenate(since)
+        self.n_states = off
+        self.nonfirst = np.nonzero(self.pos > 0)[0]
+        self.interval_of_state = iv[self.tempo]
+
+    def bpm(self, tempo_index) -> np.ndarray:
+        return 60.0 * self.fps / self.intervals[tempo_index]
+
+
+def tempo_transition(intervals: np.ndarray, lam: float, floor: float) -> np.ndarray:
+    """Row-stochastic ``(K, K)`` tempo change matrix at a beat boundary."""
+    ratio = intervals[None, :] / intervals[:, None]
+    T = np.exp(-lam * np.abs(ratio - 1.0))
+    T /= T.sum(axis=1, keepdims=True)
+    T = (1.0 - floor) * T + floor / len(intervals)
+    return T
+
+
+# --------------------------------------------------------------------------- observations
+def gamma_log_ratio(u: np.ndarray, k1: float, th1: float, k0: float, th0: float,
+                    eps: float = 0.01) -> np.ndarray:
+    """``log Gamma(u; k1, th1) - log Gamma(u; k0, th0)`` for ``u >= 0`` (clipped at ``eps``)."""
+    from scipy.special import gammaln
+
+    u = np.maximum(u, eps)
+    return ((k1 - k0) * np.log(u) - u / th1 + u / th0 - gammaln(k1) + gammaln(k0)
+            - k1 * np.log(th1) + k0 * np.log(th0))
+
+
+class ObservationModel:
+    """Per-frame likelihoods of the three onset cues for every state.
+
+    Each cue is normalised causally, ``u = log(1 + x / (mean + floor))`` with ``mean`` its
+    exponential running mean over ``norm_seconds`` before the frame, and modelled by a Gamma
+    density per state class; the state likelihood is the density ratio raised to ``weight``
+    (< 1 because neighbouring frames are not independent).  The densities ``GAMMA`` (shape,
+    scale) were measured with this front end on the ChoreoNet ballroom music and the three
+    tutorial clips (never on GTZAN): broadband flux on non-beat / beat frames, low-band flux on
+    other beats / downbeats, harmonic change elsewhere / ``harm_lag`` frames after a bar line.
+    Proper densities matter: a ratio that is never below 1 would reward any hypothesis with
+    more beats or bars (double tempo, meter 3).
+    """
+
+    GAMMA = {
+        "flux": ((1.4, 0.32), (4.5, 0.32)),  # non-beat, beat
+        "low": ((0.7, 0.55), (1.4, 0.61), (2.3, 0.63)),  # non-beat, other beat, downbeat
+        "harm": ((0.5, 0.10), (0.95, 0.10)),  # elsewhere, harm_lag frames after a bar line
+    }
+
+    def __init__(self, space: BarStateSpace, fps: float, obs_lambda: float = 16.0,
+                 beat_gain: float = 0.5, down_gain: float = 0.5, harm_gain: float = 0.5,
+                 low_gain: float = 1.0, harm_lag: int = 12, norm_seconds: float = 3.0,
+                 floors: tuple[float, float, float] = (0.5, 0.1, 0.02)):
+        self.space = space
+        self.beat_gain = beat_gain
+        self.down_gain = down_gain
+        self.harm_gain = harm_gain
+        self.low_gain = low_gain
+        width = np.maximum(1, np.round(space.interval_of_state / obs_lambda)).astype(int)
+        is_beat = space.pos < width
+        self.cls = np.where(is_beat, np.where(space.beat == 0, 2, 1), 0).astype(np.int64)
+        self.harm_idx = np.nonzero(space.since_bar == harm_lag)[0]
+        self.alpha = 1.0 / max(1.0, norm_seconds * fps)
+        self.floors = np.asarray(floors, dtype=np.float64)
+        self.reset()
+
+    def reset(self) -> None:
+        self._mean: np.ndarray | None = None
+
+    def normalise(self, F: np.ndarray) -> np.ndarray:
+        """Causal running normalisation of cues ``(n, 3)`` → ``z`` ``(n, 3)`` (streaming).
+
+        Each frame is divided by the exponential mean of the frames *before* it plus a floor.
+        """
+        from scipy.signal import lfilter
+
+        F = np.asarray(F, dtype=np.float64)
+        if len(F) == 0:
+            return F.copy()
+        a = self.alpha
+        m0 = np.zeros(F.shape[1]) if self._mean is None else self._mean
+        y = lfilter([a], [1.0, -(1.0 - a)], F, axis=0, zi=((1.0 - a) * m0)[None, :])[0]
+        before = np.vstack([m0[None, :], y[:-1]])
+        self._mean = y[-1].copy()
+        return F / (before + self.floors[None, :])
+
+    def likelihoods(self, z: np.ndarray) -> np.ndarray:
+        """Per frame: likelihood of a non-beat, beat, downbeat state and the harmonic factor
+        → ``(n, 4)`` (relative to a non-beat state)."""
+        u = np.log1p(z)
+        g = self.GAMMA
+        lf = gamma_log_ratio(u[:, 0], *g["flux"][1], *g["flux"][0])
+        llb = gamma_log_ratio(u[:, 1], *g["low"][1], *g["low"][0])
+        lld = gamma_log_ratio(u[:, 1], *g["low"][2], *g["low"][1])
+        lb = self.beat_gain * (lf + self.low_gain * llb)
+        ld = lb + self.down_gain * lld
+        lh = self.harm_gain * gamma_log_ratio(u[:, 2], *g["harm"][1], *g["harm"][0])
+        out = np.exp(np.clip(np.stack([np.zeros(len(z)), lb, ld, lh], axis=1), -50, 50))
+        return out
+
+    def frame(self, lk: np.ndarray) -> np.ndarray:
+        """State likelihood ``(n_states,)`` from one row of :meth:`likelihoods`."""
+        L = lk[:3][self.cls]
+        L[self.harm_idx] *= lk[3]
+        return L
+
+
+# --------------------------------------------------------------------------- results
+@dataclass
+class BeatEvent:
+    """A beat found online: ``time`` (s), ``beat_in_bar`` (1 = downbeat), ``bpm``, ``meter``."""
+
+    time: float
+    beat_in_bar: int
+    bpm: float
+    meter: int
+
+
+@dataclass
+class BeatReport:
+    """The online tracker's view after a block.
+
+    ``time``: stream time (s) up to which audio has been analysed; ``beats``/``beat_in_bar``:
+    all beats so far; ``next_beat``/``next_downbeat``: predicted times (s, ``nan`` before lock);
+    ``bpm``; ``position``: current position in the bar in beats (0 ≤ position < meter, 0 = on
+    the downbeat); ``meter``; ``confidence`` in [0, 1]; ``active``: music is playing.
+    """
+
+    time: float = 0.0
+    beats: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    beat_in_bar: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=int))
+    next_beat: float = float("nan")
+    next_downbeat: float = float("nan")
+    bpm: float = float("nan")
+    position: float = float("nan")
+    meter: int = 4
+    confidence: float = 0.0
+    active: bool = False
+
+
+@dataclass
+class BeatResult:
+    """Whole-signal tracking: ``beats`` (s), ``beat_in_bar`` (1 = downbeat), per-beat ``bpm``,
+    ``meter`` (most frequent), ``onset`` cues ``(n, 3)`` at ``fps``."""
+
+    beats: np.ndarray
+    beat_in_bar: np.ndarray
+    bpm: np.ndarray
+    meter: int
+    onset: np.ndarray
+    fps: float
+
+    @property
+    def downbeats(self) -> np.ndarray:
+        return self.beats[self.beat_in_bar == 1]
+
+    @property
+    def tempo(self) -> float:
+        """Median tempo in BPM (``nan`` without beats)."""
+        if len(self.beats) < 2:
+            return float("nan")
+        return float(60.0 / np.median(np.diff(self.beats)))
+
+
+# --------------------------------------------------------------------------- trackers
+class _BarPointer:
+    """Shared hyper-parameters, state space and observation model."""
+
+    def __init__(self, sr: int = ANALYSIS_SR, fps: float = 50.0, min_bpm: float = 55.0,
+                 max_bpm: float = 215.0, n_tempi: int | None = 48, meters: tuple[int, ...] = (3, 4),
+                 transition_lambda: float = 100.0, tempo_floor: float = 1e-3,
+                 meter_change: float = 1e-6, obs_lambda: float = 16.0, beat_gain: float = 0.5,
+                 down_gain: float = 0.5, harm_gain: float = 0.5, harm_window: int = 12,
+                 norm_seconds: float = 3.0, tempo_prior: float = 0.0,
+                 activity_threshold: float = 0.5, offset: float = 0.02, low_gain: float = 1.0):
+        self.sr = sr
+        self.fps = fps
+        self.min_bpm = min_bpm
+        self.max_bpm = max_bpm
+        self.n_tempi = n_tempi
+        self.meters = tuple(meters)
+        self.transition_lambda = transition_lambda
+        self.tempo_floor = tempo_floor
+        self.meter_change = meter_change
+        self.obs_lambda = obs_lambda
+        self.beat_gain = beat_gain
+        self.down_gain = down_gain
+        self.harm_gain = harm_gain
+        self.harm_window = harm_window
+        self.norm_seconds = norm_seconds
+        self.tempo_prior = tempo_prior
+        self.activity_threshold = activity_threshold
+        self.offset = offset
+        self.low_gain = low_gain
+        self.onset = OnsetFeatures(sr, fps=fps, harm_window=harm_window)
+        self.fps_ = self.onset.fps
+        self.space_ = BarStateSpace(self.fps_, min_bpm, max_bpm, n_tempi, self.meters)
+        self.obs_ = ObservationModel(self.space_, self.fps_, obs_lambda, beat_gain, down_gain,
+                                     harm_gain, low_gain, harm_window, norm_seconds)
+        T = tempo_transition(self.space_.intervals, transition_lambda, tempo_floor)
+        if tempo_prior > 0:
+            # log-normal preference for tempi near 120 BPM, applied at every beat
+            bpm = self.space_.bpm(np.arange(len(self.space_.intervals)))
+            w = np.exp(-0.5 * tempo_prior * np.log2(bpm / 120.0) ** 2)
+            T = T * w[None, :]
+        self.T_ = T
+        sp = self.space_
+        init = 1.0 / sp.interval_of_state  # uniform over tempo and phase
+        self.init_ = init / init.sum()
+        self._build_transitions()
+
+    def _build_transitions(self) -> None:
+        """Stack the first/last states of every beat of every meter, ``(n_beats_total, K)``,
+        and the beat-to-beat source matrix ``M`` (beat b-1 feeds beat b; at a bar line a
+        fraction ``meter_change`` comes from the other meters' last beats)."""
+        sp = self.space_
+        self.first_all_ = np.concatenate([sp.first[m] for m in self.meters])
+        self.last_all_ = np.concatenate([sp.last[m] for m in self.meters])
+        nb = len(self.first_all_)
+        M = np.zeros((nb, nb))
+        src = np.zeros(nb, dtype=np.int64)
+        row = 0
+        bar_ends = []
+        for m in self.meters:
+            bar_ends.append(row + m - 1)
+            row += m
+        row = 0
+        for mi, m in enumerate(self.meters):
+            for b in range(m):
+                r = row + b
+                if b > 0:
+                    M[r, r - 1] = 1.0
+                    src[r] = r - 1
+                else:
+                    own = bar_ends[mi]
+                    src[r] = own
+                    others = [e for j, e in enumerate(bar_ends) if j != mi]
+                    eps = self.meter_change if others else 0.0
+                    M[r, own] = 1.0 - eps
+                    for e in others:
+                        M[r, e] = eps / len(others)
+            row += m
+        self.M_ = M
+        self.src_ = src  # Viterbi: no meter change within a piece
+
+    def _forward_step(self, a: np.ndarray) -> np.ndarray:
+        """One prediction step of the forward filter (sum-product)."""
+        new = np.empty_like(a)
+        new[self.space_.nonfirst] = a[self.space_.nonfirst - 1]
+        new[self.first_all_] = self.M_ @ a[self.last_all_] @ self.T_
+        return new
+
+    def _viterbi_step(self, d: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """One max-product step; returns the new vector and the arg-max source tempo of every
+        first state ``(n_beats_total, K)``."""
+        new = np.empty_like(d)
+        new[self.space_.nonfirst] = d[self.space_.nonfirst - 1]
+        lasts = d[self.last_all_][self.src_]  # (nb, K_from)
+        cand = lasts[:, :, None] * self.T_[None, :, :]
+        arg = cand.argmax(axis=1)
+        new[self.first_all_] = np.take_along_axis(cand, arg[:, None, :], axis=1)[:, 0, :]
+        return new, arg
+
+
+class OnlineBeatTracker(_BarPointer):
+    """Causal beat, downbeat, tempo and meter tracker (forward filtering of the bar pointer).
+
+    Feed blocks with :meth:`process_online` (any size, at ``sr``); each call returns the new
+    :class:`BeatEvent` s and updates :attr:`report`.  :meth:`process` runs a whole signal
+    through the same path (identical beats whatever the block size).  A beat is reported at the
+    frame where the most probable state enters a new beat, at least ``0.6`` beat after the
+    previous one, while music is playing (recent flux above ``activity_threshold``).
+    """
+
+    def __init__(self, sr: int = ANALYSIS_SR, **kwargs):
+        super().__init__(sr, **kwargs)
+        self.reset()
+
+    def reset(self) -> None:
+        """Start a new stream."""
+        self.onset.reset()
+        self.obs_.reset()
+        self._a = self.init_.copy()
+        self._frame = 0
+        self._beats: list[float] = []
+        self._bib: list[int] = []
+        self._last_beat_frame = -10**9
+        self._prev_beat_id: tuple[int, int] | None = None
+        self._activity = 0.0
+        self.report = BeatReport()
+
+    def process_online(self, block: np.ndarray, last: bool = False) -> list[BeatEvent]:
+        """Feed a block of samples (mono, at ``sr``); return the beats found in it."""
+        F = self.onset.process_online(block, last=last)
+        events: list[BeatEvent] = []
+        if len(F) == 0:
+            self.report.time = self._frame / self.fps_
+            return events
+        z = self.obs_.normalise(F)
+        lk = self.obs_.likelihoods(z)
+        sp = self.space_
+        a = self._act_decay = 1.0 / self.fps_
+        for i in range(len(F)):
+            self._activity += a * (F[i, 0] - self._activity)
+            new = self._forward_step(self._a)
+            new *= self.obs_.frame(lk[i])
+            s = new.sum()
+            if not np.isfinite(s) or s <= 0:
+                new = self.init_.copy()
+                s = 1.0
+            self._a = new / s
+            j = int(np.argmax(self._a))
+            m, b, k, p = int(sp.meter[j]), int(sp.beat[j]), int(sp.tempo[j]), int(sp.pos[j])
+            n = int(sp.intervals[k])
+            f = self._frame
+            active = self._activity > self.activity_threshold
+            beat_id = (m, b)
+            if (active and p < max(1, n // 4) and beat_id != self._prev_beat_id
+                    and f - self._last_beat_frame >= 0.6 * n):
+                t = f / self.fps_ + self.offset
+                self._beats.append(t)
+                self._bib.append(b + 1)
+                self._last_beat_frame = f
+                events.append(BeatEvent(t, b + 1, float(sp.bpm(k)), m))
+            self._prev_beat_id = beat_id
+            self._frame += 1
+        self._update_report(j, active)
+        return events
+
+    def _update_report(self, j: int, active: bool) -> None:
+        sp = self.space_
+        m, b, k, p = int(sp.meter[j]), int(sp.beat[j]), int(sp.tempo[j]), int(sp.pos[j])
+        n = int(sp.intervals[k])
+        now = (self._frame - 1) / self.fps_ + self.offset
+        r = self.report
+        r.time = self._frame / self.fps_
+        r.beats = np.asarray(self._beats)
+        r.beat_in_bar = np.asarray(self._bib, dtype=int)
+        r.bpm = float(sp.bpm(k))
+        r.meter = m
+        r.position = b + p / n
+        r.next_beat = now + (n - p) / self.fps_
+        r.next_downbeat = now + ((m - b - 1) * n + (n - p)) / self.fps_
+        # confidence: posterior mass near the MAP beat phase and tempo
+        near = (sp.meter == m) & (sp.beat == b) & (np.abs(sp.tempo - k) <= 2) & \
+            (np.abs(sp.pos - p) <= 2)
+        r.confidence = float(np.clip(self._a[near].sum(), 0.0, 1.0)) if active else 0.0
+        r.active = active
+
+    def process(self, y: np.ndarray) -> BeatResult:
+        """Track a whole signal causally (same beats as block-by-block feeding)."""
+        self.reset()
+        feats = []
+        orig = self.onset.process_online
+
+        def keep(block, last=False):
+            F = orig(block, last=last)
+            feats.append(F)
+            return F
+
+        self.onset.process_online = keep  # type: ignore[method-assign]
+        try:
+            self.process_online(y, last=True)
+        finally:
+            self.onset.process_online = orig  # type: ignore[method-assign]
+        beats = np.asarray(self._beats)
+        bib = np.asarray(self._bib, dtype=int)
+        F = np.concatenate(feats) if feats else np.zeros((0, 3), np.float32)
+        return _result(beats, bib, F, self.fps_)
+
+
+class OfflineBeatTracker(_BarPointer):
+    """Whole-file beat, downbeat and meter tracker: Viterbi decoding of the bar pointer."""
+
+    def process(self, y: np.ndarray) -> BeatResult:
+        """Track a whole signal ``(n,)`` at ``sr``; returns a :class:`BeatResult`."""
+        self.onset.reset()
+        self.obs_.reset()
+        F = self.onset.process(y)
+        if len(F) == 0:
+            return _result(np.zeros(0), np.zeros(0, int), F, self.fps_)
+        z = self.obs_.normalise(F)
+        lk = self.obs_.likelihoods(z)
+        sp = self.space_
+        n = len(F)
+        back = np.zeros((max(n - 1, 0),) + self.first_all_.shape, dtype=np.int16)
+        d = self.init_.copy()
+        for i in range(n):
+            if i > 0:
+                d, back[i - 1] = self._viterbi_step(d)
+            d = d * self.obs_.frame(lk[i])
+            mx = d.max()
+            d = d / mx if mx > 0 and np.isfinite(mx) else self.init_.copy()
+        # backtrack: within a beat the predecessor is the previous position; at a beat's
+        # first state it is the last state of the source beat, at the stored tempo
+        slot = np.full(sp.n_states, -1, dtype=np.int64)
+        slot[self.first_all_.ravel()] = np.arange(self.first_all_.size)
+        K = self.first_all_.shape[1]
+        path = np.empty(n, dtype=np.int64)
+        s = int(np.argmax(d))
+        path[-1] = s
+        for i in range(n - 1, 0, -1):
+            if sp.pos[s] > 0:
+                s -= 1
+            else:
+                r, k = divmod(int(slot[s]), K)
+                s = int(self.last_all_[self.src_[r], back[i - 1][r, k]])
+            path[i - 1] = s
+        # activity gating (centred, since offline)
+        w = int(self.fps_)
+        act = np.convolve(F[:, 0], np.ones(2 * w + 1) / (2 * w + 1), mode="same")
+        starts = np.nonzero((sp.pos[path] == 0) & (act > self.activity_threshold))[0]
+        beats = starts / self.fps_ + self.offset
+        bib = sp.beat[path[starts]] + 1
+        return _result(beats, bib, F, self.fps_)
+
+
+def _result(beats: np.ndarray, bib: np.ndarray, F: np.ndarray, fps: float) -> BeatResult:
+    if len(beats) >= 2:
+        ibi = np.diff(beats)
+        bpm = 60.0 / np.append(ibi, ibi[-1])
+    else:
+        bpm = np.full(len(beats), np.nan)
+    if len(bib):
+        # meter: the most common bar length between consecutive downbeats
+        down = np.nonzero(bib == 1)[0]
+        lens = np.diff(down)
+        meter = int(np.bincount(lens).argmax()) if len(lens) else int(bib.max())
+    else:
+        meter = 4
+    return BeatResult(np.asarray(beats, float), np.asarray(bib, int), bpm, meter, F, fps)

@@ -1,0 +1,192 @@
+"""Onset-strength features for beat and bar tracking (streaming, strictly causal).
+
+:class:`OnsetFeatures` turns audio at any rate into three onset cues per frame at ``fps`` (50)
+frames/s, computed on a log-magnitude, log-frequency spectrogram (12 bands/octave, 30 Hz–10 kHz,
+46 ms Hann window at 22.05 kHz):
+
+0. ``flux`` — broadband SuperFlux: half-wave rectified increase of each band over a
+   frequency-max-filtered previous frame (suppresses vibrato), summed over bands;
+1. ``low`` — the same flux over the bands below 250 Hz (kick drum and bass note onsets, the
+   commonest cue to the first beat of a bar);
+2. ``harm`` — harmonic change, lagged: cosine distance between the mean chroma of the last
+   ``harm_window`` frames and of the ``harm_window`` frames before them.  It peaks
+   ``harm_window`` frames *after* a chord change; the tracker accounts for that lag.
+
+Frame ``n`` is centred on ``n / fps`` seconds (the signal is preceded by half a window of
+zeros), and is produced as soon as the block holding its last sample arrives, so nothing uses
+audio later than the block.  :meth:`OnsetFeatures.process` (whole signal) and
+:meth:`~OnsetFeatures.process_online` (block by block) give identical frames whatever the block
+size: input is resampled by one ``soxr`` stream (chunking-invariant) and frames are computed
+by the same arithmetic.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from livedance.audio.features import triangular_filters
+
+ANALYSIS_SR = 22050
+_CHUNK = 512  # frames per FFT batch
+
+
+def log_filterbank(
+    sr: int, nfft: int, bands_per_octave: int = 12, fmin: float = 30.0, fmax: float = 10000.0
+) -> tuple[np.ndarray, np.ndarray]:
+    """Triangular log-frequency filters ``(n_bands, nfft//2+1)`` and their centres (Hz).
+
+    Centres are spaced ``bands_per_octave`` per octave and snapped to FFT bins; bands that
+    would share a bin are merged, so every band covers at least one bin.  Each filter sums to 1.
+    """
+    freqs = np.fft.rfftfreq(nfft, 1.0 / sr)
+    n_oct = np.log2(fmax / fmin)
+    centres = fmin * 2.0 ** (np.arange(int(n_oct * bands_per_octave) + 1) / bands_per_octave)
+    bins = np.unique(np.round(centres * nfft / sr).astype(int))
+    bins = bins[(bins > 0) & (bins < len(freqs) - 1)]
+    cf = freqs[bins]
+    lo = freqs[max(bins[0] - 1, 0)]
+    hi = freqs[min(bins[-1] + 1, len(freqs) - 1)]
+    fb = triangular_filters(cf, lo, hi, freqs)
+    # a band whose neighbours are adjacent bins may evaluate to a single peak at its centre
+    fb[np.arange(len(bins)), bins] = 1.0
+    fb /= fb.sum(axis=1, keepdims=True)
+    return fb, cf
+
+
+def chroma_matrix(sr: int, nfft: int, fmin: float = 65.0, fmax: float = 2100.0) -> np.ndarray:
+    """Pitch-class weights ``(12, nfft//2+1)``: each bin in ``[fmin, fmax]`` to its nearest class."""
+    freqs = np.fft.rfftfreq(nfft, 1.0 / sr)
+    m = np.zeros((12, len(freqs)))
+    ok = (freqs >= fmin) & (freqs <= fmax)
+    pc = np.round(12 * np.log2(freqs[ok] / 440.0)).astype(int) % 12
+    m[pc, np.nonzero(ok)[0]] = 1.0
+    return m
+
+
+class OnsetFeatures:
+    """Streaming onset cues ``(n_frames, 3)`` = (flux, low-band flux, lagged harmonic change).
+
+    Parameters
+    ----------
+    sr: rate of the audio fed in (Hz); resampled internally to 22050 Hz.
+    fps: frames per second (hop = 22050 / fps samples).
+    win: analysis window in samples at 22050 Hz (1024 = 46 ms).
+    low_hz: upper edge of the low band (Hz).
+    harm_window: frames averaged on each side of the harmonic-change comparison.
+    """
+
+    n_features = 3
+
+    def __init__(
+        self,
+        sr: int = ANALYSIS_SR,
+        fps: float = 50.0,
+        win: int = 1024,
+        low_hz: float = 250.0,
+        harm_window: int = 12,
+        log_mul: float = 1000.0,
+    ):
+        if sr <= 0:
+            raise ValueError(f"sample rate must be positive, got {sr}")
+        self.sr_in = int(sr)
+        self.sr = ANALYSIS_SR
+        self.hop = int(round(self.sr / fps))
+        self.fps = self.sr / self.hop
+        self.win = int(win)
+        self.nfft = int(win)
+        self.log_mul = float(log_mul)
+        self.harm_window = int(harm_window)
+        self.window = np.hanning(self.win + 2)[1:-1].astype(np.float32)
+        fb, cf = log_filterbank(self.sr, self.nfft)
+        self.fb = fb.T.astype(np.float32)  # (bins, bands)
+        self.band_hz = cf
+        self.low_mask = cf < low_hz
+        self.chroma = (chroma_matrix(self.sr, self.nfft).T).astype(np.float32)  # (bins, 12)
+        self.reset()
+
+    # ------------------------------------------------------------------ streaming state
+    def reset(self) -> None:
+        """Start a new stream."""
+        self._rs = None
+        if self.sr_in != self.sr:
+            import soxr
+
+            self._rs = soxr.ResampleStream(self.sr_in, self.sr, 1, dtype="float32", quality="HQ")
+        self._buf = np.zeros(self.win // 2, dtype=np.float32)  # half a window of leading zeros
+        self._buf_start = 0  # index (in padded samples) of _buf[0]
+        self._n_frames = 0
+        self._prev_spec: np.ndarray | None = None  # last log spectrum (bands,)
+        w = self.harm_window
+        self._chroma_hist = np.zeros((2 * w, 12), dtype=np.float64)
+
+    def frame_times(self, n: int, first: int = 0) -> np.ndarray:
+        """Centre times (s) of frames ``first .. first+n-1``."""
+        return (first + np.arange(n)) / self.fps
+
+    @property
+    def frames_done(self) -> int:
+        return self._n_frames
+
+    def process_online(self, block: np.ndarray, last: bool = False) -> np.ndarray:
+        """Feed one block (mono float at ``sr``); return the frames it completes ``(k, 3)``."""
+        x = np.asarray(block, dtype=np.float32).reshape(-1)
+        if self._rs is not None:
+            x = self._rs.resample_chunk(x, last=last)
+        if x.size:
+            self._buf = np.concatenate([self._buf, x])
+        n_avail = (len(self._buf) + self._buf_start - self.win) // self.hop + 1
+        n_new = max(0, n_avail - self._n_frames)
+        if n_new == 0:
+            return np.zeros((0, self.n_features), dtype=np.float32)
+        out = []
+        for c0 in range(0, n_new, _CHUNK):
+            c1 = min(n_new, c0 + _CHUNK)
+            out.append(self._frames(self._n_frames + c0, self._n_frames + c1))
+        self._n_frames += n_new
+        keep_from = self._n_frames * self.hop - self._buf_start
+        self._buf = self._buf[keep_from:]
+        self._buf_start += keep_from
+        return np.concatenate(out)
+
+    def process(self, y: np.ndarray) -> np.ndarray:
+        """Whole signal → ``(n_frames, 3)``; equals :meth:`process_online` on any blocking."""
+        self.reset()
+        out = self.process_online(y, last=True)
+        self.reset()
+        return out
+
+    # ------------------------------------------------------------------ arithmetic
+    def _frames(self, a: int, b: int) -> np.ndarray:
+        """Features of frames ``a..b-1`` (samples must be in the buffer)."""
+        starts = np.arange(a, b) * self.hop - self._buf_start
+        idx = starts[:, None] + np.arange(self.win)[None, :]
+        frames = self._buf[idx] * self.window[None, :]
+        mag = np.abs(np.fft.rfft(frames, n=self.nfft, axis=1)).astype(np.float32)
+        spec = np.log10(1.0 + self.log_mul * (mag @ self.fb))  # (n, bands)
+        prev = np.empty_like(spec)
+        prev[1:] = spec[:-1]
+        prev[0] = spec[0] if self._prev_spec is None else self._prev_spec
+        self._prev_spec = spec[-1].copy()
+        # SuperFlux reference: maximum over 3 neighbouring bands of the previous frame
+        ref = prev.copy()
+        ref[:, 1:] = np.maximum(ref[:, 1:], prev[:, :-1])
+        ref[:, :-1] = np.maximum(ref[:, :-1], prev[:, 1:])
+        d = np.maximum(spec - ref, 0.0)
+        flux = d.sum(axis=1)
+        low = d[:, self.low_mask].sum(axis=1)
+        harm = self._harmonic_change(np.log1p(self.log_mul * (mag @ self.chroma)))
+        return np.stack([flux, low, harm], axis=1).astype(np.float32)
+
+    def _harmonic_change(self, chroma: np.ndarray) -> np.ndarray:
+        """Lagged chroma novelty for new chroma frames ``(n, 12)`` (uses the stream's history)."""
+        w = self.harm_window
+        hist = np.concatenate([self._chroma_hist, chroma.astype(np.float64)])
+        self._chroma_hist = hist[-2 * w :]
+        cs = np.concatenate([np.zeros((1, 12)), np.cumsum(hist, axis=0)])
+        end = np.arange(2 * w, len(hist)) + 1  # frame index+1 in hist of each new frame
+        recent = cs[end] - cs[end - w]
+        before = cs[end - w] - cs[end - 2 * w]
+        num = (recent * before).sum(axis=1)
+        den = np.linalg.norm(recent, axis=1) * np.linalg.norm(before, axis=1)
+        sim = np.where(den > 1e-9, num / np.maximum(den, 1e-12), 1.0)
+        return np.clip(1.0 - sim, 0.0, 1.0)
