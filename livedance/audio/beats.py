@@ -25,6 +25,8 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+from scipy.signal import lfilter
+from scipy.special import gammaln
 
 from livedance.audio.onset import ANALYSIS_SR, OnsetFeatures
 
@@ -107,8 +109,6 @@ def tempo_transition(intervals: np.ndarray, lam: float, floor: float) -> np.ndar
 def gamma_log_ratio(u: np.ndarray, k1: float, th1: float, k0: float, th0: float,
                     eps: float = 0.01) -> np.ndarray:
     """``log Gamma(u; k1, th1) - log Gamma(u; k0, th0)`` for ``u >= 0`` (clipped at ``eps``)."""
-    from scipy.special import gammaln
-
     u = np.maximum(u, eps)
     return ((k1 - k0) * np.log(u) - u / th1 + u / th0 - gammaln(k1) + gammaln(k0)
             - k1 * np.log(th1) + k0 * np.log(th0))
@@ -159,8 +159,6 @@ class ObservationModel:
 
         Each frame is divided by the exponential mean of the frames *before* it plus a floor.
         """
-        from scipy.signal import lfilter
-
         F = np.asarray(F, dtype=np.float64)
         if len(F) == 0:
             return F.copy()
@@ -371,17 +369,20 @@ class OnlineBeatTracker(_BarPointer):
         self._frame = 0
         self._beats: list[float] = []
         self._bib: list[int] = []
+        self._meters: list[int] = []
         self._last_beat_frame = -10**9
         self._prev_beat_id: tuple[int, int] | None = None
         self._activity = 0.0
-        self.report = BeatReport()
+        self._onsets: list[np.ndarray] = []
+        self._j = -1
+        self._active = False
 
     def process_online(self, block: np.ndarray, last: bool = False) -> list[BeatEvent]:
         """Feed a block of samples (mono, at ``sr``); return the beats found in it."""
         F = self.onset.process_online(block, last=last)
+        self._onsets.append(F)
         events: list[BeatEvent] = []
         if len(F) == 0:
-            self.report.time = self._frame / self.fps_
             return events
         z = self.obs_.normalise(F)
         lk = self.obs_.likelihoods(z)
@@ -407,22 +408,26 @@ class OnlineBeatTracker(_BarPointer):
                 t = f / self.fps_ + self.offset
                 self._beats.append(t)
                 self._bib.append(b + 1)
+                self._meters.append(m)
                 self._last_beat_frame = f
                 events.append(BeatEvent(t, b + 1, float(sp.bpm(k)), m))
             self._prev_beat_id = beat_id
             self._frame += 1
-        self._update_report(j, active)
+        self._j, self._active = j, active
         return events
 
-    def _update_report(self, j: int, active: bool) -> None:
+    @property
+    def report(self) -> BeatReport:
+        """The tracker's view after the last block (computed on access)."""
+        r = BeatReport(time=self._frame / self.fps_, beats=np.asarray(self._beats),
+                       beat_in_bar=np.asarray(self._bib, dtype=int))
+        if self._j < 0:
+            return r
+        j, active = self._j, self._active
         sp = self.space_
         m, b, k, p = int(sp.meter[j]), int(sp.beat[j]), int(sp.tempo[j]), int(sp.pos[j])
         n = int(sp.intervals[k])
         now = (self._frame - 1) / self.fps_ + self.offset
-        r = self.report
-        r.time = self._frame / self.fps_
-        r.beats = np.asarray(self._beats)
-        r.beat_in_bar = np.asarray(self._bib, dtype=int)
         r.bpm = float(sp.bpm(k))
         r.meter = m
         r.position = b + p / n
@@ -433,27 +438,22 @@ class OnlineBeatTracker(_BarPointer):
             (np.abs(sp.pos - p) <= 2)
         r.confidence = float(np.clip(self._a[near].sum(), 0.0, 1.0)) if active else 0.0
         r.active = active
+        return r
+
+    def result(self) -> BeatResult:
+        """Everything tracked since :meth:`reset`, as a :class:`BeatResult`."""
+        F = np.concatenate(self._onsets) if self._onsets else np.zeros((0, 3), np.float32)
+        res = _result(np.asarray(self._beats), np.asarray(self._bib, dtype=int), F, self.fps_)
+        if self._meters:
+            # the meter the tracker held for most of the second half of the stream
+            res.meter = int(np.bincount(self._meters[len(self._meters) // 2:]).argmax())
+        return res
 
     def process(self, y: np.ndarray) -> BeatResult:
-        """Track a whole signal causally (same beats as block-by-block feeding)."""
+        """Track a whole signal causally (the same beats as block-by-block feeding)."""
         self.reset()
-        feats = []
-        orig = self.onset.process_online
-
-        def keep(block, last=False):
-            F = orig(block, last=last)
-            feats.append(F)
-            return F
-
-        self.onset.process_online = keep  # type: ignore[method-assign]
-        try:
-            self.process_online(y, last=True)
-        finally:
-            self.onset.process_online = orig  # type: ignore[method-assign]
-        beats = np.asarray(self._beats)
-        bib = np.asarray(self._bib, dtype=int)
-        F = np.concatenate(feats) if feats else np.zeros((0, 3), np.float32)
-        return _result(beats, bib, F, self.fps_)
+        self.process_online(y, last=True)
+        return self.result()
 
 
 class OfflineBeatTracker(_BarPointer):

@@ -53,7 +53,7 @@ def log_filterbank(
     return fb, cf
 
 
-def chroma_matrix(sr: int, nfft: int, fmin: float = 65.0, fmax: float = 2100.0) -> np.ndarray:
+def chroma_matrix(sr: int, nfft: int, fmin: float = 130.0, fmax: float = 2100.0) -> np.ndarray:
     """Pitch-class weights ``(12, nfft//2+1)``: each bin in ``[fmin, fmax]`` to its nearest class."""
     freqs = np.fft.rfftfreq(nfft, 1.0 / sr)
     m = np.zeros((12, len(freqs)))

@@ -20,6 +20,7 @@ from livedance.errors import LivedanceError
 COMMAND_MODULES = [
     "demo",
     "features",
+    "beats",
 ]
 
 

@@ -1,0 +1,191 @@
+"""Benchmark beat and downbeat tracking against annotations, with peers measured in the same run.
+
+    python bench/beats.py DIR [--ann ANN_DIR] [--json out.json] [--verbose]
+
+For every audio file ``<name>.flac|wav|mp3|ogg`` under DIR (recursively) with an annotation
+``<name>.beats`` (``time_s<TAB>beat_in_bar``) next to it, or at the same relative path under
+``--ann`` (e.g. ``choreonet/music/W/1.mp3`` ↔ ``choreonet/beats/W/1.beats``), runs
+
+* livedance online (causal, fed 512-sample blocks at the file's rate) and offline (Viterbi);
+* aubio ``tempo`` (online, hop 512, the usual peer) and librosa ``beat_track`` (offline);
+
+and prints per system the mean mir_eval beat F-measure (±70 ms), CMLt, AMLt, downbeat
+F-measure (systems that give downbeats), the share of pieces whose meter is right, and × real
+time (audio seconds per second of processing on one core, decoding excluded).  Beats and
+downbeats in the first 5 s are ignored, as in mir_eval's standard evaluation.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+AUDIO = (".flac", ".wav", ".mp3", ".ogg")
+BLOCK = 512
+
+
+def find_pairs(d: Path, ann: Path | None) -> list[tuple[Path, Path]]:
+    pairs = []
+    for f in sorted(d.rglob("*")):
+        if f.suffix.lower() not in AUDIO or not f.is_file():
+            continue
+        rel = f.relative_to(d).with_suffix(".beats")
+        a = (ann / rel) if ann else f.with_suffix(".beats")
+        if a.exists():
+            pairs.append((f, a))
+    return pairs
+
+
+def ref_meter(bib: np.ndarray) -> int:
+    down = np.nonzero(bib == 1)[0]
+    if len(down) < 2:
+        return int(bib.max()) if len(bib) else 0
+    return int(np.bincount(np.diff(down)).argmax())
+
+
+def run_livedance_online(y, sr):
+    from livedance.audio.beats import OnlineBeatTracker
+
+    tr = OnlineBeatTracker(sr)
+    t0 = time.perf_counter()
+    for i in range(0, len(y), BLOCK):
+        tr.process_online(y[i:i + BLOCK], last=i + BLOCK >= len(y))
+    el = time.perf_counter() - t0
+    r = tr.result()
+    return r.beats, r.downbeats, r.meter, el
+
+
+def run_livedance_offline(y, sr):
+    from livedance.audio.beats import OfflineBeatTracker
+
+    tr = OfflineBeatTracker(sr)
+    t0 = time.perf_counter()
+    r = tr.process(y)
+    el = time.perf_counter() - t0
+    return r.beats, r.downbeats, r.meter, el
+
+
+def run_aubio(y, sr):
+    import aubio
+
+    hop, win = BLOCK, 2 * BLOCK
+    t0 = time.perf_counter()
+    tempo = aubio.tempo("default", win, hop, int(sr))
+    beats = []
+    x = np.ascontiguousarray(y, dtype=np.float32)
+    n = len(x) // hop
+    for i in range(n):
+        if tempo(x[i * hop:(i + 1) * hop]):
+            beats.append(tempo.get_last_s())
+    el = time.perf_counter() - t0
+    return np.asarray(beats), None, None, el
+
+
+def run_librosa(y, sr):
+    import librosa
+
+    t0 = time.perf_counter()
+    _, beats = librosa.beat.beat_track(y=y.astype(np.float32), sr=sr, units="time")
+    el = time.perf_counter() - t0
+    return np.asarray(beats), None, None, el
+
+
+SYSTEMS = {
+    "livedance online": run_livedance_online,
+    "aubio online": run_aubio,
+    "livedance offline": run_livedance_offline,
+    "librosa offline": run_librosa,
+}
+
+
+def scores(ref, refd, est, estd):
+    import mir_eval
+
+    r = mir_eval.beat.trim_beats(ref)
+    e = mir_eval.beat.trim_beats(np.sort(est)) if len(est) else np.zeros(0)
+    out = {"F": mir_eval.beat.f_measure(r, e)}
+    if len(e) > 1 and len(r) > 1:
+        _, cmlt, _, amlt = mir_eval.beat.continuity(r, e)
+    else:
+        cmlt = amlt = 0.0
+    out["CMLt"], out["AMLt"] = cmlt, amlt
+    if estd is not None:
+        rd = mir_eval.beat.trim_beats(refd)
+        ed = mir_eval.beat.trim_beats(np.sort(estd)) if len(estd) else np.zeros(0)
+        out["downbeat F"] = mir_eval.beat.f_measure(rd, ed)
+    return out
+
+
+def main(argv=None) -> int:
+    import warnings
+
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("dir", type=Path)
+    ap.add_argument("--ann", type=Path, help="annotation tree parallel to DIR")
+    ap.add_argument("--json", type=Path, help="write per-file and mean results here")
+    ap.add_argument("--verbose", action="store_true", help="print a line per file")
+    args = ap.parse_args(argv)
+    warnings.filterwarnings("ignore")
+    from livedance.audio.io import load_audio
+
+    pairs = find_pairs(args.dir, args.ann)
+    if not pairs:
+        print(f"no audio with .beats annotations under {args.dir}", file=sys.stderr)
+        return 2
+    per = {s: [] for s in SYSTEMS}
+    total = 0.0
+    for f, a in pairs:
+        ann = np.loadtxt(a, ndmin=2)
+        ref, bib = ann[:, 0], ann[:, 1].astype(int)
+        refd = ref[bib == 1]
+        y, sr = load_audio(f)
+        dur = len(y) / sr
+        total += dur
+        line = [str(f.relative_to(args.dir))]
+        for name, fn in SYSTEMS.items():
+            est, estd, meter, el = fn(y, sr)
+            sc = scores(ref, refd, est, estd)
+            sc["seconds"] = el
+            sc["duration"] = dur
+            if meter is not None:
+                sc["meter"] = meter
+                sc["meter ok"] = float(meter == ref_meter(bib))
+            sc["file"] = line[0]
+            per[name].append(sc)
+            line.append(f"{name.split()[0][:4]}-{name.split()[1][:3]} F={sc['F']:.2f}"
+                        + (f" D={sc['downbeat F']:.2f} m={meter}" if estd is not None else ""))
+        if args.verbose:
+            print("  ".join(line), flush=True)
+    print(f"\n{len(pairs)} pieces, {total:.0f} s of audio, {args.dir}"
+          + (f" vs {args.ann}" if args.ann else ""))
+    hdr = f"{'system':20s} {'beat F':>7s} {'CMLt':>6s} {'AMLt':>6s} {'down F':>7s} " \
+          f"{'meter ok':>9s} {'x real time':>12s}"
+    print(hdr)
+    print("-" * len(hdr))
+    summary = {}
+    for name, rows in per.items():
+        m = {k: float(np.mean([r[k] for r in rows])) for k in ("F", "CMLt", "AMLt")}
+        if "downbeat F" in rows[0]:
+            m["downbeat F"] = float(np.mean([r["downbeat F"] for r in rows]))
+            m["meter ok"] = float(np.mean([r["meter ok"] for r in rows]))
+        m["x real time"] = total / sum(r["seconds"] for r in rows)
+        summary[name] = m
+        d = f"{100 * m['downbeat F']:7.1f}" if "downbeat F" in m else f"{'-':>7s}"
+        mo = f"{100 * m['meter ok']:8.0f}%" if "meter ok" in m else f"{'-':>9s}"
+        print(f"{name:20s} {100 * m['F']:7.1f} {100 * m['CMLt']:6.1f} {100 * m['AMLt']:6.1f} "
+              f"{d} {mo} {m['x real time']:12.0f}")
+    if args.json:
+        args.json.write_text(json.dumps({"summary": summary, "per_file": per}, indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

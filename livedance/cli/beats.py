@@ -1,0 +1,109 @@
+"""``livedance beats``: beats and bar lines of an audio file, online (causal) or offline."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from livedance.cli import add_command
+from livedance.cli.common import output_path, pyplot
+from livedance.errors import atomic_output, atomic_write_bytes
+
+
+def register(sub):
+    p = add_command(
+        sub,
+        "beats",
+        help="find beats, tempo and bar lines (downbeats, meter 3 or 4) of an audio file",
+        example="livedance beats song.mp3 -o song.beats --plot song_beats.png",
+        description=(
+            "Track beats and bar lines with a bar-pointer model over tempo, meter (3 or 4) and "
+            "position in the bar.  Offline (default) decodes the whole file (Viterbi); --online "
+            "runs the causal tracker block by block, as livedance does on live input.\n"
+            "Writes one line per beat, 'time_s<TAB>beat_in_bar' (1 = downbeat), to stdout or to "
+            "-o; a summary (tempo, meter, beats) goes to stderr."
+        ),
+    )
+    p.add_argument("file", help="audio file (mp3, wav, flac, ogg)")
+    p.add_argument("--online", action="store_true", help="causal tracker, fed in blocks")
+    p.add_argument("--block", type=int, default=512,
+                   help="block size in samples for --online (512)")
+    p.add_argument("-o", "--output", help="output .beats file (default: stdout)")
+    p.add_argument("--plot", help="also write a PNG: waveform, onset strength, beats, bars")
+    p.add_argument("--force", action="store_true", help="overwrite existing output files")
+    p.set_defaults(func=run)
+    return p
+
+
+def format_beats(beats: np.ndarray, beat_in_bar: np.ndarray) -> str:
+    """The ``.beats`` text: ``time_s<TAB>beat_in_bar`` per line (3 decimals)."""
+    return "".join(f"{t:.3f}\t{int(b)}\n" for t, b in zip(beats, beat_in_bar))
+
+
+def plot_beats(y: np.ndarray, sr: int, result, title: str, path) -> None:
+    """Waveform, onset strength, beats and bar lines (cf. thesis Fig. 3.6)."""
+    plt = pyplot()
+    fig, axes = plt.subplots(2, 1, figsize=(11, 5), dpi=110, sharex=True)
+    step = max(1, len(y) // 20000)
+    t = np.arange(0, len(y), step) / sr
+    axes[0].plot(t, y[::step], lw=0.4, color="0.3")
+    axes[0].set_ylabel("waveform")
+    on = result.onset
+    ft = np.arange(len(on)) / result.fps
+    if len(on):
+        axes[1].plot(ft, on[:, 0] / (on[:, 0].max() + 1e-9), lw=0.7, label="onset strength")
+        axes[1].plot(ft, on[:, 1] / (on[:, 1].max() + 1e-9) - 1.1, lw=0.7, label="low band")
+    for ax in axes:
+        for b, k in zip(result.beats, result.beat_in_bar):
+            ax.axvline(b, color="C3" if k == 1 else "C2", lw=1.6 if k == 1 else 0.6,
+                       alpha=0.9 if k == 1 else 0.6)
+    axes[1].set_yticks([])
+    axes[1].set_xlabel("time (s)")
+    axes[1].legend(loc="upper right", fontsize=8)
+    axes[0].set_title(title)
+    fig.tight_layout()
+    with atomic_output(path) as tmp:
+        fig.savefig(tmp, format="png")
+    plt.close(fig)
+
+
+def run(args) -> int:
+    import sys
+
+    from livedance.audio.beats import OfflineBeatTracker, OnlineBeatTracker
+    from livedance.audio.io import audio_info, load_audio, stream_audio
+    from livedance.errors import LivedanceError
+
+    out = output_path(args.output, args.force) if args.output else None
+    plot = output_path(args.plot, args.force) if args.plot else None
+    if args.block <= 0:
+        raise LivedanceError(f"--block must be a positive number of samples, got {args.block}")
+    info = audio_info(args.file)
+    sr = info.samplerate
+    y = None
+    if args.online:
+        tracker = OnlineBeatTracker(sr)
+        blocks = []
+        for block in stream_audio(args.file, block_size=args.block):
+            tracker.process_online(block)
+            if plot:
+                blocks.append(block)
+        tracker.process_online(np.zeros(0, np.float32), last=True)
+        result = tracker.result()
+        if plot:
+            y = np.concatenate(blocks) if blocks else np.zeros(0, np.float32)
+    else:
+        y, sr = load_audio(args.file)
+        result = OfflineBeatTracker(sr).process(y)
+    text = format_beats(result.beats, result.beat_in_bar)
+    if out:
+        atomic_write_bytes(out, text.encode())
+    else:
+        sys.stdout.write(text)
+    tempo = f"{result.tempo:.1f} BPM" if np.isfinite(result.tempo) else "no tempo"
+    where = f"{out}: " if out else ""
+    print(f"{where}{len(result.beats)} beats, {len(result.downbeats)} bars, {tempo}, "
+          f"meter {result.meter} ({'online' if args.online else 'offline'})", file=sys.stderr)
+    if plot:
+        plot_beats(y, sr, result, f"beats of {args.file}", plot)
+        print(f"{plot}: plot written", file=sys.stderr)
+    return 0
