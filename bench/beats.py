@@ -7,7 +7,7 @@ For every audio file ``<name>.flac|wav|mp3|ogg`` under DIR (recursively) with an
 ``--ann`` (e.g. ``choreonet/music/W/1.mp3`` ↔ ``choreonet/beats/W/1.beats``), runs
 
 * livedance online (causal, fed 512-sample blocks at the file's rate) and offline (Viterbi);
-* aubio ``tempo`` (online, hop 512, the usual peer) and librosa ``beat_track`` (offline);
+* aubio ``tempo`` (online, window 1024 / hop 512 at 44.1 kHz, scaled to the file's rate) and librosa ``beat_track`` (offline);
 
 and prints per system the mean mir_eval beat F-measure (±70 ms), CMLt, AMLt, downbeat
 F-measure (systems that give downbeats), the share of pieces whose meter is right, and × real
@@ -76,7 +76,9 @@ def run_livedance_offline(y, sr):
 def run_aubio(y, sr):
     import aubio
 
-    hop, win = BLOCK, 2 * BLOCK
+    # aubio's defaults (1024/512) are meant for 44.1 kHz: keep the window ~23 ms at any rate
+    hop = int(2 ** np.round(np.log2(512 * sr / 44100.0)))
+    win = 2 * hop
     t0 = time.perf_counter()
     tempo = aubio.tempo("default", win, hop, int(sr))
     beats = []

@@ -130,8 +130,8 @@ class ObservationModel:
 
     GAMMA = {
         "flux": ((1.4, 0.32), (4.5, 0.32)),  # non-beat, beat
-        "low": ((0.7, 0.55), (1.4, 0.61), (2.3, 0.63)),  # non-beat, other beat, downbeat
-        "harm": ((0.5, 0.10), (0.95, 0.10)),  # elsewhere, harm_lag frames after a bar line
+        "low": ((0.67, 0.56), (1.35, 0.69), (2.5, 0.60)),  # non-beat, other beat, downbeat
+        "harm": ((0.52, 0.090), (1.16, 0.067)),  # elsewhere, harm_lag frames after a bar line
     }
 
     def __init__(self, space: BarStateSpace, fps: float, obs_lambda: float = 16.0,
@@ -149,6 +149,10 @@ class ObservationModel:
         self.harm_idx = np.nonzero(space.since_bar == harm_lag)[0]
         self.alpha = 1.0 / max(1.0, norm_seconds * fps)
         self.floors = np.asarray(floors, dtype=np.float64)
+        g = self.GAMMA
+        pairs = [(g["flux"][1], g["flux"][0]), (g["low"][1], g["low"][0]),
+                 (g["low"][2], g["low"][1]), (g["harm"][1], g["harm"][0])]
+        self._gp = tuple(np.array(v) for v in zip(*[(a[0], a[1], b[0], b[1]) for a, b in pairs]))
         self.reset()
 
     def reset(self) -> None:
@@ -164,6 +168,14 @@ class ObservationModel:
             return F.copy()
         a = self.alpha
         m0 = np.zeros(F.shape[1]) if self._mean is None else self._mean
+        if len(F) <= 4:  # the common online case: a plain recursion is cheaper
+            z = np.empty_like(F)
+            m = m0
+            for i in range(len(F)):
+                z[i] = F[i] / (m + self.floors)
+                m = (1.0 - a) * m + a * F[i]
+            self._mean = m
+            return z
         y = lfilter([a], [1.0, -(1.0 - a)], F, axis=0, zi=((1.0 - a) * m0)[None, :])[0]
         before = np.vstack([m0[None, :], y[:-1]])
         self._mean = y[-1].copy()
@@ -172,16 +184,13 @@ class ObservationModel:
     def likelihoods(self, z: np.ndarray) -> np.ndarray:
         """Per frame: likelihood of a non-beat, beat, downbeat state and the harmonic factor
         → ``(n, 4)`` (relative to a non-beat state)."""
-        u = np.log1p(z)
-        g = self.GAMMA
-        lf = gamma_log_ratio(u[:, 0], *g["flux"][1], *g["flux"][0])
-        llb = gamma_log_ratio(u[:, 1], *g["low"][1], *g["low"][0])
-        lld = gamma_log_ratio(u[:, 1], *g["low"][2], *g["low"][1])
-        lb = self.beat_gain * (lf + self.low_gain * llb)
-        ld = lb + self.down_gain * lld
-        lh = self.harm_gain * gamma_log_ratio(u[:, 2], *g["harm"][1], *g["harm"][0])
-        out = np.exp(np.clip(np.stack([np.zeros(len(z)), lb, ld, lh], axis=1), -50, 50))
-        return out
+        u = np.log1p(z[:, [0, 1, 1, 2]])
+        r = gamma_log_ratio(u, *self._gp)  # (n, 4): flux, low beat, low down, harm
+        out = np.zeros((len(z), 4))
+        out[:, 1] = self.beat_gain * (r[:, 0] + self.low_gain * r[:, 1])
+        out[:, 2] = out[:, 1] + self.down_gain * r[:, 2]
+        out[:, 3] = self.harm_gain * r[:, 3]
+        return np.exp(np.clip(out, -50.0, 50.0))
 
     def frame(self, lk: np.ndarray) -> np.ndarray:
         """State likelihood ``(n_states,)`` from one row of :meth:`likelihoods`."""
@@ -253,9 +262,9 @@ class _BarPointer:
 
     def __init__(self, sr: int = ANALYSIS_SR, fps: float = 50.0, min_bpm: float = 55.0,
                  max_bpm: float = 215.0, n_tempi: int | None = 48, meters: tuple[int, ...] = (3, 4),
-                 transition_lambda: float = 100.0, tempo_floor: float = 1e-3,
-                 meter_change: float = 1e-6, obs_lambda: float = 16.0, beat_gain: float = 0.5,
-                 down_gain: float = 0.5, harm_gain: float = 0.5, harm_window: int = 12,
+                 transition_lambda: float = 30.0, tempo_floor: float = 1e-3,
+                 meter_change: float = 1e-6, obs_lambda: float = 16.0, beat_gain: float = 1.0,
+                 down_gain: float = 0.5, harm_gain: float = 2.0, harm_window: int = 20,
                  norm_seconds: float = 3.0, tempo_prior: float = 0.0,
                  activity_threshold: float = 0.5, offset: float = 0.02, low_gain: float = 1.0):
         self.sr = sr
@@ -293,6 +302,8 @@ class _BarPointer:
         init = 1.0 / sp.interval_of_state  # uniform over tempo and phase
         self.init_ = init / init.sum()
         self._build_transitions()
+        self._state_tab = [tuple(int(v) for v in row) for row in zip(
+            sp.meter, sp.beat, sp.tempo, sp.pos, sp.interval_of_state)]
 
     def _build_transitions(self) -> None:
         """Stack the first/last states of every beat of every meter, ``(n_beats_total, K)``,
@@ -387,19 +398,19 @@ class OnlineBeatTracker(_BarPointer):
         z = self.obs_.normalise(F)
         lk = self.obs_.likelihoods(z)
         sp = self.space_
-        a = self._act_decay = 1.0 / self.fps_
+        a = 1.0 / self.fps_
         for i in range(len(F)):
-            self._activity += a * (F[i, 0] - self._activity)
+            self._activity += a * (float(F[i, 0]) - self._activity)
             new = self._forward_step(self._a)
             new *= self.obs_.frame(lk[i])
             s = new.sum()
             if not np.isfinite(s) or s <= 0:
                 new = self.init_.copy()
                 s = 1.0
-            self._a = new / s
-            j = int(np.argmax(self._a))
-            m, b, k, p = int(sp.meter[j]), int(sp.beat[j]), int(sp.tempo[j]), int(sp.pos[j])
-            n = int(sp.intervals[k])
+            new /= s
+            self._a = new
+            j = int(np.argmax(new))
+            m, b, k, p, n = self._state_tab[j]
             f = self._frame
             active = self._activity > self.activity_threshold
             beat_id = (m, b)
@@ -410,7 +421,7 @@ class OnlineBeatTracker(_BarPointer):
                 self._bib.append(b + 1)
                 self._meters.append(m)
                 self._last_beat_frame = f
-                events.append(BeatEvent(t, b + 1, float(sp.bpm(k)), m))
+                events.append(BeatEvent(t, b + 1, 60.0 * self.fps_ / n, m))
             self._prev_beat_id = beat_id
             self._frame += 1
         self._j, self._active = j, active

@@ -102,6 +102,8 @@ class OnsetFeatures:
         self.band_hz = cf
         self.low_mask = cf < low_hz
         self.chroma = (chroma_matrix(self.sr, self.nfft).T).astype(np.float32)  # (bins, 12)
+        self._fb_chroma = np.ascontiguousarray(np.concatenate([self.fb, self.chroma], axis=1))
+        self._win_idx = np.arange(self.win)
         self.reset()
 
     # ------------------------------------------------------------------ streaming state
@@ -158,11 +160,16 @@ class OnsetFeatures:
     # ------------------------------------------------------------------ arithmetic
     def _frames(self, a: int, b: int) -> np.ndarray:
         """Features of frames ``a..b-1`` (samples must be in the buffer)."""
-        starts = np.arange(a, b) * self.hop - self._buf_start
-        idx = starts[:, None] + np.arange(self.win)[None, :]
-        frames = self._buf[idx] * self.window[None, :]
+        s0 = a * self.hop - self._buf_start
+        if b - a == 1:
+            frames = (self._buf[s0:s0 + self.win] * self.window)[None, :]
+        else:
+            idx = (s0 + np.arange(b - a) * self.hop)[:, None] + self._win_idx[None, :]
+            frames = self._buf[idx] * self.window[None, :]
         mag = np.abs(np.fft.rfft(frames, n=self.nfft, axis=1)).astype(np.float32)
-        spec = np.log10(1.0 + self.log_mul * (mag @ self.fb))  # (n, bands)
+        both = mag @ self._fb_chroma
+        nb = self.fb.shape[1]
+        spec = np.log10(1.0 + self.log_mul * both[:, :nb])  # (n, bands)
         prev = np.empty_like(spec)
         prev[1:] = spec[:-1]
         prev[0] = spec[0] if self._prev_spec is None else self._prev_spec
@@ -174,7 +181,7 @@ class OnsetFeatures:
         d = np.maximum(spec - ref, 0.0)
         flux = d.sum(axis=1)
         low = d[:, self.low_mask].sum(axis=1)
-        harm = self._harmonic_change(np.log1p(self.log_mul * (mag @ self.chroma)))
+        harm = self._harmonic_change(np.log1p(self.log_mul * both[:, nb:]))
         return np.stack([flux, low, harm], axis=1).astype(np.float32)
 
     def _harmonic_change(self, chroma: np.ndarray) -> np.ndarray:
@@ -187,6 +194,6 @@ class OnsetFeatures:
         recent = cs[end] - cs[end - w]
         before = cs[end - w] - cs[end - 2 * w]
         num = (recent * before).sum(axis=1)
-        den = np.linalg.norm(recent, axis=1) * np.linalg.norm(before, axis=1)
+        den = np.sqrt((recent * recent).sum(axis=1) * (before * before).sum(axis=1))
         sim = np.where(den > 1e-9, num / np.maximum(den, 1e-12), 1.0)
         return np.clip(1.0 - sim, 0.0, 1.0)
