@@ -123,15 +123,17 @@ class ObservationModel:
     (< 1 because neighbouring frames are not independent).  The densities ``GAMMA`` (shape,
     scale) were measured with this front end on the ChoreoNet ballroom music and the three
     tutorial clips (never on GTZAN): broadband flux on non-beat / beat frames, low-band flux on
-    other beats / downbeats, harmonic change elsewhere / ``harm_lag`` frames after a bar line.
+    non-beat frames / other beats / downbeats, harmonic change elsewhere / ``harm_lag`` frames
+    after a bar line.  Classes of one cue share the scale (pooled), so that the ratio grows
+    monotonically with the cue (``u^(k1-k0)``); only the shapes differ.
     Proper densities matter: a ratio that is never below 1 would reward any hypothesis with
     more beats or bars (double tempo, meter 3).
     """
 
     GAMMA = {
         "flux": ((1.4, 0.32), (4.5, 0.32)),  # non-beat, beat
-        "low": ((0.67, 0.56), (1.35, 0.69), (2.5, 0.60)),  # non-beat, other beat, downbeat
-        "harm": ((0.52, 0.090), (1.16, 0.067)),  # elsewhere, harm_lag frames after a bar line
+        "low": ((0.6, 0.62), (1.5, 0.62), (2.45, 0.62)),  # non-beat, other beat, downbeat
+        "harm": ((3.05, 0.18), (4.5, 0.18)),  # elsewhere, harm_lag frames after a bar line
     }
 
     def __init__(self, space: BarStateSpace, fps: float, obs_lambda: float = 16.0,
@@ -290,7 +292,7 @@ class _BarPointer:
         self.fps_ = self.onset.fps
         self.space_ = BarStateSpace(self.fps_, min_bpm, max_bpm, n_tempi, self.meters)
         self.obs_ = ObservationModel(self.space_, self.fps_, obs_lambda, beat_gain, down_gain,
-                                     harm_gain, low_gain, harm_window, norm_seconds)
+                                     harm_gain, low_gain, harm_window - 1, norm_seconds)
         T = tempo_transition(self.space_.intervals, transition_lambda, tempo_floor)
         if tempo_prior > 0:
             # log-normal preference for tempi near 120 BPM, applied at every beat
@@ -302,6 +304,10 @@ class _BarPointer:
         init = 1.0 / sp.interval_of_state  # uniform over tempo and phase
         self.init_ = init / init.sum()
         self._build_transitions()
+        self._groups = [(m, b) for m in self.meters for b in range(m)]
+        gidx = {g: i for i, g in enumerate(self._groups)}
+        self._group = np.array([gidx[(int(m), int(b))] for m, b in zip(sp.meter, sp.beat)])
+        self._n_groups = len(self._groups)
         self._state_tab = [tuple(int(v) for v in row) for row in zip(
             sp.meter, sp.beat, sp.tempo, sp.pos, sp.interval_of_state)]
 
@@ -382,7 +388,7 @@ class OnlineBeatTracker(_BarPointer):
         self._bib: list[int] = []
         self._meters: list[int] = []
         self._last_beat_frame = -10**9
-        self._prev_beat_id: tuple[int, int] | None = None
+        self._prev_pos = 10**9
         self._activity = 0.0
         self._onsets: list[np.ndarray] = []
         self._j = -1
@@ -413,16 +419,18 @@ class OnlineBeatTracker(_BarPointer):
             m, b, k, p, n = self._state_tab[j]
             f = self._frame
             active = self._activity > self.activity_threshold
-            beat_id = (m, b)
-            if (active and p < max(1, n // 4) and beat_id != self._prev_beat_id
-                    and f - self._last_beat_frame >= 0.6 * n):
+            wrapped = p < self._prev_pos or p == 0
+            self._prev_pos = p
+            if active and wrapped and p < max(1, n // 4) and f - self._last_beat_frame >= 0.6 * n:
+                # label the beat by the most probable (meter, beat in bar) overall
+                g = np.bincount(self._group, weights=new, minlength=self._n_groups)
+                m, b = self._groups[int(np.argmax(g))]
                 t = f / self.fps_ + self.offset
                 self._beats.append(t)
                 self._bib.append(b + 1)
                 self._meters.append(m)
                 self._last_beat_frame = f
                 events.append(BeatEvent(t, b + 1, 60.0 * self.fps_ / n, m))
-            self._prev_beat_id = beat_id
             self._frame += 1
         self._j, self._active = j, active
         return events
@@ -504,9 +512,9 @@ class OfflineBeatTracker(_BarPointer):
                 r, k = divmod(int(slot[s]), K)
                 s = int(self.last_all_[self.src_[r], back[i - 1][r, k]])
             path[i - 1] = s
-        # activity gating (centred, since offline)
-        w = int(self.fps_)
-        act = np.convolve(F[:, 0], np.ones(2 * w + 1) / (2 * w + 1), mode="same")
+        # the same activity gate as online: a 1 s exponential mean of the flux
+        a = 1.0 / self.fps_
+        act = lfilter([a], [1.0, -(1.0 - a)], F[:, 0].astype(np.float64))
         starts = np.nonzero((sp.pos[path] == 0) & (act > self.activity_threshold))[0]
         beats = starts / self.fps_ + self.offset
         bib = sp.beat[path[starts]] + 1

@@ -8,8 +8,9 @@ frames/s, computed on a log-magnitude, log-frequency spectrogram (12 bands/octav
    frequency-max-filtered previous frame (suppresses vibrato), summed over bands;
 1. ``low`` — the same flux over the bands below 250 Hz (kick drum and bass note onsets, the
    commonest cue to the first beat of a bar);
-2. ``harm`` — harmonic change, lagged: cosine distance between the mean chroma of the last
-   ``harm_window`` frames and of the ``harm_window`` frames before them.  It peaks
+2. ``harm`` — harmonic change, lagged: cosine distance (``(1 - cos) / 2``, in [0, 1]) between
+   the mean-centred chroma profiles of the last ``harm_window`` frames and of the
+   ``harm_window`` frames before them.  It peaks
    ``harm_window`` frames *after* a chord change; the tracker accounts for that lag.
 
 Frame ``n`` is centred on ``n / fps`` seconds (the signal is preceded by half a window of
@@ -181,7 +182,9 @@ class OnsetFeatures:
         d = np.maximum(spec - ref, 0.0)
         flux = d.sum(axis=1)
         low = d[:, self.low_mask].sum(axis=1)
-        harm = self._harmonic_change(np.log1p(self.log_mul * both[:, nb:]))
+        c = np.sqrt(both[:, nb:].astype(np.float64))  # root-compressed chroma energy
+        c = c / np.maximum(c.sum(axis=1, keepdims=True), 1e-6)  # pitch-class profile per frame
+        harm = self._harmonic_change(c)
         return np.stack([flux, low, harm], axis=1).astype(np.float32)
 
     def _harmonic_change(self, chroma: np.ndarray) -> np.ndarray:
@@ -193,7 +196,10 @@ class OnsetFeatures:
         end = np.arange(2 * w, len(hist)) + 1  # frame index+1 in hist of each new frame
         recent = cs[end] - cs[end - w]
         before = cs[end - w] - cs[end - 2 * w]
+        # centre the profiles (remove the flat part every sound shares) before comparing
+        recent = recent - recent.mean(axis=1, keepdims=True)
+        before = before - before.mean(axis=1, keepdims=True)
         num = (recent * before).sum(axis=1)
         den = np.sqrt((recent * recent).sum(axis=1) * (before * before).sum(axis=1))
         sim = np.where(den > 1e-9, num / np.maximum(den, 1e-12), 1.0)
-        return np.clip(1.0 - sim, 0.0, 1.0)
+        return np.clip(0.5 * (1.0 - sim), 0.0, 1.0)

@@ -1,0 +1,213 @@
+"""Beat, tempo and bar-line tracking: synthetic music with exact beats, edge cases, CLI."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from livedance.audio.beats import BeatReport, OfflineBeatTracker, OnlineBeatTracker
+from livedance.audio.onset import OnsetFeatures
+from livedance.audio.synth import click_track, make_tune
+
+TOL = 0.07  # s, the usual beat-evaluation window
+
+
+def hit_rate(est: np.ndarray, ref: np.ndarray, after: float = 0.0) -> tuple[float, float]:
+    """(precision, recall) of beats ``est`` against ``ref`` within ±TOL, beyond ``after`` s."""
+    est = est[est >= after]
+    ref = ref[ref >= after]
+    if len(est) == 0 or len(ref) == 0:
+        return 0.0, 0.0
+    d_est = np.abs(est[:, None] - ref[None, :]).min(axis=1)
+    d_ref = np.abs(ref[:, None] - est[None, :]).min(axis=1)
+    return float(np.mean(d_est <= TOL)), float(np.mean(d_ref <= TOL))
+
+
+# ------------------------------------------------------------------ onset front end
+def test_onset_block_invariance_and_rate():
+    t = make_tune(120, 4, bars=4, sr=44100, seed=1)
+    of = OnsetFeatures(44100)
+    whole = of.process(t.y)
+    for bs in (64, 441, 1000, 4096):
+        of.reset()
+        parts = [of.process_online(t.y[i:i + bs], last=i + bs >= len(t.y))
+                 for i in range(0, len(t.y), bs)]
+        np.testing.assert_allclose(np.concatenate(parts), whole, atol=1e-4)
+    assert whole.shape[1] == 3 and np.all(np.isfinite(whole))
+    # flux peaks sit on the beats (within one frame)
+    flux = whole[:, 0]
+    peaks = np.nonzero((flux > np.roll(flux, 1)) & (flux >= np.roll(flux, -1))
+                       & (flux > 0.3 * flux.max()))[0] / of.fps
+    assert hit_rate(peaks, t.beats)[1] > 0.9
+
+
+# ------------------------------------------------------------------ synthetic music
+@pytest.mark.parametrize("bpm", [60, 100, 140, 200])
+@pytest.mark.parametrize("meter", [3, 4])
+def test_click_tracks_online_and_offline(bpm, meter):
+    t = click_track(bpm, meter, duration=16.0, sr=22050)
+    for cls in (OnlineBeatTracker, OfflineBeatTracker):
+        r = cls(t.sr).process(t.y)
+        after = 6.0 if cls is OnlineBeatTracker else 0.0  # online: allowed time to lock
+        p, rec = hit_rate(r.beats, t.beats, after)
+        assert p > 0.9 and rec > 0.9, (cls.__name__, bpm, meter, p, rec)
+        assert abs(r.tempo - bpm) / bpm < 0.04
+
+
+@pytest.mark.parametrize("bpm,meter", [(90, 3), (120, 4), (150, 3), (180, 4), (100, 4)])
+def test_synthetic_tunes_beats_meter_and_downbeats(bpm, meter):
+    t = make_tune(bpm, meter, bars=int(bpm / 8), sr=22050, seed=bpm)
+    for cls in (OfflineBeatTracker, OnlineBeatTracker):
+        r = cls(t.sr).process(t.y)
+        after = 0.0 if cls is OfflineBeatTracker else 8 * 60.0 / bpm * meter / 4
+        p, rec = hit_rate(r.beats, t.beats, after)
+        assert p > 0.85 and rec > 0.85, (cls.__name__, p, rec)
+        assert r.meter == meter, cls.__name__
+        dp, drec = hit_rate(r.downbeats, t.downbeats, after)
+        assert dp > 0.8 and drec > 0.8, (cls.__name__, dp, drec)
+
+
+def test_tempo_step_relocks_within_two_bars():
+    meter, bars = 4, 24
+    bpm = np.where(np.arange(bars * meter) < 12 * meter, 100.0, 130.0)
+    t = make_tune(bpm, meter, bars=bars, sr=22050, seed=3)
+    step_time = t.beats[12 * meter]
+    r = OnlineBeatTracker(t.sr).process(t.y)
+    relock = step_time + 2 * meter * 60.0 / 130.0
+    p, rec = hit_rate(r.beats, t.beats, relock)
+    assert p > 0.9 and rec > 0.9, (p, rec)
+    late = r.beats[r.beats > relock]
+    assert abs(60.0 / np.median(np.diff(late)) - 130.0) < 4.0
+
+
+def test_silence_before_the_music():
+    t = make_tune(120, 4, bars=12, sr=22050, start=5.0, seed=4)
+    for cls in (OnlineBeatTracker, OfflineBeatTracker):
+        r = cls(t.sr).process(t.y)
+        assert len(r.beats) and r.beats[0] > 4.8, cls.__name__
+        p, rec = hit_rate(r.beats, t.beats, 5.0 + 4 * 0.5)
+        assert p > 0.9 and rec > 0.9
+
+
+def test_silence_throughout():
+    y = np.zeros(22050 * 8, dtype=np.float32)
+    for cls in (OnlineBeatTracker, OfflineBeatTracker):
+        r = cls(22050).process(y)
+        assert len(r.beats) == 0
+        assert np.all(np.isfinite(r.onset))
+    tr = OnlineBeatTracker(22050)
+    for i in range(0, len(y), 1000):
+        assert tr.process_online(y[i:i + 1000]) == []
+    rep = tr.report
+    assert isinstance(rep, BeatReport) and not rep.active and rep.confidence == 0.0
+
+
+def test_white_noise_does_not_crash_and_is_not_confident():
+    rng = np.random.default_rng(0)
+    y = (0.3 * rng.standard_normal(22050 * 10)).astype(np.float32)
+    tr = OnlineBeatTracker(22050)
+    for i in range(0, len(y), 512):
+        tr.process_online(y[i:i + 512])
+    noise = tr.report
+    assert np.isfinite(noise.bpm) and np.isfinite(noise.next_beat)
+    assert 0.0 <= noise.confidence <= 1.0
+    off = OfflineBeatTracker(22050).process(y)
+    assert np.all(np.isfinite(off.beats))
+    t = click_track(120, 4, duration=10.0, sr=22050)
+    tr.reset()
+    tr.process_online(t.y)
+    assert tr.report.confidence > noise.confidence
+
+
+@pytest.mark.parametrize("sr", [22050, 44100, 16000])
+def test_block_size_invariance(sr):
+    t = make_tune(128, 4, bars=10, sr=sr, seed=5)
+    tr = OnlineBeatTracker(sr)
+    ref = tr.process(t.y)
+    for bs in (128, 512, 1500, 8192):
+        tr.reset()
+        got = []
+        for i in range(0, len(t.y), bs):
+            got += tr.process_online(t.y[i:i + bs], last=i + bs >= len(t.y))
+        np.testing.assert_allclose([e.time for e in got], ref.beats, atol=1e-9)
+        assert [e.beat_in_bar for e in got] == list(ref.beat_in_bar)
+
+
+def test_online_report_predicts_next_beat():
+    t = make_tune(120, 4, bars=16, sr=22050, seed=6)
+    tr = OnlineBeatTracker(t.sr)
+    errs, derrs = [], []
+    for i in range(0, len(t.y) - 22050, 2205):
+        tr.process_online(t.y[i:i + 2205])
+        r = tr.report
+        if r.time < 6.0:
+            continue
+        assert r.time - 0.1 <= r.next_beat <= r.time + 0.6
+        future = t.beats[t.beats > r.time - 0.03]
+        fdown = t.downbeats[t.downbeats > r.time - 0.03]
+        if len(future) and len(fdown):
+            errs.append(abs(r.next_beat - future[0]))
+            derrs.append(abs(r.next_downbeat - fdown[0]))
+        assert r.meter == 4 and 0 <= r.position < 4 and abs(r.bpm - 120) < 5
+    assert np.median(errs) < 0.04 and np.median(derrs) < 0.04
+
+
+def test_rejects_bad_rate():
+    with pytest.raises(ValueError):
+        OnlineBeatTracker(0)
+
+
+# ------------------------------------------------------------------ CLI
+def test_cli_writes_beats_and_plot(tmp_path, capsys):
+    from livedance.audio.io import write_audio
+    from livedance.cli import main
+
+    t = make_tune(120, 3, bars=10, sr=22050, seed=7)
+    wav = tmp_path / "tune.wav"
+    write_audio(wav, t.y, t.sr)
+    out = tmp_path / "tune.beats"
+    png = tmp_path / "tune.png"
+    assert main(["beats", str(wav), "-o", str(out), "--plot", str(png)]) == 0
+    lines = out.read_text().splitlines()
+    assert len(lines) > 20
+    for ln in lines:
+        ts, k = ln.split("\t")
+        float(ts)
+        assert int(k) in (1, 2, 3)
+    assert png.stat().st_size > 1000
+    # refuses to overwrite without --force
+    assert main(["beats", str(wav), "-o", str(out)]) == 2
+    assert "already exists" in capsys.readouterr().err
+    assert main(["beats", str(wav), "--online"]) == 0
+    cap = capsys.readouterr()
+    rows = [ln.split("\t") for ln in cap.out.splitlines()]
+    assert len(rows) > 20 and all(len(r) == 2 for r in rows)
+    assert "online" in cap.err
+
+
+def test_cli_errors(tmp_path, capsys):
+    from livedance.cli import main
+
+    assert main(["beats", str(tmp_path / "missing.wav")]) == 2
+    assert "no such file" in capsys.readouterr().err
+    bad = tmp_path / "bad.wav"
+    bad.write_bytes(b"not audio at all")
+    assert main(["beats", str(bad)]) == 2
+    assert "bad.wav" in capsys.readouterr().err
+    good = tmp_path / "x.wav"
+    from livedance.audio.io import write_audio
+
+    write_audio(good, np.zeros(22050, np.float32), 22050)
+    assert main(["beats", str(good), "--online", "--block", "0"]) == 2
+    assert main(["beats", str(good), "-o", str(tmp_path / "nodir" / "o.beats")]) == 2
+    assert main(["beats", str(good)]) == 0  # silence: no beats, no crash
+    assert capsys.readouterr().out == ""
+
+
+@pytest.mark.shared
+def test_choreonet_waltz_is_in_three(shared_data):
+    from livedance.audio.io import load_audio
+
+    f = sorted((shared_data / "choreonet" / "music" / "W").glob("*.mp3"))[0]
+    y, sr = load_audio(f, sr=22050, duration=40.0)
+    assert OnlineBeatTracker(sr).process(y).meter == 3
