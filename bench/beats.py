@@ -7,7 +7,8 @@ For every audio file ``<name>.flac|wav|mp3|ogg`` under DIR (recursively) with an
 ``--ann`` (e.g. ``choreonet/music/W/1.mp3`` ↔ ``choreonet/beats/W/1.beats``), runs
 
 * livedance online (causal, fed 512-sample blocks at the file's rate) and offline (Viterbi);
-* aubio ``tempo`` (online, window 1024 / hop 512 at 44.1 kHz, scaled to the file's rate) and librosa ``beat_track`` (offline);
+* aubio ``tempo`` (online, window 1024 / hop 512 at 44.1 kHz, scaled to the file's rate)
+  and librosa ``beat_track`` (offline);
 
 and prints per system the mean mir_eval beat F-measure (±70 ms), CMLt, AMLt, downbeat
 F-measure (systems that give downbeats), the share of pieces whose meter is right, and × real
@@ -19,11 +20,16 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 import time
 from pathlib import Path
 
-import numpy as np
+# one core: no BLAS / OpenMP thread pools (they only cost start-up time on small matrices)
+for _v in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_v, "1")
+
+import numpy as np  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))

@@ -6,7 +6,8 @@ in beat)*: meters 3 and 4; tempo is a beat interval of ``N`` frames (log-spaced 
 ``min_bpm`` and ``max_bpm``); the position advances one frame per frame, and only when it wraps
 onto the next beat may the tempo change (probability ``exp(-lambda |N/N' - 1|)``, plus a small
 floor so that a sudden tempo step can be followed) and, at a bar line, the meter
-(``meter_change``).  Observations are the onset cues of :class:`~livedance.audio.onset.OnsetFeatures`:
+(``meter_change``).  Observations are the onset cues of
+:class:`~livedance.audio.onset.OnsetFeatures`:
 
 * on the first ``1/obs_lambda`` of a beat the broadband flux is expected high (likelihood ratio
   ``(1 + z)^beat_gain`` against the rest, with ``z`` the flux over its recent mean);
@@ -55,8 +56,8 @@ class BarStateSpace:
 
     def __init__(self, fps: float, min_bpm: float, max_bpm: float, n_tempi: int | None,
                  meters: tuple[int, ...] = (3, 4)):
-        lo = int(np.floor(60.0 * fps / max_bpm))
-        hi = int(np.ceil(60.0 * fps / min_bpm))
+        lo = int(np.ceil(60.0 * fps / max_bpm))
+        hi = int(np.floor(60.0 * fps / min_bpm))
         iv = np.arange(lo, hi + 1)
         if n_tempi is not None and n_tempi < len(iv):
             iv = np.unique(np.round(np.geomspace(lo, hi, n_tempi)).astype(int))
@@ -154,7 +155,8 @@ class ObservationModel:
         g = self.GAMMA
         pairs = [(g["flux"][1], g["flux"][0]), (g["low"][1], g["low"][0]),
                  (g["low"][2], g["low"][1]), (g["harm"][1], g["harm"][0])]
-        self._gp = tuple(np.array(v) for v in zip(*[(a[0], a[1], b[0], b[1]) for a, b in pairs]))
+        rows = [(a[0], a[1], b[0], b[1]) for a, b in pairs]
+        self._gp = tuple(np.array(v) for v in zip(*rows, strict=True))
         self.reset()
 
     def reset(self) -> None:
@@ -306,10 +308,14 @@ class _BarPointer:
         self._build_transitions()
         self._groups = [(m, b) for m in self.meters for b in range(m)]
         gidx = {g: i for i, g in enumerate(self._groups)}
-        self._group = np.array([gidx[(int(m), int(b))] for m, b in zip(sp.meter, sp.beat)])
+        self._group = np.array([gidx[(int(m), int(b))]
+                                for m, b in zip(sp.meter, sp.beat, strict=True)])
         self._n_groups = len(self._groups)
+        phi = 2 * np.pi * sp.pos / sp.interval_of_state
+        self._cphi, self._sphi = np.cos(phi), np.sin(phi)
+        self._early = np.nonzero(sp.pos < sp.interval_of_state / 2)[0]
         self._state_tab = [tuple(int(v) for v in row) for row in zip(
-            sp.meter, sp.beat, sp.tempo, sp.pos, sp.interval_of_state)]
+            sp.meter, sp.beat, sp.tempo, sp.pos, sp.interval_of_state, strict=True)]
 
     def _build_transitions(self) -> None:
         """Stack the first/last states of every beat of every meter, ``(n_beats_total, K)``,
@@ -374,8 +380,11 @@ class OnlineBeatTracker(_BarPointer):
     previous one, while music is playing (recent flux above ``activity_threshold``).
     """
 
-    def __init__(self, sr: int = ANALYSIS_SR, **kwargs):
+    def __init__(self, sr: int = ANALYSIS_SR, report_from: str = "prediction", **kwargs):
         super().__init__(sr, **kwargs)
+        if report_from not in ("prediction", "posterior"):
+            raise ValueError(f"report_from: 'prediction' or 'posterior', not {report_from!r}")
+        self.report_from = report_from
         self.reset()
 
     def reset(self) -> None:
@@ -388,8 +397,9 @@ class OnlineBeatTracker(_BarPointer):
         self._bib: list[int] = []
         self._meters: list[int] = []
         self._last_beat_frame = -10**9
-        self._prev_pos = 10**9
+        self._prev_pos = 0.0
         self._activity = 0.0
+        self._conf = 0.0
         self._onsets: list[np.ndarray] = []
         self._j = -1
         self._active = False
@@ -403,11 +413,12 @@ class OnlineBeatTracker(_BarPointer):
             return events
         z = self.obs_.normalise(F)
         lk = self.obs_.likelihoods(z)
-        sp = self.space_
         a = 1.0 / self.fps_
         for i in range(len(F)):
             self._activity += a * (float(F[i, 0]) - self._activity)
             new = self._forward_step(self._a)
+            if self.report_from == "prediction":
+                ph = new
             new *= self.obs_.frame(lk[i])
             s = new.sum()
             if not np.isfinite(s) or s <= 0:
@@ -419,11 +430,22 @@ class OnlineBeatTracker(_BarPointer):
             m, b, k, p, n = self._state_tab[j]
             f = self._frame
             active = self._activity > self.activity_threshold
-            wrapped = p < self._prev_pos or p == 0
-            self._prev_pos = p
-            if active and wrapped and p < max(1, n // 4) and f - self._last_beat_frame >= 0.6 * n:
-                # label the beat by the most probable (meter, beat in bar) overall
-                g = np.bincount(self._group, weights=new, minlength=self._n_groups)
+            # beat phase: circular mean of position / interval over the whole posterior
+            # (elementwise products, not BLAS dot: no thread start-up per frame)
+            if self.report_from != "prediction":
+                ph = new
+            sy, cx = float((ph * self._sphi).sum()), float((ph * self._cphi).sum())
+            # confidence: concentration of the beat phase (resultant length), over ~2 s
+            self._conf += (float(np.hypot(sy, cx)) - self._conf) / (2.0 * self.fps_)
+            psi = float(np.arctan2(sy, cx))
+            psi = psi / (2 * np.pi) % 1.0
+            wrapped = psi < self._prev_pos - 0.5
+            self._prev_pos = psi
+            if active and wrapped and f - self._last_beat_frame >= 0.6 * n:
+                # label the beat by the most probable (meter, beat in bar) of the states
+                # that have just started a beat
+                w = new[self._early]
+                g = np.bincount(self._group[self._early], weights=w, minlength=self._n_groups)
                 m, b = self._groups[int(np.argmax(g))]
                 t = f / self.fps_ + self.offset
                 self._beats.append(t)
@@ -444,19 +466,18 @@ class OnlineBeatTracker(_BarPointer):
             return r
         j, active = self._j, self._active
         sp = self.space_
-        m, b, k, p = int(sp.meter[j]), int(sp.beat[j]), int(sp.tempo[j]), int(sp.pos[j])
-        n = int(sp.intervals[k])
+        n = int(sp.interval_of_state[j])  # tempo of the most probable state
+        g = np.bincount(self._group, weights=self._a, minlength=self._n_groups)
+        m, b = self._groups[int(np.argmax(g))]  # most probable (meter, beat in bar)
+        psi = self._prev_pos  # beat phase in [0, 1), circular mean of the posterior
         now = (self._frame - 1) / self.fps_ + self.offset
-        r.bpm = float(sp.bpm(k))
+        r.bpm = 60.0 * self.fps_ / n
         r.meter = m
-        r.position = b + p / n
-        r.next_beat = now + (n - p) / self.fps_
-        r.next_downbeat = now + ((m - b - 1) * n + (n - p)) / self.fps_
-        # confidence: posterior mass near the MAP beat phase and tempo
-        near = (sp.meter == m) & (sp.beat == b) & (np.abs(sp.tempo - k) <= 2) & \
-            (np.abs(sp.pos - p) <= 2)
-        r.confidence = float(np.clip(self._a[near].sum(), 0.0, 1.0)) if active else 0.0
+        r.position = b + psi
+        r.next_beat = now + (1.0 - psi) * n / self.fps_
+        r.next_downbeat = now + ((m - b - 1) + (1.0 - psi)) * n / self.fps_
         r.active = active
+        r.confidence = float(np.clip(self._conf, 0.0, 1.0)) if active else 0.0
         return r
 
     def result(self) -> BeatResult:
@@ -491,12 +512,18 @@ class OfflineBeatTracker(_BarPointer):
         n = len(F)
         back = np.zeros((max(n - 1, 0),) + self.first_all_.shape, dtype=np.int16)
         d = self.init_.copy()
+        logp = 0.0
         for i in range(n):
             if i > 0:
                 d, back[i - 1] = self._viterbi_step(d)
             d = d * self.obs_.frame(lk[i])
             mx = d.max()
-            d = d / mx if mx > 0 and np.isfinite(mx) else self.init_.copy()
+            if mx > 0 and np.isfinite(mx):
+                d = d / mx
+                logp += np.log(mx)
+            else:
+                d = self.init_.copy()
+        self.log_prob_ = float(logp)
         # backtrack: within a beat the predecessor is the previous position; at a beat's
         # first state it is the last state of the source beat, at the stored tempo
         slot = np.full(sp.n_states, -1, dtype=np.int64)

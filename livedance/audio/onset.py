@@ -55,7 +55,7 @@ def log_filterbank(
 
 
 def chroma_matrix(sr: int, nfft: int, fmin: float = 130.0, fmax: float = 2100.0) -> np.ndarray:
-    """Pitch-class weights ``(12, nfft//2+1)``: each bin in ``[fmin, fmax]`` to its nearest class."""
+    """Pitch-class weights ``(12, nfft//2+1)``: each bin in ``[fmin, fmax]`` to its class."""
     freqs = np.fft.rfftfreq(nfft, 1.0 / sr)
     m = np.zeros((12, len(freqs)))
     ok = (freqs >= fmin) & (freqs <= fmax)
@@ -173,7 +173,8 @@ class OnsetFeatures:
         spec = np.log10(1.0 + self.log_mul * both[:, :nb])  # (n, bands)
         prev = np.empty_like(spec)
         prev[1:] = spec[:-1]
-        prev[0] = spec[0] if self._prev_spec is None else self._prev_spec
+        # the stream starts from silence (the zero padding): an onset at t = 0 is an onset
+        prev[0] = 0.0 if self._prev_spec is None else self._prev_spec
         self._prev_spec = spec[-1].copy()
         # SuperFlux reference: maximum over 3 neighbouring bands of the previous frame
         ref = prev.copy()

@@ -36,7 +36,7 @@ def register(sub):
 
 def format_beats(beats: np.ndarray, beat_in_bar: np.ndarray) -> str:
     """The ``.beats`` text: ``time_s<TAB>beat_in_bar`` per line (3 decimals)."""
-    return "".join(f"{t:.3f}\t{int(b)}\n" for t, b in zip(beats, beat_in_bar))
+    return "".join(f"{t:.3f}\t{int(b)}\n" for t, b in zip(beats, beat_in_bar, strict=True))
 
 
 def plot_beats(y: np.ndarray, sr: int, result, title: str, path) -> None:
@@ -53,7 +53,7 @@ def plot_beats(y: np.ndarray, sr: int, result, title: str, path) -> None:
         axes[1].plot(ft, on[:, 0] / (on[:, 0].max() + 1e-9), lw=0.7, label="onset strength")
         axes[1].plot(ft, on[:, 1] / (on[:, 1].max() + 1e-9) - 1.1, lw=0.7, label="low band")
     for ax in axes:
-        for b, k in zip(result.beats, result.beat_in_bar):
+        for b, k in zip(result.beats, result.beat_in_bar, strict=True):
             ax.axvline(b, color="C3" if k == 1 else "C2", lw=1.6 if k == 1 else 0.6,
                        alpha=0.9 if k == 1 else 0.6)
     axes[1].set_yticks([])
