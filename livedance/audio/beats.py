@@ -9,16 +9,20 @@ floor so that a sudden tempo step can be followed) and, at a bar line, the meter
 (``meter_change``).  Observations are the onset cues of
 :class:`~livedance.audio.onset.OnsetFeatures`:
 
-* on the first ``1/obs_lambda`` of a beat the broadband flux is expected high (likelihood ratio
-  ``(1 + z)^beat_gain`` against the rest, with ``z`` the flux over its recent mean);
-* on a downbeat, in addition, low-band flux (kick, bass) is expected high, and
-  ``harm_window`` frames after it the harmonic-change cue (chords change on bar lines).
+* on the first ``1/obs_lambda`` of a beat the broadband and the low-band flux are expected
+  high, on a downbeat the low-band flux (kick, bass) higher still, and ``harm_window - 1``
+  frames after a bar line the harmonic-change cue (chords change on bar lines).  Each cue,
+  normalised by its running mean, has a Gamma density per state class
+  (:class:`ObservationModel`; measured on ChoreoNet and tutorial music, not on GTZAN), so that
+  no hypothesis is rewarded merely for having more beats or bars.
 
 :class:`OnlineBeatTracker` filters the state forward (strictly causal) and reports after every
 block the beats so far, the predicted next beat and downbeat, tempo, position in bar, meter and
-a confidence.  :class:`OfflineBeatTracker` decodes the whole file with Viterbi.  Everything is
-vectorised over the states; transitions are a shift plus a small ``tempi x tempi`` matrix at
-beat boundaries, so the cost per frame is ``O(states)``.
+a confidence.  A beat is emitted when the circular mean of the beat phase over the predicted
+posterior wraps (a smoother cue than the arg-max state), labelled by the most probable
+(meter, beat in bar).  :class:`OfflineBeatTracker` decodes the whole file with Viterbi.
+Everything is vectorised over the states; transitions are a shift plus a small
+``tempi x tempi`` matrix at beat boundaries, so the cost per frame is ``O(states)``.
 """
 
 from __future__ import annotations
@@ -374,10 +378,13 @@ class OnlineBeatTracker(_BarPointer):
     """Causal beat, downbeat, tempo and meter tracker (forward filtering of the bar pointer).
 
     Feed blocks with :meth:`process_online` (any size, at ``sr``); each call returns the new
-    :class:`BeatEvent` s and updates :attr:`report`.  :meth:`process` runs a whole signal
-    through the same path (identical beats whatever the block size).  A beat is reported at the
-    frame where the most probable state enters a new beat, at least ``0.6`` beat after the
-    previous one, while music is playing (recent flux above ``activity_threshold``).
+    :class:`BeatEvent` s, and :attr:`report` gives the current :class:`BeatReport`.
+    :meth:`process` runs a whole signal through the same path (identical beats whatever the
+    block size); :meth:`result` returns what was tracked so far.  A beat is reported at the
+    frame where the circular mean of the beat phase (of the prediction, ``report_from``) wraps,
+    at least 0.6 beat after the previous one, while music is playing (the 1 s mean of the flux
+    above ``activity_threshold``).  ``report.confidence`` is the concentration of the beat phase
+    (resultant length in [0, 1], averaged over ~2 s): ~0.4 on white noise, > 0.9 on clear beats.
     """
 
     def __init__(self, sr: int = ANALYSIS_SR, report_from: str = "prediction", **kwargs):
