@@ -18,7 +18,7 @@ floor so that a sudden tempo step can be followed) and, at a bar line, the meter
 
 :class:`OnlineBeatTracker` filters the state forward (strictly causal) and reports after every
 block the beats so far, the predicted next beat and downbeat, tempo, position in bar, meter and
-a confidence.  A beat is emitted when the circular mean of the beat phase over the predicted
+a confidence.  A beat is emitted when the circular mean of the beat phase over the filtered
 posterior wraps (a smoother cue than the arg-max state), labelled by the most probable
 (meter, beat in bar).  :class:`OfflineBeatTracker` decodes the whole file with Viterbi.
 Everything is vectorised over the states; transitions are a shift plus a small
@@ -154,6 +154,8 @@ class ObservationModel:
         is_beat = space.pos < width
         self.cls = np.where(is_beat, np.where(space.beat == 0, 2, 1), 0).astype(np.int64)
         self.harm_idx = np.nonzero(space.since_bar == harm_lag)[0]
+        self.beat_idx = np.nonzero(self.cls == 1)[0]
+        self.down_idx = np.nonzero(self.cls == 2)[0]
         self.alpha = 1.0 / max(1.0, norm_seconds * fps)
         self.floors = np.asarray(floors, dtype=np.float64)
         g = self.GAMMA
@@ -205,6 +207,13 @@ class ObservationModel:
         L = lk[:3][self.cls]
         L[self.harm_idx] *= lk[3]
         return L
+
+    def apply(self, a: np.ndarray, lk: np.ndarray) -> None:
+        """Multiply ``a`` in place by the likelihoods of one frame (same as ``a *= frame(lk)``,
+        touching only the few beat and harmonic states: non-beat states have likelihood 1)."""
+        a[self.beat_idx] *= lk[1]
+        a[self.down_idx] *= lk[2]
+        a[self.harm_idx] *= lk[3]
 
 
 # --------------------------------------------------------------------------- results
@@ -381,17 +390,14 @@ class OnlineBeatTracker(_BarPointer):
     :class:`BeatEvent` s, and :attr:`report` gives the current :class:`BeatReport`.
     :meth:`process` runs a whole signal through the same path (identical beats whatever the
     block size); :meth:`result` returns what was tracked so far.  A beat is reported at the
-    frame where the circular mean of the beat phase (of the prediction, ``report_from``) wraps,
+    frame where the circular mean of the beat phase over the filtered posterior wraps,
     at least 0.6 beat after the previous one, while music is playing (the 1 s mean of the flux
     above ``activity_threshold``).  ``report.confidence`` is the concentration of the beat phase
     (resultant length in [0, 1], averaged over ~2 s): ~0.4 on white noise, > 0.9 on clear beats.
     """
 
-    def __init__(self, sr: int = ANALYSIS_SR, report_from: str = "prediction", **kwargs):
+    def __init__(self, sr: int = ANALYSIS_SR, **kwargs):
         super().__init__(sr, **kwargs)
-        if report_from not in ("prediction", "posterior"):
-            raise ValueError(f"report_from: 'prediction' or 'posterior', not {report_from!r}")
-        self.report_from = report_from
         self.reset()
 
     def reset(self) -> None:
@@ -424,9 +430,7 @@ class OnlineBeatTracker(_BarPointer):
         for i in range(len(F)):
             self._activity += a * (float(F[i, 0]) - self._activity)
             new = self._forward_step(self._a)
-            if self.report_from == "prediction":
-                ph = new
-            new *= self.obs_.frame(lk[i])
+            self.obs_.apply(new, lk[i])
             s = new.sum()
             if not np.isfinite(s) or s <= 0:
                 new = self.init_.copy()
@@ -439,9 +443,7 @@ class OnlineBeatTracker(_BarPointer):
             active = self._activity > self.activity_threshold
             # beat phase: circular mean of position / interval over the whole posterior
             # (elementwise products, not BLAS dot: no thread start-up per frame)
-            if self.report_from != "prediction":
-                ph = new
-            sy, cx = float((ph * self._sphi).sum()), float((ph * self._cphi).sum())
+            sy, cx = float((new * self._sphi).sum()), float((new * self._cphi).sum())
             # confidence: concentration of the beat phase (resultant length), over ~2 s
             self._conf += (float(np.hypot(sy, cx)) - self._conf) / (2.0 * self.fps_)
             psi = float(np.arctan2(sy, cx))
@@ -523,7 +525,7 @@ class OfflineBeatTracker(_BarPointer):
         for i in range(n):
             if i > 0:
                 d, back[i - 1] = self._viterbi_step(d)
-            d = d * self.obs_.frame(lk[i])
+            self.obs_.apply(d, lk[i])
             mx = d.max()
             if mx > 0 and np.isfinite(mx):
                 d = d / mx

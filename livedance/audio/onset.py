@@ -191,15 +191,16 @@ class OnsetFeatures:
     def _harmonic_change(self, chroma: np.ndarray) -> np.ndarray:
         """Lagged chroma novelty for new chroma frames ``(n, 12)`` (uses the stream's history)."""
         w = self.harm_window
-        hist = np.concatenate([self._chroma_hist, chroma.astype(np.float64)])
+        hist = np.concatenate([self._chroma_hist, chroma])
         self._chroma_hist = hist[-2 * w :]
-        cs = np.concatenate([np.zeros((1, 12)), np.cumsum(hist, axis=0)])
-        end = np.arange(2 * w, len(hist)) + 1  # frame index+1 in hist of each new frame
-        recent = cs[end] - cs[end - w]
-        before = cs[end - w] - cs[end - 2 * w]
+        n = len(chroma)
+        # each window is summed on its own (the same arithmetic whatever the blocking)
+        win = np.lib.stride_tricks.sliding_window_view(hist, w, axis=0)  # (len-w+1, 12, w)
+        recent = win[w + 1 : w + 1 + n].sum(axis=2)  # frames j-w+1 .. j
+        before = win[1 : n + 1].sum(axis=2)  # frames j-2w+1 .. j-w
         # centre the profiles (remove the flat part every sound shares) before comparing
-        recent = recent - recent.mean(axis=1, keepdims=True)
-        before = before - before.mean(axis=1, keepdims=True)
+        recent -= recent.mean(axis=1, keepdims=True)
+        before -= before.mean(axis=1, keepdims=True)
         num = (recent * before).sum(axis=1)
         den = np.sqrt((recent * recent).sum(axis=1) * (before * before).sum(axis=1))
         sim = np.where(den > 1e-9, num / np.maximum(den, 1e-12), 1.0)
