@@ -18,7 +18,7 @@ floor so that a sudden tempo step can be followed) and, at a bar line, the meter
 
 :class:`OnlineBeatTracker` filters the state forward (strictly causal) and reports after every
 block the beats so far, the predicted next beat and downbeat, tempo, position in bar, meter and
-a confidence.  A beat is emitted when the circular mean of the beat phase over the filtered
+a confidence.  A beat is emitted when the circular mean of the beat phase over the predicted
 posterior wraps (a smoother cue than the arg-max state), labelled by the most probable
 (meter, beat in bar).  :class:`OfflineBeatTracker` decodes the whole file with Viterbi.
 Everything is vectorised over the states; transitions are a shift plus a small
@@ -390,7 +390,7 @@ class OnlineBeatTracker(_BarPointer):
     :class:`BeatEvent` s, and :attr:`report` gives the current :class:`BeatReport`.
     :meth:`process` runs a whole signal through the same path (identical beats whatever the
     block size); :meth:`result` returns what was tracked so far.  A beat is reported at the
-    frame where the circular mean of the beat phase over the filtered posterior wraps,
+    frame where the circular mean of the beat phase over the predicted posterior wraps,
     at least 0.6 beat after the previous one, while music is playing (the 1 s mean of the flux
     above ``activity_threshold``).  ``report.confidence`` is the concentration of the beat phase
     (resultant length in [0, 1], averaged over ~2 s): ~0.4 on white noise, > 0.9 on clear beats.
@@ -430,6 +430,10 @@ class OnlineBeatTracker(_BarPointer):
         for i in range(len(F)):
             self._activity += a * (float(F[i, 0]) - self._activity)
             new = self._forward_step(self._a)
+            # beat phase: circular mean of position / interval over the predicted posterior
+            # (before this frame's evidence: a steadier cue than after it); elementwise
+            # products, not BLAS dot, so no thread start-up per frame
+            sy, cx = float((new * self._sphi).sum()), float((new * self._cphi).sum())
             self.obs_.apply(new, lk[i])
             s = new.sum()
             if not np.isfinite(s) or s <= 0:
@@ -441,9 +445,6 @@ class OnlineBeatTracker(_BarPointer):
             m, b, k, p, n = self._state_tab[j]
             f = self._frame
             active = self._activity > self.activity_threshold
-            # beat phase: circular mean of position / interval over the whole posterior
-            # (elementwise products, not BLAS dot: no thread start-up per frame)
-            sy, cx = float((new * self._sphi).sum()), float((new * self._cphi).sum())
             # confidence: concentration of the beat phase (resultant length), over ~2 s
             self._conf += (float(np.hypot(sy, cx)) - self._conf) / (2.0 * self.fps_)
             psi = float(np.arctan2(sy, cx))
