@@ -11,9 +11,11 @@ For every audio file ``<name>.flac|wav|mp3|ogg`` under DIR (recursively) with an
   and librosa ``beat_track`` (offline);
 
 and prints per system the mean mir_eval beat F-measure (±70 ms), CMLt, AMLt, downbeat
-F-measure (systems that give downbeats), the share of pieces whose meter is right, and × real
-time (audio seconds per second of processing on one core, decoding excluded).  Beats and
-downbeats in the first 5 s are ignored, as in mir_eval's standard evaluation.
+F-measure (systems that give downbeats), the share of pieces whose meter is right, and
+× real time (audio seconds per second of processing, decoding excluded): "cpu" from the
+process's CPU time (one core: BLAS threads are off), "wall" from the clock (inflated on a
+loaded machine).  Beats and downbeats in the first 5 s are ignored, as in mir_eval's standard
+evaluation.
 """
 
 from __future__ import annotations
@@ -35,6 +37,11 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 AUDIO = (".flac", ".wav", ".mp3", ".ogg")
+
+
+def _clock() -> np.ndarray:
+    """(CPU seconds of this process, wall-clock seconds)."""
+    return np.array([time.process_time(), time.perf_counter()])
 BLOCK = 512
 
 
@@ -61,10 +68,10 @@ def run_livedance_online(y, sr):
     from livedance.audio.beats import OnlineBeatTracker
 
     tr = OnlineBeatTracker(sr)
-    t0 = time.perf_counter()
+    t0 = _clock()
     for i in range(0, len(y), BLOCK):
         tr.process_online(y[i:i + BLOCK], last=i + BLOCK >= len(y))
-    el = time.perf_counter() - t0
+    el = _clock() - t0
     r = tr.result()
     return r.beats, r.downbeats, r.meter, el
 
@@ -73,9 +80,9 @@ def run_livedance_offline(y, sr):
     from livedance.audio.beats import OfflineBeatTracker
 
     tr = OfflineBeatTracker(sr)
-    t0 = time.perf_counter()
+    t0 = _clock()
     r = tr.process(y)
-    el = time.perf_counter() - t0
+    el = _clock() - t0
     return r.beats, r.downbeats, r.meter, el
 
 
@@ -85,7 +92,7 @@ def run_aubio(y, sr):
     # aubio's defaults (1024/512) are meant for 44.1 kHz: keep the window ~23 ms at any rate
     hop = int(2 ** np.round(np.log2(512 * sr / 44100.0)))
     win = 2 * hop
-    t0 = time.perf_counter()
+    t0 = _clock()
     tempo = aubio.tempo("default", win, hop, int(sr))
     beats = []
     x = np.ascontiguousarray(y, dtype=np.float32)
@@ -93,16 +100,16 @@ def run_aubio(y, sr):
     for i in range(n):
         if tempo(x[i * hop:(i + 1) * hop]):
             beats.append(tempo.get_last_s())
-    el = time.perf_counter() - t0
+    el = _clock() - t0
     return np.asarray(beats), None, None, el
 
 
 def run_librosa(y, sr):
     import librosa
 
-    t0 = time.perf_counter()
+    t0 = _clock()
     _, beats = librosa.beat.beat_track(y=y.astype(np.float32), sr=sr, units="time")
-    el = time.perf_counter() - t0
+    el = _clock() - t0
     return np.asarray(beats), None, None, el
 
 
@@ -161,7 +168,8 @@ def main(argv=None) -> int:
         for name, fn in SYSTEMS.items():
             est, estd, meter, el = fn(y, sr)
             sc = scores(ref, refd, est, estd)
-            sc["seconds"] = el
+            sc["seconds"] = float(el[0])  # CPU time of this (single-threaded) process
+            sc["wall seconds"] = float(el[1])
             sc["duration"] = dur
             if meter is not None:
                 sc["meter"] = meter
@@ -175,7 +183,7 @@ def main(argv=None) -> int:
     print(f"\n{len(pairs)} pieces, {total:.0f} s of audio, {args.dir}"
           + (f" vs {args.ann}" if args.ann else ""))
     hdr = f"{'system':20s} {'beat F':>7s} {'CMLt':>6s} {'AMLt':>6s} {'down F':>7s} " \
-          f"{'meter ok':>9s} {'x real time':>12s}"
+          f"{'meter ok':>9s} {'x RT (cpu)':>11s} {'x RT (wall)':>12s}"
     print(hdr)
     print("-" * len(hdr))
     summary = {}
@@ -185,11 +193,12 @@ def main(argv=None) -> int:
             m["downbeat F"] = float(np.mean([r["downbeat F"] for r in rows]))
             m["meter ok"] = float(np.mean([r["meter ok"] for r in rows]))
         m["x real time"] = total / sum(r["seconds"] for r in rows)
+        m["x real time wall"] = total / sum(r["wall seconds"] for r in rows)
         summary[name] = m
         d = f"{100 * m['downbeat F']:7.1f}" if "downbeat F" in m else f"{'-':>7s}"
         mo = f"{100 * m['meter ok']:8.0f}%" if "meter ok" in m else f"{'-':>9s}"
         print(f"{name:20s} {100 * m['F']:7.1f} {100 * m['CMLt']:6.1f} {100 * m['AMLt']:6.1f} "
-              f"{d} {mo} {m['x real time']:12.0f}")
+              f"{d} {mo} {m['x real time']:11.0f} {m['x real time wall']:12.0f}")
     if args.json:
         args.json.write_text(json.dumps({"summary": summary, "per_file": per}, indent=1))
     return 0
