@@ -34,7 +34,9 @@ def register(sub):
     p.add_argument("--variation", type=float, default=0.5,
                    help="random variation of the figures (0 = the mean performance; 0.5)")
     p.add_argument("--fps", type=float, default=60.0, help="video frame rate (60)")
-    p.add_argument("--size", default="1280x720", help="video size WxH (1280x720)")
+    p.add_argument("--size", default="960x540",
+                   help="video size WxH (960x540: exports faster than real time here; 1280x720 "
+                        "renders at 0.7-0.8x real time on 2 cores)")
     p.add_argument("--no-caption", action="store_true", help="no figure/beat caption")
     p.add_argument("--bvh", help="also write the motion as BVH")
     p.add_argument("--json", dest="json_out", help="also write the choreography as JSON")
