@@ -12,15 +12,14 @@ from __future__ import annotations
 
 import argparse
 import sys
-import warnings
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from livedance.data.choreonet import load_performances  # noqa: E402
+from _data import choreonet_songs  # noqa: E402
+
 from livedance.learn.evaluation import cross_validate  # noqa: E402
-from livedance.learn.model import prepare_songs  # noqa: E402
 
 
 def main() -> int:
@@ -28,13 +27,9 @@ def main() -> int:
     ap.add_argument("--data", default=str(ROOT.parent / "shared" / "data"))
     ap.add_argument("--weights", type=float, nargs="+", default=[0.0, 0.01, 0.05, 0.2, 1.0])
     a = ap.parse_args()
-    root = Path(a.data) / "choreonet"
-    if not root.is_dir():
-        print(f"skip: {root} not found")
+    songs = choreonet_songs(a.data)
+    if songs is None:
         return 0
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        songs = prepare_songs(load_performances(root), n_jobs=2)
     base = None
     print(f"{'w':>6} {'L0':>5} {'L1':>5} {'L2':>5} {'L3':>5} {'per measure':>12} {'ratio':>7}")
     for w in a.weights:

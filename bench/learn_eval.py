@@ -14,15 +14,14 @@ from __future__ import annotations
 import argparse
 import sys
 import time
-import warnings
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from livedance.data.choreonet import load_performances  # noqa: E402
+from _data import choreonet_songs  # noqa: E402
+
 from livedance.learn.evaluation import cross_validate, format_report  # noqa: E402
-from livedance.learn.model import prepare_songs  # noqa: E402
 
 
 def ratios(res: dict) -> str:
@@ -36,14 +35,9 @@ def main() -> int:
     ap.add_argument("--folds", type=int, default=5)
     ap.add_argument("--seed", type=int, default=0)
     a = ap.parse_args()
-    root = Path(a.data) / "choreonet"
-    if not root.is_dir():
-        print(f"skip: {root} not found")
+    songs = choreonet_songs(a.data)
+    if songs is None:
         return 0
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        perfs = load_performances(root)
-    songs = prepare_songs(perfs, n_jobs=2)
     t = time.time()
     full = cross_validate(songs, a.folds, a.seed, n_jobs=2)
     print("== pipeline (style from the classifier) ==")

@@ -11,7 +11,6 @@ bigram's best guess given the previous (true) figure.  Also top-3 accuracy.
 from __future__ import annotations
 
 import sys
-import warnings
 from collections import Counter
 from pathlib import Path
 
@@ -20,25 +19,21 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from livedance.data.choreonet import load_performances  # noqa: E402
+from _data import choreonet_songs  # noqa: E402
+
 from livedance.learn.evaluation import fold_assignment  # noqa: E402
 from livedance.learn.model import (  # noqa: E402
     DEFAULT_CONFIG,
     _fit_measure,
     figure_frames,
-    prepare_songs,
     song_labels,
 )
 
 
 def main() -> int:
-    root = ROOT.parent / "shared" / "data" / "choreonet"
-    if not root.is_dir():
-        print(f"skip: {root} not found")
+    songs = choreonet_songs(ROOT.parent / "shared" / "data")
+    if songs is None:
         return 0
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        songs = prepare_songs(load_performances(root), n_jobs=2)
     fold = fold_assignment(songs, 5, 0)
     n = top1 = top3 = prior = bigram = 0
     for k in range(5):

@@ -139,8 +139,10 @@ def main() -> int:
         g, t = mean(key, "generated"), mean(key, "thesis")
         print(f"{key:14s} {r:9.3f} {r0:12.3f} {g:10.3f} {t:9.3f} {g / max(r, 1e-9):9.2f} "
               f"{g / max(r0, 1e-9):16.2f}")
-    print(f"{'raw capture (80 Hz takes)':28s} skating {np.mean(raw['skating']):.3f}, jerk at "
-          f"60 fps {np.mean(raw['jerk']):.0f}")
+    rs, rj = float(np.mean(raw["skating"])), float(np.mean(raw["jerk"]))
+    print(f"raw capture (80 Hz takes, unwarped): skating {rs:.3f}, jerk at 60 fps {rj:.0f}; "
+          f"generated/raw: skating {mean('skating', 'generated') / rs:.2f}, "
+          f"jerk {mean('jerk', 'generated') / rj:.2f}")
     print("\ntargets: BAS gen >= real; skating and jerk gen <= 1.2 x real; boundary <= 1.5")
     if args.json:
         Path(args.json).write_text(json.dumps({"pieces": rows, "raw": raw}, indent=1))

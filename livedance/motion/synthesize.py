@@ -429,7 +429,7 @@ def foot_joints(skeleton) -> dict[str, list[int]]:
 
 
 def plant_feet(skeleton, angles: np.ndarray, fps: float, contact_margin: float = 0.06,
-               contact_speed: float = 1.5, smooth: float = 1.0) -> np.ndarray:
+               contact_speed: float = 2.5, smooth: float = 1.0) -> np.ndarray:
     """Put the feet on the floor and stop the support foot from sliding, by moving the root.
 
     ``angles (T, n_dof)`` → corrected copy.  Height: the root is offset so that the lowest
@@ -437,7 +437,8 @@ def plant_feet(skeleton, angles: np.ndarray, fps: float, contact_margin: float =
     of it).  Slip: in every frame the support foot is the lower of the two (ties broken by the
     slower); while it is within ``contact_margin`` of the clearance height and slower than
     ``contact_speed`` m/s it is planted: the root's horizontal velocity is corrected by minus
-    that foot's velocity, lightly smoothed (``smooth`` frames) so the correction does not jerk.
+    the velocity of that foot's lowest joint (so a pivot on the ball of the foot stays put),
+    lightly smoothed (``smooth`` frames) so the correction does not jerk.
     The free foot keeps its motion (a ballroom foot brushes the floor while it steps).
     """
     a = np.array(angles, dtype=float, copy=True)
@@ -451,11 +452,13 @@ def plant_feet(skeleton, angles: np.ndarray, fps: float, contact_margin: float =
     lift_t = np.maximum(lift_t, lift)
     a[:, 1] += lift_t
     low = low + lift_t[:, None]
-    fxz = np.stack([pos[:, j][:, :, [0, 2]].mean(axis=1) for j in feet.values()], axis=1)
-    vel = np.gradient(fxz, axis=0)  # (T, 2, 2) m per frame
+    # each foot's floor point: its lowest joint (the ball of the foot on a pivot, the heel…)
+    t = np.arange(len(a))
+    jvel = [np.gradient(pos[:, j][:, :, [0, 2]], axis=0) for j in feet.values()]  # (T, k, 2)
+    lowest_j = [np.argmin(pos[:, j, 1], axis=1) for j in feet.values()]
+    vel = np.stack([v[t, k] for v, k in zip(jvel, lowest_j)], axis=1)  # (T, 2, 2) m/frame
     speed = np.linalg.norm(vel, axis=2) * fps
     support = np.argmin(low + 0.01 * speed, axis=1)  # (T,)
-    t = np.arange(len(a))
     s_low, s_speed = low[t, support], speed[t, support]
     planted = (s_low < FOOT_CLEARANCE + contact_margin) & (s_speed < contact_speed)
     corr = -vel[t, support] * planted[:, None]  # (T, 2)

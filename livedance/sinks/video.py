@@ -157,6 +157,17 @@ class _AudioSource:
             self._file.close()
 
 
+def _video_path(path: str | os.PathLike, force: bool) -> Path:
+    """Validate an output video path: a known extension, and no overwrite without ``force``."""
+    p = Path(path)
+    if p.suffix.lower() not in VIDEO_EXTENSIONS:
+        raise LivedanceError(
+            f"{p}: unsupported video file extension '{p.suffix or '(none)'}' "
+            f"(use {', '.join(VIDEO_EXTENSIONS)})")
+    check_output_path(p, force=force)
+    return p
+
+
 def write_video(
     path: str | os.PathLike,
     frames: Iterable[np.ndarray],
@@ -193,12 +204,7 @@ def write_video(
     import av
     import cv2
 
-    p = Path(path)
-    if p.suffix.lower() not in VIDEO_EXTENSIONS:
-        raise LivedanceError(
-            f"{p}: unsupported video file extension '{p.suffix or '(none)'}' "
-            f"(use {', '.join(VIDEO_EXTENSIONS)})")
-    check_output_path(p, force=force)
+    p = _video_path(path, force)
     if not (0 < fps <= 1000):
         raise LivedanceError(f"fps must be in (0, 1000], got {fps:g}")
     rate = Fraction(fps).limit_denominator(1001)
@@ -378,12 +384,7 @@ def export_dance(
     """
     from livedance.sinks.avatar import AvatarRenderer
 
-    p = Path(path)
-    if p.suffix.lower() not in VIDEO_EXTENSIONS:
-        raise LivedanceError(
-            f"{p}: unsupported video file extension '{p.suffix or '(none)'}' "
-            f"(use {', '.join(VIDEO_EXTENSIONS)})")
-    check_output_path(p, force=force)
+    p = _video_path(path, force)
     r = AvatarRenderer(parents, names, size=size, style=style, camera=camera, floor_y=floor_y)
     try:
         return write_video(p, r.render_sequence(poses, fps, captions=captions), fps,
