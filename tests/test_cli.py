@@ -129,3 +129,31 @@ def test_demo_renders_a_dance_and_never_overwrites(tmp_path):
         assert c.streams.video[0].frames >= 170 and len(c.streams.audio) == 1
     r = run("demo", "--seconds", "3", "--size", "320x180", cwd=tmp_path)
     assert r.returncode == 0 and (tmp_path / "livedance-demo-1.mp4").exists()
+
+
+def test_render_with_the_thesis_method_writes_video_bvh_and_json(tmp_path):
+    import json
+
+    import av
+
+    from livedance.audio.synth import make_tune
+
+    tune = make_tune(bpm=120, bars=10, sr=22050, seed=2)
+    sf.write(tmp_path / "song.wav", tune.y, tune.sr)
+    out, bvh, js = tmp_path / "d.mp4", tmp_path / "d.bvh", tmp_path / "d.json"
+    r = run("render", str(tmp_path / "song.wav"), "-o", str(out), "--method", "thesis",
+            "--style", "C", "--start", "4", "--duration", "3", "--size", "320x180",
+            "--bvh", str(bvh), "--json", str(js), "--seed", "5")
+    assert r.returncode == 0, r.stderr
+    with av.open(str(out)) as c:
+        assert abs(c.streams.video[0].frames - 180) <= 1 and len(c.streams.audio) == 1
+    text = bvh.read_text()
+    assert text.startswith("HIERARCHY") and "Frames: 180" in text
+    doc = json.loads(js.read_text())
+    assert doc["style"] == "C" and doc["figures"] and doc["scenario"] == "best"
+    f0 = doc["figures"][0]
+    assert {"label", "start_beat", "n_beats", "start_s", "end_s"} <= set(f0)
+    r = run("render", str(tmp_path / "song.wav"), "-o", str(out), "--size", "320x180")
+    _one_line_error(r, "already exists")
+    r = run("render", str(tmp_path / "song.wav"), "-o", str(tmp_path / "x.mp4"), "--size", "3x3")
+    _one_line_error(r, "--size")
