@@ -74,8 +74,9 @@ def dance_song(song, model, figures: list[dict], method: str = "mlpg", variation
                              "motion capture")
     motions = model.motions()
     keys = [label_key(f["label"], song.style) for f in figures]
-    if not any(k in motions for k in keys):
-        have = sorted({k.split("-")[0] for k in motions})
+    movable = [k for k in keys if not k.endswith("-HOLD")]
+    if not movable or sum(k in motions for k in movable) < 0.5 * len(movable):
+        have = sorted({k.split("-")[0] for k in motions if k.split("-")[1] not in ("0", "HOLD")})
         raise LivedanceError(
             f"{song.path}: the model has no motion capture of {song.style} figures (the "
             f"training corpus has none); pass --style with one of {', '.join(have)}")
