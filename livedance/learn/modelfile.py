@@ -201,8 +201,13 @@ def load_model(path: str | os.PathLike):
 
 
 def default_model_path() -> Path:
-    """``models/default.ldm`` of the source tree (or ``$LIVEDANCE_MODEL``)."""
+    """``$LIVEDANCE_MODEL``, else ``models/default.ldm`` of the source tree (editable install),
+    else the copy a regular install puts in ``<prefix>/share/livedance/models``."""
+    import sys
+
     env = os.environ.get("LIVEDANCE_MODEL")
     if env:
         return Path(env)
-    return Path(__file__).resolve().parents[2] / "models" / "default.ldm"
+    tree = Path(__file__).resolve().parents[2] / "models" / "default.ldm"
+    installed = Path(sys.prefix) / "share" / "livedance" / "models" / "default.ldm"
+    return tree if tree.exists() or not installed.exists() else installed
