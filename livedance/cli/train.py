@@ -35,14 +35,23 @@ def register(sub):
 def load_training_songs(corpus: str, jobs: int, bar=None):
     """Performances of a corpus directory with their (cached) features."""
     import warnings
+    from pathlib import Path
 
     from livedance.data.choreonet import ChoreoNetWarning, load_performances
     from livedance.errors import LivedanceError
     from livedance.learn.model import prepare_songs
 
+    root = Path(corpus)
+    if not root.exists():
+        raise LivedanceError(f"{root}: no such file or directory")
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", ChoreoNetWarning)
-        perfs = load_performances(corpus)
+        if root.is_dir() and (root / "choreography").is_dir():
+            perfs = load_performances(root)
+        else:  # a corpus manifest (livedance.data.manifest), or a folder holding one
+            from livedance.data.loader import load_corpus
+
+            perfs = load_corpus(root, progress=False).performances
     perfs = [p for p in perfs if p.audio is not None and p.figures]
     if len(perfs) < 2:
         raise LivedanceError(f"{corpus}: needs at least 2 performances with music, found "
