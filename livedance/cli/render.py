@@ -137,9 +137,16 @@ def run(args) -> int:
     print(f"{args.song}: style {song.style} ({song.confidence:.0%}), "
           f"{60.0 / np.median(np.diff(song.beats)):.0f} BPM, {len(figures)} figures; "
           f"rendering {len(poses)} frames ({len(poses) / args.fps:.1f} s from {motion.t0:.1f} s)")
-    info = export_dance(out, sk.parents, poses, fps=args.fps, names=sk.names, audio=args.song,
-                        audio_start=motion.t0, captions=None if args.no_caption else caption,
-                        size=size, force=args.force)
+    from tqdm import tqdm
+
+    with tqdm(total=len(poses), desc="rendering", unit="frame", leave=False) as pbar:
+        def progress(n: int) -> None:
+            pbar.update(n - pbar.n)
+
+        info = export_dance(out, sk.parents, poses, fps=args.fps, names=sk.names,
+                            audio=args.song, audio_start=motion.t0,
+                            captions=None if args.no_caption else caption, size=size,
+                            force=args.force, progress=progress)
     print(f"{out}: {info.frames if hasattr(info, 'frames') else len(poses)} frames, "
           f"{len(poses) / args.fps:.1f} s, H.264 with the song's audio")
     if bvh:
