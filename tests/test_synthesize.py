@@ -102,7 +102,7 @@ def test_root_stays_on_the_floor_over_a_long_song(models):
     figs = [("A", 4 * i, 4) for i in range(199)]
     m = MotionGenerator(SK, models, variation=0.0, floor_radius=1.5).generate(figs, beats)
     r = np.hypot(m.angles[:, 0], m.angles[:, 2])
-    assert r.max() < 4.0  # without steering it would be 199 × 0.6 m = 119 m away
+    assert r.max() < 2.0 * 1.5 * 1.1  # without steering it would be 199 × 0.6 m = 119 m away
     pos = SK.fk(m.angles)
     lowest = pos[:, :, 1].min(axis=1)
     assert np.percentile(lowest, 5) == pytest.approx(0.03, abs=0.01)  # feet on the floor

@@ -404,7 +404,10 @@ class MotionGenerator:
                       {"method": self.method, "variation": self.variation, "seed": self.seed})
 
     def _feet(self, angles: np.ndarray) -> np.ndarray:
-        return plant_feet(self.skeleton, angles, self.fps)
+        a = plant_feet(self.skeleton, angles, self.fps)
+        if self.floor_radius:
+            a[:, [0, 2]] = keep_on_floor(a[:, [0, 2]], self.fps, 2.0 * self.floor_radius)
+        return a
 
 
 def mdl_yaw(sp: _Span, comp: np.ndarray) -> np.ndarray:
@@ -419,6 +422,29 @@ def _time_to_beat(beats: np.ndarray, t: np.ndarray) -> np.ndarray:
     p1 = beats[-1] - beats[-2]
     idx = np.where(t < beats[0], (t - beats[0]) / p0, idx)
     return np.where(t > beats[-1], len(beats) - 1 + (t - beats[-1]) / p1, idx)
+
+
+def keep_on_floor(xz: np.ndarray, fps: float, radius: float, tau: float = 4.0) -> np.ndarray:
+    """Pull a root path ``(T, 2)`` back inside ``radius`` m of the centre, slowly.
+
+    Foot planting moves the root after the figures were steered, so long songs can wander.
+    Where the path leaves the disc, the overshoot is removed by a displacement low-passed over
+    ``tau`` s (Gaussian), i.e. a drift of a few cm/s — below what reads as skating — instead of
+    a wall.  Paths inside the disc are returned unchanged.
+    """
+    r = np.hypot(xz[:, 0], xz[:, 1])
+    if len(xz) < 3 or r.max() <= radius:
+        return xz
+    over = np.where(r > radius, 1.0 - radius / np.maximum(r, 1e-9), 0.0)[:, None] * xz
+    pull = gaussian_filter1d(over, tau * fps / 2.0, axis=0, mode="nearest")
+    out = xz - pull
+    for _ in range(3):  # the low-pass shaves the peaks: repeat on what is still outside
+        r = np.hypot(out[:, 0], out[:, 1])
+        if r.max() <= radius * 1.05:
+            break
+        over = np.where(r > radius, 1.0 - radius / np.maximum(r, 1e-9), 0.0)[:, None] * out
+        out = out - gaussian_filter1d(over, tau * fps / 2.0, axis=0, mode="nearest")
+    return out
 
 
 def foot_joints(skeleton) -> dict[str, list[int]]:
