@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 
 from livedance.cli import add_command
-from livedance.cli.common import output_path, pyplot
-from livedance.errors import atomic_output, atomic_write_bytes
+from livedance.cli.common import output_path, pyplot, save_figure
+from livedance.errors import atomic_write_bytes
 
 
 def register(sub):
@@ -60,10 +60,7 @@ def plot_beats(y: np.ndarray, sr: int, result, title: str, path) -> None:
     axes[1].set_xlabel("time (s)")
     axes[1].legend(loc="upper right", fontsize=8)
     axes[0].set_title(title)
-    fig.tight_layout()
-    with atomic_output(path) as tmp:
-        fig.savefig(tmp, format="png")
-    plt.close(fig)
+    save_figure(fig, path)
 
 
 def run(args) -> int:

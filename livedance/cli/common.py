@@ -32,3 +32,15 @@ def pyplot():
     import matplotlib.pyplot as plt
 
     return plt
+
+
+def save_figure(fig, path) -> None:
+    """Lay out, write atomically as PNG (never a half-written file) and close a figure."""
+    from livedance.errors import atomic_output
+
+    fig.tight_layout()
+    with atomic_output(path) as tmp:
+        fig.savefig(tmp, format="png")
+    import matplotlib.pyplot as plt
+
+    plt.close(fig)

@@ -7,8 +7,8 @@ import io
 import numpy as np
 
 from livedance.cli import add_command
-from livedance.cli.common import output_path, pyplot
-from livedance.errors import atomic_output, atomic_write_bytes
+from livedance.cli.common import output_path, pyplot, save_figure
+from livedance.errors import atomic_write_bytes
 
 
 def register(sub):
@@ -52,10 +52,7 @@ def plot_features(X: np.ndarray, fps: float, kind: str, title: str, path) -> Non
     ax.set_xlabel("time (s)")
     ax.set_title(title)
     fig.colorbar(im, ax=ax, pad=0.01)
-    fig.tight_layout()
-    with atomic_output(path) as tmp:
-        fig.savefig(tmp, format="png")
-    plt.close(fig)
+    save_figure(fig, path)
 
 
 def run(args) -> int:

@@ -210,8 +210,7 @@ def format_report(res: dict) -> str:
 
 def plot_confusion(pairs: list[tuple[str, str, int]], title: str, path) -> None:
     """Fig. 6.5: reference × synthesised figure counts, coloured by assessment level."""
-    from livedance.cli.common import pyplot
-    from livedance.errors import atomic_output
+    from livedance.cli.common import pyplot, save_figure
 
     plt = pyplot()
     def natural(lab: str):
@@ -247,16 +246,12 @@ def plot_confusion(pairs: list[tuple[str, str, int]], title: str, path) -> None:
     ax.legend(handles=[Patch(color=colours[i], label=LEVELS[i]) for i in range(4)],
               loc="upper right", fontsize=8)
     ax.set_title(title)
-    fig.tight_layout()
-    with atomic_output(path) as tmp:
-        fig.savefig(tmp, format="png")
-    plt.close(fig)
+    save_figure(fig, path)
 
 
 def plot_levels(res: dict, path) -> None:
     """Fig. 6.6: measures per assessment level for every scenario."""
-    from livedance.cli.common import pyplot
-    from livedance.errors import atomic_output
+    from livedance.cli.common import pyplot, save_figure
 
     plt = pyplot()
     scs = list(res["scenarios"])
@@ -270,15 +265,11 @@ def plot_levels(res: dict, path) -> None:
     ax.set_ylabel("measures")
     ax.legend(fontsize=8)
     ax.set_title("Assessment levels per synthesis scenario (cf. thesis Fig. 6.6)")
-    fig.tight_layout()
-    with atomic_output(path) as tmp:
-        fig.savefig(tmp, format="png")
-    plt.close(fig)
+    save_figure(fig, path)
 
 
 def plot_style_confusion(res: dict, path) -> None:
-    from livedance.cli.common import pyplot
-    from livedance.errors import atomic_output
+    from livedance.cli.common import pyplot, save_figure
 
     plt = pyplot()
     st = res["style"]
@@ -293,7 +284,4 @@ def plot_style_confusion(res: dict, path) -> None:
     ax.set_xlabel("predicted style")
     ax.set_ylabel("true style")
     ax.set_title(f"Style classification, accuracy {100 * st['accuracy']:.0f} %")
-    fig.tight_layout()
-    with atomic_output(path) as tmp:
-        fig.savefig(tmp, format="png")
-    plt.close(fig)
+    save_figure(fig, path)
