@@ -163,6 +163,10 @@ class ObservationModel:
                  (g["low"][2], g["low"][1]), (g["harm"][1], g["harm"][0])]
         rows = [(a[0], a[1], b[0], b[1]) for a, b in pairs]
         self._gp = tuple(np.array(v) for v in zip(*rows, strict=True))
+        k1, th1, k0, th0 = self._gp
+        # the terms of gamma_log_ratio that do not depend on u, evaluated once
+        self._gconst = (k1 - k0, th1, th0, gammaln(k1), gammaln(k0), k1 * np.log(th1),
+                        k0 * np.log(th0))
         self.reset()
 
     def reset(self) -> None:
@@ -194,8 +198,10 @@ class ObservationModel:
     def likelihoods(self, z: np.ndarray) -> np.ndarray:
         """Per frame: likelihood of a non-beat, beat, downbeat state and the harmonic factor
         → ``(n, 4)`` (relative to a non-beat state)."""
-        u = np.log1p(z[:, [0, 1, 1, 2]])
-        r = gamma_log_ratio(u, *self._gp)  # (n, 4): flux, low beat, low down, harm
+        u = np.maximum(np.log1p(z[:, [0, 1, 1, 2]]), 0.01)
+        dk, th1, th0, g1, g0, l1, l0 = self._gconst
+        # = gamma_log_ratio(u, *self._gp), the same arithmetic in the same order
+        r = dk * np.log(u) - u / th1 + u / th0 - g1 + g0 - l1 + l0  # (n, 4)
         out = np.zeros((len(z), 4))
         out[:, 1] = self.beat_gain * (r[:, 0] + self.low_gain * r[:, 1])
         out[:, 2] = out[:, 1] + self.down_gain * r[:, 2]
@@ -364,10 +370,14 @@ class _BarPointer:
         self.M_ = M
         self.src_ = src  # Viterbi: no meter change within a piece
 
-    def _forward_step(self, a: np.ndarray) -> np.ndarray:
-        """One prediction step of the forward filter (sum-product)."""
-        new = np.empty_like(a)
-        new[self.space_.nonfirst] = a[self.space_.nonfirst - 1]
+    def _forward_step(self, a: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
+        """One prediction step of the forward filter (sum-product), into ``out`` if given.
+
+        States are laid out beat by beat with position 0 first, so the advance by one
+        position is a shift by one; every first state is then overwritten by the beat
+        boundary transition."""
+        new = np.empty_like(a) if out is None else out
+        new[1:] = a[:-1]
         new[self.first_all_] = self.M_ @ a[self.last_all_] @ self.T_
         return new
 
@@ -405,6 +415,8 @@ class OnlineBeatTracker(_BarPointer):
         self.onset.reset()
         self.obs_.reset()
         self._a = self.init_.copy()
+        self._spare = np.empty_like(self._a)  # the next posterior is written here
+        self._tmp = np.empty_like(self._a)
         self._frame = 0
         self._beats: list[float] = []
         self._bib: list[int] = []
@@ -414,57 +426,70 @@ class OnlineBeatTracker(_BarPointer):
         self._activity = 0.0
         self._conf = 0.0
         self._onsets: list[np.ndarray] = []
-        self._j = -1
+        self._started = False  # a frame has been filtered
         self._active = False
 
     def process_online(self, block: np.ndarray, last: bool = False) -> list[BeatEvent]:
         """Feed a block of samples (mono, at ``sr``); return the beats found in it."""
         F = self.onset.process_online(block, last=last)
-        self._onsets.append(F)
         events: list[BeatEvent] = []
         if len(F) == 0:
             return events
+        self._onsets.append(F)
         z = self.obs_.normalise(F)
-        lk = self.obs_.likelihoods(z)
+        lk = self.obs_.likelihoods(z).tolist()
+        flux = F[:, 0].tolist()
         a = 1.0 / self.fps_
+        obs, sphi, cphi, tmp = self.obs_, self._sphi, self._cphi, self._tmp
+        beat_idx, down_idx, harm_idx = obs.beat_idx, obs.down_idx, obs.harm_idx
+        conf_len = 2.0 * self.fps_
+        two_pi = 2 * np.pi
         for i in range(len(F)):
-            self._activity += a * (float(F[i, 0]) - self._activity)
-            new = self._forward_step(self._a)
+            self._activity += a * (flux[i] - self._activity)
+            new = self._forward_step(self._a, out=self._spare)
             # beat phase: circular mean of position / interval over the predicted posterior
             # (before this frame's evidence: a steadier cue than after it); elementwise
             # products, not BLAS dot, so no thread start-up per frame
-            sy, cx = float((new * self._sphi).sum()), float((new * self._cphi).sum())
-            self.obs_.apply(new, lk[i])
+            np.multiply(new, sphi, out=tmp)
+            sy = float(tmp.sum())
+            np.multiply(new, cphi, out=tmp)
+            cx = float(tmp.sum())
+            # the observation (ObservationModel.apply): non-beat states have likelihood 1
+            lki = lk[i]
+            new[beat_idx] *= lki[1]
+            new[down_idx] *= lki[2]
+            new[harm_idx] *= lki[3]
             s = new.sum()
             if not np.isfinite(s) or s <= 0:
-                new = self.init_.copy()
+                new[:] = self.init_
                 s = 1.0
             new /= s
-            self._a = new
-            j = int(np.argmax(new))
-            m, b, k, p, n = self._state_tab[j]
+            self._spare, self._a = self._a, new
             f = self._frame
             active = self._activity > self.activity_threshold
             # confidence: concentration of the beat phase (resultant length), over ~2 s
-            self._conf += (float(np.hypot(sy, cx)) - self._conf) / (2.0 * self.fps_)
+            self._conf += (float(np.hypot(sy, cx)) - self._conf) / conf_len
             psi = float(np.arctan2(sy, cx))
-            psi = psi / (2 * np.pi) % 1.0
+            psi = psi / two_pi % 1.0
             wrapped = psi < self._prev_pos - 0.5
             self._prev_pos = psi
-            if active and wrapped and f - self._last_beat_frame >= 0.6 * n:
-                # label the beat by the most probable (meter, beat in bar) of the states
-                # that have just started a beat
-                w = new[self._early]
-                g = np.bincount(self._group[self._early], weights=w, minlength=self._n_groups)
-                m, b = self._groups[int(np.argmax(g))]
-                t = f / self.fps_ + self.offset
-                self._beats.append(t)
-                self._bib.append(b + 1)
-                self._meters.append(m)
-                self._last_beat_frame = f
-                events.append(BeatEvent(t, b + 1, 60.0 * self.fps_ / n, m))
+            if active and wrapped:
+                n = self._state_tab[int(np.argmax(new))][4]  # tempo of the most probable state
+                if f - self._last_beat_frame >= 0.6 * n:
+                    # label the beat by the most probable (meter, beat in bar) of the states
+                    # that have just started a beat
+                    w = new[self._early]
+                    g = np.bincount(self._group[self._early], weights=w,
+                                    minlength=self._n_groups)
+                    m, b = self._groups[int(np.argmax(g))]
+                    t = f / self.fps_ + self.offset
+                    self._beats.append(t)
+                    self._bib.append(b + 1)
+                    self._meters.append(m)
+                    self._last_beat_frame = f
+                    events.append(BeatEvent(t, b + 1, 60.0 * self.fps_ / n, m))
             self._frame += 1
-        self._j, self._active = j, active
+        self._started, self._active = True, active
         return events
 
     @property
@@ -472,11 +497,12 @@ class OnlineBeatTracker(_BarPointer):
         """The tracker's view after the last block (computed on access)."""
         r = BeatReport(time=self._frame / self.fps_, beats=np.asarray(self._beats),
                        beat_in_bar=np.asarray(self._bib, dtype=int))
-        if self._j < 0:
+        if not self._started:
             return r
-        j, active = self._j, self._active
+        active = self._active
         sp = self.space_
-        n = int(sp.interval_of_state[j])  # tempo of the most probable state
+        j = int(np.argmax(self._a))  # the most probable state
+        n = int(sp.interval_of_state[j])  # its tempo
         g = np.bincount(self._group, weights=self._a, minlength=self._n_groups)
         m, b = self._groups[int(np.argmax(g))]  # most probable (meter, beat in bar)
         psi = self._prev_pos  # beat phase in [0, 1), circular mean of the posterior

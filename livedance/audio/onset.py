@@ -105,6 +105,9 @@ class OnsetFeatures:
         self.chroma = (chroma_matrix(self.sr, self.nfft).T).astype(np.float32)  # (bins, 12)
         self._fb_chroma = np.ascontiguousarray(np.concatenate([self.fb, self.chroma], axis=1))
         self._win_idx = np.arange(self.win)
+        # sample offsets of the frames of one FFT batch, relative to its first sample
+        self._batch_idx = (np.arange(_CHUNK) * self.hop)[:, None] + self._win_idx[None, :]
+        self._empty = np.zeros((0, self.n_features), dtype=np.float32)
         self.reset()
 
     # ------------------------------------------------------------------ streaming state
@@ -120,7 +123,10 @@ class OnsetFeatures:
         self._n_frames = 0
         self._prev_spec: np.ndarray | None = None  # last log spectrum (bands,)
         w = self.harm_window
-        self._chroma_hist = np.zeros((2 * w, 12), dtype=np.float64)
+        # chroma history (the last 2w frames) followed by room for one batch of new frames,
+        # and its sliding-window view (made once: the buffer is reused in place)
+        self._chroma_buf = np.zeros((2 * w + _CHUNK, 12), dtype=np.float64)
+        self._chroma_win = np.lib.stride_tricks.sliding_window_view(self._chroma_buf, w, axis=0)
 
     def frame_times(self, n: int, first: int = 0) -> np.ndarray:
         """Centre times (s) of frames ``first .. first+n-1``."""
@@ -140,7 +146,14 @@ class OnsetFeatures:
         n_avail = (len(self._buf) + self._buf_start - self.win) // self.hop + 1
         n_new = max(0, n_avail - self._n_frames)
         if n_new == 0:
-            return np.zeros((0, self.n_features), dtype=np.float32)
+            return self._empty[:0]
+        if n_new <= _CHUNK:
+            out = self._frames(self._n_frames, self._n_frames + n_new)
+            self._n_frames += n_new
+            keep_from = self._n_frames * self.hop - self._buf_start
+            self._buf = self._buf[keep_from:]
+            self._buf_start += keep_from
+            return out
         out = []
         for c0 in range(0, n_new, _CHUNK):
             c1 = min(n_new, c0 + _CHUNK)
@@ -160,13 +173,13 @@ class OnsetFeatures:
 
     # ------------------------------------------------------------------ arithmetic
     def _frames(self, a: int, b: int) -> np.ndarray:
-        """Features of frames ``a..b-1`` (samples must be in the buffer)."""
+        """Features of frames ``a..b-1`` (``b - a <= 512``; samples must be in the buffer)."""
         s0 = a * self.hop - self._buf_start
-        if b - a == 1:
+        n = b - a
+        if n == 1:
             frames = (self._buf[s0:s0 + self.win] * self.window)[None, :]
         else:
-            idx = (s0 + np.arange(b - a) * self.hop)[:, None] + self._win_idx[None, :]
-            frames = self._buf[idx] * self.window[None, :]
+            frames = self._buf[self._batch_idx[:n] + s0] * self.window[None, :]
         mag = np.abs(np.fft.rfft(frames, n=self.nfft, axis=1)).astype(np.float32)
         both = mag @ self._fb_chroma
         nb = self.fb.shape[1]
@@ -178,26 +191,30 @@ class OnsetFeatures:
         self._prev_spec = spec[-1].copy()
         # SuperFlux reference: maximum over 3 neighbouring bands of the previous frame
         ref = prev.copy()
-        ref[:, 1:] = np.maximum(ref[:, 1:], prev[:, :-1])
-        ref[:, :-1] = np.maximum(ref[:, :-1], prev[:, 1:])
-        d = np.maximum(spec - ref, 0.0)
-        flux = d.sum(axis=1)
-        low = d[:, self.low_mask].sum(axis=1)
+        np.maximum(ref[:, 1:], prev[:, :-1], out=ref[:, 1:])
+        np.maximum(ref[:, :-1], prev[:, 1:], out=ref[:, :-1])
+        d = spec - ref
+        np.maximum(d, 0.0, out=d)
+        out = np.empty((n, self.n_features), dtype=np.float32)
+        out[:, 0] = d.sum(axis=1)
+        out[:, 1] = d[:, self.low_mask].sum(axis=1)
         c = np.sqrt(both[:, nb:].astype(np.float64))  # root-compressed chroma energy
-        c = c / np.maximum(c.sum(axis=1, keepdims=True), 1e-6)  # pitch-class profile per frame
-        harm = self._harmonic_change(c)
-        return np.stack([flux, low, harm], axis=1).astype(np.float32)
+        c /= np.maximum(c.sum(axis=1, keepdims=True), 1e-6)  # pitch-class profile per frame
+        out[:, 2] = self._harmonic_change(c)
+        return out
 
     def _harmonic_change(self, chroma: np.ndarray) -> np.ndarray:
-        """Lagged chroma novelty for new chroma frames ``(n, 12)`` (uses the stream's history)."""
+        """Lagged chroma novelty for new chroma frames ``(n, 12)``, ``n <= 512`` (uses the
+        stream's history)."""
         w = self.harm_window
-        hist = np.concatenate([self._chroma_hist, chroma])
-        self._chroma_hist = hist[-2 * w :]
         n = len(chroma)
+        hist = self._chroma_buf
+        hist[2 * w : 2 * w + n] = chroma
         # each window is summed on its own (the same arithmetic whatever the blocking)
-        win = np.lib.stride_tricks.sliding_window_view(hist, w, axis=0)  # (len-w+1, 12, w)
+        win = self._chroma_win  # (len-w+1, 12, w) over the history then the new frames
         recent = win[w + 1 : w + 1 + n].sum(axis=2)  # frames j-w+1 .. j
         before = win[1 : n + 1].sum(axis=2)  # frames j-2w+1 .. j-w
+        hist[: 2 * w] = hist[n : n + 2 * w].copy()
         # centre the profiles (remove the flat part every sound shares) before comparing
         recent -= recent.mean(axis=1, keepdims=True)
         before -= before.mean(axis=1, keepdims=True)
