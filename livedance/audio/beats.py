@@ -27,6 +27,7 @@ Everything is vectorised over the states; transitions are a shift plus a small
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -167,6 +168,7 @@ class ObservationModel:
         # the terms of gamma_log_ratio that do not depend on u, evaluated once
         self._gconst = (k1 - k0, th1, th0, gammaln(k1), gammaln(k0), k1 * np.log(th1),
                         k0 * np.log(th0))
+        self._cols = np.array([0, 1, 1, 2])  # the cue of each ratio
         self.reset()
 
     def reset(self) -> None:
@@ -182,14 +184,16 @@ class ObservationModel:
             return F.copy()
         a = self.alpha
         m0 = np.zeros(F.shape[1]) if self._mean is None else self._mean
-        if len(F) <= 4:  # the common online case: a plain recursion is cheaper
-            z = np.empty_like(F)
-            m = m0
-            for i in range(len(F)):
-                z[i] = F[i] / (m + self.floors)
-                m = (1.0 - a) * m + a * F[i]
-            self._mean = m
-            return z
+        if len(F) <= 4:  # the common online case: a plain recursion (on floats) is cheaper
+            fl = self.floors.tolist()
+            m = m0.tolist()
+            b = 1.0 - a
+            z = []
+            for row in F.tolist():
+                z.append([x / (mc + f) for x, mc, f in zip(row, m, fl, strict=True)])
+                m = [b * mc + a * x for x, mc in zip(row, m, strict=True)]
+            self._mean = np.array(m)
+            return np.array(z)
         y = lfilter([a], [1.0, -(1.0 - a)], F, axis=0, zi=((1.0 - a) * m0)[None, :])[0]
         before = np.vstack([m0[None, :], y[:-1]])
         self._mean = y[-1].copy()
@@ -198,7 +202,7 @@ class ObservationModel:
     def likelihoods(self, z: np.ndarray) -> np.ndarray:
         """Per frame: likelihood of a non-beat, beat, downbeat state and the harmonic factor
         → ``(n, 4)`` (relative to a non-beat state)."""
-        u = np.maximum(np.log1p(z[:, [0, 1, 1, 2]]), 0.01)
+        u = np.maximum(np.log1p(z[:, self._cols]), 0.01)
         dk, th1, th0, g1, g0, l1, l0 = self._gconst
         # = gamma_log_ratio(u, *self._gp), the same arithmetic in the same order
         r = dk * np.log(u) - u / th1 + u / th0 - g1 + g0 - l1 + l0  # (n, 4)
@@ -206,7 +210,8 @@ class ObservationModel:
         out[:, 1] = self.beat_gain * (r[:, 0] + self.low_gain * r[:, 1])
         out[:, 2] = out[:, 1] + self.down_gain * r[:, 2]
         out[:, 3] = self.harm_gain * r[:, 3]
-        return np.exp(np.clip(out, -50.0, 50.0))
+        np.minimum(np.maximum(out, -50.0, out=out), 50.0, out=out)  # clipped to ±50
+        return np.exp(out, out=out)
 
     def frame(self, lk: np.ndarray) -> np.ndarray:
         """State likelihood ``(n_states,)`` from one row of :meth:`likelihoods`."""
@@ -332,6 +337,7 @@ class _BarPointer:
         self._n_groups = len(self._groups)
         phi = 2 * np.pi * sp.pos / sp.interval_of_state
         self._cphi, self._sphi = np.cos(phi), np.sin(phi)
+        self._sincos = np.stack([self._sphi, self._cphi])  # (2, n_states)
         self._early = np.nonzero(sp.pos < sp.interval_of_state / 2)[0]
         self._state_tab = [tuple(int(v) for v in row) for row in zip(
             sp.meter, sp.beat, sp.tempo, sp.pos, sp.interval_of_state, strict=True)]
@@ -416,7 +422,7 @@ class OnlineBeatTracker(_BarPointer):
         self.obs_.reset()
         self._a = self.init_.copy()
         self._spare = np.empty_like(self._a)  # the next posterior is written here
-        self._tmp = np.empty_like(self._a)
+        self._tmp = np.empty_like(self._sincos)
         self._frame = 0
         self._beats: list[float] = []
         self._bib: list[int] = []
@@ -440,7 +446,7 @@ class OnlineBeatTracker(_BarPointer):
         lk = self.obs_.likelihoods(z).tolist()
         flux = F[:, 0].tolist()
         a = 1.0 / self.fps_
-        obs, sphi, cphi, tmp = self.obs_, self._sphi, self._cphi, self._tmp
+        obs, sincos, tmp = self.obs_, self._sincos, self._tmp
         beat_idx, down_idx, harm_idx = obs.beat_idx, obs.down_idx, obs.harm_idx
         conf_len = 2.0 * self.fps_
         two_pi = 2 * np.pi
@@ -450,17 +456,15 @@ class OnlineBeatTracker(_BarPointer):
             # beat phase: circular mean of position / interval over the predicted posterior
             # (before this frame's evidence: a steadier cue than after it); elementwise
             # products, not BLAS dot, so no thread start-up per frame
-            np.multiply(new, sphi, out=tmp)
-            sy = float(tmp.sum())
-            np.multiply(new, cphi, out=tmp)
-            cx = float(tmp.sum())
+            np.multiply(new, sincos, out=tmp)
+            sy, cx = tmp.sum(axis=1).tolist()  # each row summed as a 1-D array would be
             # the observation (ObservationModel.apply): non-beat states have likelihood 1
             lki = lk[i]
             new[beat_idx] *= lki[1]
             new[down_idx] *= lki[2]
             new[harm_idx] *= lki[3]
             s = new.sum()
-            if not np.isfinite(s) or s <= 0:
+            if not math.isfinite(s) or s <= 0:
                 new[:] = self.init_
                 s = 1.0
             new /= s

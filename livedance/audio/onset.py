@@ -216,9 +216,11 @@ class OnsetFeatures:
         before = win[1 : n + 1].sum(axis=2)  # frames j-2w+1 .. j-w
         hist[: 2 * w] = hist[n : n + 2 * w].copy()
         # centre the profiles (remove the flat part every sound shares) before comparing
-        recent -= recent.mean(axis=1, keepdims=True)
-        before -= before.mean(axis=1, keepdims=True)
+        # (sum / 12 is what ndarray.mean computes, without its Python wrapper)
+        recent -= recent.sum(axis=1, keepdims=True) / 12
+        before -= before.sum(axis=1, keepdims=True) / 12
         num = (recent * before).sum(axis=1)
         den = np.sqrt((recent * recent).sum(axis=1) * (before * before).sum(axis=1))
         sim = np.where(den > 1e-9, num / np.maximum(den, 1e-12), 1.0)
-        return np.clip(0.5 * (1.0 - sim), 0.0, 1.0)
+        d = 0.5 * (1.0 - sim)
+        return np.minimum(np.maximum(d, 0.0, out=d), 1.0, out=d)  # clipped to [0, 1]
