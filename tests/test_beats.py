@@ -176,6 +176,31 @@ def test_block_size_invariance(sr):
         assert [e.beat_in_bar for e in got] == list(ref.beat_in_bar)
 
 
+def test_fast_paths_match_their_definitions():
+    """The forward step's shift and the cached chroma windows are the plain formulas."""
+    tr = OnlineBeatTracker(22050)
+    sp = tr.space_
+    rng = np.random.default_rng(3)
+    a = rng.random(sp.n_states)
+    ref = np.empty_like(a)
+    ref[sp.nonfirst] = a[sp.nonfirst - 1]  # every position advances by one frame
+    ref[tr.first_all_] = tr.M_ @ a[tr.last_all_] @ tr.T_
+    np.testing.assert_array_equal(tr._forward_step(a, out=np.empty_like(a)), ref)
+    of = OnsetFeatures(22050, harm_window=5)
+    w, hist, got, want = 5, np.zeros((10, 12)), [], []
+    for n in (1, 3, 1, 2, 7, 1):  # uneven batches through the reused window buffer
+        c = rng.random((n, 12))
+        got.append(of._harmonic_change(c))
+        hist = np.concatenate([hist, c])
+        for j in range(len(hist) - n, len(hist)):
+            r = hist[j - w + 1:j + 1].sum(axis=0)
+            b = hist[j - 2 * w + 1:j - w + 1].sum(axis=0)
+            r, b = r - r.mean(), b - b.mean()
+            den = np.sqrt((r @ r) * (b @ b))
+            want.append(0.5 * (1 - (r @ b / den if den > 1e-9 else 1.0)))  # silence: no change
+    np.testing.assert_allclose(np.concatenate(got), want, rtol=1e-12, atol=1e-12)
+
+
 def test_online_report_predicts_next_beat():
     t = bar_rhythm(120, 4, bars=16, seed=6)
     tr = OnlineBeatTracker(t.sr)
