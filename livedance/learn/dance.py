@@ -11,8 +11,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from livedance.learn.exchange import resample_rows
 from livedance.learn.hmm import LeftToRightHMM
+from livedance.motion.generate import resample_rows
 
 
 def mean_trajectory(takes: list[np.ndarray], n: int | None = None) -> np.ndarray:

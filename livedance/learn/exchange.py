@@ -12,19 +12,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.linalg import eigh
 
-
-def resample_rows(X: np.ndarray, n: int) -> np.ndarray:
-    """Linear time-normalisation of ``(T, d)`` to ``(n, d)``."""
-    T = len(X)
-    if T == n:
-        return np.asarray(X, dtype=np.float64)
-    if T == 1:
-        return np.repeat(X, n, axis=0).astype(np.float64)
-    src = np.linspace(0, T - 1, n)
-    i0 = np.floor(src).astype(int)
-    i1 = np.minimum(i0 + 1, T - 1)
-    w = (src - i0)[:, None]
-    return (1 - w) * X[i0] + w * X[i1]
+from livedance.motion.generate import resample_rows
 
 
 def dtw_scores(mats: np.ndarray) -> np.ndarray:
