@@ -52,8 +52,11 @@ def compute_features(y: np.ndarray, sr: int, kinds: tuple[str, ...] = ("cscc", "
 
 
 def song_features(path: str | os.PathLike, kinds: tuple[str, ...] = ("cscc", "mfcc"),
-                  sr: int = SR) -> dict[str, np.ndarray]:
-    """Frames of an audio file per kind (``"cscc"``, ``"mfcc"``), from the cache when present."""
+                  sr: int = SR, y: np.ndarray | None = None) -> dict[str, np.ndarray]:
+    """Frames of an audio file per kind (``"cscc"``, ``"mfcc"``), from the cache when present.
+
+    ``y``: the file already decoded at ``sr`` (mono), so a cache miss does not decode it again.
+    """
     from livedance.audio.io import load_audio
     from livedance.errors import check_readable_file
 
@@ -71,7 +74,8 @@ def song_features(path: str | os.PathLike, kinds: tuple[str, ...] = ("cscc", "mf
                 pass  # a damaged cache entry is simply recomputed
         missing.append(k)
     if missing:
-        y, _ = load_audio(p, sr=sr)
+        if y is None:
+            y, _ = load_audio(p, sr=sr)
         new = compute_features(y, sr, tuple(missing))
         for k, X in new.items():
             out[k] = X

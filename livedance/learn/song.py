@@ -42,7 +42,7 @@ def analyse_song(path: str | os.PathLike, model, style: str | None = None) -> So
     from livedance.learn.features import SR, song_features
 
     y, sr = load_audio(path, sr=SR)
-    feats = song_features(path, ("cscc", "mfcc"), SR)  # cached by file content
+    feats = song_features(path, ("cscc", "mfcc"), SR, y=y)  # cached by file content
     beats, beat_in_bar = track_beats(y, sr)
     if style:
         if style not in model.style.styles_:
