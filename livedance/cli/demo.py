@@ -47,11 +47,9 @@ def run(args) -> int:
     from livedance.audio.io import write_audio
     from livedance.audio.synth import make_tune
     from livedance.cli.classify import load
-    from livedance.cli.render import dance_song, parse_size
+    from livedance.cli.render import dance_song, export_motion, parse_size
     from livedance.errors import LivedanceError
-    from livedance.learn.model import display_label
-    from livedance.learn.song import analyse_song, choreograph_song
-    from livedance.sinks.video import export_dance
+    from livedance.learn.song import analyse_song, choreograph_song, with_style
 
     if not 60 <= args.bpm <= 200:
         raise LivedanceError(f"--bpm {args.bpm:g}: choose a tempo between 60 and 200")
@@ -72,25 +70,15 @@ def run(args) -> int:
         if song.style not in {k.split("-")[0] for k in (model.dance.labels_ if model.dance
                                                         else [])}:
             style_note += ", dancing cha-cha (the model has no capture of that style)"
-            song = analyse_song(wav, model, style="C")
+            song = with_style(song, model, "C")
         figures = choreograph_song(song, model, "best", args.seed)
         start = figures[0]["start_s"]
         motion = dance_song(song, model, figures, "mlpg", 0.5, args.seed, 60.0, start,
                             args.seconds)
-        sk = model.skeleton()
-        poses = sk.fk(motion.angles)
-        bar = song.beat_in_bar
-
-        def caption(i: int) -> str:
-            k = int(np.floor(motion.beat[i] + 1e-6))
-            pos = int(bar[k]) if 0 <= k < len(bar) else 1
-            return f"{display_label(str(motion.labels[i]))}   beat {pos}"
-
-        export_dance(out, sk.parents, poses, fps=60.0, names=sk.names, audio=wav,
-                     audio_start=motion.t0, captions=caption, size=size, force=args.force)
+        n_frames = export_motion(out, song, model, motion, wav, size, args.force)
     tempo = 60.0 / np.median(np.diff(song.beats))
     print(f"demo: made a {args.bpm:g} BPM tune, tracked {len(song.beats)} beats "
           f"({tempo:.0f} BPM), {style_note}; {len(figures)} figures; "
-          f"rendered {len(poses) / 60.0:.1f} s in {time.time() - t0:.0f} s")
+          f"rendered {n_frames / 60.0:.1f} s in {time.time() - t0:.0f} s")
     print(f"demo: the video is {Path(out).resolve()}")
     return 0

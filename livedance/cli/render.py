@@ -94,15 +94,43 @@ def dance_song(song, model, figures: list[dict], method: str = "mlpg", variation
     return gen.generate(sel, song.beats, t_start=t_a, t_end=t_b)
 
 
+def export_motion(out, song, model, motion, audio, size: tuple[int, int], force: bool,
+                  caption: bool = True, progress: bool = False) -> int:
+    """Render ``motion`` of ``song`` as an MP4 with ``audio`` (from ``motion.t0``), with a
+    caption of the figure and the beat in the bar; returns the number of frames written."""
+    import numpy as np
+
+    from livedance.learn.model import display_label
+    from livedance.sinks.video import export_dance
+
+    sk = model.skeleton()
+    poses = sk.fk(motion.angles)
+    bar, n_b = song.beat_in_bar, len(song.beats)
+
+    def caption_of(i: int) -> str:
+        k = int(np.floor(motion.beat[i] + 1e-6))
+        pos = int(bar[k]) if 0 <= k < n_b else (k % max(1, int(bar.max()))) + 1
+        return f"{display_label(str(motion.labels[i]))}   beat {pos}"
+
+    kw = dict(fps=motion.fps, names=sk.names, audio=audio, audio_start=motion.t0,
+              captions=caption_of if caption else None, size=size, force=force)
+    if not progress:
+        export_dance(out, sk.parents, poses, **kw)
+        return len(poses)
+    from tqdm import tqdm
+
+    with tqdm(total=len(poses), desc="rendering", unit="frame", leave=False) as pbar:
+        export_dance(out, sk.parents, poses, progress=lambda n: pbar.update(n - pbar.n), **kw)
+    return len(poses)
+
+
 def run(args) -> int:
     import numpy as np
 
     from livedance.cli.classify import load
     from livedance.cli.common import output_path
     from livedance.errors import LivedanceError, atomic_write_bytes
-    from livedance.learn.model import display_label
     from livedance.learn.song import analyse_song, choreograph_song, choreography_document
-    from livedance.sinks.video import export_dance
 
     out = output_path(args.output, args.force)
     if out.suffix.lower() != ".mp4":
@@ -123,36 +151,17 @@ def run(args) -> int:
     figures = choreograph_song(song, model, args.scenario, args.seed)
     motion = dance_song(song, model, figures, args.method, args.variation, args.seed,
                         args.fps, args.start, args.duration)
-    sk = model.skeleton()
-    poses = sk.fk(motion.angles)
-    bar = song.beat_in_bar
-    n_b = len(song.beats)
-
-    def caption(i: int) -> str:
-        b = motion.beat[i]
-        k = int(np.floor(b + 1e-6))
-        pos = int(bar[k]) if 0 <= k < n_b else (k % max(1, int(bar.max()))) + 1
-        return f"{display_label(str(motion.labels[i]))}   beat {pos}"
-
     print(f"{args.song}: style {song.style} ({song.confidence:.0%}), "
           f"{60.0 / np.median(np.diff(song.beats)):.0f} BPM, {len(figures)} figures; "
-          f"rendering {len(poses)} frames ({len(poses) / args.fps:.1f} s from {motion.t0:.1f} s)")
-    from tqdm import tqdm
-
-    with tqdm(total=len(poses), desc="rendering", unit="frame", leave=False) as pbar:
-        def progress(n: int) -> None:
-            pbar.update(n - pbar.n)
-
-        info = export_dance(out, sk.parents, poses, fps=args.fps, names=sk.names,
-                            audio=args.song, audio_start=motion.t0,
-                            captions=None if args.no_caption else caption, size=size,
-                            force=args.force, progress=progress)
-    print(f"{out}: {info.frames if hasattr(info, 'frames') else len(poses)} frames, "
-          f"{len(poses) / args.fps:.1f} s, H.264 with the song's audio")
+          f"rendering {len(motion.angles)} frames ({len(motion.angles) / args.fps:.1f} s "
+          f"from {motion.t0:.1f} s)")
+    n = export_motion(out, song, model, motion, args.song, size, args.force,
+                      caption=not args.no_caption, progress=True)
+    print(f"{out}: {n} frames, {n / args.fps:.1f} s, H.264 with the song's audio")
     if bvh:
         from livedance.motion.bvh import write_bvh
 
-        write_bvh(bvh, sk, motion.angles, args.fps)
+        write_bvh(bvh, model.skeleton(), motion.angles, args.fps)
         print(f"{bvh}: motion as BVH ({len(motion.angles)} frames at {args.fps:g} fps)")
     if js:
         import json

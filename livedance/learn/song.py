@@ -9,7 +9,7 @@ sequence on its beat/bar lattice with one of the five scenarios.  ``livedance ch
 from __future__ import annotations
 
 import os
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -18,7 +18,8 @@ from livedance.errors import LivedanceError
 
 @dataclass
 class SongAnalysis:
-    """``y``: mono audio at ``sr`` Hz; ``beats`` (n,) s; ``beat_in_bar`` (n,) 1 = downbeat;
+    """``y``: mono audio at ``sr`` Hz; ``beats`` (n,) s; ``beat_in_bar`` (n,) 1 = downbeat,
+    counted in the style's meter (``tracked_beat_in_bar``: as the beat tracker gave them);
     ``style``/``confidence`` from the classifier (or forced); ``feats``: ``{"cscc", "mfcc"}``."""
 
     path: str
@@ -29,6 +30,7 @@ class SongAnalysis:
     style: str
     confidence: float
     feats: dict
+    tracked_beat_in_bar: np.ndarray | None = None
 
     @property
     def duration(self) -> float:
@@ -38,21 +40,31 @@ class SongAnalysis:
 def analyse_song(path: str | os.PathLike, model, style: str | None = None) -> SongAnalysis:
     """Decode ``path`` and compute its beats, features and style for ``model``."""
     from livedance.audio.io import load_audio
-    from livedance.learn.beatsource import track_beats, with_meter
+    from livedance.learn.beatsource import track_beats
     from livedance.learn.features import SR, song_features
 
     y, sr = load_audio(path, sr=SR)
     feats = song_features(path, ("cscc", "mfcc"), SR, y=y)  # cached by file content
     beats, beat_in_bar = track_beats(y, sr)
+    song = SongAnalysis(str(path), y, sr, beats, beat_in_bar, "", 0.0, feats, beat_in_bar)
     if style:
-        if style not in model.style.styles_:
-            raise LivedanceError(f"--style {style}: the model knows "
-                                 f"{', '.join(model.style.styles_)}")
-        conf = 1.0
-    else:
-        style, conf = model.classify(feats["mfcc"], beats, beat_in_bar)
-    beat_in_bar = with_meter(beat_in_bar, model.meters.get(style, int(beat_in_bar.max())))
-    return SongAnalysis(str(path), y, sr, beats, beat_in_bar, style, float(conf), feats)
+        return with_style(song, model, style)
+    style, conf = model.classify(feats["mfcc"], beats, beat_in_bar)
+    return with_style(song, model, style, float(conf))
+
+
+def with_style(song: SongAnalysis, model, style: str, confidence: float = 1.0) -> SongAnalysis:
+    """``song`` danced as ``style``: its bars re-counted in that style's meter (from the
+    tracker's own bar positions).  Raises for a style the model does not know."""
+    from livedance.learn.beatsource import with_meter
+
+    if style not in model.style.styles_:
+        raise LivedanceError(f"--style {style}: the model knows "
+                             f"{', '.join(model.style.styles_)}")
+    tracked = song.tracked_beat_in_bar if song.tracked_beat_in_bar is not None \
+        else song.beat_in_bar
+    bib = with_meter(tracked, model.meters.get(style, int(tracked.max())))
+    return replace(song, style=style, confidence=confidence, beat_in_bar=bib)
 
 
 def choreograph_song(song: SongAnalysis, model, scenario: str = "best", seed: int = 0
