@@ -85,7 +85,12 @@ def figure_frames(angles: np.ndarray, n_beats: int, skeleton, source=None) -> np
 
 
 def dance_features(frames: np.ndarray) -> np.ndarray:
-    """H^d features of model frames ``(n, D)``: ``[Δ, Δ²]`` → ``(n, 2D)`` (thesis 3.4–3.6)."""
+    """H^d features of model frames ``(n, D)``: ``[Δ, Δ²]`` → ``(n, 2D)`` (thesis 3.4–3.6).
+
+    Δ is (3.4); Δ² is the second difference ``f₊₁ − 2f + f₋₁`` of the MLPG windows
+    (:data:`~livedance.motion.generate.DELTA_WINDOWS`) rather than (3.5)'s Δ of Δ, so the
+    features H^d learns and the windows the generator inverts are the same.
+    """
     D = frames.shape[1]
     return dynamic_features(frames)[:, D:]
 
