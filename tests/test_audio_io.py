@@ -129,3 +129,19 @@ def test_truncated_mp3_allowed_with_warning(tmp_path):
     with pytest.warns(UserWarning, match="truncated"):
         y, sr = load_audio(p, allow_truncated=True)
     assert 1.0 < len(y) / sr < 2.0
+
+
+def test_corpus_features_accept_truncated_mp3(tmp_path, monkeypatch):
+    """Training features of a corpus piece whose mp3 is cut short (ChoreoNet's T/7) decode up
+    to the cut; a song given by a user is still refused."""
+    from livedance.learn.features import many_song_features, song_features
+
+    monkeypatch.setenv("LIVEDANCE_CACHE", str(tmp_path / "cache"))
+    _, good = _mp3_bytes(tmp_path)
+    p = tmp_path / "cut.mp3"
+    p.write_bytes(good[: len(good) // 2 + 7])
+    with pytest.raises(LivedanceError, match="truncated"):
+        song_features(p, ("mfcc",))
+    with pytest.warns(UserWarning, match="truncated"):
+        (f,) = many_song_features([p], ("mfcc",), n_jobs=1, allow_truncated=True)
+    assert f["mfcc"].shape[1] == 39 and 100 < len(f["mfcc"]) < 200

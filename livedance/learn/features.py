@@ -52,10 +52,13 @@ def compute_features(y: np.ndarray, sr: int, kinds: tuple[str, ...] = ("cscc", "
 
 
 def song_features(path: str | os.PathLike, kinds: tuple[str, ...] = ("cscc", "mfcc"),
-                  sr: int = SR, y: np.ndarray | None = None) -> dict[str, np.ndarray]:
+                  sr: int = SR, y: np.ndarray | None = None,
+                  allow_truncated: bool = False) -> dict[str, np.ndarray]:
     """Frames of an audio file per kind (``"cscc"``, ``"mfcc"``), from the cache when present.
 
     ``y``: the file already decoded at ``sr`` (mono), so a cache miss does not decode it again.
+    ``allow_truncated``: decode a cut-short mp3 up to its last whole frame (with a warning)
+    instead of refusing it (corpus audio, whose reader already checked the piece).
     """
     from livedance.audio.io import load_audio
     from livedance.errors import check_readable_file
@@ -75,7 +78,7 @@ def song_features(path: str | os.PathLike, kinds: tuple[str, ...] = ("cscc", "mf
         missing.append(k)
     if missing:
         if y is None:
-            y, _ = load_audio(p, sr=sr)
+            y, _ = load_audio(p, sr=sr, allow_truncated=allow_truncated)
         new = compute_features(y, sr, tuple(missing))
         for k, X in new.items():
             out[k] = X
@@ -92,14 +95,15 @@ def song_features(path: str | os.PathLike, kinds: tuple[str, ...] = ("cscc", "mf
 
 
 def _worker(args):
-    path, kinds, sr = args
-    return song_features(path, kinds, sr)
+    path, kinds, sr, allow_truncated = args
+    return song_features(path, kinds, sr, allow_truncated=allow_truncated)
 
 
 def many_song_features(paths: list[Path], kinds: tuple[str, ...] = ("cscc", "mfcc"),
-                       sr: int = SR, n_jobs: int = 2, progress=None) -> list[dict[str, np.ndarray]]:
+                       sr: int = SR, n_jobs: int = 2, progress=None,
+                       allow_truncated: bool = False) -> list[dict[str, np.ndarray]]:
     """:func:`song_features` of many files, ``n_jobs`` processes; ``progress(i)`` per file done."""
-    jobs = [(str(p), kinds, sr) for p in paths]
+    jobs = [(str(p), kinds, sr, allow_truncated) for p in paths]
     if n_jobs <= 1 or len(jobs) <= 1:
         res = []
         for j in jobs:

@@ -113,7 +113,8 @@ def prepare_songs(performances: list[Performance], pool: int = DEFAULT_CONFIG["p
     from livedance.learn.features import many_song_features
 
     perfs = [p for p in performances if p.audio is not None and p.figures]
-    feats = many_song_features([p.audio for p in perfs], n_jobs=n_jobs, progress=progress)
+    feats = many_song_features([p.audio for p in perfs], n_jobs=n_jobs, progress=progress,
+                               allow_truncated=True)  # the corpus reader checked them
     return [SongData(p, song_matrix(f["cscc"], pool), f["mfcc"], 100.0 / pool)
             for p, f in zip(perfs, feats, strict=False)]
 
