@@ -287,3 +287,31 @@ def test_given_segmentation_decodes_labels_only(trained):
         assert [g.start_beat for g in out] == list(seg[:-1])
     best = lat.decode("best", np.random.default_rng(0))
     assert [g.label for g in best] == [f.label for f in p.figures]
+
+
+def test_music_only_songs_train_the_style_classifier_alone():
+    """A piece of known style whose choreography does not fit its music (ChoreoNet's T-5)
+    still teaches the style classifier; it is classified in cross-validation but not
+    choreographed or scored."""
+    from dataclasses import replace
+
+    from livedance.learn.evaluation import cross_validate
+
+    songs = synthetic_songs(n_songs=4, styles=("C", "W", "T"), n_figures=3,
+                            figures_per_song=8, seed=2)
+    songs = [s if s.perf.style != "T" else replace(s, perf=replace(s.perf, figures=[]))
+             for s in songs]
+    train = [s for s in songs if not s.perf.id.endswith("3")]
+    model = train_model(train)
+    assert model.style.styles_ == ["C", "T", "W"]
+    assert model.style_labels("T") == [] and model.style_labels("C")
+    assert model.info["style_only_songs"] == ["T0", "T1", "T2"]
+    held = next(s for s in songs if s.perf.id == "T3")
+    assert model.classify(held.mfcc)[0] == "T"
+    res = cross_validate(songs, folds=2, scenarios=("best",))
+    assert res["n_songs"] == 8 and res["n_style_songs"] == 12
+    assert res["style"]["styles"] == ["C", "T", "W"]
+    assert sum(map(sum, res["style"]["confusion"])) == 12
+    scored = [r for r in res["per_song"] if not r.get("style_only")]
+    assert len(scored) == 8 and res["scenarios"]["best"]["measures"] == sum(
+        r["measures"] for r in scored)

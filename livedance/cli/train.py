@@ -33,7 +33,8 @@ def register(sub):
 
 
 def load_training_songs(corpus: str, jobs: int, bar=None):
-    """Performances of a corpus directory with their (cached) features."""
+    """Performances of a corpus directory with their (cached) features, including music of a
+    known style whose choreography does not fit it (no figures: style training only)."""
     import warnings
     from pathlib import Path
 
@@ -47,15 +48,16 @@ def load_training_songs(corpus: str, jobs: int, bar=None):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", ChoreoNetWarning)
         if root.is_dir() and (root / "choreography").is_dir():
-            perfs = load_performances(root)
+            perfs = load_performances(root, music_only=True)
         else:  # a corpus manifest (livedance.data.manifest), or a folder holding one
             from livedance.data.loader import load_corpus
 
             perfs = load_corpus(root, progress=False).performances
-    perfs = [p for p in perfs if p.audio is not None and p.figures]
-    if len(perfs) < 2:
+    perfs = [p for p in perfs if p.audio is not None]
+    danced = sum(1 for p in perfs if p.figures)
+    if danced < 2:
         raise LivedanceError(f"{corpus}: needs at least 2 performances with music, found "
-                             f"{len(perfs)}")
+                             f"{danced}")
     if bar is not None:
         bar.total = len(perfs) + bar.total
         bar.refresh()

@@ -310,14 +310,16 @@ def _find_music(root: Path, style: str, dance_id: str) -> Path | None:
 
 
 def load_performances(root: str | os.PathLike, *, include_flagged: bool = True,
-                      warn: bool = True) -> list[Performance]:
+                      warn: bool = True, music_only: bool = False) -> list[Performance]:
     """Read and align every ChoreoNet dance that has music and beats.
 
     ``root``: the ``choreonet/`` directory.  Dances without an mp3 or ``.beats`` file, and dances
     whose beat counts run past the end of their music, are skipped with a
     :class:`ChoreoNetWarning`; dances that fit poorly (``fit["ok"]`` False, see
     :func:`align_dance`) are kept and warned about, or dropped with ``include_flagged=False``.
-    Returns performances in style then numeric id order.
+    ``music_only``: keep the dances whose counts do not fit as music of a known style —
+    performances with no figures (``fit["aligned"] = False``), which train the style classifier
+    only.  Returns performances in style then numeric id order.
     """
     r = Path(root)
     out: list[Performance] = []
@@ -332,8 +334,14 @@ def load_performances(root: str | os.PathLike, *, include_flagged: bool = True,
         t, b = read_beats(beats_path)
         perf = align_dance(d, t, b, _audio_duration(audio), audio)
         if perf is None:
-            notes.append(f"{d.style}-{d.id}: skipped ({sum(d.durations)} counted beats do not "
-                         f"fit the music)")
+            why = f"{sum(d.durations)} counted beats do not fit the music"
+            if music_only:
+                notes.append(f"{d.style}-{d.id}: music only ({why}; style training only)")
+                out.append(Performance(f"{d.style}-{d.id}", d.style, audio, t, b, [],
+                                       int(b.max()) if len(b) and b.max() in (3, 4) else 4,
+                                       {"ok": False, "aligned": False, "problems": [why]}))
+            else:
+                notes.append(f"{d.style}-{d.id}: skipped ({why})")
             continue
         if not perf.fit["ok"]:
             notes.append(f"{perf.id}: {'kept' if include_flagged else 'dropped'}, poor fit ("

@@ -94,13 +94,17 @@ def cross_validate(songs: list[SongData], folds: int = 5, seed: int = 0,
 
     cfg = dict(DEFAULT_CONFIG)
     cfg.update(config or {})
-    folds = max(2, min(folds, len(songs)))
+    danced = [s for s in songs if s.perf.figures]
+    extra = [s for s in songs if not s.perf.figures]  # music only: style classification
+    folds = max(2, min(folds, len(danced)))
     t0 = time.time()
     ref_x = ExchangeableFigures(n_frames=cfg["x_n_frames"], max_clusters=cfg["x_max_clusters"],
                                 min_count=cfg["x_min_count"],
-                                min_lift=cfg["x_min_lift"]).fit(exchange_pieces(songs))
-    assess = Assessor(songs, ref_x)
-    fold_of = fold_assignment(songs, folds, seed)
+                                min_lift=cfg["x_min_lift"]).fit(exchange_pieces(danced))
+    assess = Assessor(danced, ref_x)
+    songs = danced + extra
+    fold_of = np.concatenate([fold_assignment(danced, folds, seed),
+                              fold_assignment(extra, folds, seed + 1)]).astype(int)
     styles = sorted({s.perf.style for s in songs})
     counts = {sc: np.zeros(4, dtype=int) for sc in scenarios}
     pairs: dict[str, list[tuple[str, str, int]]] = {sc: [] for sc in scenarios}
@@ -124,6 +128,11 @@ def cross_validate(songs: list[SongData], folds: int = 5, seed: int = 0,
             for _, wst, _ in model.style.predict_windows(s.mfcc, 30.0, p.beats, p.beat_in_bar):
                 if wst in styles:
                     win_conf[styles.index(p.style), styles.index(wst)] += 1
+            if not p.figures:
+                per_song.append({"song": p.id, "style": p.style, "predicted_style": st,
+                                 "style_confidence": round(conf, 3), "fold": int(k),
+                                 "style_only": True})
+                continue
             if oracle_style:
                 st = p.style
             ref = song_labels(p)
@@ -158,7 +167,8 @@ def cross_validate(songs: list[SongData], folds: int = 5, seed: int = 0,
             per_song.append(row)
         if progress:
             progress(k)
-    result = {"folds": folds, "seed": seed, "n_songs": len(songs), "oracle_style": oracle_style,
+    result = {"folds": folds, "seed": seed, "n_songs": len(danced),
+              "n_style_songs": len(songs), "oracle_style": oracle_style,
               "segmentation": segmentation,
               "unit": "measure (bar of meter beats from the reference's first figure)",
               "scenarios": {}, "per_song": per_song,
@@ -187,7 +197,9 @@ def cross_validate(songs: list[SongData], folds: int = 5, seed: int = 0,
 
 def format_report(res: dict) -> str:
     """The evaluation table as text."""
-    lines = [f"cross-validation: {res['folds']} folds by piece, {res['n_songs']} pieces; "
+    extra = res.get("n_style_songs", res["n_songs"]) - res["n_songs"]
+    more = f" (+{extra} music-only for style)" if extra else ""
+    lines = [f"cross-validation: {res['folds']} folds by piece, {res['n_songs']} pieces{more}; "
              f"unit = {res['unit']}; style = "
              f"{'true' if res.get('oracle_style') else 'classified'}; figure boundaries = "
              f"{res.get('segmentation', 'free')}",

@@ -109,10 +109,11 @@ def song_matrix(cscc: np.ndarray, pool: int) -> np.ndarray:
 
 def prepare_songs(performances: list[Performance], pool: int = DEFAULT_CONFIG["pool"],
                   n_jobs: int = 2, progress=None) -> list[SongData]:
-    """Features of every performance with audio (cached, ``n_jobs`` processes)."""
+    """Features of every performance with audio (cached, ``n_jobs`` processes); performances
+    without figures (music of a known style only) are kept: they train the style classifier."""
     from livedance.learn.features import many_song_features
 
-    perfs = [p for p in performances if p.audio is not None and p.figures]
+    perfs = [p for p in performances if p.audio is not None]
     feats = many_song_features([p.audio for p in perfs], n_jobs=n_jobs, progress=progress,
                                allow_truncated=True)  # the corpus reader checked them
     return [SongData(p, song_matrix(f["cscc"], pool), f["mfcc"], 100.0 / pool)
@@ -314,7 +315,7 @@ def _run_part(name: str):
     t = time.perf_counter()
     with threadpool_limits(1):
         if name == "style classifier":
-            m = _fit_style(j["songs"], j["cfg"])
+            m = _fit_style(j["style_songs"], j["cfg"])
         elif name == "measure models H^m":
             m = _fit_measure(j["songs"], j["cfg"])
         elif name == "exchangeable figures X":
@@ -327,7 +328,8 @@ def _run_part(name: str):
 def train_model(songs: list[SongData], config: dict | None = None, dance_features=None,
                 dance_trajectories=None, progress=None, n_jobs: int = 1) -> DanceModel:
     """Fit the style classifier, H^m, C and X on ``songs`` (and H^d on ``dance_features``,
-    ``label → list of (n, d) arrays``, when given).  ``progress(step_name)`` is called per part;
+    ``label → list of (n, d) arrays``, when given).  Songs without figures (music of a known
+    style only) train the style classifier alone.  ``progress(step_name)`` is called per part;
     ``n_jobs = 2`` fits the parts in two forked processes (results are identical).
     """
     import multiprocessing as mp
@@ -336,11 +338,16 @@ def train_model(songs: list[SongData], config: dict | None = None, dance_feature
     cfg = dict(DEFAULT_CONFIG)
     cfg.update(config or {})
     tick = progress or (lambda name: None)
+    style_songs = songs
+    songs = [s for s in songs if s.perf.figures]
+    if not songs:
+        raise ValueError("no song with figures to train on")
     perfs = [s.perf for s in songs]
     parts = ["style classifier", "measure models H^m", "exchangeable figures X"]
     if dance_features:
         parts.insert(0, "dance figure models H^d")
-    _JOBS.update(songs=songs, cfg=cfg, features=dance_features, trajectories=dance_trajectories)
+    _JOBS.update(songs=songs, style_songs=style_songs, cfg=cfg, features=dance_features,
+                 trajectories=dance_trajectories)
     fitted: dict = {}
     seconds: dict = {}
     try:
@@ -368,6 +375,7 @@ def train_model(songs: list[SongData], config: dict | None = None, dance_feature
         meters[st] = Counter(ms).most_common(1)[0][0] if ms else 4
     positions = learn_positions(perfs, cfg["position_share"])
     info = {"n_songs": len(songs), "songs": [p.id for p in perfs],
+            "style_only_songs": [s.perf.id for s in style_songs if not s.perf.figures],
             "hold_label": HOLD, "n_labels": len(choreo.labels_), "part_seconds": seconds}
     return DanceModel(cfg, fitted["style classifier"], fitted["measure models H^m"], choreo,
                       fitted["exchangeable figures X"], meters, positions,

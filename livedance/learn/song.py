@@ -73,6 +73,9 @@ def choreograph_song(song: SongAnalysis, model, scenario: str = "best", seed: in
     tracked beat) for ``song`` with the given scenario; raises if no figure fits."""
     from livedance.learn.model import segments_to_json, song_matrix
 
+    if not model.style_labels(song.style):
+        raise LivedanceError(f"style {song.style}: the model has no figures for it (its "
+                             f"training pieces of that style were music only); try --style")
     X = song_matrix(song.feats["cscc"], model.config["pool"])
     segs = model.choreograph(X, song.beats, song.beat_in_bar, song.style, scenario, seed)
     if not segs:
