@@ -315,3 +315,19 @@ def test_music_only_songs_train_the_style_classifier_alone():
     scored = [r for r in res["per_song"] if not r.get("style_only")]
     assert len(scored) == 8 and res["scenarios"]["best"]["measures"] == sum(
         r["measures"] for r in scored)
+
+
+def test_style_confidence_is_low_for_unfamiliar_sound(trained, tmp_path):
+    """A window unlike any training music (a constant far-off MFCC vector, as a steady tone
+    gives) gets a low confidence and familiarity; held-out music keeps a high one; the floor
+    survives the model file."""
+    model, test = trained
+    s = test[0]
+    assert model.style.familiarity(s.mfcc) > 0.8
+    odd = np.tile(model.style.mean_ + 25 * model.style.scale_, (len(s.mfcc), 1)).astype(np.float32)
+    st, conf, _ = model.style.predict(odd)
+    assert model.style.familiarity(odd) < 0.1 and conf < 0.1
+    save_model(model, tmp_path / "m.ldm")
+    back = load_model(tmp_path / "m.ldm")
+    assert back.style.floor_ == pytest.approx(model.style.floor_)
+    assert back.style.predict(odd)[1] == pytest.approx(conf)

@@ -63,6 +63,10 @@ def run(args) -> int:
         beats, bib = track_beats(y, sr)
     st, conf, _ = model.style.predict(mfcc, beats, bib)
     print(f"{args.song}: {STYLES.get(st, st)} ({st}), confidence {conf:.2f}")
+    fam = model.style.familiarity(mfcc)
+    if fam < 0.5:
+        print(f"  note: only {100 * fam:.0f} % of it sounds like the dance music the model was "
+              f"trained on, so the style is a guess")
     if args.windows:
         for t, wst, wc in model.style.predict_windows(mfcc, args.windows, beats, bib):
             print(f"  {args.start + t:7.1f} s  {STYLES.get(wst, wst):8s} {wc:.2f}")

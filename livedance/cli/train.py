@@ -112,7 +112,10 @@ def run(args) -> int:
         bar.update(1)
     n_fig = len(model.measure.labels_)
     n_hd = len(model.dance.labels_) if model.dance is not None else 0
-    print(f"{out}: {len(songs)} pieces, {len(model.style.styles_)} styles, {n_fig} figures "
+    extra = len(model.info.get("style_only_songs", []))
+    pieces = f"{model.info['n_songs']} pieces" + (f" (+{extra} music-only for style)"
+                                                    if extra else "")
+    print(f"{out}: {pieces}, {len(model.style.styles_)} styles, {n_fig} figures "
           f"({n_hd} with motion models); {size / 1e6:.2f} MB; {time.time() - t0:.1f} s "
           f"({t_feat:.1f} s audio features, {t_motion:.1f} s motion)")
     return 0

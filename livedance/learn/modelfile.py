@@ -59,6 +59,9 @@ def model_to_arrays(model) -> tuple[dict[str, np.ndarray], dict]:
     arrays["style.scale"] = st.scale_
     arrays["style.meter_logp"] = st.meter_logp_
     arrays["style.tempo"] = st.tempo_
+    if getattr(st, "floor_", None) is not None:
+        arrays["style.floor"] = np.array([st.floor_])
+        arrays["style.familiar"] = st.familiar_
     for i, m in enumerate(model.measure.models_):
         _hmm_arrays(f"hm.{i}", m, arrays)
     c = model.choreo
@@ -162,6 +165,13 @@ def load_model(path: str | os.PathLike):
         style.models_ = [_hmm_from(f"style.{i}", arrays) for i in range(len(style.styles_))]
         style.mean_, style.scale_ = arrays["style.mean"], arrays["style.scale"]
         style.meter_logp_, style.tempo_ = arrays["style.meter_logp"], arrays["style.tempo"]
+        floor, fam = arrays.get("style.floor"), arrays.get("style.familiar")
+        ok = floor is not None and floor.size == 1 and fam is not None and fam.ndim == 2 \
+            and fam.shape[0] == 2 and np.all(np.isfinite(fam)) and np.all(fam[1] > 0)
+        if (floor is not None or fam is not None) and not ok:
+            raise ValueError("bad style familiarity arrays")
+        style.floor_ = float(floor.reshape(-1)[0]) if ok else None
+        style.familiar_ = fam if ok else None
         measure = MeasureModels()
         measure.labels_ = list(meta["hm"]["labels"])
         measure.models_ = [_hmm_from(f"hm.{i}", arrays) for i in range(len(measure.labels_))]

@@ -11,6 +11,15 @@ and tempo statistics being learned from the training songs' beats.  Ballroom sty
 by tempo and metre (waltz 3/4 at ~87 BPM, rumba ~65–95, cha-cha ~115–125), which 28 pieces of
 MFCCs alone do not separate (about 60 % in cross-validation; see ``bench/learn_eval.py``).
 ``rhythm_weight = 0`` is the thesis' MFCC-only classifier.
+
+Familiarity: the HMMs always name a winner, even for a sine tone or speech, and a steady tone
+can even score *well* under them (constant frames sit near a state mean).  So ``fit`` also
+models what a training segment looks like as a whole — mean and log standard deviation of
+each standardised MFCC column over the segment, a diagonal Gaussian — and keeps the
+``familiar_quantile`` quantile of the training segments' log-likelihood as ``floor_``;
+:meth:`familiarity` is the share of a window's segments above it, and the confidence of
+:meth:`predict` is scaled by it, so that sound unlike any training music gets a low
+confidence instead of a confident guess.
 """
 
 from __future__ import annotations
@@ -31,16 +40,22 @@ class StyleClassifier:
     pool: MFCC frames averaged per model frame (100 fps / pool).
     max_segments: training segments drawn per song (evenly spaced).
 
+    familiar_quantile: quantile of the training segments' familiarity log-likelihood kept as
+    ``floor_``.
+
     Fitted: ``styles_``, ``models_``, ``mean_ (39,)``, ``scale_ (39,)`` (feature standardisation
-    from the training songs).
+    from the training songs), ``familiar_ (2, 78)`` (mean and std of the segment statistics)
+    and ``floor_`` (``None`` for both in models saved before them).
     """
 
     fps = 100.0
 
     def __init__(self, n_states: int = 3, n_mix: int = 4, segment_s: float = 2.0, pool: int = 4,
                  max_segments: int = 15, min_covar: float = 1e-2, n_iter: int = 6,
-                 rhythm_weight: float = 1.0, random_state: int = 0):
+                 rhythm_weight: float = 1.0, familiar_quantile: float = 0.02,
+                 random_state: int = 0):
         self.rhythm_weight = rhythm_weight
+        self.familiar_quantile = familiar_quantile
         self.n_states = n_states
         self.n_mix = n_mix
         self.segment_s = segment_s
@@ -86,6 +101,10 @@ class StyleClassifier:
                                    min_covar=self.min_covar, n_iter=self.n_iter,
                                    random_state=self.random_state)
             self.models_.append(model.fit(segs))
+        stats = np.concatenate([self._segment_stats(m) for m in mfccs])
+        sd = stats.std(axis=0)
+        self.familiar_ = np.stack([stats.mean(axis=0), np.where(sd > 1e-6, sd, 1e-6)])
+        self.floor_ = float(np.quantile(self._familiar_loglik(stats), self.familiar_quantile))
         # rhythm statistics: P(meter | style) (meters 2..4, add-0.5) and log-tempo Gaussians
         S = len(self.styles_)
         self.meter_logp_ = np.zeros((S, 3))
@@ -130,11 +149,36 @@ class StyleClassifier:
         # what the left-to-right models were trained to explain
         return sp
 
+    def _segment_stats(self, mfcc: np.ndarray) -> np.ndarray:
+        """Per segment: mean and log std of every standardised column → ``(n_segments, 78)``."""
+        X = self._prep(mfcc)
+        n = self.seg_frames
+        k = max(1, len(X) // n)
+        segs = X[: k * n].reshape(k, n, -1) if len(X) >= n else X[None]
+        return np.concatenate([segs.mean(axis=1), np.log(segs.std(axis=1) + 1e-3)], axis=1)
+
+    def _familiar_loglik(self, stats: np.ndarray) -> np.ndarray:
+        mu, sd = self.familiar_
+        return -0.5 * np.mean(((stats - mu) / sd) ** 2, axis=1)
+
+    def _familiar(self, mfcc: np.ndarray) -> np.ndarray:
+        """Per segment: does it look like a training segment (bool ``(n_segments,)``)."""
+        if getattr(self, "floor_", None) is None or getattr(self, "familiar_", None) is None:
+            return np.ones(max(1, len(self._prep(mfcc)) // self.seg_frames), dtype=bool)
+        return self._familiar_loglik(self._segment_stats(mfcc)) >= self.floor_
+
+    def familiarity(self, mfcc: np.ndarray) -> float:
+        """Share of the window's segments that look like training music (1 for dance music
+        like the training songs, near 0 for a steady tone, silence or noise)."""
+        return float(np.mean(self._familiar(mfcc)))
+
     def predict(self, mfcc: np.ndarray, beats: np.ndarray | None = None,
                 beat_in_bar: np.ndarray | None = None) -> tuple[str, float, np.ndarray]:
         """Style of a window ``(n, 39)``: ``(style, confidence in [0, 1], scores)``.
 
-        ``beats``/``beat_in_bar`` of the window add the rhythm term (``rhythm_weight``).
+        ``beats``/``beat_in_bar`` of the window add the rhythm term (``rhythm_weight``).  The
+        confidence is the share of segments voting for the winner, times the share that sound
+        like training music (:meth:`familiarity`).
         """
         sc = self.segment_scores(mfcc)
         sc = np.where(np.isfinite(sc), sc, -1e12) / self.seg_frames  # nats per frame
@@ -145,6 +189,7 @@ class StyleClassifier:
         best = int(np.argmax(total))
         votes = np.argmax(sc + rhythm[None, :], axis=1)
         conf = float(np.mean(votes == best))
+        conf *= self.familiarity(mfcc)
         return self.styles_[best], conf, total
 
     def predict_windows(self, mfcc: np.ndarray, window_s: float = 30.0,
