@@ -11,8 +11,10 @@ if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
 
-def choreonet_songs(data_dir: str | Path) -> list | None:
-    """``prepare_songs`` of ``data_dir/choreonet``'s pieces, or ``None`` (with a note) if absent."""
+def choreonet_songs(data_dir: str | Path, music_only: bool = False) -> list | None:
+    """``prepare_songs`` of ``data_dir/choreonet``'s pieces, or ``None`` (with a note) if absent;
+    ``music_only``: also the pieces whose choreography does not fit (style training only, as
+    ``livedance train``/``evaluate`` use them)."""
     from livedance.data.choreonet import load_performances
     from livedance.learn.model import prepare_songs
 
@@ -22,5 +24,5 @@ def choreonet_songs(data_dir: str | Path) -> list | None:
         return None
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        perfs = load_performances(root)
+        perfs = load_performances(root, music_only=music_only)
     return prepare_songs(perfs, n_jobs=2)

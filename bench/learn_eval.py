@@ -35,7 +35,7 @@ def main() -> int:
     ap.add_argument("--folds", type=int, default=5)
     ap.add_argument("--seed", type=int, default=0)
     a = ap.parse_args()
-    songs = choreonet_songs(a.data)
+    songs = choreonet_songs(a.data, music_only=True)  # as `livedance evaluate`
     if songs is None:
         return 0
     t = time.time()
