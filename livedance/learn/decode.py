@@ -45,11 +45,14 @@ class Segment:
         return self.start_beat + self.n_beats
 
 
-def boundaries(meter: int, start: int, end: int, offsets: set[int]) -> np.ndarray:
+def boundaries(meter: int, start: int, end: int, offsets: set[int],
+               origin: int | None = None) -> np.ndarray:
     """Lattice nodes: ``start``, ``end`` and every beat ``b`` in between whose offset
-    ``(b - start) mod meter`` is allowed (0 = a bar line counted from the first figure)."""
+    ``(b - origin) mod meter`` is allowed (0 = a bar line counted from the first figure at
+    beat ``origin``, by default ``start``)."""
+    origin = start if origin is None else origin
     b = np.arange(start + 1, end)
-    keep = np.isin((b - start) % max(1, meter), list(offsets))
+    keep = np.isin((b - origin) % max(1, meter), list(offsets))
     return np.unique(np.concatenate([[start], b[keep], [end]])).astype(int)
 
 
@@ -228,8 +231,10 @@ class Lattice:
             t += 1
         return path
 
-    def transition_walk(self, rng: np.random.Generator) -> list[tuple[int, int, int]]:
-        """Random walk: labels from ``π`` then the bigram rows, lengths from the length model."""
+    def transition_walk(self, rng: np.random.Generator, prev: int | None = None
+                        ) -> list[tuple[int, int, int]]:
+        """Random walk: labels from ``π`` (or the bigram row of ``prev``, the figure before the
+        span) then the bigram rows, lengths from the length model."""
         end = self.end_node(0)
         B = len(self.nodes)
         reach = np.zeros(B, dtype=bool)  # can reach `end` from node
@@ -237,7 +242,7 @@ class Lattice:
         for a in range(end - 1, -1, -1):
             out = self.pe[self.pa == a]
             reach[a] = bool(reach[out[out <= end]].any()) if len(out) else False
-        path, node, prev = [], 0, None
+        path, node = [], 0
         while node != end:
             logp = self.log_init if prev is None else self.log_trans[prev]
             p = np.exp(logp - logp.max())
@@ -296,11 +301,15 @@ def _segments(nodes: np.ndarray, durations: np.ndarray, usable: np.ndarray):
 def build_lattice(X: np.ndarray, fps: float, beats: np.ndarray, meter: int,
                   start: int, end: int, offsets: set[int], labels: list[str],
                   measure, choreo, acoustic_weight: float,
-                  segments: np.ndarray | None = None) -> Lattice:
+                  segments: np.ndarray | None = None, origin: int | None = None,
+                  known_frames: int | None = None) -> Lattice:
     """Lattice for beats ``start..end`` (end exclusive) of a song with features ``X (T, d)``.
 
-    Nodes are :func:`boundaries` with in-bar ``offsets``.  ``measure``: fitted
-    :class:`~livedance.learn.measure.MeasureModels`; ``choreo``: fitted
+    Nodes are :func:`boundaries` with in-bar ``offsets`` counted from beat ``origin`` (default
+    ``start``).  ``known_frames``: only the frames before it have been heard (streaming); a
+    segment running past it is scored on its heard part (prefix likelihood, any final state),
+    one not yet begun scores 0 — ``beats`` may then hold predicted beats past the horizon.
+    ``measure``: fitted :class:`~livedance.learn.measure.MeasureModels`; ``choreo``: fitted
     :class:`~livedance.learn.choreo.ChoreographyModel`; ``labels``: the style's figures.
     ``segments``: given boundary beats (the thesis' setting, where the measure segmentation
     is common to analysis and synthesis): then the only segments join consecutive boundaries
@@ -317,7 +326,7 @@ def build_lattice(X: np.ndarray, fps: float, beats: np.ndarray, meter: int,
         pd = np.searchsorted(durations, dists)
         log_dur = np.zeros((len(labels), len(durations)))
     else:
-        nodes = boundaries(meter, start, end, offsets)
+        nodes = boundaries(meter, start, end, offsets, origin)
         durations = choreo.durations_
         pa, pe, pd = _segments(nodes, durations, np.isfinite(log_dur).any(axis=0))
     frames = beat_frames(beats, nodes, fps)
@@ -328,11 +337,21 @@ def build_lattice(X: np.ndarray, fps: float, beats: np.ndarray, meter: int,
         starts_nodes = np.unique(pa)
         lens = frames[pe] - frames[pa]
         max_len = int(max(1, lens.max()))
-        sp = measure.span_scores(X, labels, frames[starts_nodes], max_len)  # (S, N, max_len)
         row = np.searchsorted(starts_nodes, pa)
         ok = lens >= 1
         k = np.clip(lens - 1, 0, max_len - 1)
-        raw = np.where(ok[:, None], sp[row, :, k], -np.inf)
+        if known_frames is None:
+            sp = measure.span_scores(X, labels, frames[starts_nodes], max_len)  # (S, N, len)
+            raw = np.where(ok[:, None], sp[row, :, k], -np.inf)
+        else:
+            sp, sp_any = measure.span_scores(X[:known_frames], labels, frames[starts_nodes],
+                                             max_len, any_state=True)
+            heard = np.clip(known_frames - frames[pa], 0, lens)
+            whole = ok & (heard == lens)
+            kh = np.clip(heard - 1, 0, max_len - 1)
+            raw = np.where(whole[:, None], sp[row, :, k],
+                           np.where((heard > 0)[:, None], sp_any[row, :, kh], 0.0))
+            raw = np.where(ok[:, None], raw, -np.inf)
         # a span too short for a model (-inf) is heavily penalised, whatever the weight
         with np.errstate(invalid="ignore"):
             ac = np.where(np.isfinite(raw), raw * acoustic_weight, -1e9)

@@ -368,24 +368,29 @@ def stacked_frame_loglik(models: list[LeftToRightHMM], X: np.ndarray) -> np.ndar
 
 
 def span_logliks(logB: np.ndarray, logA: np.ndarray, logpi: np.ndarray, last: np.ndarray,
-                 starts: np.ndarray, max_len: int) -> np.ndarray:
+                 starts: np.ndarray, max_len: int, any_state: bool = False):
     """log P(frames ``s .. s+k``, end in the last state) for many starts and models at once.
 
     ``logB (T, L, P)`` from :func:`stacked_frame_loglik`; ``starts (S,)`` frame indices;
     returns ``(S, L, max_len)`` where entry ``[:, :, k]`` scores the ``k + 1`` frames from
     each start (``-inf`` where the span runs past ``T``).  Vectorised over starts and models:
-    one ``logsumexp`` per frame offset.
+    one ``logsumexp`` per frame offset.  ``any_state``: also return, as a second array of the
+    same shape, the prefix likelihood log P(frames ``s .. s+k``) ending in *any* state (the
+    score of a segment heard only in part).
     """
     T = logB.shape[0]
     starts = np.asarray(starts, dtype=int)
     S, L = len(starts), logA.shape[0]
     out = np.full((S, L, max_len), -np.inf)
+    anyo = np.full((S, L, max_len), -np.inf) if any_state else None
     if S == 0 or max_len == 0:
-        return out
+        return (out, anyo) if any_state else out
     alpha = logpi[None] + logB[np.clip(starts, 0, T - 1)]  # (S, L, P)
     valid = starts < T
     rows, lab = np.arange(S)[:, None], np.arange(L)[None, :]
     out[:, :, 0] = np.where(valid[:, None], alpha[rows, lab, last[None, :]], -np.inf)
+    if any_state:
+        anyo[:, :, 0] = np.where(valid[:, None], logsumexp(alpha, axis=2), -np.inf)
     for k in range(1, max_len):
         t = starts + k
         ok = t < T
@@ -393,4 +398,6 @@ def span_logliks(logB: np.ndarray, logA: np.ndarray, logpi: np.ndarray, last: np
             break
         alpha = logsumexp(alpha[:, :, :, None] + logA[None], axis=2) + logB[np.minimum(t, T - 1)]
         out[:, :, k] = np.where(ok[:, None], alpha[rows, lab, last[None, :]], -np.inf)
-    return out
+        if any_state:
+            anyo[:, :, k] = np.where(ok[:, None], logsumexp(alpha, axis=2), -np.inf)
+    return (out, anyo) if any_state else out

@@ -66,13 +66,15 @@ class MeasureModels:
         pos = {lab: i for i, lab in enumerate(self.labels_)}
         return [pos[lab] for lab in labels]
 
-    def span_scores(self, X: np.ndarray, labels: list[str], starts: np.ndarray, max_len: int
-                    ) -> np.ndarray:
-        """log P(frames ``s..s+k``, model traversed) → ``(S, len(labels), max_len)``."""
+    def span_scores(self, X: np.ndarray, labels: list[str], starts: np.ndarray, max_len: int,
+                    any_state: bool = False):
+        """log P(frames ``s..s+k``, model traversed) → ``(S, len(labels), max_len)``; with
+        ``any_state`` also the prefix scores (any final state), see
+        :func:`~livedance.learn.hmm.span_logliks`."""
         models = [self.models_[i] for i in self.index(labels)]
         logA, logpi, last = stack_models(models)
         logB = stacked_frame_loglik(models, X)
-        return span_logliks(logB, logA, logpi, last, starts, max_len)
+        return span_logliks(logB, logA, logpi, last, starts, max_len, any_state)
 
     def segment_score(self, X: np.ndarray, label: str) -> float:
         """log P(X, ends in last state) under one figure's model (for checks and tests)."""

@@ -1,0 +1,193 @@
+"""Choreography decoded figure by figure while the song plays, with bounded lookahead.
+
+The offline decoder (:mod:`livedance.learn.decode`) sees the whole song before it names the
+first figure.  A dancer on stage cannot: when a figure ends, the next one must be chosen from
+what has been heard.  :class:`OnlineChoreographer` commits one figure at a time.  The figure
+starting at beat ``c`` is decided as soon as the music up to beat ``c + lookahead`` has been
+heard (``lookahead = 0`` for a live room; a file replayed as live may read ahead), by the same
+segmental search as offline on a *window* lattice:
+
+* nodes from ``c`` to ``c + lookahead + max_beats`` (bar lines and in-bar offsets counted from
+  the song's first figure, as offline), the beats past the last heard one predicted at the
+  recent beat period;
+* a segment wholly heard is scored as offline; one heard in part by the prefix likelihood of
+  its heard frames (any final state); one not yet begun by its transition and length terms only;
+* the previous (committed) figure's bigram row replaces ``π``.
+
+The scenario's path over the window is computed and only its first figure committed; the
+search then moves on from that figure's end.  With ``lookahead=None`` the window is the rest of
+the song, and by Bellman's principle the committed figures are exactly the offline best path
+(``tests/test_learn_online.py`` checks it).  A stream does not know where the song will end,
+so with bounded lookahead the last figure may run past the last beat (a dancer finishing
+the figure as the music stops).  The decision for a figure depends only on the
+frames and beats up to its horizon, so any way of feeding the stream (block sizes) commits the
+same figures.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from livedance.learn.decode import SCENARIOS, Segment, build_lattice
+
+
+class OnlineChoreographer:
+    """Commit figures one at a time from a growing stream of measure features and beats.
+
+    Parameters
+    ----------
+    model: a trained :class:`~livedance.learn.model.DanceModel`.
+    style: the style whose figures are danced.
+    lookahead: beats of music after a figure's start that its decision may use (``None`` =
+        the whole song: the offline result).
+    scenario: one of :data:`~livedance.learn.decode.SCENARIOS` (``likely``, ``exchangeable``
+        and ``transition`` draw from ``seed``'s generator one figure at a time).
+    seed: random seed of the drawing scenarios.
+
+    Streaming: :meth:`step` with everything heard so far (``X (T, d)`` song frames at
+    ``model.fps``, beat times so far) returns the newly committed :class:`Segment` s; ``final``
+    marks the end of the song.  :meth:`process` is the whole-song form.  ``segments_`` holds
+    every committed figure.
+    """
+
+    def __init__(self, model, style: str, lookahead: int | None = 8, scenario: str = "best",
+                 seed: int = 0):
+        if scenario not in SCENARIOS:
+            raise ValueError(f"unknown scenario {scenario!r} (choose from {', '.join(SCENARIOS)})")
+        if lookahead is not None and lookahead < 0:
+            raise ValueError("lookahead must be >= 0 beats (or None)")
+        self.model = model
+        self.style = style
+        self.lookahead = lookahead
+        self.scenario = scenario
+        self.seed = seed
+        self.labels = model.style_labels(style)
+        if not self.labels:
+            raise ValueError(f"the model has no figures for style {style!r}")
+        self.meter = int(model.meters.get(style, 4))
+        self.offsets = set(model.positions.get(self.meter, [0]))
+        self.max_beats = int(model.choreo.durations_.max())
+        self.reset()
+
+    def reset(self, start: int | None = None) -> None:
+        """Forget the stream; the first figure will start at beat ``start`` (default: the first
+        beat given with ``beat_in_bar == 1`` to :meth:`step`, else beat 0)."""
+        self.origin = start
+        self.cursor = start
+        self.prev: int | None = None
+        self.segments_: list[Segment] = []
+        self.rng = np.random.default_rng(self.seed)
+        self._groups = (self.model.groups(self.labels) if self.scenario == "exchangeable"
+                        else None)
+
+    # ----------------------------------------------------------------------------------
+    def step(self, X: np.ndarray, beats: np.ndarray, beat_in_bar: np.ndarray | None = None,
+             final: bool = False, end: int | None = None) -> list[Segment]:
+        """Commit every figure whose horizon has been heard.
+
+        ``X (T, d)``: the song frames heard so far; ``beats (n,)``: beat times (s) tracked so
+        far; ``beat_in_bar``: their bar positions (to find the first downbeat); ``final``: the
+        song has ended — the remaining figures then tile the beats up to beat ``end`` (default
+        ``n``: the end of the last beat, as the offline decoder).  Returns the figures
+        committed by this call.
+        """
+        beats = np.asarray(beats, dtype=float)
+        if self.cursor is None:
+            db = (np.flatnonzero(np.asarray(beat_in_bar) == 1) if beat_in_bar is not None
+                  else np.zeros(1 if len(beats) else 0, dtype=int))
+            if len(db) == 0 and not (final and len(beats)):
+                return []
+            self.origin = self.cursor = int(db[0]) if len(db) else 0
+        new = self._run(X, beats, None)  # what the stream could decide before the end is known
+        if final:
+            new += self._run(X, beats, len(beats) if end is None else int(end))
+        self.segments_ += new
+        return new
+
+    def process(self, X: np.ndarray, beats: np.ndarray, beat_in_bar: np.ndarray,
+                start: int | None = None, end: int | None = None) -> list[Segment]:
+        """Whole-song form: what the stream commits when ``X``/``beats`` come at once and end
+        (``start``: first figure's beat, default the first downbeat; ``end``: the last beat)."""
+        self.reset(start)
+        b = np.asarray(beats, dtype=float)
+        if end is not None:
+            b = b[: int(end) + 1]
+        return self.step(X, b, beat_in_bar, final=True, end=end)
+
+    # ----------------------------------------------------------------------------------
+    def _run(self, X: np.ndarray, beats: np.ndarray, stop: int | None) -> list[Segment]:
+        """Decide figures while their horizon is heard; ``stop``: the song's last beat (known
+        only once it has ended)."""
+        out: list[Segment] = []
+        while True:
+            c = self.cursor
+            if stop is not None and c >= stop:
+                break
+            if self.lookahead is None:
+                if stop is None:
+                    break
+                horizon = stop
+            else:
+                horizon = c + self.lookahead
+                if stop is not None:
+                    horizon = min(horizon, stop)
+                elif horizon > len(beats) - 1:
+                    break
+            seg = self._decide(X, beats, c, horizon, stop)
+            if seg is None:
+                break
+            out.append(seg)
+            self.cursor = seg.end_beat
+        return out
+
+    def _decide(self, X: np.ndarray, beats: np.ndarray, c: int, horizon: int,
+                stop: int | None) -> Segment | None:
+        """The first figure of the scenario's path over the window from beat ``c``, heard up
+        to beat ``horizon`` (``None`` when the stream must wait for more frames)."""
+        m = self.model
+        heard = beats[: horizon + 1]
+        if stop is not None and horizon >= stop:
+            known = None  # the song has ended: every frame is heard
+        else:
+            known = int(round(heard[-1] * m.fps))
+            if known > len(X):
+                if stop is None:
+                    return None  # the features lag the beats: wait
+                known = len(X)
+        win_end = c + (self.lookahead or 0) + self.max_beats
+        if stop is not None:
+            win_end = stop if self.lookahead is None else min(win_end, stop)
+        if win_end > len(heard) - 1:  # beats past the horizon: predicted at the recent period
+            period = float(np.median(np.diff(heard[-9:]))) if len(heard) > 1 else 0.5
+            extra = heard[-1] + period * np.arange(1, win_end - (len(heard) - 1) + 1)
+            bt = np.concatenate([heard, extra])
+        else:
+            bt = beats[: win_end + 1]
+        lat = build_lattice(X if known is None else X[:known], m.fps, bt, self.meter, c,
+                            win_end, self.offsets, self.labels, m.measure, m.choreo,
+                            m.config["acoustic_weight"], origin=self.origin, known_frames=known)
+        path = self._path(lat)
+        if not path:
+            return None
+        a, e, j = path[0]
+        self.prev = j
+        return Segment(self.labels[j], int(lat.nodes[a]), int(lat.nodes[e] - lat.nodes[a]))
+    def _path(self, lat) -> list[tuple[int, int, int]]:
+        sc, prev = self.scenario, self.prev
+        if sc == "best":
+            return lat.viterbi(prev=prev)
+        if sc == "likely":
+            return lat.viterbi(prev=prev, rng=self.rng, likely=True)
+        if sc == "acoustic":
+            return lat.viterbi(use_trans=False)
+        if sc == "transition":
+            return lat.transition_walk(self.rng, prev=prev)
+        path = lat.viterbi(prev=prev)  # exchangeable: the best first figure, or a stand-in
+        if path:
+            a, e, j = path[0]
+            cands = np.flatnonzero(self._groups[j])
+            if len(cands) > 1:
+                s = lat.ac[lat._pair(a, e), cands]
+                w = np.exp(s - s.max())
+                path[0] = (a, e, int(self.rng.choice(cands, p=w / w.sum())))
+        return path
