@@ -102,3 +102,18 @@ def test_bad_arguments(trained):
         OnlineChoreographer(model, "C", lookahead=-1)
     with pytest.raises(ValueError, match="no figures"):
         OnlineChoreographer(model, "Z")
+
+
+def test_cross_validation_of_the_online_decoder():
+    """``cross_validate(lookahead=…)`` scores the streaming decoder like the offline one; with
+    unbounded lookahead the best path scores exactly as offline."""
+    from livedance.learn.evaluation import cross_validate
+
+    songs = synthetic_songs(n_songs=3, n_figures=3, figures_per_song=8, seed=4)
+    off = cross_validate(songs, folds=3, scenarios=("best",))
+    on = cross_validate(songs, folds=3, scenarios=("best", "transition"), lookahead=4)
+    assert on["lookahead"] == 4 and on["scenarios"]["best"]["measures"] == \
+        off["scenarios"]["best"]["measures"]
+    assert on["scenarios"]["best"]["penalty"] <= on["scenarios"]["transition"]["penalty"]
+    big = cross_validate(songs, folds=3, scenarios=("best",), lookahead=10_000)
+    assert big["scenarios"]["best"] == off["scenarios"]["best"]

@@ -34,6 +34,9 @@ def register(sub):
     p.add_argument("--segmentation", choices=["free", "reference"], default="free",
                    help="free: decode figure boundaries on the beat lattice (default); "
                         "reference: the expert's boundaries are given (the thesis' setting)")
+    p.add_argument("--lookahead", type=int, metavar="BEATS",
+                   help="decode as the live engine does: figure by figure, each from the music "
+                        "up to BEATS beats after its start (default: the whole song)")
     p.add_argument("--jobs", type=int, default=2, help="processes for features and training (2)")
     p.add_argument("--force", action="store_true", help="overwrite output files")
     p.set_defaults(func=run)
@@ -49,6 +52,11 @@ def run(args) -> int:
 
     if args.folds < 2:
         raise LivedanceError("--folds must be at least 2")
+    if args.lookahead is not None and args.lookahead < 0:
+        raise LivedanceError("--lookahead must be >= 0 beats")
+    if args.lookahead is not None and args.segmentation == "reference":
+        raise LivedanceError("--lookahead decodes the figure boundaries too; it cannot be "
+                             "combined with --segmentation reference")
     js = output_path(args.json, args.force) if args.json else None
     plots = None
     if args.plots:
@@ -64,7 +72,7 @@ def run(args) -> int:
         songs = load_training_songs(args.corpus, args.jobs, bar)
         res = ev.cross_validate(songs, args.folds, args.seed, progress=lambda k: bar.update(1),
                                 oracle_style=args.oracle_style, n_jobs=args.jobs,
-                                segmentation=args.segmentation)
+                                segmentation=args.segmentation, lookahead=args.lookahead)
     pairs = res.pop("_pairs")
     print(ev.format_report(res))
     if js:

@@ -79,7 +79,7 @@ class Assessor:
 def cross_validate(songs: list[SongData], folds: int = 5, seed: int = 0,
                    scenarios: tuple[str, ...] = SCENARIOS, config: dict | None = None,
                    progress=None, oracle_style: bool = False, n_jobs: int = 1,
-                   segmentation: str = "free") -> dict:
+                   segmentation: str = "free", lookahead: int | None = None) -> dict:
     """Run the §6.4 evaluation; returns a JSON-ready dict (see :func:`format_report`).
 
     ``oracle_style``: choreograph with the true style instead of the classifier's (isolates
@@ -87,10 +87,13 @@ def cross_validate(songs: list[SongData], folds: int = 5, seed: int = 0,
     ``segmentation``: ``"free"`` (the decoder places the figure boundaries on the beat
     lattice) or ``"reference"`` (the expert's boundaries are given and only the labels are
     decoded — the thesis' setting, where measures are segmented for both analysis and
-    synthesis).
+    synthesis); ``lookahead``: decode with the streaming
+    :class:`~livedance.learn.online.OnlineChoreographer` (figure by figure, each from the music
+    up to ``lookahead`` beats after its start) instead of the whole-song decoder.
     """
     from livedance.learn.exchange import ExchangeableFigures
     from livedance.learn.model import DEFAULT_CONFIG
+    from livedance.learn.online import OnlineChoreographer
 
     cfg = dict(DEFAULT_CONFIG)
     cfg.update(config or {})
@@ -152,7 +155,12 @@ def cross_validate(songs: list[SongData], folds: int = 5, seed: int = 0,
             else:
                 lat = None
             for sc in scenarios:
-                if lat is not None:
+                if lat is not None and lookahead is not None:
+                    oc = OnlineChoreographer(model, st, lookahead, sc, seed=seed * 1000 + i)
+                    segs = oc.process(s.X, p.beats, p.beat_in_bar, start=ref[0][1], end=end)
+                    syn_at = beat_labels([(g.label, g.start_beat, g.n_beats) for g in segs],
+                                         end + 1)[mstarts]
+                elif lat is not None:
                     segs = model.choreograph(s.X, p.beats, p.beat_in_bar, st, sc,
                                              seed=seed * 1000 + i, lattice=lat)
                     syn = [(g.label, g.start_beat, g.n_beats) for g in segs]
@@ -169,7 +177,7 @@ def cross_validate(songs: list[SongData], folds: int = 5, seed: int = 0,
             progress(k)
     result = {"folds": folds, "seed": seed, "n_songs": len(danced),
               "n_style_songs": len(songs), "oracle_style": oracle_style,
-              "segmentation": segmentation,
+              "segmentation": segmentation, "lookahead": lookahead,
               "unit": "measure (bar of meter beats from the reference's first figure)",
               "scenarios": {}, "per_song": per_song,
               "train_seconds_per_fold": [round(x, 2) for x in train_times],
@@ -202,7 +210,9 @@ def format_report(res: dict) -> str:
     lines = [f"cross-validation: {res['folds']} folds by piece, {res['n_songs']} pieces{more}; "
              f"unit = {res['unit']}; style = "
              f"{'true' if res.get('oracle_style') else 'classified'}; figure boundaries = "
-             f"{res.get('segmentation', 'free')}",
+             f"{res.get('segmentation', 'free')}"
+             + (f"; online, {res['lookahead']} beats of lookahead"
+                if res.get("lookahead") is not None else ""),
              f"{'scenario':<13}{'L0':>6}{'L1':>6}{'L2':>6}{'L3':>6}{'L0-L2 %':>9}"
              f"{'penalty':>9}{'per measure':>13}"]
     for sc, r in res["scenarios"].items():
