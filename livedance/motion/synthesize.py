@@ -239,77 +239,85 @@ class MotionGenerator:
     # --- composition of figure-relative roots into one floor path ------------------------
     def _compose(self, spans: list[_Span], rng) -> list[np.ndarray]:
         """Each span's mean trajectory (resampled to its length) in floor coordinates."""
+        state = self._floor_state()
+        return [self._compose_one(sp, state) for sp in spans]
+
+    def _floor_state(self) -> dict:
+        """Where the dancer is on the floor between figures (updated by :meth:`_compose_one`)."""
+        return {"pos": np.zeros(2), "yaw": 0.0, "last": None, "rest": None}
+
+    def _compose_one(self, sp: _Span, state: dict) -> np.ndarray:
+        """One span's mean trajectory in floor coordinates, continuing from ``state``."""
         D = self.skeleton.n_dof
-        rest = None
-        out = []
-        pos, yaw = np.zeros(2), 0.0
-        last = None
-        for sp in spans:
-            if sp.model is None:  # HOLD or a figure without motion: stand still
-                if last is None:
-                    rest = np.zeros(D) if rest is None else rest
-                    rest[_ROOT_Y] = self.skeleton.hip_height() + FOOT_CLEARANCE
-                    last = rest
-                out.append(np.repeat(last[None], sp.n, axis=0))
-                continue
-            m = resample_rows(sp.model.mean_traj, sp.n)
-            d_end = m[-1, [0, 2]]
-            turn = 0.0
-            if self.floor_radius and np.hypot(*pos) > self.floor_radius and np.hypot(*d_end) > 0.1:
-                # gradual turn over this figure so that its net travel points to the centre
-                want = np.arctan2(-pos[0], -pos[1])  # heading of the direction to the centre
-                have = np.arctan2(*rot_y(yaw, d_end))
-                turn = float(np.clip(np.angle(np.exp(1j * (want - have))), -np.pi / 2,
-                                     np.pi / 2))
-            ramp = yaw + turn * np.linspace(0.0, 1.0, sp.n)
-            step = np.diff(m[:, [0, 2]], axis=0, prepend=m[:1, [0, 2]])
-            g = m.copy()
-            g[:, [0, 2]] = pos + np.cumsum(rot_y(ramp, step), axis=0)
-            g[:, _YAW] = m[:, _YAW] + ramp
-            out.append(g)
-            pos, yaw = g[-1, [0, 2]], float(g[-1, _YAW])
-            last = g[-1].copy()
-            last[_YAW] = g[-1, _YAW]
-        return out
+        pos, yaw = state["pos"], state["yaw"]
+        if sp.model is None:  # HOLD or a figure without motion: stand still
+            if state["last"] is None:
+                rest = np.zeros(D) if state["rest"] is None else state["rest"]
+                rest[_ROOT_Y] = self.skeleton.hip_height() + FOOT_CLEARANCE
+                state["rest"] = state["last"] = rest
+            return np.repeat(state["last"][None], sp.n, axis=0)
+        m = resample_rows(sp.model.mean_traj, sp.n)
+        d_end = m[-1, [0, 2]]
+        turn = 0.0
+        if self.floor_radius and np.hypot(*pos) > self.floor_radius and np.hypot(*d_end) > 0.1:
+            # gradual turn over this figure so that its net travel points to the centre
+            want = np.arctan2(-pos[0], -pos[1])  # heading of the direction to the centre
+            have = np.arctan2(*rot_y(yaw, d_end))
+            turn = float(np.clip(np.angle(np.exp(1j * (want - have))), -np.pi / 2,
+                                 np.pi / 2))
+        ramp = yaw + turn * np.linspace(0.0, 1.0, sp.n)
+        step = np.diff(m[:, [0, 2]], axis=0, prepend=m[:1, [0, 2]])
+        g = m.copy()
+        g[:, [0, 2]] = pos + np.cumsum(rot_y(ramp, step), axis=0)
+        g[:, _YAW] = m[:, _YAW] + ramp
+        state["pos"], state["yaw"] = g[-1, [0, 2]], float(g[-1, _YAW])
+        state["last"] = g[-1].copy()
+        return g
 
     # --- the two generators on the grid -------------------------------------------------
-    def _grid_mlpg(self, spans, composed, rng) -> np.ndarray:
+    def _span_targets(self, sp: _Span, comp: np.ndarray, has_prev: bool, has_next: bool
+                      ) -> tuple[np.ndarray, np.ndarray]:
+        """MLPG targets of one span: ``means, var (n, 3, D)`` (statics, Δ, Δ²); the static
+        target is loosened near a boundary with a neighbour (``has_prev``/``has_next``)."""
         D = self.skeleton.n_dof
-        G = sum(sp.n for sp in spans)
-        means = np.zeros((G, 3, D))
-        var = np.full((G, 3, D), np.inf)
+        means = np.zeros((sp.n, 3, D))
+        var = np.full((sp.n, 3, D), np.inf)
         s_lin, s_rot = self.static_std
         sstd = np.full(D, s_rot)
         sstd[:3] = s_lin
         half = FRAMES_PER_BEAT // 2
-        g = 0
-        for sp, comp in zip(spans, composed):
-            sl = slice(g, g + sp.n)
-            means[sl, 0] = comp
-            loosen = np.ones(sp.n)
-            k = np.arange(sp.n)
-            edge = np.minimum(k, sp.n - 1 - k)
-            ramp = np.clip(1.0 - edge / max(half, 1), 0.0, 1.0)
-            if g > 0:
-                loosen += (self.boundary_loosen - 1.0) * ramp * (k < sp.n / 2)
-            if g + sp.n < G:
-                loosen += (self.boundary_loosen - 1.0) * ramp * (k >= sp.n / 2)
-            var[sl, 0] = (sstd[None] * loosen[:, None]) ** 2
-            if sp.model is None:
-                var[sl, 1:] = 1e-6  # still: velocity and acceleration zero
-                means[sl, 1:] = 0.0
-                var[sl, 0] = (sstd[None] * 0.2) ** 2
-            else:
-                mdl = sp.model
-                states = np.repeat(np.arange(len(mdl.transmat)),
-                                   expected_durations(mdl.transmat, sp.n))
-                mu = mdl.means[states]  # (n, 2D) in the figure's own root frame
-                v = np.einsum("pii->pi", mdl.covars)[states]
-                mu, v = self._rotate_dynamics(mu, v, comp[:, _YAW] - mdl_yaw(sp, comp))
-                means[sl, 1], means[sl, 2] = mu[:, :D], mu[:, D:]
-                var[sl, 1], var[sl, 2] = v[:, :D], v[:, D:]
-            g += sp.n
+        means[:, 0] = comp
+        loosen = np.ones(sp.n)
+        k = np.arange(sp.n)
+        edge = np.minimum(k, sp.n - 1 - k)
+        ramp = np.clip(1.0 - edge / max(half, 1), 0.0, 1.0)
+        if has_prev:
+            loosen += (self.boundary_loosen - 1.0) * ramp * (k < sp.n / 2)
+        if has_next:
+            loosen += (self.boundary_loosen - 1.0) * ramp * (k >= sp.n / 2)
+        var[:, 0] = (sstd[None] * loosen[:, None]) ** 2
+        if sp.model is None:
+            var[:, 1:] = 1e-6  # still: velocity and acceleration zero
+            means[:, 1:] = 0.0
+            var[:, 0] = (sstd[None] * 0.2) ** 2
+        else:
+            mdl = sp.model
+            states = np.repeat(np.arange(len(mdl.transmat)),
+                               expected_durations(mdl.transmat, sp.n))
+            mu = mdl.means[states]  # (n, 2D) in the figure's own root frame
+            v = np.einsum("pii->pi", mdl.covars)[states]
+            mu, v = self._rotate_dynamics(mu, v, comp[:, _YAW] - mdl_yaw(sp, comp))
+            means[:, 1], means[:, 2] = mu[:, :D], mu[:, D:]
+            var[:, 1], var[:, 2] = v[:, :D], v[:, D:]
         var[:, 1:] = np.maximum(var[:, 1:], 1e-10)
+        return means, var
+
+    def _grid_mlpg(self, spans, composed, rng) -> np.ndarray:
+        last = len(spans) - 1
+        parts = [self._span_targets(sp, comp, k > 0, k < last)
+                 for k, (sp, comp) in enumerate(zip(spans, composed))]
+        means = np.concatenate([p[0] for p in parts])
+        var = np.concatenate([p[1] for p in parts])
         if self.variation > 0:
             means[:, 0] += self._smooth_deviation(spans, composed, rng)
         return mlpg(means, var)
@@ -322,18 +330,19 @@ class MotionGenerator:
         (channels that do not move in a figure do not vary), tapered to zero at the figure's
         ends so figures still join.
         """
-        parts = []
-        for sp, comp in zip(spans, composed):
-            if sp.model is None:
-                parts.append(np.zeros_like(comp))
-                continue
-            z = gaussian_filter1d(rng.standard_normal(comp.shape), FRAMES_PER_BEAT / 2.0,
-                                  axis=0, mode="reflect")
-            z /= np.maximum(z.std(axis=0, keepdims=True), 1e-9)
-            spread = comp.std(axis=0)
-            taper = np.sin(np.pi * (np.arange(sp.n) + 0.5) / sp.n)[:, None]
-            parts.append(self.variation * VARIATION_SCALE * spread * z * taper)
-        return np.concatenate(parts)
+        return np.concatenate([self._span_deviation(sp, comp, rng)
+                               for sp, comp in zip(spans, composed)])
+
+    def _span_deviation(self, sp: _Span, comp: np.ndarray, rng) -> np.ndarray:
+        """:meth:`_smooth_deviation` of one span (draws from ``rng`` only for a moving one)."""
+        if sp.model is None:
+            return np.zeros_like(comp)
+        z = gaussian_filter1d(rng.standard_normal(comp.shape), FRAMES_PER_BEAT / 2.0,
+                              axis=0, mode="reflect")
+        z /= np.maximum(z.std(axis=0, keepdims=True), 1e-9)
+        spread = comp.std(axis=0)
+        taper = np.sin(np.pi * (np.arange(sp.n) + 0.5) / sp.n)[:, None]
+        return self.variation * VARIATION_SCALE * spread * z * taper
 
     def _rotate_dynamics(self, mu, v, yaw):
         """Rotate the root's horizontal Δ/Δ² statistics from figure to floor coordinates."""
