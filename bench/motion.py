@@ -9,7 +9,10 @@ danced three ways on the piece's real beats, at 60 fps on the canonical skeleton
                   music's beats (no model, no variation): the real dancers on the same song,
                   with the same foot planting as the generated dance (and without it);
 * ``generated`` — livedance's generator (MLPG, variation 0.5) from the H^d models;
-* ``thesis``    — the thesis' sampler (§6.3.2, variation 1).
+* ``thesis``    — the thesis' sampler (§6.3.2, variation 1);
+* ``streamed``  — the generated dance made the live way (:func:`livedance.motion.stream.
+                  streamed_motion`: figure by figure, one-figure lookahead, causal foot
+                  planting frame by frame).
 
 The H^d models are trained on the figure takes only (recorded apart from the pieces, so no
 piece's dance is in them); the choreography is the expert's, so the comparison is figure for
@@ -60,6 +63,7 @@ def main() -> int:
 
     from livedance.data.loader import load_corpus
     from livedance.learn.model import DEFAULT_CONFIG, _fit_dance, dance_training_data, label_key
+    from livedance.motion.stream import streamed_motion
     from livedance.motion.synthesize import (
         FigureMotion,
         MotionGenerator,
@@ -109,6 +113,9 @@ def main() -> int:
                                       seed=1, **kw)
                 m = gen.generate(figs, p.beats)
                 row[name] = metrics(sk, m.angles, 60.0, p.beats, m.boundaries)
+                if name == "generated":  # the live path: figure by figure, frame by frame
+                    m = streamed_motion(gen, figs, p.beats, block=1)
+                    row["streamed"] = metrics(sk, m.angles, 60.0, p.beats, m.boundaries)
             rows.append(row)
             print(f"{p.id:6s} {len(figs):3d} figures  " + "  ".join(
                 f"{k}: BAS {row[k]['BAS']:.3f} skate {row[k]['skating']:.3f} "
@@ -133,12 +140,13 @@ def main() -> int:
         return float(np.mean([r[name][key] for r in rows]))
 
     print(f"\n{'mean over ' + str(len(rows)) + ' pieces':14s} {'real':>9s} {'real-nolock':>12s} "
-          f"{'generated':>10s} {'thesis':>9s} {'gen/real':>9s} {'gen/real-nolock':>16s}")
+          f"{'generated':>10s} {'thesis':>9s} {'streamed':>9s} {'gen/real':>9s} "
+          f"{'gen/real-nolock':>16s} {'streamed/gen':>13s}")
     for key in ("BAS", "skating", "jerk", "boundary"):
         r, r0 = mean(key, "real"), mean(key, "real, no foot lock")
-        g, t = mean(key, "generated"), mean(key, "thesis")
-        print(f"{key:14s} {r:9.3f} {r0:12.3f} {g:10.3f} {t:9.3f} {g / max(r, 1e-9):9.2f} "
-              f"{g / max(r0, 1e-9):16.2f}")
+        g, t, s = mean(key, "generated"), mean(key, "thesis"), mean(key, "streamed")
+        print(f"{key:14s} {r:9.3f} {r0:12.3f} {g:10.3f} {t:9.3f} {s:9.3f} "
+              f"{g / max(r, 1e-9):9.2f} {g / max(r0, 1e-9):16.2f} {s / max(g, 1e-9):13.2f}")
     rs, rj = float(np.mean(raw["skating"])), float(np.mean(raw["jerk"]))
     print(f"raw capture (80 Hz takes, unwarped): skating {rs:.3f}, jerk at 60 fps {rj:.0f}; "
           f"generated/raw: skating {mean('skating', 'generated') / rs:.2f}, "

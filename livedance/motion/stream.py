@@ -1,0 +1,369 @@
+"""Motion generated while the song plays: figure by figure on the beat grid, then frame by frame.
+
+:class:`MotionGenerator` solves a whole choreography at once.  A live engine learns the figures
+one at a time (:class:`livedance.learn.online.OnlineChoreographer`) and must emit poses at its
+output clock.  Two streaming stages do that:
+
+:class:`MotionStream` — the beat grid (:data:`~livedance.motion.synthesize.FRAMES_PER_BEAT`
+frames per beat, model representation) figure by figure.  A figure's frames become final when
+the *next* figure is known (one figure of lookahead; or at :meth:`MotionStream.finish`):
+
+* ``mlpg``: MLPG over a window = the last ``history_beats`` of final frames (pinned to what was
+  emitted, so the stream never jumps, and keeping their Δ/Δ² targets, which pull on the frames
+  after them) + the figure + the next one (so the figure bends into its successor as in the
+  joint solution).  The banded system couples frames only locally, so this is the
+  whole-choreography solve up to ~1e-6 model units (m, rad; ``tests/test_motion_stream.py``
+  asserts < 1e-4);
+* ``thesis``: each figure is sampled when pushed and the boundary smoothing of the joint
+  generator only ever needs the two neighbours, so the stream equals the whole-choreography
+  result exactly.
+
+Composition on the floor and the random variation are drawn figure by figure in push order,
+as in the joint generator.
+
+:class:`FootPlanter` — the output frames' foot contact, causally: lift to the floor (per figure,
+from its final grid frames' lowest foot), support-foot slip removed by moving the root (backward
+differences, one-pole smoothing) and a slow pull back inside the floor disc.  ``process`` (whole
+signal) and ``step`` (blocks) give identical frames.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from livedance.motion.generate import mlpg, smooth_boundaries, thesis_generate
+from livedance.motion.synthesize import (
+    _YAW,
+    FOOT_CLEARANCE,
+    FRAMES_PER_BEAT,
+    MotionGenerator,
+    _Span,
+    foot_joints,
+    mdl_yaw,
+    resample_rows,
+    rot_y,
+)
+
+__all__ = ["FootPlanter", "MotionStream"]
+
+
+class MotionStream:
+    """The beat grid of a choreography, one figure at a time.
+
+    Parameters
+    ----------
+    generator: the :class:`MotionGenerator` whose models, method, variation and seed are used.
+    history_beats: beats of final frames pinned at the start of each MLPG window.
+
+    ``push(label, start_beat, n_beats)`` adds a figure (contiguous with the previous one) and
+    returns the grid frames that became final ``(n, D)``; ``finish()`` finalises the last one.
+    ``grid_ (G, D)`` holds every final frame, from beat ``start_beat_`` (grid frame
+    ``g0_ = start_beat_ · FRAMES_PER_BEAT``); ``spans_`` the figures ``(label, first grid
+    frame, n)``; ``ready_beat`` the beat up to which the grid is final.
+    """
+
+    def __init__(self, generator: MotionGenerator, history_beats: float = 1.0):
+        self.gen = generator
+        self.history = max(3, int(round(history_beats * FRAMES_PER_BEAT)))
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the choreography (the same seed draws the same variation again)."""
+        self.rng = np.random.default_rng(self.gen.seed)
+        self._state = self.gen._floor_state()
+        self._pending: list[tuple[_Span, np.ndarray, np.ndarray | None]] = []
+        self._prev_raw: np.ndarray | None = None  # thesis: the emitted figure before smoothing
+        D = self.gen.skeleton.n_dof
+        self._hist_m = np.zeros((0, 3, D))  # mlpg: targets of the last emitted frames
+        self._hist_v = np.zeros((0, 3, D))
+        self.grid_ = np.zeros((0, self.gen.skeleton.n_dof))
+        self.spans_: list[tuple[str, int, int]] = []
+        self.lifts_: list[float] = []  # FootPlanter.lift_of per final figure
+        self.start_beat_: int | None = None
+        self._next_g: int | None = None
+
+    @property
+    def g0_(self) -> int:
+        return 0 if self.start_beat_ is None else self.start_beat_ * FRAMES_PER_BEAT
+
+    @property
+    def ready_beat(self) -> float:
+        """Beat index up to which :attr:`grid_` is final."""
+        return (self.g0_ + len(self.grid_)) / FRAMES_PER_BEAT
+
+    # ------------------------------------------------------------------------------------
+    def push(self, label: str, start_beat: int, n_beats: int) -> np.ndarray:
+        """Add the next figure; returns the grid frames made final by it."""
+        g0 = int(start_beat) * FRAMES_PER_BEAT
+        if self._next_g is not None and g0 != self._next_g:
+            raise ValueError("figures must be contiguous (each starts where the previous ends)")
+        n = int(n_beats) * FRAMES_PER_BEAT
+        if n <= 0:
+            raise ValueError(f"figure {label} has no beats")
+        if self.start_beat_ is None:
+            self.start_beat_ = int(start_beat)
+        self._next_g = g0 + n
+        sp = _Span(label, g0, n, self.gen.models.get(label))
+        comp = self.gen._compose_one(sp, self._state)
+        if self.gen.method == "mlpg":
+            extra = self.gen._span_deviation(sp, comp, self.rng) if self.gen.variation > 0 \
+                else None
+        else:
+            extra = self._thesis_raw(sp, comp)
+        self._pending.append((sp, comp, extra))
+        self.spans_.append((label, g0, n))
+        return self._emit(final=False) if len(self._pending) > 1 else self.grid_[:0]
+
+    def finish(self) -> np.ndarray:
+        """No more figures: the last one's frames become final."""
+        return self._emit(final=True) if self._pending else self.grid_[:0]
+
+    def process(self, figures) -> np.ndarray:
+        """Whole-choreography form: the grid of ``[(label, start_beat, n_beats), …]``."""
+        self.reset()
+        for f in figures:
+            self.push(*f)
+        self.finish()
+        return self.grid_.copy()
+
+    def frames(self, beat: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Poses at fractional beat indices ``beat (n,)`` (clipped to the final grid):
+        ``angles (n, n_dof)``, root ``lift (n,)`` for :class:`FootPlanter` (the figure's
+        :meth:`FootPlanter.lift_of`, ramped from the previous figure's over half a beat) and
+        the figure ``labels (n,)``.  Catmull–Rom interpolation between grid frames."""
+        from livedance.motion.features import from_model
+
+        G = len(self.grid_)
+        if G == 0:
+            raise ValueError("no final grid frames yet")
+        gpos = np.clip(np.asarray(beat, dtype=float) * FRAMES_PER_BEAT - self.g0_, 0, G - 1)
+        i = np.minimum(np.floor(gpos).astype(int), G - 1)
+        t = (gpos - i)[:, None]
+        p0, p1 = self.grid_[np.maximum(i - 1, 0)], self.grid_[i]
+        p2, p3 = self.grid_[np.minimum(i + 1, G - 1)], self.grid_[np.minimum(i + 2, G - 1)]
+        x = 0.5 * (2 * p1 + (p2 - p0) * t + (2 * p0 - 5 * p1 + 4 * p2 - p3) * t ** 2
+                   + (3 * p1 - p0 - 3 * p2 + p3) * t ** 3)
+        angles = from_model(x, self.gen.skeleton)
+        starts = np.array([g for _, g, _ in self.spans_[: len(self.lifts_)]]) - self.g0_
+        k = np.clip(np.searchsorted(starts, gpos, side="right") - 1, 0, len(self.lifts_) - 1)
+        lifts = np.asarray(self.lifts_)
+        prev = lifts[np.maximum(k - 1, 0)]
+        ramp = np.clip((gpos - starts[k]) / (FRAMES_PER_BEAT / 2), 0.0, 1.0)
+        lift = prev + (lifts[k] - prev) * ramp
+        labels = np.array([lab for lab, _, _ in self.spans_])[k]
+        return angles, lift, labels
+
+    # ------------------------------------------------------------------------------------
+    def _thesis_raw(self, sp: _Span, comp: np.ndarray) -> np.ndarray:
+        if sp.model is None:
+            return comp
+        mdl = sp.model
+        yaw = comp[:, _YAW] - mdl_yaw(sp, comp)
+        x = thesis_generate(mdl.means, mdl.covars, mdl.transmat, sp.n, mdl.mean_traj,
+                            oversample=4, variation=self.gen.variation, rng=self.rng)
+        dev = x - resample_rows(mdl.mean_traj, sp.n)
+        dev[:, [0, 2]] = rot_y(yaw, dev[:, [0, 2]])
+        return comp + dev
+
+    def _emit(self, final: bool) -> np.ndarray:
+        """Finalise the oldest pending figure (with the next one as lookahead, if any)."""
+        sp, comp, extra = self._pending[0]
+        nxt = self._pending[1] if len(self._pending) > 1 else None
+        has_prev = len(self.grid_) > 0
+        if self.gen.method == "thesis":
+            out = self._emit_thesis(sp, extra, nxt)
+        else:
+            out = self._emit_mlpg(sp, comp, extra, nxt, has_prev)
+        self.grid_ = np.concatenate([self.grid_, out])
+        from livedance.motion.features import from_model
+
+        self.lifts_.append(FootPlanter.lift_of(self.gen.skeleton,
+                                               from_model(out, self.gen.skeleton)))
+        self._pending.pop(0)
+        if final and self._pending:
+            return np.concatenate([out, self._emit(final=True)])
+        return out
+
+    def _emit_thesis(self, sp, raw, nxt) -> np.ndarray:
+        h = FRAMES_PER_BEAT // 4
+        parts, bounds = [], []
+        if self._prev_raw is not None:
+            parts.append(self._prev_raw)
+            bounds.append(len(self._prev_raw))
+        a = sum(len(p) for p in parts)
+        parts.append(raw)
+        if nxt is not None:
+            bounds.append(a + len(raw))
+            parts.append(nxt[2])
+        y = smooth_boundaries(np.concatenate(parts), bounds, h)
+        self._prev_raw = raw
+        return y[a:a + sp.n]
+
+    def _emit_mlpg(self, sp, comp, dev, nxt, has_prev) -> np.ndarray:
+        g = self.gen
+        m, v = g._span_targets(sp, comp, has_prev, True if nxt is not None else False)
+        if dev is not None:
+            m[:, 0] += dev
+        ms, vs = [m], [v]
+        if nxt is not None:
+            nsp, ncomp, ndev = nxt
+            nm, nv = g._span_targets(nsp, ncomp, True, True)
+            if ndev is not None:
+                nm[:, 0] += ndev
+            ms.append(nm)
+            vs.append(nv)
+        k = min(self.history, len(self.grid_))
+        if k:
+            # the emitted frames, pinned (the stream never revises what it emitted), with
+            # their own Δ/Δ² targets, which still pull on the frames that follow
+            hm, hv = self._hist_m[-k:].copy(), self._hist_v[-k:].copy()
+            hm[:, 0] = self.grid_[-k:]
+            hv[:, 0] = 1e-10
+            ms.insert(0, hm)
+            vs.insert(0, hv)
+        x = mlpg(np.concatenate(ms), np.concatenate(vs))
+        keep = slice(max(0, sp.n - self.history), sp.n)
+        self._hist_m = np.concatenate([self._hist_m, m[keep]])[-self.history:]
+        self._hist_v = np.concatenate([self._hist_v, v[keep]])[-self.history:]
+        return x[k:k + sp.n]
+
+
+class FootPlanter:
+    """Causal foot contact for output pose frames (see the module docstring).
+
+    Parameters
+    ----------
+    skeleton: the skeleton the angles drive.
+    fps: output frame rate (Hz).
+    contact_margin, contact_speed: a support foot within ``contact_margin`` m of the floor
+        clearance and slower than ``contact_speed`` m/s is planted (as :func:`plant_feet`).
+    smooth_s: time constant (s) of the one-pole smoothing of the slip correction.
+    floor_radius: metres from the centre beyond which the root is pulled back (0 = never),
+        with time constant ``tau`` s.
+
+    ``step(angles (n, n_dof), lift (n,))`` corrects a block (``lift``: metres to raise the
+    root, e.g. :meth:`lift_of` per figure); ``process`` the whole signal; ``reset``.
+    """
+
+    def __init__(self, skeleton, fps: float, contact_margin: float = 0.06,
+                 contact_speed: float = 2.5, smooth_s: float = 1.0 / 60.0,
+                 floor_radius: float = 3.0, tau: float = 4.0):
+        self.skeleton, self.fps = skeleton, float(fps)
+        self.contact_margin, self.contact_speed = contact_margin, contact_speed
+        self.alpha = 1.0 - np.exp(-1.0 / max(smooth_s * self.fps, 1e-9))
+        self.floor_radius = floor_radius
+        self.beta = 1.0 - np.exp(-1.0 / max(tau * self.fps, 1e-9))
+        self.feet = [np.array(j) for j in foot_joints(skeleton).values()]
+        self.reset()
+
+    def reset(self) -> None:
+        self._prev_low: np.ndarray | None = None  # (2, 2) previous lowest-joint xz per foot
+        self._corr = np.zeros(2)  # smoothed per-frame correction (m/frame)
+        self._offset = np.zeros(2)  # accumulated root xz offset (slip)
+        self._pull = np.zeros(2)  # floor pull (m)
+
+    @staticmethod
+    def lift_of(skeleton, grid_angles: np.ndarray) -> float:
+        """Root lift (m) that puts the 5th-percentile lowest foot joint of ``grid_angles``
+        (pose frames of one figure) at the floor clearance."""
+        pos = skeleton.fk(grid_angles)
+        feet = foot_joints(skeleton)
+        low = np.min(np.stack([pos[:, j, 1].min(axis=1) for j in feet.values()], 1), axis=1)
+        return float(FOOT_CLEARANCE - np.percentile(low, 5))
+
+    def process(self, angles: np.ndarray, lift: np.ndarray) -> np.ndarray:
+        """Whole-signal form (equals :meth:`step` over any blocks)."""
+        self.reset()
+        return self.step(angles, lift)
+
+    def step(self, angles: np.ndarray, lift: np.ndarray) -> np.ndarray:
+        """Correct a block of frames ``(n, n_dof)``; returns a corrected copy."""
+        a = np.array(angles, dtype=float, copy=True)
+        n = len(a)
+        if n == 0:
+            return a
+        lift = np.broadcast_to(np.asarray(lift, dtype=float), (n,))
+        pos = self.skeleton.fk(a)
+        heights = np.stack([pos[:, j, 1] for j in self.feet], axis=1)  # (n, 2, k)
+        k_low = np.argmin(heights, axis=2)  # (n, 2)
+        low = np.take_along_axis(heights, k_low[:, :, None], axis=2)[:, :, 0] + lift[:, None]
+        # never let the lowest foot sink below half the clearance
+        sink = np.maximum(0.0, FOOT_CLEARANCE * 0.5 - low.min(axis=1))
+        a[:, 1] += lift + sink
+        low = low + sink[:, None]
+        xz = np.stack([pos[:, j][:, :, [0, 2]] for j in self.feet], axis=1)  # (n, 2, k, 2)
+        lowxz = np.take_along_axis(xz, k_low[:, :, None, None], axis=2)[:, :, 0]  # (n, 2, 2)
+        prev = lowxz[:1] if self._prev_low is None else self._prev_low[None]
+        vel = np.diff(np.concatenate([prev, lowxz]), axis=0)  # backward difference, m/frame
+        self._prev_low = lowxz[-1].copy()
+        speed = np.linalg.norm(vel, axis=2) * self.fps
+        t = np.arange(n)
+        support = np.argmin(low + 0.01 * speed, axis=1)
+        planted = (low[t, support] < FOOT_CLEARANCE + self.contact_margin) & \
+            (speed[t, support] < self.contact_speed)
+        raw = -vel[t, support] * planted[:, None]  # (n, 2)
+        # one-pole smoothing and accumulation: vectorised as a recursive filter
+        from scipy.signal import lfilter
+
+        al = self.alpha
+        corr, _ = lfilter([al], [1.0, al - 1.0], raw, axis=0,
+                           zi=((1.0 - al) * self._corr)[None, :])
+        self._corr = corr[-1].copy()
+        off = self._offset + np.cumsum(corr, axis=0)
+        self._offset = off[-1].copy()
+        root = a[:, [0, 2]] + off
+        if self.floor_radius:
+            root = self._keep_on_floor(root)
+        a[:, [0, 2]] = root
+        return a
+
+    def _keep_on_floor(self, root: np.ndarray) -> np.ndarray:
+        """Causal slow pull back inside the disc: the overshoot low-passed with ``tau``."""
+        from scipy.signal import lfilter
+
+        r = np.hypot(root[:, 0], root[:, 1])
+        # the overshoot of the (already pulled) path is not known before the pull: use the
+        # raw path's overshoot, which the pull then follows with a lag of ``tau``
+        over = np.where(r > self.floor_radius, 1.0 - self.floor_radius / np.maximum(r, 1e-9),
+                        0.0)[:, None] * root
+        b = self.beta
+        pull, _ = lfilter([b], [1.0, b - 1.0], over, axis=0, zi=((1.0 - b) * self._pull)[None, :])
+        self._pull = pull[-1].copy()
+        return root - pull
+
+
+def streamed_motion(generator: MotionGenerator, figures, beats: np.ndarray,
+                    fps: float | None = None, block: int = 0):
+    """The streaming motion path run on a whole choreography → :class:`Motion`.
+
+    Figures are pushed one by one into a :class:`MotionStream`; output frames at ``fps``
+    (default the generator's) over the choreography's span are read at their beat positions
+    (``beats``: the song's beat times, s) and go through a :class:`FootPlanter` (when the
+    generator's ``foot_lock`` is on) in blocks of ``block`` frames (0 = one block).  This is
+    what a live engine does frame by frame; ``bench/motion.py`` measures it against the joint
+    generator.
+    """
+    from livedance.data.corpus import beat_time
+    from livedance.motion.synthesize import Motion, _time_to_beat
+
+    fps = float(generator.fps if fps is None else fps)
+    beats = np.asarray(beats, dtype=float)
+    ms = MotionStream(generator)
+    ms.process(figures)
+    b0 = ms.start_beat_
+    b1 = ms.ready_beat
+    t_a, t_b = beat_time(beats, b0), beat_time(beats, b1)
+    t = t_a + np.arange(max(1, int(np.floor((t_b - t_a) * fps + 1e-9)))) / fps
+    bidx = _time_to_beat(beats, t)
+    ang, lift, labels = ms.frames(bidx)
+    if generator.foot_lock:
+        fp = FootPlanter(generator.skeleton, fps,
+                         floor_radius=2.0 * generator.floor_radius if generator.floor_radius
+                         else 0.0)
+        n = len(ang) if block <= 0 else block
+        ang = np.concatenate([fp.step(ang[i:i + n], lift[i:i + n])
+                              for i in range(0, len(ang), n)])
+    inner = [beat_time(beats, g / FRAMES_PER_BEAT) for _, g, _ in ms.spans_[1:]]
+    return Motion(ang, fps, t_a, labels, bidx, np.array(inner),
+                  {"method": generator.method, "variation": generator.variation,
+                   "seed": generator.seed, "streamed": True})

@@ -1,0 +1,86 @@
+"""Streaming motion: the beat grid figure by figure, the causal foot planter."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from test_synthesize import SK, _bounce_take, _model
+
+from livedance.evaluate.motion_metrics import foot_skating_ratio
+from livedance.motion.features import from_model
+from livedance.motion.stream import FootPlanter, MotionStream
+from livedance.motion.synthesize import FRAMES_PER_BEAT, MotionGenerator
+
+FIGS = [("A", 2, 4), ("B", 6, 2), ("HOLD", 8, 2), ("A", 10, 4), ("B", 14, 2), ("A", 16, 4)]
+
+
+@pytest.fixture(scope="module")
+def models():
+    return {"A": _model("A", _bounce_take(4, travel=(0.0, 0.6)), 4),
+            "B": _model("B", _bounce_take(2, travel=(0.3, 0.0), turn=0.5), 2)}
+
+
+def _joint_grid(gen, figs):
+    spans = gen._spans(figs)
+    rng = np.random.default_rng(gen.seed)
+    comp = gen._compose(spans, rng)
+    f = gen._grid_mlpg if gen.method == "mlpg" else gen._grid_thesis
+    return f(spans, comp, rng)
+
+
+@pytest.mark.parametrize("variation", [0.0, 1.0])
+def test_thesis_stream_equals_the_joint_generator(models, variation):
+    gen = MotionGenerator(SK, models, method="thesis", variation=variation, seed=5)
+    assert np.array_equal(MotionStream(gen).process(FIGS), _joint_grid(gen, FIGS))
+
+
+@pytest.mark.parametrize("variation", [0.0, 1.0])
+def test_mlpg_stream_is_close_to_the_joint_solve(models, variation):
+    """One figure of lookahead and one pinned beat of history reproduce the
+    whole-choreography MLPG (< 1e-4 model units: m or rad)."""
+    gen = MotionGenerator(SK, models, method="mlpg", variation=variation, seed=5)
+    st = MotionStream(gen).process(FIGS)
+    joint = _joint_grid(gen, FIGS)
+    assert st.shape == joint.shape
+    assert np.abs(st - joint).max() < 1e-4
+
+
+def test_push_emits_a_figure_when_its_successor_is_known(models):
+    gen = MotionGenerator(SK, models, method="mlpg", variation=1.0, seed=1)
+    ms = MotionStream(gen)
+    assert len(ms.push("A", 2, 4)) == 0 and ms.ready_beat == 2
+    out = ms.push("B", 6, 2)
+    assert len(out) == 4 * FRAMES_PER_BEAT and ms.ready_beat == 6
+    assert len(ms.finish()) == 2 * FRAMES_PER_BEAT and ms.ready_beat == 8
+    with pytest.raises(ValueError, match="contiguous"):
+        ms.push("A", 9, 4)
+    ang, lift, labels = ms.frames(np.array([2.0, 5.99, 6.5, 7.9]))
+    assert ang.shape == (4, SK.n_dof) and list(labels) == ["A", "A", "B", "B"]
+    grid_pose = from_model(ms.grid_[:1], SK)
+    assert np.allclose(ang[0], grid_pose[0], atol=1e-9) and np.isfinite(lift).all()
+
+
+def test_foot_planter_blocks_equal_whole_and_it_plants(models):
+    gen = MotionGenerator(SK, models, method="mlpg", variation=1.0, seed=2, foot_lock=False)
+    ms = MotionStream(gen)
+    ms.process(FIGS)
+    fps = 60.0
+    beat = 2 + np.arange(int(18 * 0.5 * fps)) / fps / 0.5  # 120 BPM
+    ang, lift, _ = ms.frames(beat)
+    fp = FootPlanter(SK, fps)
+    whole = fp.process(ang, lift)
+    fp.reset()
+    rng = np.random.default_rng(0)
+    parts, i = [], 0
+    while i < len(ang):
+        n = int(rng.integers(1, 40))
+        parts.append(fp.step(ang[i:i + n], lift[i:i + n]))
+        i += n
+    assert np.allclose(np.concatenate(parts), whole, atol=1e-12)
+    feet = [SK.index(n) for n in ("LeftToe", "RightToe", "LeftFoot", "RightFoot")]
+    lifted = ang.copy()
+    lifted[:, 1] += lift
+    raw = foot_skating_ratio(SK.fk(lifted), fps, feet)
+    planted = foot_skating_ratio(SK.fk(whole), fps, feet)
+    assert planted < 0.5 * raw, (planted, raw)
+    assert SK.fk(whole)[:, feet, 1].min() > 0.0
