@@ -34,7 +34,7 @@ def test_unbounded_lookahead_is_the_offline_best_path(trained):
         assert _tuples(on) == _tuples(off)
 
 
-@pytest.mark.parametrize("lookahead", [0, 4, 8])
+@pytest.mark.parametrize("lookahead", [-3, 0, 4, 8])
 def test_streamed_equals_whole_song_for_any_feeding(trained, lookahead):
     """Beats and frames arriving in any chunks commit the same figures as the whole-song form
     (exactly: a decision uses only the stream up to its horizon); figures tile the span
@@ -48,7 +48,7 @@ def test_streamed_equals_whole_song_for_any_feeding(trained, lookahead):
     assert whole[0].start_beat == 0 and whole[-1].start_beat < len(p.beats) <= whole[-1].end_beat
     for a, b in zip(whole[:-1], whole[1:], strict=False):
         assert a.end_beat == b.start_beat
-    rng = np.random.default_rng(lookahead)
+    rng = np.random.default_rng(abs(lookahead))
     for _ in range(2):
         oc = OnlineChoreographer(model, p.style, lookahead=lookahead)
         got, n = [], 0
@@ -58,6 +58,11 @@ def test_streamed_equals_whole_song_for_any_feeding(trained, lookahead):
             got += oc.step(s.X[: int(t_end * s.fps)], p.beats[:n], p.beat_in_bar[:n])
         got += oc.step(s.X, p.beats, p.beat_in_bar, final=True)
         assert _tuples(got) == _tuples(whole) == _tuples(oc.segments_)
+    if lookahead < 0:  # decided before it starts: when its start beat had not been tracked
+        oc = OnlineChoreographer(model, p.style, lookahead=lookahead)
+        for n in range(1, len(p.beats)):
+            for g in oc.step(s.X, p.beats[:n], p.beat_in_bar[:n]):
+                assert g.start_beat + lookahead <= max(n - 1, 0) < g.start_beat or n == 1
 
 
 def test_lookahead_buys_accuracy_on_music_that_tells_the_figures(trained):
@@ -99,7 +104,7 @@ def test_bad_arguments(trained):
     with pytest.raises(ValueError, match="scenario"):
         OnlineChoreographer(model, "C", scenario="nope")
     with pytest.raises(ValueError, match="lookahead"):
-        OnlineChoreographer(model, "C", lookahead=-1)
+        OnlineChoreographer(model, "C", lookahead=-65)
     with pytest.raises(ValueError, match="no figures"):
         OnlineChoreographer(model, "Z")
 

@@ -36,24 +36,30 @@ def test_thesis_stream_equals_the_joint_generator(models, variation):
 
 @pytest.mark.parametrize("variation", [0.0, 1.0])
 def test_mlpg_stream_is_close_to_the_joint_solve(models, variation):
-    """One figure of lookahead and one pinned beat of history reproduce the
-    whole-choreography MLPG (< 1e-4 model units: m or rad)."""
+    """A one-beat lag and one pinned beat of history reproduce the whole-choreography MLPG
+    (< 1e-3 model units: m or rad)."""
     gen = MotionGenerator(SK, models, method="mlpg", variation=variation, seed=5)
     st = MotionStream(gen).process(FIGS)
     joint = _joint_grid(gen, FIGS)
     assert st.shape == joint.shape
-    assert np.abs(st - joint).max() < 1e-4
+    assert np.abs(st - joint).max() < 1e-3
 
 
-def test_push_emits_a_figure_when_its_successor_is_known(models):
+def test_push_makes_all_but_the_tail_final(models):
     gen = MotionGenerator(SK, models, method="mlpg", variation=1.0, seed=1)
-    ms = MotionStream(gen)
-    assert len(ms.push("A", 2, 4)) == 0 and ms.ready_beat == 2
+    ms = MotionStream(gen, tail_beats=1.0)
+    assert len(ms.push("A", 2, 4)) == 3 * FRAMES_PER_BEAT and ms.ready_beat == 5
     out = ms.push("B", 6, 2)
-    assert len(out) == 4 * FRAMES_PER_BEAT and ms.ready_beat == 6
-    assert len(ms.finish()) == 2 * FRAMES_PER_BEAT and ms.ready_beat == 8
+    assert len(out) == 2 * FRAMES_PER_BEAT and ms.ready_beat == 7
+    assert len(ms.finish()) == FRAMES_PER_BEAT and ms.ready_beat == 8
+    with pytest.raises(ValueError, match="finished"):
+        ms.push("A", 8, 4)
+    ms = MotionStream(gen)
+    ms.push("A", 2, 4)
     with pytest.raises(ValueError, match="contiguous"):
         ms.push("A", 9, 4)
+    ms.push("B", 6, 2)
+    ms.finish()
     ang, lift, labels = ms.frames(np.array([2.0, 5.99, 6.5, 7.9]))
     assert ang.shape == (4, SK.n_dof) and list(labels) == ["A", "A", "B", "B"]
     grid_pose = from_model(ms.grid_[:1], SK)

@@ -39,7 +39,8 @@ class OnlineChoreographer:
     model: a trained :class:`~livedance.learn.model.DanceModel`.
     style: the style whose figures are danced.
     lookahead: beats of music after a figure's start that its decision may use (``None`` =
-        the whole song: the offline result).
+        the whole song: the offline result); negative = decide that many beats *before* the
+        figure starts (a live engine must, so that the motion can bend into it).
     scenario: one of :data:`~livedance.learn.decode.SCENARIOS` (``likely``, ``exchangeable``
         and ``transition`` draw from ``seed``'s generator one figure at a time).
     seed: random seed of the drawing scenarios.
@@ -54,8 +55,8 @@ class OnlineChoreographer:
                  seed: int = 0):
         if scenario not in SCENARIOS:
             raise ValueError(f"unknown scenario {scenario!r} (choose from {', '.join(SCENARIOS)})")
-        if lookahead is not None and lookahead < 0:
-            raise ValueError("lookahead must be >= 0 beats (or None)")
+        if lookahead is not None and not -64 <= lookahead:
+            raise ValueError("lookahead must be >= -64 beats (or None)")
         self.model = model
         self.style = style
         self.lookahead = lookahead
@@ -128,7 +129,7 @@ class OnlineChoreographer:
                     break
                 horizon = stop
             else:
-                horizon = c + self.lookahead
+                horizon = max(0, c + self.lookahead)
                 if stop is not None:
                     horizon = min(horizon, stop)
                 elif horizon > len(beats) - 1:
@@ -154,7 +155,7 @@ class OnlineChoreographer:
                 if stop is None:
                     return None  # the features lag the beats: wait
                 known = len(X)
-        win_end = c + (self.lookahead or 0) + self.max_beats
+        win_end = c + max(self.lookahead or 0, 0) + self.max_beats
         if stop is not None:
             win_end = stop if self.lookahead is None else min(win_end, stop)
         if win_end > len(heard) - 1:  # beats past the horizon: predicted at the recent period

@@ -5,18 +5,18 @@ one at a time (:class:`livedance.learn.online.OnlineChoreographer`) and must emi
 output clock.  Two streaming stages do that:
 
 :class:`MotionStream` — the beat grid (:data:`~livedance.motion.synthesize.FRAMES_PER_BEAT`
-frames per beat, model representation) figure by figure.  A figure's frames become final when
-the *next* figure is known (one figure of lookahead; or at :meth:`MotionStream.finish`):
+frames per beat, model representation) figure by figure, with a fixed lag: a pushed figure's
+frames are final at once except its last ``tail_beats`` (default 1), which wait for the next
+figure (they bend into it) or :meth:`MotionStream.finish`:
 
 * ``mlpg``: MLPG over a window = the last ``history_beats`` of final frames (pinned to what was
   emitted, so the stream never jumps, and keeping their Δ/Δ² targets, which pull on the frames
-  after them) + the figure + the next one (so the figure bends into its successor as in the
-  joint solution).  The banded system couples frames only locally, so this is the
-  whole-choreography solve up to ~1e-6 model units (m, rad; ``tests/test_motion_stream.py``
-  asserts < 1e-4);
+  after them) + every frame not yet final.  The banded system couples frames only locally, so
+  this is the whole-choreography solve up to ~1e-4 model units (m, rad;
+  ``tests/test_motion_stream.py`` asserts < 1e-3);
 * ``thesis``: each figure is sampled when pushed and the boundary smoothing of the joint
-  generator only ever needs the two neighbours, so the stream equals the whole-choreography
-  result exactly.
+  generator only reaches a quarter beat into each neighbour, so the stream equals the
+  whole-choreography result exactly.
 
 Composition on the floor and the random variation are drawn figure by figure in push order,
 as in the joint generator.
@@ -48,22 +48,27 @@ __all__ = ["FootPlanter", "MotionStream"]
 
 
 class MotionStream:
-    """The beat grid of a choreography, one figure at a time.
+    """The beat grid of a choreography, one figure at a time, with a fixed lag.
 
     Parameters
     ----------
     generator: the :class:`MotionGenerator` whose models, method, variation and seed are used.
+    tail_beats: beats at the end of the newest figure held back until the next figure is known
+        (the part of a figure its successor bends); the rest is final as soon as it is pushed.
     history_beats: beats of final frames pinned at the start of each MLPG window.
 
     ``push(label, start_beat, n_beats)`` adds a figure (contiguous with the previous one) and
-    returns the grid frames that became final ``(n, D)``; ``finish()`` finalises the last one.
+    returns the grid frames that became final ``(n, D)``; ``finish()`` finalises the rest.
     ``grid_ (G, D)`` holds every final frame, from beat ``start_beat_`` (grid frame
     ``g0_ = start_beat_ · FRAMES_PER_BEAT``); ``spans_`` the figures ``(label, first grid
-    frame, n)``; ``ready_beat`` the beat up to which the grid is final.
+    frame, n)``; ``ready_beat`` the beat up to which the grid is final.  A live engine must
+    push each figure at least ``tail_beats`` before the previous one ends.
     """
 
-    def __init__(self, generator: MotionGenerator, history_beats: float = 1.0):
+    def __init__(self, generator: MotionGenerator, tail_beats: float = 1.0,
+                 history_beats: float = 1.0):
         self.gen = generator
+        self.tail = max(FRAMES_PER_BEAT // 4 + 1, int(round(tail_beats * FRAMES_PER_BEAT)))
         self.history = max(3, int(round(history_beats * FRAMES_PER_BEAT)))
         self.reset()
 
@@ -71,16 +76,18 @@ class MotionStream:
         """Forget the choreography (the same seed draws the same variation again)."""
         self.rng = np.random.default_rng(self.gen.seed)
         self._state = self.gen._floor_state()
-        self._pending: list[tuple[_Span, np.ndarray, np.ndarray | None]] = []
-        self._prev_raw: np.ndarray | None = None  # thesis: the emitted figure before smoothing
+        # pushed figures whose frames are not all final (+ the last final one, for context):
+        # (span, composed mean trajectory, deviation (mlpg) or raw sample (thesis))
+        self._figs: list[tuple[_Span, np.ndarray, np.ndarray | None]] = []
         D = self.gen.skeleton.n_dof
-        self._hist_m = np.zeros((0, 3, D))  # mlpg: targets of the last emitted frames
+        self._hist_m = np.zeros((0, 3, D))  # mlpg: targets of the last final frames
         self._hist_v = np.zeros((0, 3, D))
-        self.grid_ = np.zeros((0, self.gen.skeleton.n_dof))
+        self.grid_ = np.zeros((0, D))
         self.spans_: list[tuple[str, int, int]] = []
-        self.lifts_: list[float] = []  # FootPlanter.lift_of per final figure
+        self.lifts_: list[float] = []  # FootPlanter.lift_of of each figure's mean trajectory
         self.start_beat_: int | None = None
         self._next_g: int | None = None
+        self._finished = False
 
     @property
     def g0_(self) -> int:
@@ -91,9 +98,18 @@ class MotionStream:
         """Beat index up to which :attr:`grid_` is final."""
         return (self.g0_ + len(self.grid_)) / FRAMES_PER_BEAT
 
+    @property
+    def pushed_beat(self) -> float | None:
+        """Beat index where the last pushed figure ends (``None`` before the first)."""
+        return None if self._next_g is None else self._next_g / FRAMES_PER_BEAT
+
     # ------------------------------------------------------------------------------------
     def push(self, label: str, start_beat: int, n_beats: int) -> np.ndarray:
         """Add the next figure; returns the grid frames made final by it."""
+        from livedance.motion.features import from_model
+
+        if self._finished:
+            raise ValueError("the stream is finished; reset() it first")
         g0 = int(start_beat) * FRAMES_PER_BEAT
         if self._next_g is not None and g0 != self._next_g:
             raise ValueError("figures must be contiguous (each starts where the previous ends)")
@@ -110,13 +126,18 @@ class MotionStream:
                 else None
         else:
             extra = self._thesis_raw(sp, comp)
-        self._pending.append((sp, comp, extra))
+        self._figs.append((sp, comp, extra))
         self.spans_.append((label, g0, n))
-        return self._emit(final=False) if len(self._pending) > 1 else self.grid_[:0]
+        self.lifts_.append(FootPlanter.lift_of(self.gen.skeleton,
+                                               from_model(comp, self.gen.skeleton)))
+        return self._emit(self._next_g - self.tail)
 
     def finish(self) -> np.ndarray:
-        """No more figures: the last one's frames become final."""
-        return self._emit(final=True) if self._pending else self.grid_[:0]
+        """No more figures: every pushed frame becomes final."""
+        if self._next_g is None or self._finished:
+            return self.grid_[:0]
+        self._finished = True
+        return self._emit(self._next_g)
 
     def process(self, figures) -> np.ndarray:
         """Whole-choreography form: the grid of ``[(label, start_beat, n_beats), …]``."""
@@ -144,8 +165,8 @@ class MotionStream:
         x = 0.5 * (2 * p1 + (p2 - p0) * t + (2 * p0 - 5 * p1 + 4 * p2 - p3) * t ** 2
                    + (3 * p1 - p0 - 3 * p2 + p3) * t ** 3)
         angles = from_model(x, self.gen.skeleton)
-        starts = np.array([g for _, g, _ in self.spans_[: len(self.lifts_)]]) - self.g0_
-        k = np.clip(np.searchsorted(starts, gpos, side="right") - 1, 0, len(self.lifts_) - 1)
+        starts = np.array([g for _, g, _ in self.spans_]) - self.g0_
+        k = np.clip(np.searchsorted(starts, gpos, side="right") - 1, 0, len(starts) - 1)
         lifts = np.asarray(self.lifts_)
         prev = lifts[np.maximum(k - 1, 0)]
         ramp = np.clip((gpos - starts[k]) / (FRAMES_PER_BEAT / 2), 0.0, 1.0)
@@ -165,67 +186,60 @@ class MotionStream:
         dev[:, [0, 2]] = rot_y(yaw, dev[:, [0, 2]])
         return comp + dev
 
-    def _emit(self, final: bool) -> np.ndarray:
-        """Finalise the oldest pending figure (with the next one as lookahead, if any)."""
-        sp, comp, extra = self._pending[0]
-        nxt = self._pending[1] if len(self._pending) > 1 else None
-        has_prev = len(self.grid_) > 0
+    def _emit(self, upto: int) -> np.ndarray:
+        """Make the grid final up to global grid frame ``upto`` (exclusive)."""
+        done = self.g0_ + len(self.grid_)
+        if upto <= done:
+            return self.grid_[:0]
         if self.gen.method == "thesis":
-            out = self._emit_thesis(sp, extra, nxt)
+            out = self._solve_thesis(done, upto)
         else:
-            out = self._emit_mlpg(sp, comp, extra, nxt, has_prev)
+            out = self._solve_mlpg(done, upto)
         self.grid_ = np.concatenate([self.grid_, out])
-        from livedance.motion.features import from_model
-
-        self.lifts_.append(FootPlanter.lift_of(self.gen.skeleton,
-                                               from_model(out, self.gen.skeleton)))
-        self._pending.pop(0)
-        if final and self._pending:
-            return np.concatenate([out, self._emit(final=True)])
+        # keep the figures still needed: unfinished ones and the last finished (context)
+        while len(self._figs) > 1 and self._figs[1][0].g0 + self._figs[1][0].n <= upto:
+            self._figs.pop(0)
+        if len(self._figs) > 1 and self._figs[0][0].g0 + self._figs[0][0].n <= upto:
+            self._figs = self._figs[-2:] if self._figs[-1][0].g0 < upto else self._figs[-1:]
         return out
 
-    def _emit_thesis(self, sp, raw, nxt) -> np.ndarray:
-        h = FRAMES_PER_BEAT // 4
-        parts, bounds = [], []
-        if self._prev_raw is not None:
-            parts.append(self._prev_raw)
-            bounds.append(len(self._prev_raw))
-        a = sum(len(p) for p in parts)
-        parts.append(raw)
-        if nxt is not None:
-            bounds.append(a + len(raw))
-            parts.append(nxt[2])
-        y = smooth_boundaries(np.concatenate(parts), bounds, h)
-        self._prev_raw = raw
-        return y[a:a + sp.n]
+    def _solve_thesis(self, done: int, upto: int) -> np.ndarray:
+        figs = self._figs
+        y = np.concatenate([raw for _, _, raw in figs])
+        first = figs[0][0].g0
+        bounds = [sp.g0 - first for sp, _, _ in figs[1:]]
+        y = smooth_boundaries(y, bounds, FRAMES_PER_BEAT // 4)
+        return y[done - first:upto - first]
 
-    def _emit_mlpg(self, sp, comp, dev, nxt, has_prev) -> np.ndarray:
+    def _solve_mlpg(self, done: int, upto: int) -> np.ndarray:
         g = self.gen
-        m, v = g._span_targets(sp, comp, has_prev, True if nxt is not None else False)
-        if dev is not None:
-            m[:, 0] += dev
-        ms, vs = [m], [v]
-        if nxt is not None:
-            nsp, ncomp, ndev = nxt
-            nm, nv = g._span_targets(nsp, ncomp, True, True)
-            if ndev is not None:
-                nm[:, 0] += ndev
-            ms.append(nm)
-            vs.append(nv)
+        ms, vs = [], []
+        for idx, (sp, comp, dev) in enumerate(self._figs):
+            end = sp.g0 + sp.n
+            if end <= done:
+                continue
+            last = idx == len(self._figs) - 1
+            m, v = g._span_targets(sp, comp, sp.g0 > self.g0_, not (last and self._finished))
+            if dev is not None:
+                m[:, 0] += dev
+            a = max(0, done - sp.g0)
+            ms.append(m[a:])
+            vs.append(v[a:])
         k = min(self.history, len(self.grid_))
         if k:
-            # the emitted frames, pinned (the stream never revises what it emitted), with
-            # their own Δ/Δ² targets, which still pull on the frames that follow
+            # the final frames, pinned (the stream never revises what it emitted), with their
+            # own Δ/Δ² targets, which still pull on the frames that follow
             hm, hv = self._hist_m[-k:].copy(), self._hist_v[-k:].copy()
             hm[:, 0] = self.grid_[-k:]
             hv[:, 0] = 1e-10
             ms.insert(0, hm)
             vs.insert(0, hv)
-        x = mlpg(np.concatenate(ms), np.concatenate(vs))
-        keep = slice(max(0, sp.n - self.history), sp.n)
-        self._hist_m = np.concatenate([self._hist_m, m[keep]])[-self.history:]
-        self._hist_v = np.concatenate([self._hist_v, v[keep]])[-self.history:]
-        return x[k:k + sp.n]
+        M, V = np.concatenate(ms), np.concatenate(vs)
+        x = mlpg(M, V)
+        n = upto - done
+        self._hist_m = np.concatenate([self._hist_m, M[k:k + n]])[-self.history:]
+        self._hist_v = np.concatenate([self._hist_v, V[k:k + n]])[-self.history:]
+        return x[k:k + n]
 
 
 class FootPlanter:
