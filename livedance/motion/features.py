@@ -107,11 +107,29 @@ def to_model(angles: np.ndarray, sk: Skeleton) -> np.ndarray:
     return out
 
 
-def from_model(x: np.ndarray, sk: Skeleton) -> np.ndarray:
-    """Inverse of :func:`to_model`: model frames → continuous Euler pose frames."""
+def from_model(x: np.ndarray, sk: Skeleton, ref: np.ndarray | None = None) -> np.ndarray:
+    """Inverse of :func:`to_model`: model frames → continuous Euler pose frames.
+
+    ``ref (n_dof,)``: the pose frame just before ``x`` (a stream converted chunk by chunk):
+    the result then continues it without a branch flip or 2π jump.
+    """
     from livedance.motion.mocap import angles_from_rotations
 
     x = np.atleast_2d(np.asarray(x, float))
+    if ref is not None:
+        ref = np.asarray(ref, float).reshape(1, -1)
+        prev = to_model(ref, sk)
+        out = from_model(np.concatenate([prev, x]), sk)
+        e0, r0 = out[0, 6:].reshape(-1, 3), ref[0, 6:].reshape(-1, 3)
+        e = out[1:, 6:].reshape(len(x), -1, 3)
+        # per joint: the whole chunk on the reference's branch, then shifted by 2π multiples
+        flip = np.abs(_wrap(e0 - r0)).sum(-1) > np.abs(_wrap(_other_branch(e0) - r0)).sum(-1)
+        e = np.where(flip[None, :, None], _other_branch(e), e)
+        e0 = np.where(flip[:, None], _other_branch(e0), e0)
+        e += (2 * np.pi * np.round((r0 - e0) / (2 * np.pi)))[None]
+        out = out[1:]
+        out[:, 6:] = e.reshape(len(x), -1)
+        return out
     n = len(x)
     local = np.broadcast_to(np.eye(3), (n, sk.n_joints, 3, 3)).copy()
     local[:, 0] = euler_to_matrix(x[:, 3:6], sk.orders[0])
@@ -120,3 +138,14 @@ def from_model(x: np.ndarray, sk: Skeleton) -> np.ndarray:
     out = angles_from_rotations(sk, x[:, :3], local)
     out[:, 3:6] = x[:, 3:6]  # keep the root's unbounded yaw exactly
     return out
+
+
+def _wrap(a: np.ndarray) -> np.ndarray:
+    return (a + np.pi) % (2 * np.pi) - np.pi
+
+
+def _other_branch(e: np.ndarray) -> np.ndarray:
+    """The other Euler solution of the same rotation: ``(a + π, π − b, c + π)``."""
+    o = e + np.array([np.pi, 0.0, np.pi])
+    o[..., 1] = np.pi - e[..., 1]
+    return o

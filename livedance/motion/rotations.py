@@ -23,12 +23,27 @@ def check_order(order: str) -> str:
     return o
 
 
+def _axis_matrix(axis: str, t: np.ndarray) -> np.ndarray:
+    """Elementary rotations about ``axis`` by angles ``t (...)`` → ``(..., 3, 3)``."""
+    c, s = np.cos(t), np.sin(t)
+    m = np.zeros(t.shape + (3, 3))
+    i, j = {"X": (1, 2), "Y": (2, 0), "Z": (0, 1)}[axis]
+    k = 3 - i - j
+    m[..., k, k] = 1.0
+    m[..., i, i] = c
+    m[..., j, j] = c
+    m[..., i, j] = -s
+    m[..., j, i] = s
+    return m
+
+
 def euler_to_matrix(angles: np.ndarray, order: str) -> np.ndarray:
-    """``angles (..., 3)`` rad in ``order`` → rotation matrices ``(..., 3, 3)``."""
+    """``angles (..., 3)`` rad in ``order`` → rotation matrices ``(..., 3, 3)`` (numpy:
+    ``R = R_{o0}(a0) @ R_{o1}(a1) @ R_{o2}(a2)``, scipy's intrinsic upper-case convention)."""
     a = np.asarray(angles, float)
-    shp = a.shape[:-1]
-    m = Rotation.from_euler(check_order(order), a.reshape(-1, 3)).as_matrix()
-    return m.reshape(*shp, 3, 3)
+    o = check_order(order)
+    return (_axis_matrix(o[0], a[..., 0]) @ _axis_matrix(o[1], a[..., 1])
+            @ _axis_matrix(o[2], a[..., 2]))
 
 
 def matrix_to_euler(m: np.ndarray, order: str) -> np.ndarray:

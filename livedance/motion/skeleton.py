@@ -130,15 +130,50 @@ class Skeleton:
             raise ValueError(f"expected {self.n_dof} values per frame, got {a.shape[-1]}")
         n = len(a)
         rot = np.broadcast_to(np.eye(3), (n, self.n_joints, 3, 3)).copy()
-        for k, j in enumerate(self.rot_joints):
-            rot[:, j] = euler_to_matrix(a[:, 3 + 3 * k: 6 + 3 * k], self.orders[j])
+        eul = a[:, 3:].reshape(n, -1, 3)
+        for order, ks, js in self._order_groups():  # one vectorised call per Euler order
+            rot[:, js] = euler_to_matrix(eul[:, ks], order)
         return a[:, :3], rot
+
+    def _order_groups(self) -> list[tuple[str, np.ndarray, np.ndarray]]:
+        """Rotating joints grouped by Euler order: ``(order, channel-triple indices, joints)``."""
+        groups: dict[str, list[tuple[int, int]]] = {}
+        for k, j in enumerate(self.rot_joints):
+            groups.setdefault(self.orders[j], []).append((k, int(j)))
+        return [(o, np.array([k for k, _ in v]), np.array([j for _, j in v]))
+                for o, v in groups.items()]
 
     def fk(self, angles: np.ndarray, return_rotations: bool = False):
         """Forward kinematics: pose frames ``(n, n_dof)`` → joint world positions
         ``(n, J, 3)`` in m (and world rotations ``(n, J, 3, 3)`` if asked)."""
         root, local = self.split(angles)
         return self.fk_matrices(root, local, return_rotations)
+
+    def fk_joints(self, angles: np.ndarray, joints) -> np.ndarray:
+        """World positions ``(n, len(joints), 3)`` of some joints only (FK along their chains:
+        cheaper than :meth:`fk` when a few joints are needed, e.g. the feet)."""
+        a = np.atleast_2d(np.asarray(angles, float))
+        need: set[int] = set()
+        for j in joints:
+            while j >= 0 and j not in need:
+                need.add(int(j))
+                j = int(self.parents[j])
+        order = sorted(need)
+        n = len(a)
+        kof = {int(j): k for k, j in enumerate(self.rot_joints)}
+        world: dict[int, np.ndarray] = {}
+        pos: dict[int, np.ndarray] = {}
+        for j in order:
+            k = kof.get(j)
+            R = euler_to_matrix(a[:, 3 + 3 * k: 6 + 3 * k], self.orders[j]) if k is not None \
+                else None
+            p = int(self.parents[j])
+            if p < 0:
+                world[j], pos[j] = R, a[:, :3]
+                continue
+            pos[j] = pos[p] + world[p] @ self.offsets[j]
+            world[j] = world[p] @ R if R is not None else world[p]
+        return np.stack([pos[int(j)] for j in joints], axis=1).reshape(n, len(joints), 3)
 
     def fk_matrices(self, root: np.ndarray, local: np.ndarray, return_rotations: bool = False):
         """FK from root translation ``(n, 3)`` and local rotations ``(n, J, 3, 3)``."""

@@ -83,6 +83,7 @@ class MotionStream:
         self._hist_m = np.zeros((0, 3, D))  # mlpg: targets of the last final frames
         self._hist_v = np.zeros((0, 3, D))
         self.grid_ = np.zeros((0, D))
+        self.euler_ = np.zeros((0, D))  # grid_ as continuous Euler pose frames
         self.spans_: list[tuple[str, int, int]] = []
         self.lifts_: list[float] = []  # FootPlanter.lift_of of each figure's mean trajectory
         self.start_beat_: int | None = None
@@ -151,20 +152,19 @@ class MotionStream:
         """Poses at fractional beat indices ``beat (n,)`` (clipped to the final grid):
         ``angles (n, n_dof)``, root ``lift (n,)`` for :class:`FootPlanter` (the figure's
         :meth:`FootPlanter.lift_of`, ramped from the previous figure's over half a beat) and
-        the figure ``labels (n,)``.  Catmull–Rom interpolation between grid frames."""
-        from livedance.motion.features import from_model
-
+        the figure ``labels (n,)``.  Catmull–Rom interpolation between the grid's pose frames
+        (continuous Euler angles, converted once per final chunk)."""
         G = len(self.grid_)
         if G == 0:
             raise ValueError("no final grid frames yet")
         gpos = np.clip(np.asarray(beat, dtype=float) * FRAMES_PER_BEAT - self.g0_, 0, G - 1)
         i = np.minimum(np.floor(gpos).astype(int), G - 1)
         t = (gpos - i)[:, None]
-        p0, p1 = self.grid_[np.maximum(i - 1, 0)], self.grid_[i]
-        p2, p3 = self.grid_[np.minimum(i + 1, G - 1)], self.grid_[np.minimum(i + 2, G - 1)]
-        x = 0.5 * (2 * p1 + (p2 - p0) * t + (2 * p0 - 5 * p1 + 4 * p2 - p3) * t ** 2
-                   + (3 * p1 - p0 - 3 * p2 + p3) * t ** 3)
-        angles = from_model(x, self.gen.skeleton)
+        E = self.euler_
+        p0, p1 = E[np.maximum(i - 1, 0)], E[i]
+        p2, p3 = E[np.minimum(i + 1, G - 1)], E[np.minimum(i + 2, G - 1)]
+        angles = 0.5 * (2 * p1 + (p2 - p0) * t + (2 * p0 - 5 * p1 + 4 * p2 - p3) * t ** 2
+                        + (3 * p1 - p0 - 3 * p2 + p3) * t ** 3)
         starts = np.array([g for _, g, _ in self.spans_]) - self.g0_
         k = np.clip(np.searchsorted(starts, gpos, side="right") - 1, 0, len(starts) - 1)
         lifts = np.asarray(self.lifts_)
@@ -196,6 +196,10 @@ class MotionStream:
         else:
             out = self._solve_mlpg(done, upto)
         self.grid_ = np.concatenate([self.grid_, out])
+        from livedance.motion.features import from_model
+
+        ref = self.euler_[-1] if len(self.euler_) else None
+        self.euler_ = np.concatenate([self.euler_, from_model(out, self.gen.skeleton, ref)])
         # keep the figures still needed: unfinished ones and the last finished (context)
         while len(self._figs) > 1 and self._figs[1][0].g0 + self._figs[1][0].n <= upto:
             self._figs.pop(0)
@@ -297,7 +301,9 @@ class FootPlanter:
         if n == 0:
             return a
         lift = np.broadcast_to(np.asarray(lift, dtype=float), (n,))
-        pos = self.skeleton.fk(a)
+        fj = np.concatenate(self.feet)
+        pos = np.zeros((n, self.skeleton.n_joints, 3))
+        pos[:, fj] = self.skeleton.fk_joints(a, fj)  # the feet only
         heights = np.stack([pos[:, j, 1] for j in self.feet], axis=1)  # (n, 2, k)
         k_low = np.argmin(heights, axis=2)  # (n, 2)
         low = np.take_along_axis(heights, k_low[:, :, None], axis=2)[:, :, 0] + lift[:, None]
