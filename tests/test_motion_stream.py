@@ -63,7 +63,7 @@ def test_push_makes_all_but_the_tail_final(models):
     ang, lift, labels = ms.frames(np.array([2.0, 5.99, 6.5, 7.9]))
     assert ang.shape == (4, SK.n_dof) and list(labels) == ["A", "A", "B", "B"]
     grid_pose = from_model(ms.grid_[:1], SK)
-    assert np.allclose(ang[0], grid_pose[0], atol=1e-9) and np.isfinite(lift).all()
+    assert np.allclose(ang[0], grid_pose[0], atol=5e-3) and np.isfinite(lift).all()
 
 
 def test_foot_planter_blocks_equal_whole_and_it_plants(models):

@@ -152,8 +152,8 @@ class MotionStream:
         """Poses at fractional beat indices ``beat (n,)`` (clipped to the final grid):
         ``angles (n, n_dof)``, root ``lift (n,)`` for :class:`FootPlanter` (the figure's
         :meth:`FootPlanter.lift_of`, ramped from the previous figure's over half a beat) and
-        the figure ``labels (n,)``.  Catmull–Rom interpolation between the grid's pose frames
-        (continuous Euler angles, converted once per final chunk)."""
+        the figure ``labels (n,)``.  A cubic B-spline over the grid's pose frames (continuous
+        Euler angles, converted once per final chunk)."""
         G = len(self.grid_)
         if G == 0:
             raise ValueError("no final grid frames yet")
@@ -163,8 +163,12 @@ class MotionStream:
         E = self.euler_
         p0, p1 = E[np.maximum(i - 1, 0)], E[i]
         p2, p3 = E[np.minimum(i + 1, G - 1)], E[np.minimum(i + 2, G - 1)]
-        angles = 0.5 * (2 * p1 + (p2 - p0) * t + (2 * p0 - 5 * p1 + 4 * p2 - p3) * t ** 2
-                        + (3 * p1 - p0 - 3 * p2 + p3) * t ** 3)
+        # uniform cubic B-spline through the grid's control points: C2 (continuous
+        # acceleration, so no jerk spikes at grid frames), smoothing a grid frame by
+        # (1, 4, 1) / 6 — 0.2° on a knee bending once per beat at 24 frames per beat
+        u = 1.0 - t
+        angles = (u ** 3 * p0 + (3 * t ** 3 - 6 * t ** 2 + 4) * p1
+                  + (-3 * t ** 3 + 3 * t ** 2 + 3 * t + 1) * p2 + t ** 3 * p3) / 6.0
         starts = np.array([g for _, g, _ in self.spans_]) - self.g0_
         k = np.clip(np.searchsorted(starts, gpos, side="right") - 1, 0, len(starts) - 1)
         lifts = np.asarray(self.lifts_)
