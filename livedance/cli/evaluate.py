@@ -36,7 +36,8 @@ def register(sub):
                         "reference: the expert's boundaries are given (the thesis' setting)")
     p.add_argument("--lookahead", type=int, metavar="BEATS",
                    help="decode as the live engine does: figure by figure, each from the music "
-                        "up to BEATS beats after its start (default: the whole song)")
+                        "up to BEATS beats after its start (negative: decided that many beats "
+                        "before it; the live engine uses -3; default: the whole song)")
     p.add_argument("--jobs", type=int, default=2, help="processes for features and training (2)")
     p.add_argument("--force", action="store_true", help="overwrite output files")
     p.set_defaults(func=run)
@@ -52,8 +53,8 @@ def run(args) -> int:
 
     if args.folds < 2:
         raise LivedanceError("--folds must be at least 2")
-    if args.lookahead is not None and args.lookahead < 0:
-        raise LivedanceError("--lookahead must be >= 0 beats")
+    if args.lookahead is not None and args.lookahead < -64:
+        raise LivedanceError("--lookahead must be >= -64 beats")
     if args.lookahead is not None and args.segmentation == "reference":
         raise LivedanceError("--lookahead decodes the figure boundaries too; it cannot be "
                              "combined with --segmentation reference")
