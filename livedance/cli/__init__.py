@@ -26,6 +26,7 @@ COMMAND_MODULES = [
     "classify",
     "choreograph",
     "render",
+    "play",
     "train",
     "evaluate",
 ]

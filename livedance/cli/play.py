@@ -1,0 +1,141 @@
+"""``livedance play``: choreograph a song, then dance it in real time to OSC, VMC, BVH, a window."""
+
+from __future__ import annotations
+
+from livedance.cli import add_command
+
+OSC_HINT = ("{p}/frame i:index f:time f:beat f:bar_phase | {p}/pose {n}f | "
+            "{p}/joint/<Name> f:x y z qw qx qy qz | {p}/beat i:beat i:beat_in_bar i:meter "
+            "f:bpm f:time | {p}/figure s:figure s:style  (docs/sinks.md)")
+
+
+def register(sub):
+    from livedance.learn.decode import SCENARIOS
+
+    p = add_command(
+        sub,
+        "play",
+        help="dance a song in real time: stream the pose over OSC/VMC, record BVH, show it",
+        example="livedance play song.mp3 --osc 127.0.0.1:9000 --vmc 127.0.0.1:39539 --window",
+        description=(
+            "Choreograph the song like 'render' (beats, style, figures, motion on the beat), "
+            "then play it: the song through the sound card (PortAudio) and, at every output "
+            "frame, the pose to each sink given — OSC bundles (--osc), the VMC protocol for "
+            "VSeeFace/Warudo/VNyan (--vmc), a BVH take (--bvh), the mannequin window "
+            "(--window).  The clock follows the audio playback, so the dance stays on the "
+            "beat; when the machine is late, frames are dropped rather than drifting.  "
+            "Ctrl-C stops cleanly (a BVH take keeps what was played)."
+        ),
+    )
+    p.add_argument("song", help="audio file (mp3, wav, flac, ogg)")
+    p.add_argument("--model", help="model file (default: models/default.ldm)")
+    p.add_argument("--style", help="force a style code (C, R, T) instead of classifying")
+    p.add_argument("--scenario", choices=SCENARIOS, default="best", help="synthesis scenario")
+    p.add_argument("--seed", type=int, default=0, help="random seed (figures and variation)")
+    p.add_argument("--method", choices=["mlpg", "thesis"], default="mlpg",
+                   help="motion generation: MLPG (default) or the thesis' sampler")
+    p.add_argument("--variation", type=float, default=0.5,
+                   help="random variation of the figures (0 = the mean performance; 0.5)")
+    p.add_argument("--osc", action="append", metavar="HOST:PORT", default=[],
+                   help="send OSC bundles to HOST:PORT (repeatable)")
+    p.add_argument("--osc-prefix", default="/livedance", help="OSC address prefix (/livedance)")
+    p.add_argument("--vmc", action="append", metavar="HOST[:PORT]", default=[],
+                   help="send the VMC protocol to HOST:PORT (port 39539 if omitted; repeatable)")
+    p.add_argument("--bvh", help="record the played motion as BVH")
+    p.add_argument("--force", action="store_true", help="overwrite the BVH file")
+    p.add_argument("--window", action="store_true", help="show the mannequin in a window")
+    p.add_argument("--no-audio", action="store_true",
+                   help="do not play the song; run on the wall clock")
+    p.add_argument("--device", help="audio output device (index or part of its name)")
+    p.add_argument("--start", type=float, default=0.0, help="start in the song (s)")
+    p.add_argument("--duration", type=float, help="length to play (s; default: to the end)")
+    p.add_argument("--fps", type=float, default=60.0, help="output frame rate (60)")
+    p.set_defaults(func=run)
+    return p
+
+
+def parse_sinks(args) -> tuple[list[tuple[str, int]], list[tuple[str, int]]]:
+    """Validated ``--osc`` and ``--vmc`` destinations (one-line errors)."""
+    from livedance.sinks.base import parse_host_port
+
+    osc = [parse_host_port(v, "--osc") for v in args.osc]
+    vmc = [parse_host_port(v if ":" in v.lstrip("[").split("]")[-1] else f"{v}:39539", "--vmc")
+           for v in args.vmc]
+    return osc, vmc
+
+
+def run(args) -> int:
+    import numpy as np
+
+    from livedance.cli.classify import load
+    from livedance.cli.render import dance_song
+    from livedance.errors import LivedanceError
+    from livedance.learn.song import analyse_song, choreograph_song
+    from livedance.sinks.player import AudioClock, MotionSource, Player, WallClock
+
+    if args.start < 0 or (args.duration is not None and args.duration <= 0):
+        raise LivedanceError("--start must be >= 0 and --duration > 0")
+    if not 10 <= args.fps <= 240:
+        raise LivedanceError("--fps must be between 10 and 240")
+    if args.variation < 0:
+        raise LivedanceError("--variation must be >= 0")
+    osc, vmc = parse_sinks(args)
+    if not (osc or vmc or args.bvh or args.window):
+        print("livedance play: no sink given (--osc, --vmc, --bvh, --window): playing the "
+              "clock only")
+    from livedance.sinks.osc import check_prefix
+
+    prefix = check_prefix(args.osc_prefix)
+    model = load(args.model)
+    sk = model.skeleton()
+    sinks = _make_sinks(args, osc, vmc, prefix, sk)
+    song = analyse_song(args.song, model, args.style)
+    if args.start >= song.duration:
+        raise LivedanceError(f"--start {args.start:g}: the song is {song.duration:.1f} s long")
+    figures = choreograph_song(song, model, args.scenario, args.seed)
+    motion = dance_song(song, model, figures, args.method, args.variation, args.seed,
+                        args.fps, args.start, args.duration)
+    source = MotionSource.from_song(motion, song, model)
+    t_end = motion.t0 + len(motion.angles) / motion.fps
+    if args.no_audio:
+        clock = WallClock(args.start)
+    else:
+        from livedance.audio.io import load_audio
+
+        device = int(args.device) if args.device and args.device.isdigit() else args.device
+        y, sr = load_audio(args.song, sr=None, offset=args.start, duration=t_end - args.start)
+        clock = AudioClock(y, sr, args.start, device=device)
+    n = len(motion.angles)
+    print(f"{args.song}: style {song.style} ({song.confidence:.0%}), "
+          f"{60.0 / np.median(np.diff(song.beats)):.0f} BPM, {len(figures)} figures; playing "
+          f"{n} frames ({n / motion.fps:.1f} s from {motion.t0:.1f} s) at {args.fps:g} fps"
+          f"{'' if args.no_audio else ' with the audio'} → "
+          f"{', '.join(s.describe() for s in sinks) or 'no sink'}", flush=True)
+    if osc:
+        print("OSC: " + OSC_HINT.format(p=prefix, n=sk.n_dof), flush=True)
+    player = Player(source, sinks, clock)
+    st = player.run()
+    how = {"end": "", "interrupted": " (interrupted)", "sink": " (window closed)",
+           "audio": " (audio ended)", "stop": " (stopped)"}[st.stopped]
+    print(f"played {st.sent} frames in {st.seconds:.1f} s, {st.dropped} dropped, "
+          f"at most {st.max_late * 1000:.0f} ms late{how}")
+    for s in sinks:
+        if getattr(s, "every_frame", False):
+            print(f"{s.path}: {s.frames} frames at {args.fps:g} fps")
+    return 0
+
+
+def _make_sinks(args, osc, vmc, prefix, sk) -> list:
+    from livedance.sinks.bvhstream import BvhRecorder
+    from livedance.sinks.osc import OscSink
+    from livedance.sinks.vmc import VmcSink
+
+    sinks: list = [OscSink(h, p, prefix, skeleton=sk) for h, p in osc]
+    sinks += [VmcSink(h, p, skeleton=sk) for h, p in vmc]
+    if args.bvh:
+        sinks.append(BvhRecorder(args.bvh, sk, args.fps, force=args.force))
+    if args.window:
+        from livedance.sinks.window import WindowSink
+
+        sinks.append(WindowSink(sk))
+    return sinks

@@ -1,0 +1,174 @@
+"""What every streaming sink shares: one :class:`Frame` per output frame, the :class:`Sink` habit.
+
+A sink is opened once, receives frames one at a time at the output clock, and is closed::
+
+    with OscSink("127.0.0.1", 9000) as osc, BvhRecorder("take.bvh", skeleton, fps=60) as rec:
+        for frame in source:
+            osc.send(frame)
+            rec.send(frame)
+
+The same :class:`Frame` goes to every sink, so the pose is computed once per frame (forward
+kinematics vectorised over a block of frames by :class:`~livedance.sinks.player.MotionSource`)
+and each sink only packs what it needs.  A sink that cannot go on (the user closed the window)
+raises :class:`StopPlayback`; :class:`~livedance.sinks.player.Player` then stops cleanly.
+"""
+
+from __future__ import annotations
+
+import socket
+from dataclasses import dataclass
+
+import numpy as np
+
+from livedance.errors import LivedanceError
+
+
+@dataclass
+class Frame:
+    """One output frame of the dance.
+
+    ``index``: output frame number (``time_s = t0 + index / fps`` of its source);
+    ``time_s``: song time (s); ``angles (n_dof,)``: the pose (root translation m, then Euler
+    angles rad, :class:`~livedance.motion.skeleton.Skeleton` channel layout);
+    ``positions (J, 3)``: joint world positions (m; Y up, facing +Z, left = +X);
+    ``rotations (J, 3, 3)``: joint world rotations; ``local (J, 3, 3)``: parent-relative
+    rotations (identity for end sites); ``label``: the figure (model key, e.g. ``"C-3"``);
+    ``beat``: fractional beat index from the song's first beat (negative before it);
+    ``beat_in_bar``: 1-based position of the current beat in its bar (1 = downbeat);
+    ``bar_phase``: position in the bar in [0, 1); ``meter``: beats per bar; ``bpm``: local
+    tempo of the current beat interval; ``beat_time``: song time (s) of the current beat;
+    ``style``: style code (``"C"``, ``"R"``, ``"T"``…).
+    """
+
+    index: int
+    time_s: float
+    angles: np.ndarray
+    positions: np.ndarray
+    rotations: np.ndarray
+    local: np.ndarray
+    label: str
+    beat: float
+    beat_in_bar: int
+    bar_phase: float
+    meter: int
+    bpm: float
+    beat_time: float
+    style: str
+
+
+class StopPlayback(Exception):  # noqa: N818 - a signal, not an error
+    """Raised by a sink's :meth:`Sink.send` when playback should end (e.g. window closed)."""
+
+
+class Sink:
+    """Base class: ``open()`` / ``send(frame)`` / ``close()``, usable as a context manager.
+
+    ``every_frame``: a recording sink (BVH) wants every frame even when the player is late
+    and drops frames for the real-time sinks; the player then catches it up.
+    """
+
+    every_frame = False
+    name = "sink"
+
+    def open(self) -> Sink:
+        return self
+
+    def send(self, frame: Frame) -> None:
+        raise NotImplementedError
+
+    def close(self) -> None:
+        pass
+
+    def abort(self) -> None:
+        """Close after an error (a recording sink discards its partial output)."""
+        self.close()
+
+    def describe(self) -> str:
+        return self.name
+
+    def __enter__(self) -> Sink:
+        return self.open()
+
+    def __exit__(self, exc_type, exc, tb) -> None:
+        if exc_type is None or issubclass(exc_type, (KeyboardInterrupt, StopPlayback)):
+            self.close()
+        else:
+            self.abort()
+
+
+class BeatEvents:
+    """Detects the frames on which a beat or a figure starts (shared by the OSC/VMC sinks).
+
+    A beat ``k >= 0`` fires on the first frame whose beat index reaches ``k`` (only the newest
+    one if frames were skipped); the very first frame fires only if it falls on a beat.  A
+    figure fires on the first frame and whenever the label changes.
+    """
+
+    def __init__(self) -> None:
+        self.reset()
+
+    def reset(self) -> None:
+        self._beat: int | None = None
+        self._label: str | None = None
+
+    def beat(self, frame: Frame) -> int | None:
+        """The beat index starting at this frame, or ``None``."""
+        k = int(np.floor(frame.beat + 1e-6))
+        prev, self._beat = self._beat, k
+        if k < 0:
+            return None
+        if prev is None:
+            return k if abs(frame.beat - k) < 1e-6 else None
+        return k if k > prev else None
+
+    def figure(self, frame: Frame) -> bool:
+        """Whether a figure starts at this frame."""
+        changed = frame.label != self._label
+        self._label = frame.label
+        return changed
+
+
+def parse_host_port(text: str, what: str = "--osc") -> tuple[str, int]:
+    """``"HOST:PORT"`` (``[v6]:PORT`` for IPv6) → ``(host, port)``; one-line error otherwise."""
+    t = str(text).strip()
+    if t.startswith("["):
+        host, sep, port = t[1:].partition("]:")
+    else:
+        host, sep, port = t.rpartition(":")
+    if not sep or not host or not port:
+        raise LivedanceError(f"{what} {text!r}: expected HOST:PORT, e.g. 127.0.0.1:9000")
+    try:
+        p = int(port)
+    except ValueError:
+        raise LivedanceError(f"{what} {text!r}: port {port!r} is not a number") from None
+    check_port(p, f"{what} {text!r}")
+    return host, p
+
+
+def check_port(port: int, what: str) -> int:
+    if not isinstance(port, (int, np.integer)) or isinstance(port, bool) or \
+            not 1 <= int(port) <= 65535:
+        raise LivedanceError(f"{what}: port must be an integer 1..65535, got {port!r}")
+    return int(port)
+
+
+def udp_socket(host: str, port: int, what: str) -> tuple[socket.socket, tuple]:
+    """A UDP socket and the resolved destination address of ``host:port``.
+
+    Raises a one-line :class:`LivedanceError` for a bad port or a host that does not resolve.
+    """
+    check_port(port, what)
+    if not isinstance(host, str) or not host.strip() or any(c.isspace() for c in host):
+        raise LivedanceError(f"{what}: bad host name {host!r}")
+    try:
+        infos = socket.getaddrinfo(host, int(port), type=socket.SOCK_DGRAM)
+    except (socket.gaierror, UnicodeError) as exc:
+        raise LivedanceError(f"{what}: cannot resolve host {host!r} ({exc})") from None
+    family, _, _, _, addr = infos[0]
+    sock = socket.socket(family, socket.SOCK_DGRAM)
+    if family == socket.AF_INET:
+        try:
+            sock.setsockopt(socket.SOL_SOCKET, socket.SO_BROADCAST, 1)
+        except OSError:
+            pass
+    return sock, addr

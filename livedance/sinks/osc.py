@@ -1,0 +1,193 @@
+"""The dance as OSC over UDP: one bundle per frame, beat and figure events (docs/sinks.md).
+
+Address scheme (``P`` = the prefix, ``/livedance`` by default), every frame in one bundle with
+the time tag "immediately":
+
+* ``P/frame  i f f f`` — frame index, song time (s), fractional beat index, bar phase [0, 1)
+* ``P/pose  f × n_dof`` — the pose: root translation (m) then each joint's Euler angles (rad)
+  in the skeleton's channel order (:meth:`~livedance.motion.skeleton.Skeleton.channel_names`)
+* ``P/joint/<Name>  f f f f f f f`` — joint world position x y z (m; Y up, the dancer faces
+  +Z, its left is +X) and world rotation as a unit quaternion w x y z
+* ``P/beat  i i i f f`` — on the frame a beat starts: beat index, beat in the bar (1 =
+  downbeat), meter, tempo (BPM), the beat's song time (s)
+* ``P/figure  s s`` — on the first frame and whenever the figure changes: figure, style code
+* ``P/stop  f`` — when the stream ends: the last frame's song time
+
+The per-frame part is packed into a byte template once; each frame then writes its floats into
+the template with one vectorised assignment (big-endian float32, as OSC wants), so the cost per
+frame does not grow with Python work per joint.  Events are built with python-osc.  A bundle
+of the canonical skeleton is 2.3 kB: on a 1500-byte-MTU network it travels as two IP fragments.
+"""
+
+from __future__ import annotations
+
+import struct
+
+import numpy as np
+
+from livedance.errors import LivedanceError
+from livedance.sinks.base import BeatEvents, Frame, Sink, udp_socket
+
+#: OSC bundle header with the time tag "immediately" (0x0000000000000001).
+BUNDLE_HEAD = b"#bundle\x00" + struct.pack(">II", 0, 1)
+
+
+def osc_string(s: str) -> bytes:
+    """An OSC string: ASCII, NUL-terminated, padded to a multiple of 4 bytes."""
+    b = s.encode("ascii") + b"\x00"
+    return b + b"\x00" * (-len(b) % 4)
+
+
+class BundleTemplate:
+    """A bundle of fixed-shape messages whose numeric arguments change every frame.
+
+    ``messages``: ``[(address, typetags)]`` or ``[(address, typetags, strings)]`` with typetags
+    of ``f``, ``i`` and ``s``; string arguments are fixed (taken in order from ``strings``).
+    :meth:`pack` takes the float arguments of all messages in order (``(n_floats,)``) and the
+    int ones (``(n_ints,)``) and returns the bundle's bytes.
+    """
+
+    def __init__(self, messages: list[tuple]):
+        buf = bytearray(BUNDLE_HEAD)
+        f_off: list[int] = []
+        i_off: list[int] = []
+        for address, tags, *rest in messages:
+            strings = list(rest[0]) if rest else []
+            if set(tags) - {"f", "i", "s"} or tags.count("s") != len(strings):
+                raise ValueError(f"{address}: template messages take f, i and fixed s "
+                                 "arguments (one string per s)")
+            body = bytearray(osc_string(address) + osc_string("," + tags))
+            offs: list[tuple[str, int]] = []
+            for t in tags:
+                if t == "s":
+                    body += osc_string(strings.pop(0))
+                else:
+                    offs.append((t, len(body)))
+                    body += b"\x00" * 4
+            buf += struct.pack(">i", len(body))
+            start = len(buf)
+            buf += body
+            for t, o in offs:
+                (f_off if t == "f" else i_off).append(start + o)
+        self.template = np.frombuffer(bytes(buf), dtype=np.uint8).copy()
+        self.n_floats, self.n_ints = len(f_off), len(i_off)
+        self._f = (np.asarray(f_off, np.intp)[:, None] + np.arange(4)).ravel()
+        self._i = (np.asarray(i_off, np.intp)[:, None] + np.arange(4)).ravel()
+
+    def pack(self, floats: np.ndarray, ints: np.ndarray | None = None) -> bytes:
+        buf = self.template
+        buf[self._f] = np.asarray(floats, dtype=">f4").reshape(-1).view(np.uint8)
+        if self.n_ints:
+            buf[self._i] = np.asarray(ints, dtype=">i4").reshape(-1).view(np.uint8)
+        return buf.tobytes()
+
+
+def message_element(address: str, args: list) -> bytes:
+    """A bundle element (size-prefixed message) built with python-osc."""
+    from pythonosc.osc_message_builder import OscMessageBuilder
+
+    b = OscMessageBuilder(address=address)
+    for a in args:
+        if isinstance(a, str):
+            b.add_arg(a, "s")
+        elif isinstance(a, (int, np.integer)) and not isinstance(a, bool):
+            b.add_arg(int(a), "i")
+        else:
+            b.add_arg(float(a), "f")
+    dgram = b.build().dgram
+    return struct.pack(">i", len(dgram)) + dgram
+
+
+def check_prefix(prefix: str) -> str:
+    p = str(prefix)
+    if not p.startswith("/") or p.endswith("/") or any(c in p for c in " #*,?[]{}") or \
+            not p.isascii():
+        raise LivedanceError(f"OSC prefix {prefix!r}: must start with '/', not end with '/', "
+                             "and contain no spaces or any of #*,?[]{}")
+    return p
+
+
+class OscSink(Sink):
+    """Send every frame as an OSC bundle over UDP to ``host:port`` (scheme above).
+
+    Parameters
+    ----------
+    host, port: the receiver (a name, IPv4 or IPv6 address; port 1..65535).
+    prefix: address prefix of every message.
+    skeleton: the skeleton the frames pose (joint names, channel count); default canonical.
+    joints, pose: whether to send ``/joint/<Name>`` and ``/pose`` (both on by default).
+
+    Raises :class:`LivedanceError` (one line) for a bad host, port or prefix.  Counts
+    ``sent`` bundles, ``beats`` and ``figures``; a send that fails (no route, buffer full) is
+    counted in ``errors`` instead of stopping the show.
+    """
+
+    name = "osc"
+
+    def __init__(self, host: str, port: int, prefix: str = "/livedance", skeleton=None,
+                 joints: bool = True, pose: bool = True):
+        from livedance.motion.skeleton import canonical_skeleton
+
+        self.host, self.port, self.prefix = host, port, check_prefix(prefix)
+        self.skeleton = skeleton if skeleton is not None else canonical_skeleton()
+        self.joints, self.pose = bool(joints), bool(pose)
+        self.sock, self.addr = udp_socket(host, port, f"OSC {host}:{port}")
+        P, sk = self.prefix, self.skeleton
+        msgs = [(f"{P}/frame", "ifff")]
+        if self.pose:
+            msgs.append((f"{P}/pose", "f" * sk.n_dof))
+        if self.joints:
+            msgs += [(f"{P}/joint/{nm}", "f" * 7) for nm in sk.names]
+        self.template = BundleTemplate(msgs)
+        self.events = BeatEvents()
+        self.sent = self.beats = self.figures = self.errors = 0
+        self._last_time = 0.0
+
+    def describe(self) -> str:
+        return f"OSC {self.host}:{self.port} {self.prefix}"
+
+    def open(self) -> OscSink:
+        self.events.reset()
+        return self
+
+    def pack(self, frame: Frame) -> bytes:
+        """The bundle of one frame (frame, pose, joints, then any beat/figure events)."""
+        from livedance.motion.rotations import matrix_to_quat
+
+        parts = [np.array([frame.time_s, frame.beat, frame.bar_phase])]
+        if self.pose:
+            parts.append(frame.angles)
+        if self.joints:
+            q = matrix_to_quat(frame.rotations)
+            parts.append(np.concatenate([frame.positions, q], axis=1).ravel())
+        data = self.template.pack(np.concatenate(parts), np.array([frame.index]))
+        extra = b""
+        k = self.events.beat(frame)
+        if k is not None:
+            extra += message_element(f"{self.prefix}/beat", [
+                k, int(frame.beat_in_bar), int(frame.meter), float(frame.bpm),
+                float(frame.beat_time)])
+            self.beats += 1
+        if self.events.figure(frame):
+            from livedance.learn.model import display_label
+
+            extra += message_element(f"{self.prefix}/figure",
+                                     [display_label(str(frame.label)), str(frame.style)])
+            self.figures += 1
+        return data + extra
+
+    def send(self, frame: Frame) -> None:
+        self._send(self.pack(frame))
+        self._last_time = float(frame.time_s)
+
+    def _send(self, data: bytes) -> None:
+        try:
+            self.sock.sendto(data, self.addr)
+            self.sent += 1
+        except OSError:
+            self.errors += 1
+
+    def close(self) -> None:
+        if self.sock.fileno() >= 0:
+            self._send(BUNDLE_HEAD + message_element(f"{self.prefix}/stop", [self._last_time]))
+            self.sock.close()
