@@ -1,0 +1,282 @@
+"""Streaming sinks: OSC over real UDP, the streaming BVH recorder, the player's clock."""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import pytest
+from _udp import Receiver, decode
+
+from livedance.errors import LivedanceError
+from livedance.motion.skeleton import canonical_skeleton
+from livedance.motion.synthesize import Motion
+from livedance.sinks.base import Sink, StopPlayback, parse_host_port
+from livedance.sinks.player import MotionSource, Player
+
+FPS = 60.0
+
+
+def _motion(n=150, t0=0.25, seed=0, sk=None):
+    """Smooth random poses on a 120 BPM beat grid, figures changing at frames 50 and 90."""
+    sk = sk or canonical_skeleton()
+    rng = np.random.default_rng(seed)
+    t = np.arange(n) / FPS
+    a = sk.zero_pose(n)
+    phase = rng.uniform(0, 2 * np.pi, sk.n_dof)
+    amp = rng.uniform(0.05, 0.6, sk.n_dof)
+    amp[:3] = 0.1
+    a += amp * np.sin(2 * np.pi * 0.7 * t[:, None] + phase)
+    times = t0 + t
+    beats = np.arange(0.0, 4.0, 0.5)
+    beat = times / 0.5
+    labels = np.array((["C-1"] * 50 + ["C-2"] * 40 + ["C-HOLD"] * n)[:n])
+    m = Motion(a, FPS, t0, labels, beat, t0 + np.array([50, 90]) / FPS)
+    bib = (np.arange(len(beats)) % 4) + 1
+    return MotionSource(m, sk, beats, bib, "C", 4), m, sk
+
+
+class Collect(Sink):
+    """Records what it is sent (frame index, send time)."""
+
+    def __init__(self, every_frame=False, delay=0.0, stop_at=None):
+        self.every_frame, self.delay, self.stop_at = every_frame, delay, stop_at
+        self.got: list[tuple[int, float]] = []
+        self.opened = self.closed = self.aborted = 0
+
+    def open(self):
+        self.opened += 1
+        return self
+
+    def send(self, frame):
+        if self.stop_at is not None and frame.index >= self.stop_at:
+            raise StopPlayback
+        self.got.append((frame.index, time.perf_counter()))
+        if self.delay:
+            time.sleep(self.delay)
+
+    def close(self):
+        self.closed += 1
+
+    def abort(self):
+        self.aborted += 1
+
+
+# --------------------------------------------------------------------------------------------
+# frames
+# --------------------------------------------------------------------------------------------
+def test_motion_source_frames_match_whole_motion_fk():
+    src, m, sk = _motion()
+    pos, world = sk.fk(m.angles, return_rotations=True)
+    for i in (0, 63, 64, 65, 149):
+        f = src.frame(i)
+        np.testing.assert_allclose(f.positions, pos[i], atol=1e-12)
+        np.testing.assert_allclose(f.rotations, world[i], atol=1e-12)
+        assert f.time_s == pytest.approx(m.t0 + i / FPS)
+    f = src.frame(30)  # t = 0.75 s: beat 1.5 (beat_in_bar 2), halfway through it
+    assert f.beat_in_bar == 2 and f.beat_time == pytest.approx(0.5)
+    assert f.bar_phase == pytest.approx(1.5 / 4) and f.bpm == pytest.approx(120.0)
+    late = src.frame(149)  # after the last beat (3.5 s): extrapolated on the beat grid
+    k = int(np.floor(late.beat))
+    assert late.beat_time == pytest.approx(0.5 * k) and late.beat_in_bar == k % 4 + 1
+    with pytest.raises(IndexError):
+        src.frame(150)
+
+
+# --------------------------------------------------------------------------------------------
+# OSC
+# --------------------------------------------------------------------------------------------
+def test_bundle_template_bytes_equal_python_osc():
+    from pythonosc.osc_bundle_builder import IMMEDIATELY, OscBundleBuilder
+    from pythonosc.osc_message_builder import OscMessageBuilder
+
+    from livedance.sinks.osc import BundleTemplate
+
+    tpl = BundleTemplate([("/a/frame", "ifff"), ("/VMC/Ext/Bone/Pos", "sfff", ["LeftHand"])])
+    got = tpl.pack(np.array([0.5, -1.25, 3.0, 1.0, 2.0, -3.5]), np.array([42]))
+    bb = OscBundleBuilder(IMMEDIATELY)
+    m1 = OscMessageBuilder("/a/frame")
+    m1.add_arg(42, "i")
+    for v in (0.5, -1.25, 3.0):
+        m1.add_arg(v, "f")
+    m2 = OscMessageBuilder("/VMC/Ext/Bone/Pos")
+    m2.add_arg("LeftHand", "s")
+    for v in (1.0, 2.0, -3.5):
+        m2.add_arg(v, "f")
+    bb.add_content(m1.build())
+    bb.add_content(m2.build())
+    assert got == bb.build().dgram
+
+
+def test_osc_over_udp_decodes_to_the_pose_and_fires_events_at_changes():
+    from livedance.motion.rotations import quat_to_matrix
+    from livedance.sinks.osc import OscSink
+
+    src, m, sk = _motion()
+    with Receiver() as rx:
+        with OscSink("127.0.0.1", rx.port, skeleton=sk) as osc:
+            for f in src:
+                osc.send(f)
+                if f.index % 20 == 0:
+                    time.sleep(0.002)  # let the receiver keep up (loopback buffer)
+        got = rx.stop()
+    msgs = [decode(d) for _, d in got]
+    assert len(msgs) == len(m.angles) + 1  # one bundle per frame, then /stop
+    last_t = float(np.float32(src.frame(149).time_s))
+    assert msgs[-1] == [("/livedance/stop", [pytest.approx(last_t)])]
+    pos = sk.fk(m.angles)
+    beats_at, figures_at = [], []
+    for i, bundle in enumerate(msgs[:-1]):
+        d = dict(bundle)
+        idx, t, beat, phase = d["/livedance/frame"]
+        assert idx == i and t == pytest.approx(m.t0 + i / FPS, abs=1e-5)
+        np.testing.assert_allclose(d["/livedance/pose"], m.angles[i], rtol=1e-6, atol=1e-6)
+        for j, nm in enumerate(sk.names):
+            v = np.array(d[f"/livedance/joint/{nm}"])
+            np.testing.assert_allclose(v[:3], pos[i, j], atol=1e-6)
+            assert np.linalg.norm(v[3:]) == pytest.approx(1.0, abs=1e-6)
+            np.testing.assert_allclose(quat_to_matrix(v[3:]), src.frame(i).rotations[j],
+                                       atol=1e-5)
+        if "/livedance/beat" in d:
+            k, bib, meter, bpm, bt = d["/livedance/beat"]
+            beats_at.append(i)
+            assert (bib, meter) == (k % 4 + 1, 4) and bpm == pytest.approx(120.0)
+            assert bt == pytest.approx(0.5 * k) and 0 <= m.times[i] - bt < 1 / FPS + 1e-9
+        if "/livedance/figure" in d:
+            figures_at.append((i, d["/livedance/figure"]))
+    # beats every 0.5 s = 30 frames; the stream starts at beat 0.5 (t0 = 0.25 s): no beat there
+    k = np.floor(m.beat + 1e-6)
+    expect = [i for i in range(1, len(k)) if k[i] > k[i - 1]]
+    assert beats_at == expect and len(expect) == 5
+    assert figures_at == [(0, ["C-1", "C"]), (50, ["C-2", "C"]), (90, ["HOLD", "C"])]
+
+
+@pytest.mark.parametrize("text, needle", [
+    ("localhost", "expected HOST:PORT"), ("127.0.0.1:", "expected HOST:PORT"),
+    ("127.0.0.1:abc", "not a number"), ("127.0.0.1:0", "1..65535"),
+    ("127.0.0.1:70000", "1..65535"), (":9000", "expected HOST:PORT")])
+def test_bad_host_port_is_a_one_line_error(text, needle):
+    with pytest.raises(LivedanceError, match=needle) as ei:
+        parse_host_port(text)
+    assert "\n" not in str(ei.value)
+
+
+def test_osc_sink_rejects_unresolvable_hosts_and_bad_prefixes():
+    from livedance.sinks.osc import OscSink
+
+    with pytest.raises(LivedanceError, match="cannot resolve host"):
+        OscSink("no-such-host.invalid", 9000)
+    with pytest.raises(LivedanceError, match="port must be"):
+        OscSink("127.0.0.1", 0)
+    with pytest.raises(LivedanceError, match="prefix"):
+        OscSink("127.0.0.1", 9000, prefix="livedance")
+    assert parse_host_port("[::1]:9000") == ("::1", 9000)
+
+
+# --------------------------------------------------------------------------------------------
+# BVH recorder
+# --------------------------------------------------------------------------------------------
+@pytest.mark.parametrize("units", ["m", "cm"])
+def test_streamed_bvh_equals_write_bvh(tmp_path, units):
+    from livedance.motion.bvh import read_bvh, write_bvh
+    from livedance.sinks.bvhstream import BvhRecorder
+
+    src, m, sk = _motion(n=70)
+    with BvhRecorder(tmp_path / "s.bvh", sk, FPS, units=units) as rec:
+        for f in src:
+            rec.send(f)
+    write_bvh(tmp_path / "w.bvh", sk, m.angles, FPS, units=units)
+    assert (tmp_path / "s.bvh").read_bytes() == (tmp_path / "w.bvh").read_bytes()
+    back = read_bvh(tmp_path / "s.bvh", units=units)
+    np.testing.assert_allclose(back.angles, m.angles, atol=2e-5)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["s.bvh", "w.bvh"]
+
+
+def test_bvh_recorder_leaves_no_partial_file_when_interrupted(tmp_path):
+    from livedance.sinks.bvhstream import BvhRecorder
+
+    src, m, sk = _motion(n=40)
+    out = tmp_path / "take.bvh"
+    with pytest.raises(RuntimeError):
+        with BvhRecorder(out, sk, FPS) as rec:
+            for f in src:
+                rec.send(f)
+                if f.index == 20:
+                    assert any(p.name.startswith(".take.bvh.rec") for p in tmp_path.iterdir())
+                    raise RuntimeError("crash mid-take")
+    assert list(tmp_path.iterdir()) == []
+    # an existing file is never touched by a failed take, even with force
+    out.write_text("precious")
+    with pytest.raises(RuntimeError):
+        with BvhRecorder(out, sk, FPS, force=True) as rec:
+            rec.send(src.frame(0))
+            raise RuntimeError("crash")
+    assert out.read_text() == "precious" and len(list(tmp_path.iterdir())) == 1
+    with pytest.raises(LivedanceError, match="already exists"):
+        BvhRecorder(out, sk, FPS)
+
+
+def test_player_keeps_every_frame_for_recorders_and_the_take_on_ctrl_c(tmp_path):
+    from livedance.motion.bvh import read_bvh
+    from livedance.sinks.bvhstream import BvhRecorder
+
+    src, m, sk = _motion(n=60)
+
+    class CtrlC(Collect):
+        def send(self, frame):
+            if frame.index >= 30:
+                raise KeyboardInterrupt
+            super().send(frame)
+
+    rec = BvhRecorder(tmp_path / "t.bvh", sk, FPS)
+    st = Player(src, [CtrlC(), rec]).run()
+    assert st.stopped == "interrupted"
+    back = read_bvh(tmp_path / "t.bvh")
+    assert len(back.angles) == rec.frames >= 30  # the frames played were recorded
+    np.testing.assert_allclose(back.angles, m.angles[:len(back.angles)], atol=2e-5)
+
+
+# --------------------------------------------------------------------------------------------
+# player
+# --------------------------------------------------------------------------------------------
+def test_player_sends_frames_on_the_clock():
+    src, m, sk = _motion(n=60, t0=0.0)
+    sink = Collect()
+    t_start = time.perf_counter()
+    st = Player(src, [sink]).run()
+    idx = np.array([i for i, _ in sink.got])
+    at = np.array([t for _, t in sink.got]) - t_start
+    assert st.stopped == "end" and sink.opened == sink.closed == 1 and not sink.aborted
+    assert st.sent + st.dropped == 60 - st.first and st.sent >= 55
+    # each frame leaves when it is due (t0 + i/fps), never before, rarely much later
+    late = at - idx / FPS
+    assert late.min() > -2e-3 and np.median(late) < 5e-3
+
+
+def test_late_player_drops_frames_instead_of_drifting():
+    src, m, sk = _motion(n=60, t0=0.0)
+    slow, rec = Collect(delay=0.04), Collect(every_frame=True)
+    t_start = time.perf_counter()
+    st = Player(src, [slow, rec]).run()
+    took = time.perf_counter() - t_start
+    idx = [i for i, _ in slow.got]
+    assert st.dropped > 20 and st.sent + st.dropped == 60
+    assert all(b > a for a, b in zip(idx, idx[1:])) and max(np.diff(idx)) >= 2
+    assert took < 1.0 + 0.2  # kept the music's pace: 1 s of frames in about 1 s
+    assert [i for i, _ in rec.got] == list(range(60))  # the recorder caught up every frame
+
+
+def test_a_sink_can_stop_playback_and_errors_abort_all_sinks():
+    src, m, sk = _motion(n=60, t0=0.0)
+    a, b = Collect(), Collect(stop_at=10)
+    st = Player(src, [a, b]).run()
+    assert st.stopped == "sink" and a.closed == b.closed == 1 and not a.aborted
+
+    class Boom(Collect):
+        def send(self, frame):
+            raise ValueError("sink failed")
+
+    c = Collect()
+    with pytest.raises(ValueError):
+        Player(src, [c, Boom()]).run()
+    assert c.aborted == 1 and not c.closed
