@@ -1,0 +1,101 @@
+"""``livedance play`` end to end: the shipped model dances a synthetic tune over real UDP."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from _udp import Receiver, decode
+
+from livedance.audio.io import write_audio
+from livedance.audio.synth import make_tune
+from livedance.cli import main
+
+FPS = 60.0
+
+
+@pytest.fixture(scope="module")
+def tune(tmp_path_factory):
+    d = tmp_path_factory.mktemp("play")
+    t = make_tune(bpm=120, meter=4, bars=10, sr=22050, seed=2)
+    write_audio(d / "tune.wav", t.y, t.sr)
+    return d / "tune.wav", t
+
+
+@pytest.fixture(scope="module")
+def model():
+    from livedance.learn.modelfile import default_model_path, load_model
+
+    if not default_model_path().exists():
+        pytest.skip(f"no shipped model at {default_model_path()}")
+    return load_model(default_model_path())
+
+
+def test_play_streams_frames_at_the_rate_and_beats_on_time(tune, model, tmp_path, capsys,
+                                                          monkeypatch):
+    from livedance.learn.song import analyse_song
+
+    monkeypatch.setenv("LIVEDANCE_CACHE", str(tmp_path / "cache"))
+    wav, t = tune
+    with Receiver() as rx:
+        rc = main(["play", str(wav), "--style", "C", "--no-audio", "--start", "2",
+                   "--duration", "3", "--osc", f"127.0.0.1:{rx.port}",
+                   "--bvh", str(tmp_path / "take.bvh")])
+        got = rx.stop()
+    out = capsys.readouterr().out
+    assert rc == 0, out
+    assert "/livedance/beat" in out and "played" in out and "dropped" in out
+    bundles = [(at, dict(decode(d))) for at, d in got]
+    frames = [(at, d) for at, d in bundles if "/livedance/frame" in d]
+    assert bundles[-1][1].keys() == {"/livedance/stop"}
+    idx = np.array([d["/livedance/frame"][0] for _, d in frames])
+    ft = np.array([d["/livedance/frame"][1] for _, d in frames])
+    arrival = np.array([at for at, _ in frames])
+    # 3 s at 60 fps from 2 s: 180 frames, each sent when due on the clock
+    assert idx[0] == 0 and idx[-1] == 179 and np.all(np.diff(idx) > 0)
+    assert len(idx) >= 0.9 * 180
+    np.testing.assert_allclose(ft, 2.0 + idx / FPS, atol=1e-4)
+    lag = (arrival - arrival[0]) - (ft - ft[0])
+    assert np.abs(lag).max() < 0.05  # no drift: arrival times follow the frame times
+    # beats: those of the choreography (the tracker's beats of the song) inside [2, 5) s
+    song = analyse_song(wav, model, "C")
+    want = song.beats[(song.beats >= 2.0 - 1e-9) & (song.beats < 5.0)]
+    assert len(want) == 6 and np.abs(want - t.beats[4:10]).max() < 0.05
+    beats = [(d["/livedance/frame"][0], d["/livedance/frame"][1], d["/livedance/beat"])
+             for _, d in frames if "/livedance/beat" in d]
+    np.testing.assert_allclose([b[2][4] for b in beats], want, atol=1e-4)
+    sent = set(idx.tolist())
+    for i, tf, (k, bib, meter, bpm, tb) in beats:
+        assert song.beats[k] == pytest.approx(tb, abs=1e-4)
+        assert bib == song.beat_in_bar[k] and meter == 4 and 110 < bpm < 130
+        if i - 1 in sent:  # the frame the beat fell in was not dropped: it came with it
+            assert 0.0 <= tf - tb < 1.0 / FPS + 1e-4
+    # figures: announced on the first frame and at each change
+    figs = [d["/livedance/figure"] for _, d in frames if "/livedance/figure" in d]
+    assert figs and all(f[1] == "C" for f in figs)
+    # the BVH take has every frame, also any dropped for the network
+    from livedance.motion.bvh import read_bvh
+
+    assert len(read_bvh(tmp_path / "take.bvh").angles) == 180
+
+
+@pytest.mark.parametrize("args, needle", [
+    (["--osc", "localhost"], "expected HOST:PORT"),
+    (["--osc", "127.0.0.1:port"], "not a number"),
+    (["--osc", "127.0.0.1:0"], "1..65535"),
+    (["--osc", "127.0.0.1:99999"], "1..65535"),
+    (["--vmc", "127.0.0.1:-5"], "1..65535"),
+    (["--osc", "127.0.0.1:9000", "--osc-prefix", "x"], "prefix"),
+])
+def test_bad_sink_arguments_are_one_line_errors(tune, args, needle, capsys):
+    wav, _ = tune
+    rc = main(["play", str(wav), "--no-audio", *args])
+    err = capsys.readouterr().err
+    assert rc == 2 and err.count("\n") == 1 and needle in err, err
+    assert err.startswith("livedance: error:")
+
+
+def test_unresolvable_osc_host_is_a_one_line_error(tune, model, capsys):
+    wav, _ = tune
+    rc = main(["play", str(wav), "--no-audio", "--osc", "no-such-host.invalid:9000"])
+    err = capsys.readouterr().err
+    assert rc == 2 and err.count("\n") == 1 and "cannot resolve host" in err, err
