@@ -280,3 +280,50 @@ def test_a_sink_can_stop_playback_and_errors_abort_all_sinks():
     with pytest.raises(ValueError):
         Player(src, [c, Boom()]).run()
     assert c.aborted == 1 and not c.closed
+
+
+def _pulse_output():
+    """sounddevice with PortAudio's 'pulse' device on a running PulseAudio, or skip."""
+    import shutil
+    import subprocess
+
+    if not shutil.which("pactl") or subprocess.run(["pactl", "info"],
+                                                   capture_output=True).returncode != 0:
+        pytest.skip("no PulseAudio server running (.ci/run starts one)")
+    try:
+        import sounddevice as sd
+    except (ImportError, OSError):
+        pytest.skip("PortAudio not installed")
+    if not any(d["name"] == "pulse" and d["max_output_channels"] > 0
+               for d in sd.query_devices()):
+        pytest.skip("PortAudio has no 'pulse' output (install libasound2-plugins)")
+
+
+def test_audio_clock_follows_a_real_playback_and_the_player_stays_on_it():
+    from livedance.sinks.player import AudioClock
+
+    _pulse_output()
+    sr = 44100
+    y = (0.1 * np.sin(2 * np.pi * 440 * np.arange(int(1.5 * sr)) / sr)).astype(np.float32)
+    clock = AudioClock(y, sr, start_s=10.0, device="pulse")
+    samples = []
+    w0 = time.perf_counter()
+    clock.start()
+    try:
+        while not clock.finished and time.perf_counter() - w0 < 8.0:
+            samples.append((time.perf_counter(), clock.time(), clock._pos))
+            time.sleep(0.005)
+    finally:
+        clock.stop()
+    w, t, written = np.array(samples).T
+    assert clock.finished and t[-1] == pytest.approx(11.5, abs=0.01)
+    assert np.all(np.diff(t) >= 0) and np.all(t <= 10.0 + written / sr + 1e-9)
+    steady = (t > 10.3) & (t < 11.3)  # away from the device's start-up and the end
+    slope = np.polyfit(w[steady], t[steady], 1)[0]
+    assert 0.95 < slope < 1.05, slope
+    # the player on that clock: every frame of a 1 s dance, none early
+    src, m, sk = _motion(n=60, t0=0.0)
+    sink = Collect()
+    clock = AudioClock(np.zeros(int(1.2 * sr), np.float32), sr, device="pulse")
+    st = Player(src, [sink], clock).run()
+    assert st.stopped == "end" and st.sent + st.dropped == 60 and st.sent >= 50

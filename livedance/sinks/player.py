@@ -141,8 +141,10 @@ class AudioClock:
     playback position of the sample reaching the speaker now.
 
     Every audio callback anchors the playback position (samples written so far) to the time
-    PortAudio says that block reaches the DAC; between callbacks the position advances with
-    the monotonic clock.  The time never runs backwards nor past the audio written.
+    PortAudio says that block reaches the DAC (bursts that prefill the buffers keep the anchor
+    of their first block); between callbacks the position advances with the monotonic clock.
+    The time never runs backwards nor past the audio written, so a device that stalls (as
+    PulseAudio's ALSA plugin does for up to a second after opening) holds the dance back too.
     sounddevice is imported lazily (:func:`livedance.audio.live.sounddevice`).
     """
 
@@ -156,6 +158,7 @@ class AudioClock:
         self._done = threading.Event()
         self._stream = None
         self._delay = 0.0
+        self._last_cb = 0.0
         self.underflows = 0
         self.channels = 1
 
@@ -168,7 +171,12 @@ class AudioClock:
         outdata[n:] = 0.0
         dac, now = time_info.outputBufferDacTime, time_info.currentTime
         delay = dac - now if dac > 0 and now > 0 and 0.0 <= dac - now < 1.0 else self._delay
-        self._anchor = (pos, time.perf_counter() + delay)
+        t = time.perf_counter()
+        # a burst of callbacks (PortAudio prefilling its buffers) does not say when these
+        # blocks will be heard: keep the anchor of the first block of the burst
+        if self._anchor is None or t - self._last_cb >= 0.5 * frames / self.sr:
+            self._anchor = (pos, t + delay)
+        self._last_cb = t
         self._pos = pos + n
         if n < frames:
             self._done.set()
