@@ -327,3 +327,22 @@ def test_audio_clock_follows_a_real_playback_and_the_player_stays_on_it():
     clock = AudioClock(np.zeros(int(1.2 * sr), np.float32), sr, device="pulse")
     st = Player(src, [sink], clock).run()
     assert st.stopped == "end" and st.sent + st.dropped == 60 and st.sent >= 50
+
+
+def test_fast_quaternions_equal_scipy_including_half_turns():
+    from scipy.spatial.transform import Rotation
+
+    from livedance.motion.rotations import matrix_to_quat, quat_to_matrix
+    from livedance.sinks.base import quat_from_matrix
+
+    R = Rotation.random(500, random_state=1).as_matrix()
+    axes = np.array([[1, 0, 0], [0, 1, 0], [0, 0, 1], [1, 1, 0], [1, -2, 3]], float)
+    half = Rotation.from_rotvec(np.pi * axes / np.linalg.norm(axes, axis=1)[:, None]
+                                ).as_matrix()  # w = 0: the case scipy and Shepperd agree least
+    for m in (R, half, np.eye(3)[None]):
+        q = quat_from_matrix(m)
+        ref = matrix_to_quat(m)
+        ref = ref * np.sign(np.sum(q * ref, axis=-1, keepdims=True))
+        np.testing.assert_allclose(q, ref, atol=1e-9)
+        np.testing.assert_allclose(quat_to_matrix(q), m, atol=1e-9)
+        assert np.all(q[..., 0] >= 0)

@@ -172,3 +172,29 @@ def udp_socket(host: str, port: int, what: str) -> tuple[socket.socket, tuple]:
         except OSError:
             pass
     return sock, addr
+
+
+def quat_from_matrix(m: np.ndarray) -> np.ndarray:
+    """Rotation matrices ``(..., 3, 3)`` → unit quaternions ``(..., 4)`` ``(w, x, y, z)``, w ≥ 0.
+
+    Shepperd's method, branch-free over the batch (every case computed, the best-conditioned
+    one taken per matrix): for a frame's 24 joints it is ~10× faster than going through
+    scipy's ``Rotation``, which dominates a sink's per-frame cost otherwise.
+    """
+    m = np.asarray(m, dtype=float)
+    m00, m11, m22 = m[..., 0, 0], m[..., 1, 1], m[..., 2, 2]
+    t = np.stack([1 + m00 + m11 + m22, 1 + m00 - m11 - m22, 1 - m00 + m11 - m22,
+                  1 - m00 - m11 + m22], axis=-1)
+    a = m[..., 2, 1] - m[..., 1, 2]
+    b = m[..., 0, 2] - m[..., 2, 0]
+    c = m[..., 1, 0] - m[..., 0, 1]
+    d = m[..., 0, 1] + m[..., 1, 0]
+    e = m[..., 0, 2] + m[..., 2, 0]
+    g = m[..., 1, 2] + m[..., 2, 1]
+    cases = np.stack([np.stack([t[..., 0], a, b, c], -1), np.stack([a, t[..., 1], d, e], -1),
+                      np.stack([b, d, t[..., 2], g], -1), np.stack([c, e, g, t[..., 3]], -1)],
+                     axis=-2)
+    k = np.argmax(t, axis=-1)
+    q = np.take_along_axis(cases, k[..., None, None], axis=-2)[..., 0, :]
+    q = q / (2.0 * np.sqrt(np.take_along_axis(t, k[..., None], axis=-1)))
+    return q * np.where(q[..., :1] < 0, -1.0, 1.0)

@@ -26,7 +26,7 @@ import struct
 import numpy as np
 
 from livedance.errors import LivedanceError
-from livedance.sinks.base import BeatEvents, Frame, Sink, udp_socket
+from livedance.sinks.base import BeatEvents, Frame, Sink, quat_from_matrix, udp_socket
 
 #: OSC bundle header with the time tag "immediately" (0x0000000000000001).
 BUNDLE_HEAD = b"#bundle\x00" + struct.pack(">II", 0, 1)
@@ -152,13 +152,11 @@ class OscSink(Sink):
 
     def pack(self, frame: Frame) -> bytes:
         """The bundle of one frame (frame, pose, joints, then any beat/figure events)."""
-        from livedance.motion.rotations import matrix_to_quat
-
         parts = [np.array([frame.time_s, frame.beat, frame.bar_phase])]
         if self.pose:
             parts.append(frame.angles)
         if self.joints:
-            q = matrix_to_quat(frame.rotations)
+            q = quat_from_matrix(frame.rotations)
             parts.append(np.concatenate([frame.positions, q], axis=1).ravel())
         data = self.template.pack(np.concatenate(parts), np.array([frame.index]))
         extra = b""

@@ -35,7 +35,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from livedance.sinks.base import Frame, Sink, udp_socket
+from livedance.sinks.base import Frame, Sink, quat_from_matrix, udp_socket
 from livedance.sinks.osc import BundleTemplate
 
 #: livedance joint → Unity HumanBodyBones name.
@@ -75,9 +75,7 @@ def tpose_corrections(names: list[str]) -> np.ndarray:
 def to_unity_quat(m: np.ndarray) -> np.ndarray:
     """Rotation matrices ``(..., 3, 3)`` in livedance axes → Unity quaternions ``(..., 4)``
     ``(x, y, z, w)`` of ``S m S``."""
-    from livedance.motion.rotations import matrix_to_quat
-
-    q = matrix_to_quat(m)
+    q = quat_from_matrix(m)
     return np.stack([q[..., 1], -q[..., 2], -q[..., 3], q[..., 0]], axis=-1)
 
 

@@ -1,0 +1,143 @@
+"""Per-frame cost of the streaming sinks, against forward kinematics of one frame in the same run.
+
+    python bench/sinks.py [--frames 1200] [--repeat 3]
+
+A synthetic dance on the canonical skeleton (smooth random poses, figures and beats) is sent
+frame by frame through each stage.  Printed per stage: CPU time per frame (µs, best of
+``--repeat``, one core: BLAS threads are off), its ratio to the baseline — ``Skeleton.fk`` of a
+single frame, measured in the same run — and the fraction of one core the stage needs at
+60 fps.  Stages: the frame source (block-vectorised FK + the Frame), OSC bundle packing
+(template) and packing + UDP send to 127.0.0.1, the same bundle built with python-osc's
+builders (what the template replaces; same quaternion code), VMC packing and sending, BVH
+recording to a temp file.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+for _v in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_v, "1")
+
+import numpy as np  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+
+def dance(n: int):
+    from livedance.motion.skeleton import canonical_skeleton
+    from livedance.motion.synthesize import Motion
+    from livedance.sinks.player import MotionSource
+
+    sk = canonical_skeleton()
+    rng = np.random.default_rng(0)
+    t = np.arange(n) / 60.0
+    a = sk.zero_pose(n) + rng.uniform(0.05, 0.5, sk.n_dof) * np.sin(
+        2 * np.pi * 0.8 * t[:, None] + rng.uniform(0, 6.3, sk.n_dof))
+    labels = np.array([f"C-{1 + i // 240}" for i in range(n)])
+    beats = np.arange(0.0, n / 60.0 + 1.0, 0.5)
+    m = Motion(a, 60.0, 0.0, labels, t / 0.5, np.array([]))
+    return sk, m, lambda: MotionSource(m, sk, beats, (np.arange(len(beats)) % 4) + 1, "C", 4)
+
+
+def per_frame(fn, n: int, repeat: int) -> float:
+    """Best CPU seconds per frame of ``fn(i)`` over ``n`` frames."""
+    best = float("inf")
+    for _ in range(repeat):
+        t0 = time.process_time()
+        for i in range(n):
+            fn(i)
+        best = min(best, (time.process_time() - t0) / n)
+    return best
+
+
+def python_osc_bundle(prefix: str, names, f) -> bytes:
+    from pythonosc.osc_bundle_builder import IMMEDIATELY, OscBundleBuilder
+    from pythonosc.osc_message_builder import OscMessageBuilder
+
+    from livedance.sinks.base import quat_from_matrix
+
+    b = OscBundleBuilder(IMMEDIATELY)
+    m = OscMessageBuilder(f"{prefix}/frame")
+    m.add_arg(f.index, "i")
+    for v in (f.time_s, f.beat, f.bar_phase):
+        m.add_arg(float(v), "f")
+    b.add_content(m.build())
+    m = OscMessageBuilder(f"{prefix}/pose")
+    for v in f.angles:
+        m.add_arg(float(v), "f")
+    b.add_content(m.build())
+    q = quat_from_matrix(f.rotations)
+    for j, nm in enumerate(names):
+        m = OscMessageBuilder(f"{prefix}/joint/{nm}")
+        for v in (*f.positions[j], *q[j]):
+            m.add_arg(float(v), "f")
+        b.add_content(m.build())
+    return b.build().dgram
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--frames", type=int, default=1200)
+    ap.add_argument("--repeat", type=int, default=3)
+    args = ap.parse_args()
+    from livedance.sinks.bvhstream import BvhRecorder
+    from livedance.sinks.osc import OscSink
+    from livedance.sinks.vmc import VmcSink
+
+    n = args.frames
+    sk, m, make_source = dance(n)
+    src = make_source()
+    frames = [src.frame(i) for i in range(n)]
+    base = per_frame(lambda i: sk.fk(m.angles[i]), n, args.repeat)
+    port = 9  # the discard port on 127.0.0.1: nothing listens, unconnected UDP ignores it
+    osc = OscSink("127.0.0.1", port, skeleton=sk)
+    vmc = VmcSink("127.0.0.1", port, skeleton=sk)
+    rows = []
+
+    def source_frames(i):
+        nonlocal src
+        if i == 0:
+            src = make_source()  # a cold cache: FK blocks are computed inside the timing
+        src.frame(i)
+
+    rows.append(("frame source (block FK + Frame)", per_frame(source_frames, n, args.repeat)))
+    rows.append(("OSC pack (template)", per_frame(lambda i: osc.pack(frames[i]), n,
+                                                  args.repeat)))
+    rows.append(("OSC pack + UDP send", per_frame(lambda i: osc.send(frames[i]), n,
+                                                  args.repeat)))
+    rows.append(("OSC bundle with python-osc builders",
+                 per_frame(lambda i: python_osc_bundle("/livedance", sk.names, frames[i]), n,
+                           args.repeat)))
+    rows.append(("VMC pack", per_frame(lambda i: vmc.pack(frames[i]), n, args.repeat)))
+    rows.append(("VMC pack + UDP send", per_frame(lambda i: vmc.send(frames[i]), n,
+                                                  args.repeat)))
+    with tempfile.TemporaryDirectory() as d:
+        recs = iter(range(10 ** 6))
+
+        def bvh(i, state={}):  # noqa: B006 - one recorder per repeat
+            if i == 0:
+                if "rec" in state:
+                    state["rec"].close()
+                state["rec"] = BvhRecorder(Path(d) / f"t{next(recs)}.bvh", sk, 60.0).open()
+            state["rec"].send(frames[i])
+
+        rows.append(("BVH record (append a row)", per_frame(bvh, n, args.repeat)))
+    print(f"{n} frames, canonical skeleton ({sk.n_joints} joints, {sk.n_dof} channels); "
+          f"OSC bundle {len(osc.pack(frames[1]))} B, VMC bundle {len(vmc.pack(frames[1]))} B")
+    print(f"baseline: Skeleton.fk of one frame = {base * 1e6:.1f} µs")
+    print(f"{'stage':40s} {'µs/frame':>9s} {'× FK':>7s} {'core @60fps':>12s}")
+    for name, t in rows:
+        print(f"{name:40s} {t * 1e6:9.1f} {t / base:7.2f} {t * 60:11.2%}")
+    osc.close()
+    vmc.close()
+
+
+if __name__ == "__main__":
+    main()
