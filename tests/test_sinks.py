@@ -346,3 +346,14 @@ def test_fast_quaternions_equal_scipy_including_half_turns():
         np.testing.assert_allclose(q, ref, atol=1e-9)
         np.testing.assert_allclose(quat_to_matrix(q), m, atol=1e-9)
         assert np.all(q[..., 0] >= 0)
+
+
+def test_a_stream_starting_just_after_a_beat_announces_it():
+    from livedance.sinks.base import BeatEvents
+
+    ev = BeatEvents()
+    src, m, sk = _motion(n=10, t0=0.505)  # 5 ms after beat 1 (0.5 s)
+    assert ev.beat(src.frame(0)) == 1 and ev.beat(src.frame(1)) is None
+    ev.reset()
+    src, m, sk = _motion(n=10, t0=0.52)  # 20 ms after: more than a frame, not announced
+    assert ev.beat(src.frame(0)) is None

@@ -37,7 +37,7 @@ class Frame:
     ``beat_in_bar``: 1-based position of the current beat in its bar (1 = downbeat);
     ``bar_phase``: position in the bar in [0, 1); ``meter``: beats per bar; ``bpm``: local
     tempo of the current beat interval; ``beat_time``: song time (s) of the current beat;
-    ``style``: style code (``"C"``, ``"R"``, ``"T"``…).
+    ``style``: style code (``"C"``, ``"R"``, ``"T"``…); ``fps``: the output frame rate.
     """
 
     index: int
@@ -54,6 +54,7 @@ class Frame:
     bpm: float
     beat_time: float
     style: str
+    fps: float = 60.0
 
 
 class StopPlayback(Exception):  # noqa: N818 - a signal, not an error
@@ -100,8 +101,8 @@ class BeatEvents:
     """Detects the frames on which a beat or a figure starts (shared by the OSC/VMC sinks).
 
     A beat ``k >= 0`` fires on the first frame whose beat index reaches ``k`` (only the newest
-    one if frames were skipped); the very first frame fires only if it falls on a beat.  A
-    figure fires on the first frame and whenever the label changes.
+    one if frames were skipped); the very first frame fires only if the beat began less than a
+    frame period before it.  A figure fires on the first frame and whenever the label changes.
     """
 
     def __init__(self) -> None:
@@ -118,7 +119,7 @@ class BeatEvents:
         if k < 0:
             return None
         if prev is None:
-            return k if abs(frame.beat - k) < 1e-6 else None
+            return k if -1e-6 <= frame.time_s - frame.beat_time < 1.0 / frame.fps else None
         return k if k > prev else None
 
     def figure(self, frame: Frame) -> bool:

@@ -97,7 +97,7 @@ class MotionSource:
         return Frame(i, self.t0 + i / self.fps, self.angles[i], pos[r], world[r], local[r],
                      str(self.labels[i]), float(self.motion.beat[i]), int(self.beat_in_bar[i]),
                      float(self.bar_phase[i]), self.meter, float(self.bpm[i]),
-                     float(self.beat_time[i]), self.style)
+                     float(self.beat_time[i]), self.style, self.fps)
 
     def __len__(self) -> int:
         return len(self.angles)
