@@ -99,3 +99,71 @@ def test_unresolvable_osc_host_is_a_one_line_error(tune, model, capsys):
     rc = main(["play", str(wav), "--no-audio", "--osc", "no-such-host.invalid:9000"])
     err = capsys.readouterr().err
     assert rc == 2 and err.count("\n") == 1 and "cannot resolve host" in err, err
+
+
+_WINDOW_SCRIPT = r"""
+import json, sys
+import numpy as np
+import pygame
+sys.path.insert(0, sys.argv[1])
+from test_sinks import _motion
+from livedance.sinks.player import Player
+from livedance.sinks.window import WindowSink
+src, m, sk = _motion(n=30, t0=0.0)
+win = WindowSink(sk, size=(320, 240))
+st = Player(src, [win]).run()
+out = {"sent": st.sent, "dropped": st.dropped, "stopped": st.stopped}
+win2 = WindowSink(sk, size=(320, 240))
+class Quit:  # closes the window after 10 frames, as the user would
+    every_frame = False
+    def __enter__(self): return self
+    def __exit__(self, *e): pass
+    def send(self, f):
+        if f.index == 10:
+            pygame.event.post(pygame.event.Event(pygame.QUIT))
+st = Player(src, [Quit(), win2]).run()
+out.update(stopped2=st.stopped, last2=st.last)
+print(json.dumps(out))
+"""
+
+
+def test_window_sink_shows_frames_and_closing_it_stops_playback(tmp_path):
+    import os
+    import shutil
+    import subprocess
+    import sys
+    import time
+    from pathlib import Path
+
+    tests = Path(__file__).resolve().parent
+    env = dict(os.environ, PYTHONPATH=str(tests.parent), PYGAME_HIDE_SUPPORT_PROMPT="1")
+    xvfb = None
+    if not env.get("DISPLAY"):
+        if shutil.which("Xvfb") is None:
+            pytest.skip("no DISPLAY and no Xvfb (apt-get install xvfb) for the window test")
+        n = next(n for n in range(140, 190) if not Path(f"/tmp/.X11-unix/X{n}").exists()
+                 and not Path(f"/tmp/.X{n}-lock").exists())
+        xvfb = subprocess.Popen(["Xvfb", f":{n}", "-screen", "0", "640x480x24", "-nolisten",
+                                 "tcp"], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        env["DISPLAY"] = f":{n}"
+        for _ in range(50):
+            if Path(f"/tmp/.X11-unix/X{n}").exists():
+                break
+            time.sleep(0.1)
+    try:
+        res = subprocess.run([sys.executable, "-c", _WINDOW_SCRIPT, str(tests)], env=env,
+                             capture_output=True, text=True, timeout=120)
+    finally:
+        if xvfb is not None:
+            xvfb.terminate()
+            xvfb.wait(10)
+    if res.returncode != 0 and "cannot open an OpenGL window" in res.stderr:
+        pytest.skip("no OpenGL-capable display: " + res.stderr.strip().splitlines()[-1])
+    assert res.returncode == 0, res.stderr
+    import json
+
+    info = json.loads(res.stdout.strip().splitlines()[-1])
+    assert info["stopped"] == "end" and info["sent"] + info["dropped"] == 30
+    assert info["sent"] > 5
+    # the quit arrives at frame 10: that frame is not shown, playback ends there
+    assert info["stopped2"] == "sink" and info["last2"] == 9
