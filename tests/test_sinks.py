@@ -310,17 +310,20 @@ def test_audio_clock_follows_a_real_playback_and_the_player_stays_on_it():
     w0 = time.perf_counter()
     clock.start()
     try:
-        while not clock.finished and time.perf_counter() - w0 < 8.0:
+        while not clock.finished and time.perf_counter() - w0 < 20.0:
             samples.append((time.perf_counter(), clock.time(), clock._pos))
             time.sleep(0.005)
     finally:
         clock.stop()
     w, t, written = np.array(samples).T
     assert clock.finished and t[-1] == pytest.approx(11.5, abs=0.01)
+    # never backwards, never past the audio written, never faster than real time (a device
+    # may stall — PulseAudio's ALSA plugin does at start-up and under load — the clock then
+    # waits with the sound), and never behind the audio written by more than a buffer
     assert np.all(np.diff(t) >= 0) and np.all(t <= 10.0 + written / sr + 1e-9)
-    steady = (t > 10.3) & (t < 11.3)  # away from the device's start-up and the end
-    slope = np.polyfit(w[steady], t[steady], 1)[0]
-    assert 0.95 < slope < 1.05, slope
+    assert np.all(np.diff(t) <= np.diff(w) + 0.05)
+    flowing = written > 0.1 * sr
+    assert np.all((10.0 + written / sr - t)[flowing] < 0.25)
     # the player on that clock: every frame of a 1 s dance, none early
     src, m, sk = _motion(n=60, t0=0.0)
     sink = Collect()
@@ -357,3 +360,14 @@ def test_a_stream_starting_just_after_a_beat_announces_it():
     ev.reset()
     src, m, sk = _motion(n=10, t0=0.52)  # 20 ms after: more than a frame, not announced
     assert ev.beat(src.frame(0)) is None
+
+
+def test_audio_clock_without_portaudio_gives_the_install_hint(monkeypatch):
+    import sys
+
+    from livedance.sinks.player import AudioClock
+
+    monkeypatch.setitem(sys.modules, "sounddevice", None)  # import now raises ImportError
+    with pytest.raises(LivedanceError, match="libportaudio2.*--no-audio") as ei:
+        AudioClock(np.zeros(100, np.float32), 22050).start()
+    assert "\n" not in str(ei.value)

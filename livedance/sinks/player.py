@@ -145,11 +145,13 @@ class AudioClock:
     of their first block); between callbacks the position advances with the monotonic clock.
     The time never runs backwards nor past the audio written, so a device that stalls (as
     PulseAudio's ALSA plugin does for up to a second after opening) holds the dance back too.
-    sounddevice is imported lazily (:func:`livedance.audio.live.sounddevice`).
+    ``latency``: PortAudio's output latency (``"high"`` by default: fewer underruns on a busy
+    machine, and the clock accounts for the latency anyway).  sounddevice is imported lazily
+    (:func:`livedance.audio.live.sounddevice`).
     """
 
     def __init__(self, y: np.ndarray, sr: int, start_s: float = 0.0, device=None,
-                 latency: str | float = "low"):
+                 latency: str | float = "high"):
         self.y = np.ascontiguousarray(y, dtype=np.float32).reshape(-1)
         self.sr, self.start_s, self.device, self.latency = int(sr), float(start_s), device, latency
         self._pos = 0
@@ -187,7 +189,10 @@ class AudioClock:
     def start(self) -> AudioClock:
         from livedance.audio.live import sounddevice
 
-        sd = sounddevice()
+        try:
+            sd = sounddevice()
+        except LivedanceError as exc:
+            raise LivedanceError(f"{exc} (or use --no-audio)") from exc
         try:
             info = sd.query_devices(self.device, "output")
             self.channels = max(1, min(2, int(info["max_output_channels"])))
