@@ -167,3 +167,20 @@ def test_window_sink_shows_frames_and_closing_it_stops_playback(tmp_path):
     assert info["sent"] > 5
     # the quit arrives at frame 10: that frame is not shown, playback ends there
     assert info["stopped2"] == "sink" and info["last2"] == 9
+
+
+def test_play_with_the_audio_on_a_real_output_device(tune, model, tmp_path, capsys):
+    """The song through PortAudio (a PulseAudio sink): frames follow the playback clock."""
+    from test_sinks import _pulse_output
+
+    _pulse_output()
+    wav, _ = tune
+    with Receiver() as rx:
+        rc = main(["play", str(wav), "--style", "C", "--device", "pulse", "--start", "2",
+                   "--duration", "1", "--osc", f"127.0.0.1:{rx.port}"])
+        got = rx.stop()
+    out = capsys.readouterr().out
+    assert rc == 0 and "with the audio" in out, out
+    idx = [d["/livedance/frame"][0] for d in (dict(decode(g)) for _, g in got)
+           if "/livedance/frame" in d]
+    assert idx[-1] == 59 and len(idx) >= 50 and all(b > a for a, b in zip(idx, idx[1:]))
