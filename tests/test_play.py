@@ -184,3 +184,44 @@ def test_play_with_the_audio_on_a_real_output_device(tune, model, tmp_path, caps
     idx = [d["/livedance/frame"][0] for d in (dict(decode(g)) for _, g in got)
            if "/livedance/frame" in d]
     assert idx[-1] == 59 and len(idx) >= 50 and all(b > a for a, b in zip(idx, idx[1:]))
+
+
+def test_ctrl_c_stops_play_cleanly_and_keeps_the_take(tune, model, tmp_path):
+    """SIGINT to a running ``livedance play``: exit 0, "interrupted", a complete BVH of the
+    frames played and no temporary file left."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+    from pathlib import Path
+
+    from livedance.motion.bvh import read_bvh
+
+    wav, _ = tune
+    take = tmp_path / "take.bvh"
+    env = dict(os.environ, PYTHONPATH=str(Path(__file__).resolve().parents[1]))
+    with Receiver() as rx:
+        p = subprocess.Popen([sys.executable, "-m", "livedance", "play", str(wav), "--style", "C",
+                              "--no-audio", "--start", "2", "--osc", f"127.0.0.1:{rx.port}",
+                              "--bvh", str(take)], env=env, stdout=subprocess.PIPE,
+                             stderr=subprocess.PIPE, text=True)
+        try:
+            t0 = time.time()
+            while len(rx.got) < 30 and time.time() - t0 < 120 and p.poll() is None:
+                time.sleep(0.05)
+            assert len(rx.got) >= 30, "play sent nothing"
+            p.send_signal(signal.SIGINT)
+            out, err = p.communicate(timeout=30)
+        finally:
+            if p.poll() is None:
+                p.kill()
+        got = rx.stop()
+    assert p.returncode == 0, err
+    assert "(interrupted)" in out and "Traceback" not in err
+    n = read_bvh(take).angles.shape[0]
+    sent = [dict(decode(g)) for _, g in got]
+    last = max(d["/livedance/frame"][0] for d in sent if "/livedance/frame" in d)
+    assert n == last + 1 and n < 17 * 60  # every frame up to the last one played, not the song
+    assert "/livedance/stop" in sent[-1]
+    assert sorted(q.name for q in tmp_path.iterdir()) == ["take.bvh"]
