@@ -3,6 +3,9 @@
 from __future__ import annotations
 
 import os
+import shutil
+import subprocess
+import time
 from pathlib import Path
 
 import pytest
@@ -16,3 +19,33 @@ def shared_data() -> Path:
     if not (SHARED / "README.md").exists():
         pytest.skip(f"shared data not found at {SHARED} (set LIVEDANCE_SHARED to its path)")
     return SHARED
+
+
+def _pulse():
+    """A running PulseAudio with a fresh null sink, or skip with the reason."""
+    if not shutil.which("pactl") or not shutil.which("paplay"):
+        pytest.skip("PulseAudio tools (pactl, paplay) not installed")
+    if subprocess.run(["pactl", "info"], capture_output=True).returncode != 0:
+        pytest.skip("no PulseAudio server running (.ci/run starts one)")
+    try:
+        import sounddevice as sd
+    except (ImportError, OSError):
+        pytest.skip("PortAudio not installed")
+    if not any(d["name"] == "pulse" for d in sd.query_devices()):
+        pytest.skip("PortAudio has no 'pulse' device (install libasound2-plugins)")
+    return sd
+
+
+@pytest.fixture
+def null_sink():
+    _pulse()
+    name = f"ldtest{int(time.time() * 1000) % 100000}"
+    r = subprocess.run(["pactl", "load-module", "module-null-sink", f"sink_name={name}"],
+                       capture_output=True, text=True, check=True)
+    module = r.stdout.strip()
+    prev = subprocess.run(["pactl", "get-default-source"], capture_output=True, text=True)
+    subprocess.run(["pactl", "set-default-source", f"{name}.monitor"], check=True)
+    yield name
+    if prev.returncode == 0 and prev.stdout.strip():
+        subprocess.run(["pactl", "set-default-source", prev.stdout.strip()])
+    subprocess.run(["pactl", "unload-module", module])

@@ -98,3 +98,17 @@ def test_bad_arguments(model):
         LiveEngine(model, style="X")
     with pytest.raises(ValueError, match="read_ahead"):
         LiveEngine(model, read_ahead=-1)
+
+
+def test_threaded_engine_gives_the_same_frames(model, tune, whole):
+    """Figures decided and generated in the worker thread: the same frames, block by block."""
+    _, ref = whole
+    eng = LiveEngine(model, fps=30, style="C", read_ahead=0.0, threaded=True)
+    try:
+        out = []
+        for i in range(0, len(tune.y), 512):
+            out += eng.process_online(tune.y[i:i + 512])
+        out += eng.finish()
+    finally:
+        eng.close()
+    _same(out, ref)

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import shutil
 import subprocess
 import sys
 import time
@@ -48,36 +47,6 @@ def test_replay_as_live_paces_blocks_and_matches_the_file(tmp_path):
     assert 0.4 < took < 2.0 and sum(map(len, paced)) >= 0.5 * 22050
     with pytest.raises(LivedanceError, match="no such file"):
         ReplayAsLive(tmp_path / "missing.wav")
-
-
-def _pulse():
-    """A running PulseAudio with a fresh null sink, or skip with the reason."""
-    if not shutil.which("pactl") or not shutil.which("paplay"):
-        pytest.skip("PulseAudio tools (pactl, paplay) not installed")
-    if subprocess.run(["pactl", "info"], capture_output=True).returncode != 0:
-        pytest.skip("no PulseAudio server running (.ci/run starts one)")
-    try:
-        import sounddevice as sd
-    except (ImportError, OSError):
-        pytest.skip("PortAudio not installed")
-    if not any(d["name"] == "pulse" for d in sd.query_devices()):
-        pytest.skip("PortAudio has no 'pulse' device (install libasound2-plugins)")
-    return sd
-
-
-@pytest.fixture
-def null_sink():
-    _pulse()
-    name = f"ldtest{int(time.time() * 1000) % 100000}"
-    r = subprocess.run(["pactl", "load-module", "module-null-sink", f"sink_name={name}"],
-                       capture_output=True, text=True, check=True)
-    module = r.stdout.strip()
-    prev = subprocess.run(["pactl", "get-default-source"], capture_output=True, text=True)
-    subprocess.run(["pactl", "set-default-source", f"{name}.monitor"], check=True)
-    yield name
-    if prev.returncode == 0 and prev.stdout.strip():
-        subprocess.run(["pactl", "set-default-source", prev.stdout.strip()])
-    subprocess.run(["pactl", "unload-module", module])
 
 
 def test_live_input_captures_a_real_pulseaudio_monitor(tmp_path, null_sink):

@@ -27,6 +27,7 @@ COMMAND_MODULES = [
     "choreograph",
     "render",
     "play",
+    "live",
     "train",
     "evaluate",
 ]

@@ -85,6 +85,10 @@ class LiveEngine:
     lead: beats before a figure's start at which it is decided (at least the motion's one-beat
         tail + one beat of margin).
     ease: seconds over which the dance clock catches up with a new beat.
+    threaded: decide figures and generate their motion in a worker thread (a 16-beat figure's
+        MLPG takes ~0.1 s: on stage it must not hold up the frames).  The output is the same:
+        the worker starts as soon as the data allow and the frames only read motion that is
+        final; if a frame needs motion the worker has not delivered, the engine waits for it.
 
     ``process_online(block)`` → new :class:`LiveFrame` s (output times up to the analysed time
     minus ``read_ahead``); ``finish()`` → the remaining frames; ``process(y)`` whole signal;
@@ -94,7 +98,7 @@ class LiveEngine:
     def __init__(self, model, fps: float = 60.0, style: str | None = None,
                  scenario: str = "best", seed: int = 0, read_ahead: float = 0.0,
                  method: str = "mlpg", variation: float = 0.5, style_seconds: float = 8.0,
-                 lead: int = 3, ease: float = 0.25):
+                 lead: int = 3, ease: float = 0.25, threaded: bool = False):
         from livedance.motion.synthesize import MotionGenerator
 
         if model.dance is None:
@@ -109,6 +113,8 @@ class LiveEngine:
         self.fixed_style, self.scenario, self.seed = style, scenario, seed
         self.read_ahead, self.style_seconds = float(read_ahead), float(style_seconds)
         self.lead, self.ease = int(lead), float(ease)
+        self.threaded = bool(threaded)
+        self._pool = None
         self.skeleton = model.skeleton()
         self.generator = MotionGenerator(self.skeleton, model.motions(), fps=fps, method=method,
                                          variation=variation, seed=seed)
@@ -147,6 +153,11 @@ class LiveEngine:
         self._n_out = 0  # output frames emitted
         self._figure = ""
         self._rest = self._rest_pose()
+        self._job = None
+        if self.threaded and self._pool is None:
+            from concurrent.futures import ThreadPoolExecutor
+
+            self._pool = ThreadPoolExecutor(1, thread_name_prefix="livedance-choreo")
         if self.fixed_style is not None:
             self._set_style(self.fixed_style, 1.0)
 
@@ -265,14 +276,35 @@ class LiveEngine:
                                           self.seed)
         self.choreo.reset(start)
 
+    def close(self) -> None:
+        """Stop the worker thread (``threaded``)."""
+        if self._pool is not None:
+            self._wait()
+            self._pool.shutdown(wait=True)
+            self._pool = None
+
+    def _decide(self, X: np.ndarray, beats: np.ndarray) -> None:
+        """Commit the figures the data allow and generate their motion."""
+        for seg in self.choreo.step(X, beats, None, final=False):
+            self.motion.push(seg.label, seg.start_beat, seg.n_beats)
+            self.state.figures.append(seg)
+
+    def _wait(self) -> None:
+        if self._job is not None:
+            job, self._job = self._job, None
+            job.result()  # re-raises a worker error here
+
     def _advance(self, final: bool) -> list[LiveFrame]:
         self._maybe_style()
         self._maybe_start()
         if self.choreo is not None:
-            beats = np.asarray(self.beats)
-            for seg in self.choreo.step(self.X, beats, None, final=False):
-                self.motion.push(seg.label, seg.start_beat, seg.n_beats)
-                self.state.figures.append(seg)
+            if self.threaded and not final:
+                if self._job is None or self._job.done():
+                    self._wait()
+                    self._job = self._pool.submit(self._decide, self.X, np.asarray(self.beats))
+            else:
+                self._wait()
+                self._decide(self.X, np.asarray(self.beats))
             if final:
                 self.motion.finish()
         t_out = self.time - (0.0 if final else self.read_ahead)
@@ -340,10 +372,16 @@ class LiveEngine:
         lift = np.zeros(n)
         labels = np.full(n, "", dtype=object)
         ms = self.motion
-        if len(ms.grid_):
+        if self._job is not None and self.choreo is not None and np.isfinite(clock).any() \
+                and np.nanmax(clock) > ms.readable_beat and np.nanmax(clock) >= self.start_beat:
+            # a frame needs motion the worker has not delivered: wait, and decide what the
+            # data allow now (what the synchronous engine has done by this block)
+            self._wait()
+            self._decide(self.X, np.asarray(self.beats))
+        if len(ms.euler_):
             on = np.isfinite(clock) & (clock >= ms.start_beat_)
             if on.any():
-                a, li, lab = ms.frames(np.minimum(clock[on], ms.ready_beat))
+                a, li, lab = ms.frames(np.minimum(clock[on], ms.readable_beat))
                 angles[on], lift[on], labels[on] = a, li, lab
         angles = self.planter.step(angles, lift)
         out = []

@@ -96,8 +96,15 @@ class MotionStream:
 
     @property
     def ready_beat(self) -> float:
-        """Beat index up to which :attr:`grid_` is final."""
-        return (self.g0_ + len(self.grid_)) / FRAMES_PER_BEAT
+        """Beat index up to which the grid is final (and readable by :meth:`frames`)."""
+        return (self.g0_ + len(self.euler_)) / FRAMES_PER_BEAT
+
+    @property
+    def readable_beat(self) -> float:
+        """Beat index up to which :meth:`frames` reads final frames only (the spline needs two
+        grid frames beyond the one it reads, except at the end of a finished stream)."""
+        n = len(self.euler_)
+        return (self.g0_ + (n if self._finished else max(n - 2, 0))) / FRAMES_PER_BEAT
 
     @property
     def pushed_beat(self) -> float | None:
@@ -128,9 +135,10 @@ class MotionStream:
         else:
             extra = self._thesis_raw(sp, comp)
         self._figs.append((sp, comp, extra))
-        self.spans_.append((label, g0, n))
-        self.lifts_.append(FootPlanter.lift_of(self.gen.skeleton,
-                                               from_model(comp, self.gen.skeleton)))
+        # new lists, not appends: a reader in another thread sees the old or the new one
+        self.spans_ = self.spans_ + [(label, g0, n)]
+        self.lifts_ = self.lifts_ + [FootPlanter.lift_of(self.gen.skeleton,
+                                                         from_model(comp, self.gen.skeleton))]
         return self._emit(self._next_g - self.tail)
 
     def finish(self) -> np.ndarray:
@@ -153,14 +161,19 @@ class MotionStream:
         ``angles (n, n_dof)``, root ``lift (n,)`` for :class:`FootPlanter` (the figure's
         :meth:`FootPlanter.lift_of`, ramped from the previous figure's over half a beat) and
         the figure ``labels (n,)``.  A cubic B-spline over the grid's pose frames (continuous
-        Euler angles, converted once per final chunk)."""
-        G = len(self.grid_)
+        Euler angles, converted once per final chunk).
+
+        Safe to call from another thread than :meth:`push`: it reads one consistent state
+        (arrays and lists are replaced, never changed in place, by the writer)."""
+        E, spans, lifts = self.euler_, self.spans_, self.lifts_  # read once
+        G = len(E)
         if G == 0:
             raise ValueError("no final grid frames yet")
+        nfig = min(len(spans), len(lifts))
+        spans, lifts = spans[:nfig], np.asarray(lifts[:nfig])
         gpos = np.clip(np.asarray(beat, dtype=float) * FRAMES_PER_BEAT - self.g0_, 0, G - 1)
         i = np.minimum(np.floor(gpos).astype(int), G - 1)
         t = (gpos - i)[:, None]
-        E = self.euler_
         p0, p1 = E[np.maximum(i - 1, 0)], E[i]
         p2, p3 = E[np.minimum(i + 1, G - 1)], E[np.minimum(i + 2, G - 1)]
         # uniform cubic B-spline through the grid's control points: C2 (continuous
@@ -169,13 +182,12 @@ class MotionStream:
         u = 1.0 - t
         angles = (u ** 3 * p0 + (3 * t ** 3 - 6 * t ** 2 + 4) * p1
                   + (-3 * t ** 3 + 3 * t ** 2 + 3 * t + 1) * p2 + t ** 3 * p3) / 6.0
-        starts = np.array([g for _, g, _ in self.spans_]) - self.g0_
+        starts = np.array([g for _, g, _ in spans]) - self.g0_
         k = np.clip(np.searchsorted(starts, gpos, side="right") - 1, 0, len(starts) - 1)
-        lifts = np.asarray(self.lifts_)
         prev = lifts[np.maximum(k - 1, 0)]
         ramp = np.clip((gpos - starts[k]) / (FRAMES_PER_BEAT / 2), 0.0, 1.0)
         lift = prev + (lifts[k] - prev) * ramp
-        labels = np.array([lab for lab, _, _ in self.spans_])[k]
+        labels = np.array([lab for lab, _, _ in spans])[k]
         return angles, lift, labels
 
     # ------------------------------------------------------------------------------------
@@ -203,6 +215,7 @@ class MotionStream:
         from livedance.motion.features import from_model
 
         ref = self.euler_[-1] if len(self.euler_) else None
+        # published last: readers (frames, ready_beat) go by euler_
         self.euler_ = np.concatenate([self.euler_, from_model(out, self.gen.skeleton, ref)])
         # keep the figures still needed: unfinished ones and the last finished (context)
         while len(self._figs) > 1 and self._figs[1][0].g0 + self._figs[1][0].n <= upto:

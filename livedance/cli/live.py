@@ -1,0 +1,135 @@
+"""``livedance live``: dance to the room's music (or a file played as live) in real time."""
+
+from __future__ import annotations
+
+from livedance.cli import add_command
+
+
+def register(sub):
+    from livedance.learn.decode import SCENARIOS
+
+    p = add_command(
+        sub,
+        "live",
+        help="dance live to a sound card input (or a file played as live), streaming the pose",
+        example="livedance live --device pulse --osc 127.0.0.1:9000 --window",
+        description=(
+            "The streaming engine: audio blocks from the sound card (PortAudio; --device, see "
+            "'livedance devices') or from SONG played as if live go through the online beat "
+            "tracker, the features and the style classifier (first 8 s; or --style); each "
+            "figure is decided a few beats before it starts, its motion generated on the "
+            "beat grid and read on the dance clock, and every output frame goes to the sinks "
+            "(--osc, --vmc, --bvh, --window, as 'livedance play').  With SONG the song is "
+            "heard through the sound card (unless --no-audio) and the analysis reads "
+            "--read-ahead seconds ahead of it.  Ctrl-C stops cleanly."
+        ),
+    )
+    p.add_argument("song", nargs="?", help="audio file played as live (default: live input)")
+    p.add_argument("--device", help="audio input device (index or part of its name)")
+    p.add_argument("--output-device", help="audio output device for SONG")
+    p.add_argument("--model", help="model file (default: models/default.ldm)")
+    p.add_argument("--style", help="dance this style code (C, R, T) instead of classifying")
+    p.add_argument("--scenario", choices=SCENARIOS, default="best", help="synthesis scenario")
+    p.add_argument("--seed", type=int, default=0, help="random seed (figures and variation)")
+    p.add_argument("--method", choices=["mlpg", "thesis"], default="mlpg",
+                   help="motion generation: MLPG (default) or the thesis' sampler")
+    p.add_argument("--variation", type=float, default=0.5, help="random variation (0.5)")
+    p.add_argument("--read-ahead", type=float,
+                   help="seconds the analysis runs ahead of the output (SONG only; 4)")
+    p.add_argument("--osc", action="append", metavar="HOST:PORT", default=[],
+                   help="send OSC bundles to HOST:PORT (repeatable)")
+    p.add_argument("--osc-prefix", default="/livedance", help="OSC address prefix (/livedance)")
+    p.add_argument("--vmc", action="append", metavar="HOST[:PORT]", default=[],
+                   help="send the VMC protocol to HOST:PORT (port 39539 if omitted; repeatable)")
+    p.add_argument("--bvh", help="record the motion as BVH")
+    p.add_argument("--force", action="store_true", help="overwrite the BVH file")
+    p.add_argument("--window", action="store_true", help="show the mannequin in a window")
+    p.add_argument("--no-audio", action="store_true", help="SONG: do not play it (wall clock)")
+    p.add_argument("--duration", type=float, help="stop after this many seconds")
+    p.add_argument("--fps", type=float, default=60.0, help="output frame rate (60)")
+    p.add_argument("--block", type=int, default=512, help="audio block size in samples (512)")
+    p.set_defaults(func=run)
+    return p
+
+
+def run(args) -> int:
+    import numpy as np
+
+    from livedance.cli.classify import load
+    from livedance.cli.play import OSC_HINT, _make_sinks, parse_sinks
+    from livedance.errors import LivedanceError
+    from livedance.live.engine import SR, LiveEngine
+    from livedance.live.source import EngineSource
+    from livedance.sinks.osc import check_prefix
+    from livedance.sinks.player import AudioClock, Player, WallClock
+
+    if args.duration is not None and args.duration <= 0:
+        raise LivedanceError("--duration must be > 0")
+    if not 10 <= args.fps <= 240:
+        raise LivedanceError("--fps must be between 10 and 240")
+    if args.variation < 0:
+        raise LivedanceError("--variation must be >= 0")
+    if not 64 <= args.block <= 16384:
+        raise LivedanceError("--block must be between 64 and 16384 samples")
+    if args.read_ahead is not None and (args.read_ahead < 0 or not args.song):
+        raise LivedanceError("--read-ahead must be >= 0 and needs SONG (a room cannot be "
+                             "heard ahead)")
+    osc, vmc = parse_sinks(args)
+    prefix = check_prefix(args.osc_prefix)
+    model = load(args.model)
+    if model.dance is None:
+        raise LivedanceError(f"{args.model or 'the model'}: has no motion models (H^d)")
+    if args.style and args.style not in model.style.styles_:
+        raise LivedanceError(f"--style {args.style}: the model knows "
+                             f"{', '.join(model.style.styles_)}")
+    read_ahead = (4.0 if args.read_ahead is None else args.read_ahead) if args.song else 0.0
+    engine = LiveEngine(model, fps=args.fps, style=args.style, scenario=args.scenario,
+                        seed=args.seed, read_ahead=read_ahead, method=args.method,
+                        variation=args.variation, threaded=True)
+    sinks = _make_sinks(args, osc, vmc, prefix, engine.skeleton)
+    if args.song:
+        from livedance.audio.io import load_audio
+        from livedance.audio.live import ReplayAsLive
+
+        src = ReplayAsLive(args.song, SR, args.block, realtime=False)
+        blocks = src.blocks(duration=args.duration)
+        what = f"{args.song} (played as live, {read_ahead:g} s read-ahead)"
+        if args.no_audio:
+            clock = WallClock(0.0)
+        else:
+            dev = args.output_device
+            dev = int(dev) if dev and dev.isdigit() else dev
+            y, sr = load_audio(args.song, sr=None, duration=args.duration)
+            clock = AudioClock(y, sr, 0.0, device=dev)
+    else:
+        from livedance.audio.live import LiveInput
+
+        dev = int(args.device) if args.device and args.device.isdigit() else args.device
+        src = LiveInput(dev, SR, args.block)
+        src.start()
+        blocks = src.blocks(duration=args.duration)
+        what = f"live input {args.device or '(default)'}"
+        clock = WallClock(-2.0 * args.block / SR)  # frames are due once their audio is in
+    source = EngineSource(engine, blocks)
+    print(f"livedance live: {what} → {', '.join(s.describe() for s in sinks) or 'no sink'}; "
+          f"style {args.style or 'from the first 8 s'}, {args.fps:g} fps", flush=True)
+    if osc:
+        print("OSC: " + OSC_HINT.format(p=prefix, n=engine.skeleton.n_dof), flush=True)
+    try:
+        source.frame(0)  # prime: the first analysis burst (read-ahead) before the clock runs
+        st = Player(source, sinks, clock).run()
+    finally:
+        src.stop()
+        engine.close()
+    figs = engine.state.figures
+    bpm = 60.0 / np.median(np.diff(engine.beats[-16:])) if len(engine.beats) > 2 else float("nan")
+    how = {"end": "", "interrupted": " (interrupted)", "sink": "", "audio": " (audio ended)",
+           "stop": " (stopped)"}[st.stopped]
+    print(f"danced {engine.time:.1f} s{how}: style {engine.style or '-'}, {bpm:.0f} BPM, "
+          f"{len(engine.beats)} beats, {len(figs)} figures ("
+          + " ".join(g.label for g in figs[:12]) + (" …" if len(figs) > 12 else "")
+          + f"); {st.sent} frames sent, {st.dropped} dropped")
+    for s in sinks:
+        if getattr(s, "every_frame", False):
+            print(f"{s.path}: {s.frames} frames at {args.fps:g} fps")
+    return 0

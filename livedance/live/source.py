@@ -1,0 +1,76 @@
+"""The live engine as a :class:`~livedance.sinks.player.FrameSource` for the player.
+
+:class:`EngineSource` pulls audio blocks from a source (a
+:class:`~livedance.audio.live.LiveInput` or :class:`~livedance.audio.live.ReplayAsLive`) into a
+:class:`~livedance.live.engine.LiveEngine` until the frame the player asks for exists, and
+turns the engine's :class:`~livedance.live.engine.LiveFrame` into the sinks'
+:class:`~livedance.sinks.base.Frame` (forward kinematics once per batch of new frames).
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from collections.abc import Iterator
+
+import numpy as np
+
+from livedance.live.engine import LiveEngine, LiveFrame
+from livedance.sinks.base import Frame, StopPlayback
+
+
+class EngineSource:
+    """Frames of ``engine`` fed from ``blocks`` (an iterator of mono blocks at the engine's
+    rate).  ``n_frames`` is ``None`` (the end is not known in advance): when the blocks run
+    out the remaining frames are served and then :class:`StopPlayback` ends the player.
+    ``keep``: frames kept for the player's catch-up (older ones are dropped)."""
+
+    def __init__(self, engine: LiveEngine, blocks: Iterator[np.ndarray], keep: int = 600):
+        self.engine, self.blocks = engine, iter(blocks)
+        self.fps, self.t0, self.n_frames = engine.fps, 0.0, None
+        self.skeleton = engine.skeleton
+        self._frames: deque[Frame] = deque(maxlen=keep)
+        self._next = 0  # index of the next frame the engine will produce
+        self._done = False
+        self.live_frames = 0
+
+    def _convert(self, lf: list[LiveFrame]) -> None:
+        if not lf:
+            return
+        sk = self.skeleton
+        A = np.array([f.angles for f in lf])
+        root, local = sk.split(A)
+        pos, world = sk.fk_matrices(root, local, return_rotations=True)
+        meter = self.engine.meter
+        for k, f in enumerate(lf):
+            i = self._next
+            beat = f.beat if np.isfinite(f.beat) else -1.0
+            bib = f.beat_in_bar or 1
+            phase = ((bib - 1) + (beat - np.floor(beat) if beat >= 0 else 0.0)) / meter
+            bt = self._beat_time(beat)
+            self._frames.append(Frame(i, f.time, f.angles, pos[k], world[k], local[k],
+                                      f.figure, float(beat), int(bib), float(phase), meter,
+                                      float(f.bpm) if np.isfinite(f.bpm) else 0.0, bt,
+                                      f.style, self.fps))
+            self._next += 1
+        self.live_frames += len(lf)
+
+    def _beat_time(self, beat: float) -> float:
+        b = self.engine.beats
+        k = int(np.floor(beat))
+        return float(b[k]) if 0 <= k < len(b) else float("nan")
+
+    def frame(self, i: int) -> Frame:
+        while self._next <= i:
+            if self._done:
+                raise StopPlayback("the audio has ended")
+            try:
+                block = next(self.blocks)
+            except StopIteration:
+                self._done = True
+                self._convert(self.engine.finish())
+                continue
+            self._convert(self.engine.process_online(block))
+        first = self._next - len(self._frames)
+        if i < first:
+            raise IndexError(f"frame {i} is no longer kept (oldest {first})")
+        return self._frames[i - first]

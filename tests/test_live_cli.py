@@ -1,0 +1,114 @@
+"""``livedance live`` end to end: a file played as live, and a real PulseAudio input."""
+
+from __future__ import annotations
+
+import re
+import socket
+import subprocess
+import threading
+
+import numpy as np
+import pytest
+
+from livedance.audio.io import write_audio
+from livedance.audio.synth import make_tune
+from livedance.cli import main
+
+
+def _shipped():
+    from livedance.learn.modelfile import default_model_path
+
+    if not default_model_path().exists():
+        pytest.skip(f"no shipped model at {default_model_path()}")
+
+
+def _osc_listener():
+    """A UDP socket on a free port and a thread collecting the OSC addresses it receives."""
+    from pythonosc.osc_bundle import OscBundle
+    from pythonosc.osc_message import OscMessage
+
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    sock.bind(("127.0.0.1", 0))
+    sock.settimeout(0.2)
+    got: list[tuple[str, list]] = []
+    stop = threading.Event()
+
+    def walk(item):
+        if isinstance(item, OscBundle):
+            for x in item:
+                walk(x)
+        else:
+            got.append((item.address, list(item.params)))
+
+    def loop():
+        while not stop.is_set():
+            try:
+                data = sock.recv(65536)
+            except OSError:
+                continue
+            walk(OscBundle(data) if OscBundle.dgram_is_bundle(data) else OscMessage(data))
+
+    th = threading.Thread(target=loop, daemon=True)
+    th.start()
+    return sock, got, stop, th
+
+
+def test_live_song_streams_the_dance_over_osc_and_bvh(tmp_path, capsys):
+    _shipped()
+    tune = make_tune(bpm=150, meter=4, bars=6, sr=22050, seed=4)
+    write_audio(tmp_path / "t.wav", tune.y, tune.sr)
+    sock, got, stop, th = _osc_listener()
+    port = sock.getsockname()[1]
+    try:
+        rc = main(["live", str(tmp_path / "t.wav"), "--no-audio", "--style", "C", "--fps", "30",
+                   "--osc", f"127.0.0.1:{port}", "--bvh", str(tmp_path / "t.bvh")])
+    finally:
+        stop.set()
+        th.join(2)
+        sock.close()
+    out = capsys.readouterr().out
+    assert rc == 0, out
+    m = re.search(r"(\d+) figures", out.splitlines()[-2])
+    assert m and int(m.group(1)) >= 2, out
+    n_bvh = int(re.search(r"Frames:\s*(\d+)", (tmp_path / "t.bvh").read_text()).group(1))
+    dur = len(tune.y) / tune.sr
+    assert abs(n_bvh - dur * 30) <= 2
+    addrs = [a for a, _ in got]
+    assert addrs.count("/livedance/pose") >= 0.8 * n_bvh
+    figs = [p[0] for a, p in got if a == "/livedance/figure"]
+    assert figs and all(f.startswith("C-") or f == "" for f in figs)
+    beats = [p for a, p in got if a == "/livedance/beat"]
+    assert len(beats) >= 0.7 * (dur - 4) * 150 / 60
+
+
+def test_live_errors_are_one_line(tmp_path, capsys):
+    for argv, msg in ((["live", "--read-ahead", "2"], "needs SONG"),
+                      (["live", str(tmp_path / "nope.wav")], "no such file"),
+                      (["live", "--style", "Q", "--duration", "1"], "--style Q"),
+                      (["live", "--osc", "nohost"], "--osc")):
+        rc = main(argv)
+        err = capsys.readouterr().err
+        assert rc == 2 and err.count("\n") == 1 and msg in err, (argv, err)
+
+
+def test_live_input_from_a_real_pulseaudio_source(tmp_path, null_sink, capsys):
+    """The room's music: a tune played into a PulseAudio null sink, captured from its
+    monitor through PortAudio, tracked and danced to."""
+    _shipped()
+    tune = make_tune(bpm=120, meter=4, bars=6, sr=44100, seed=5)
+    write_audio(tmp_path / "room.wav", tune.y, tune.sr)
+    player = subprocess.Popen(["paplay", f"--device={null_sink}", str(tmp_path / "room.wav")])
+    try:
+        rc = main(["live", "--device", "pulse", "--style", "C", "--duration", "10",
+                   "--fps", "30", "--bvh", str(tmp_path / "room.bvh")])
+    finally:
+        player.wait(timeout=20)
+    out = capsys.readouterr().out
+    assert rc == 0, out
+    summary = out.splitlines()[-2]
+    beats = int(re.search(r"(\d+) beats", summary).group(1))
+    bpm = float(re.search(r"(\d+) BPM", summary).group(1))
+    assert beats >= 10 and abs(bpm - 120) < 6, summary
+    n = int(re.search(r"Frames:\s*(\d+)", (tmp_path / "room.bvh").read_text()).group(1))
+    assert 8 * 30 <= n <= 11 * 30
+    assert np.isfinite(bpm)
