@@ -49,3 +49,16 @@ def null_sink():
     if prev.returncode == 0 and prev.stdout.strip():
         subprocess.run(["pactl", "set-default-source", prev.stdout.strip()])
     subprocess.run(["pactl", "unload-module", module])
+
+
+@pytest.fixture(scope="session")
+def trained():
+    """A model trained on synthetic songs whose music tells the figures, and held-out songs
+    (``livedance.learn.synthetic``): ``(model, test_songs)``."""
+    from livedance.learn.model import train_model
+    from livedance.learn.synthetic import synthetic_songs
+
+    songs = synthetic_songs(n_songs=5, n_figures=4, figures_per_song=12, seed=0)
+    train = [s for s in songs if not s.perf.id.endswith("4")]
+    test = [s for s in songs if s.perf.id.endswith("4")]
+    return train_model(train), test

@@ -116,14 +116,6 @@ def test_dance_figure_states_from_saturation_and_generation():
     assert mt.shape == (20, 1) and np.allclose(mt[:, 0], np.linspace(0, 1, 20))
 
 
-@pytest.fixture(scope="module")
-def trained():
-    songs = synthetic_songs(n_songs=5, n_figures=4, figures_per_song=12, seed=0)
-    train = [s for s in songs if not s.perf.id.endswith("4")]
-    test = [s for s in songs if s.perf.id.endswith("4")]
-    return train_model(train), test
-
-
 def test_models_learn_figures_and_style_from_music(trained):
     model, test = trained
     for s in test:

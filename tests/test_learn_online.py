@@ -6,17 +6,8 @@ import numpy as np
 import pytest
 
 from livedance.learn.decode import SCENARIOS
-from livedance.learn.model import train_model
 from livedance.learn.online import OnlineChoreographer
 from livedance.learn.synthetic import synthetic_songs
-
-
-@pytest.fixture(scope="module")
-def trained():
-    songs = synthetic_songs(n_songs=5, n_figures=4, figures_per_song=12, seed=0)
-    train = [s for s in songs if not s.perf.id.endswith("4")]
-    test = [s for s in songs if s.perf.id.endswith("4")]
-    return train_model(train), test
 
 
 def _tuples(segs):

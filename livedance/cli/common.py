@@ -44,3 +44,16 @@ def save_figure(fig, path) -> None:
     import matplotlib.pyplot as plt
 
     plt.close(fig)
+
+
+def add_sink_arguments(p, bvh_help: str = "record the motion as BVH") -> None:
+    """The streaming sinks' options shared by ``play`` and ``live``: ``--osc`` (repeatable),
+    ``--osc-prefix``, ``--vmc`` (repeatable), ``--bvh``, ``--force``, ``--window``."""
+    p.add_argument("--osc", action="append", metavar="HOST:PORT", default=[],
+                   help="send OSC bundles to HOST:PORT (repeatable)")
+    p.add_argument("--osc-prefix", default="/livedance", help="OSC address prefix (/livedance)")
+    p.add_argument("--vmc", action="append", metavar="HOST[:PORT]", default=[],
+                   help="send the VMC protocol to HOST:PORT (port 39539 if omitted; repeatable)")
+    p.add_argument("--bvh", help=bvh_help)
+    p.add_argument("--force", action="store_true", help="overwrite the BVH file")
+    p.add_argument("--window", action="store_true", help="show the mannequin in a window")

@@ -6,6 +6,7 @@ from livedance.cli import add_command
 
 
 def register(sub):
+    from livedance.cli.common import add_sink_arguments
     from livedance.learn.decode import SCENARIOS
 
     p = add_command(
@@ -36,14 +37,7 @@ def register(sub):
     p.add_argument("--variation", type=float, default=0.5, help="random variation (0.5)")
     p.add_argument("--read-ahead", type=float,
                    help="seconds the analysis runs ahead of the output (SONG only; 4)")
-    p.add_argument("--osc", action="append", metavar="HOST:PORT", default=[],
-                   help="send OSC bundles to HOST:PORT (repeatable)")
-    p.add_argument("--osc-prefix", default="/livedance", help="OSC address prefix (/livedance)")
-    p.add_argument("--vmc", action="append", metavar="HOST[:PORT]", default=[],
-                   help="send the VMC protocol to HOST:PORT (port 39539 if omitted; repeatable)")
-    p.add_argument("--bvh", help="record the motion as BVH")
-    p.add_argument("--force", action="store_true", help="overwrite the BVH file")
-    p.add_argument("--window", action="store_true", help="show the mannequin in a window")
+    add_sink_arguments(p)
     p.add_argument("--no-audio", action="store_true", help="SONG: do not play it (wall clock)")
     p.add_argument("--duration", type=float, help="stop after this many seconds")
     p.add_argument("--fps", type=float, default=60.0, help="output frame rate (60)")
