@@ -6,7 +6,8 @@ A synthetic dance on the canonical skeleton (smooth random poses, figures and be
 frame by frame through each stage.  Printed per stage: CPU time per frame (µs, best of
 ``--repeat``, one core: BLAS threads are off), its ratio to the baseline — ``Skeleton.fk`` of a
 single frame, measured in the same run — and the fraction of one core the stage needs at
-60 fps.  Stages: the frame source (block-vectorised FK + the Frame), OSC bundle packing
+60 fps.  Stages: the frame source (block-vectorised FK + the Frame), a frame built from one
+pose at a time (what a live source does: :func:`~livedance.sinks.frames.fast_fk`), OSC packing
 (template) and packing + UDP send to 127.0.0.1, the same bundle built with python-osc's
 builders (what the template replaces; same quaternion code), VMC packing and sending, BVH
 recording to a temp file.
@@ -108,6 +109,12 @@ def main() -> None:
         src.frame(i)
 
     rows.append(("frame source (block FK + Frame)", per_frame(source_frames, n, args.repeat)))
+    from livedance.sinks.frames import FrameBuilder
+
+    fb = FrameBuilder(sk, 60.0)
+    rows.append(("FrameBuilder (one pose: fast FK + Frame)",
+                 per_frame(lambda i: fb.build(i, i / 60.0, m.angles[i], "C-1", i / 30.0, 1,
+                                              120.0, "C"), n, args.repeat)))
     rows.append(("OSC pack (template)", per_frame(lambda i: osc.pack(frames[i]), n,
                                                   args.repeat)))
     rows.append(("OSC pack + UDP send", per_frame(lambda i: osc.send(frames[i]), n,
@@ -132,9 +139,9 @@ def main() -> None:
     print(f"{n} frames, canonical skeleton ({sk.n_joints} joints, {sk.n_dof} channels); "
           f"OSC bundle {len(osc.pack(frames[1]))} B, VMC bundle {len(vmc.pack(frames[1]))} B")
     print(f"baseline: Skeleton.fk of one frame = {base * 1e6:.1f} µs")
-    print(f"{'stage':40s} {'µs/frame':>9s} {'× FK':>7s} {'core @60fps':>12s}")
+    print(f"{'stage':42s} {'µs/frame':>9s} {'× FK':>7s} {'core @60fps':>12s}")
     for name, t in rows:
-        print(f"{name:40s} {t * 1e6:9.1f} {t / base:7.2f} {t * 60:11.2%}")
+        print(f"{name:42s} {t * 1e6:9.1f} {t / base:7.2f} {t * 60:11.2%}")
     osc.close()
     vmc.close()
 

@@ -371,3 +371,30 @@ def test_audio_clock_without_portaudio_gives_the_install_hint(monkeypatch):
     with pytest.raises(LivedanceError, match="libportaudio2.*--no-audio") as ei:
         AudioClock(np.zeros(100, np.float32), 22050).start()
     assert "\n" not in str(ei.value)
+
+
+def test_fast_fk_equals_skeleton_fk_and_frame_builder_equals_motion_source():
+    from livedance.sinks.frames import FrameBuilder, fast_fk
+
+    sk = canonical_skeleton()
+    a = np.random.default_rng(4).uniform(-3.0, 3.0, (40, sk.n_dof))
+    pos, world, local = fast_fk(sk, a)
+    P, W = sk.fk(a, return_rotations=True)
+    np.testing.assert_allclose(pos, P, atol=1e-12)
+    np.testing.assert_allclose(world, W, atol=1e-12)
+    np.testing.assert_allclose(local, sk.split(a)[1], atol=1e-12)
+    one = fast_fk(sk, a[7])
+    np.testing.assert_allclose(one[0][0], P[7], atol=1e-12)
+    # a live source building frames one at a time gives the frames of the offline source
+    src, m, sk = _motion()
+    fb = FrameBuilder(sk, FPS, meter=4)
+    for i in (0, 29, 30, 77, 149):
+        ref = src.frame(i)
+        f = fb.build(i, ref.time_s, m.angles[i], ref.label, ref.beat, ref.beat_in_bar,
+                     ref.bpm, ref.style)
+        for name in ("positions", "rotations", "local", "angles"):
+            np.testing.assert_allclose(getattr(f, name), getattr(ref, name), atol=1e-12)
+        assert (f.index, f.label, f.beat_in_bar, f.meter, f.style) == \
+            (ref.index, ref.label, ref.beat_in_bar, ref.meter, ref.style)
+        assert f.beat_time == pytest.approx(ref.beat_time, abs=1e-9)
+        assert f.bar_phase == pytest.approx(ref.bar_phase, abs=1e-9)

@@ -82,10 +82,10 @@ class MotionSource:
 
     def _block(self, b: int) -> tuple:
         if self._cache is None or self._cache[0] != b:
-            a = self.angles[b * self.block:(b + 1) * self.block]
-            root, local = self.skeleton.split(a)
-            pos, world = self.skeleton.fk_matrices(root, local, return_rotations=True)
-            self._cache = (b, (pos, world, local))
+            from livedance.sinks.frames import fast_fk
+
+            self._cache = (b, fast_fk(self.skeleton, self.angles[b * self.block:
+                                                                 (b + 1) * self.block]))
         return self._cache[1]
 
     def frame(self, i: int) -> Frame:
