@@ -398,3 +398,50 @@ def test_fast_fk_equals_skeleton_fk_and_frame_builder_equals_motion_source():
             (ref.index, ref.label, ref.beat_in_bar, ref.meter, ref.style)
         assert f.beat_time == pytest.approx(ref.beat_time, abs=1e-9)
         assert f.bar_phase == pytest.approx(ref.bar_phase, abs=1e-9)
+
+
+def _producer(stream, src, m, lag):
+    """A live producer: builds each frame from its pose when the wall clock reaches its time
+    plus ``lag`` s (negative: ahead), pushes it, closes the stream at the end."""
+    import threading
+
+    from livedance.sinks.frames import FrameBuilder
+
+    def run():
+        fb = FrameBuilder(src.skeleton, FPS, meter=4)
+        w0 = time.perf_counter()
+        for i in range(len(m.angles)):
+            wait = w0 + i / FPS + lag - time.perf_counter()
+            if wait > 0:
+                time.sleep(wait)
+            ref = src.frame(i)
+            stream.put(fb.build(i, ref.time_s, m.angles[i], ref.label, ref.beat,
+                                ref.beat_in_bar, ref.bpm, ref.style))
+        stream.close()
+
+    th = threading.Thread(target=run, daemon=True)
+    th.start()
+    return th
+
+
+@pytest.mark.parametrize("lag", [-0.03, 0.08])
+def test_a_live_stream_source_feeds_the_player_and_recorder(tmp_path, lag):
+    from livedance.motion.bvh import read_bvh
+    from livedance.sinks.bvhstream import BvhRecorder
+    from livedance.sinks.player import StreamSource, WallClock
+
+    src, m, sk = _motion(n=60, t0=0.0)
+    stream = StreamSource(sk, FPS, t0=0.0)
+    th = _producer(stream, src, m, lag)
+    sink, rec = Collect(), BvhRecorder(tmp_path / "live.bvh", sk, FPS)
+    st = Player(stream, [sink, rec], WallClock(0.0)).run()
+    th.join(5)
+    assert st.stopped == "end" and stream.n_frames == 60
+    idx = [i for i, _ in sink.got]
+    assert idx == sorted(idx) and idx[-1] == 59 and rec.frames == 60
+    if lag < 0:  # the producer keeps ahead: every frame on time, none held
+        assert stream.held == 0 and len(idx) >= 55
+        np.testing.assert_allclose(read_bvh(tmp_path / "live.bvh").angles, m.angles,
+                                   atol=2e-5)
+    else:  # a late producer: its frames go out as they come (late), in order, none lost
+        assert stream.held > 0 and len(idx) >= 55 and st.max_late > 0.05

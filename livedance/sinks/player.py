@@ -2,8 +2,9 @@
 the sinks.
 
 The source gives the frame of any output index (:class:`MotionSource` wraps a whole offline
-:class:`~livedance.motion.synthesize.Motion`; the live engine will give frames generated as the
-music comes in, through the same two members ``frame(i)`` and ``n_frames``).  The player asks
+:class:`~livedance.motion.synthesize.Motion`; :class:`StreamSource` takes frames pushed by a
+live producer thread — the live engine, with :class:`~livedance.sinks.frames.FrameBuilder` —
+through the same two members ``frame(i)`` and ``n_frames``).  The player asks
 its clock what song time it is — :class:`AudioClock` follows the sound card's playback
 position (the sample being heard now), :class:`WallClock` the monotonic wall clock — and sends
 the frame due at that time to every sink.  When the machine is late it skips to the due frame
@@ -35,6 +36,11 @@ class FrameSource(Protocol):
     skeleton: object
 
     def frame(self, i: int) -> Frame: ...
+
+
+# A source may return a frame with a smaller index than asked for when it has not produced
+# the one asked for yet (a live producer behind the clock, :class:`StreamSource`): the player
+# then sends the frames as they come instead of skipping ahead.
 
 
 class MotionSource:
@@ -104,6 +110,65 @@ class MotionSource:
 
     def __iter__(self):
         return (self.frame(i) for i in range(len(self.angles)))
+
+
+class StreamSource:
+    """Frames pushed by a producer (the live engine, in its own thread) for a :class:`Player`.
+
+    The producer calls :meth:`put` with consecutive frames (index 0, 1, …; song time
+    ``t0 + index / fps``) and :meth:`close` at the end, which fixes :attr:`n_frames`.
+    :meth:`frame` waits up to ``wait`` s for a frame not produced yet; if it still is not there
+    the newest frame is returned instead (counted in :attr:`held`): the player then sends
+    frames as they come, late, rather than stalling on one.  The last ``keep`` frames are kept
+    for recorders catching up (older requests get the oldest kept).
+    """
+
+    def __init__(self, skeleton, fps: float, t0: float = 0.0, keep: int = 600,
+                 wait: float = 0.005):
+        from collections import deque
+
+        self.skeleton, self.fps, self.t0 = skeleton, float(fps), float(t0)
+        self.n_frames: int | None = None
+        self.wait, self.held = float(wait), 0
+        self._frames: deque = deque(maxlen=int(keep))
+        self._next = 0
+        self._cond = threading.Condition()
+
+    def put(self, frame: Frame) -> None:
+        with self._cond:
+            if self.n_frames is not None:
+                raise ValueError("put() after close()")
+            if frame.index != self._next:
+                raise ValueError(f"frames must be consecutive: expected {self._next}, "
+                                 f"got {frame.index}")
+            self._frames.append(frame)
+            self._next += 1
+            self._cond.notify_all()
+
+    def close(self) -> None:
+        with self._cond:
+            self.n_frames = self._next
+            self._cond.notify_all()
+
+    @property
+    def produced(self) -> int:
+        return self._next
+
+    def frame(self, i: int) -> Frame:
+        with self._cond:
+            deadline = time.perf_counter() + self.wait
+            while i >= self._next and self.n_frames is None:
+                left = deadline - time.perf_counter()
+                if left <= 0 and self._frames:
+                    break
+                self._cond.wait(left if left > 0 else self.wait)
+            if not self._frames:
+                raise IndexError("the stream ended without a frame")
+            if i >= self._next:
+                self.held += self.n_frames is None
+                return self._frames[-1]
+            first = self._frames[0].index
+            return self._frames[max(0, i - first)]
 
 
 # --------------------------------------------------------------------------------------------
@@ -271,7 +336,7 @@ class Player:
             ) -> PlayStats:
         src, st = self.source, PlayStats()
         self.stats = st
-        fps, t0, n = float(src.fps), float(src.t0), src.n_frames
+        fps, t0 = float(src.fps), float(src.t0)
         every = [s for s in self.sinks if s.every_frame]
         w0 = time.perf_counter()
         with ExitStack() as stack:
@@ -281,7 +346,10 @@ class Player:
             stack.callback(self.clock.stop)
             nxt = 0
             try:
-                while n is None or nxt < n:
+                while True:
+                    n = src.n_frames  # a live source learns its length when it ends
+                    if n is not None and nxt >= n:
+                        break
                     if stop is not None and stop.is_set():
                         st.stopped = "stop"
                         break
@@ -298,13 +366,17 @@ class Player:
                         continue
                     if n is not None:
                         due = min(due, n - 1)
+                    f = src.frame(due)
+                    if f.index < due:  # a live source behind the clock: send what is new
+                        if f.index < nxt:
+                            continue  # nothing new yet (the source waited a little)
+                        due = f.index
                     for j in range(nxt, due):  # late: recorders catch up, the rest skip
                         if every:
-                            f = src.frame(j)
+                            fj = src.frame(j)
                             for s in every:
-                                s.send(f)
+                                s.send(fj)
                     st.dropped += due - nxt
-                    f = src.frame(due)
                     for s in self.sinks:
                         s.send(f)
                     st.max_late = max(st.max_late, t - (t0 + due / fps))
