@@ -371,3 +371,77 @@ def test_audio_clock_without_portaudio_gives_the_install_hint(monkeypatch):
     with pytest.raises(LivedanceError, match="libportaudio2.*--no-audio") as ei:
         AudioClock(np.zeros(100, np.float32), 22050).start()
     assert "\n" not in str(ei.value)
+
+
+def test_fast_fk_equals_skeleton_fk_and_frame_builder_equals_motion_source():
+    from livedance.sinks.frames import FrameBuilder, fast_fk
+
+    sk = canonical_skeleton()
+    a = np.random.default_rng(4).uniform(-3.0, 3.0, (40, sk.n_dof))
+    pos, world, local = fast_fk(sk, a)
+    P, W = sk.fk(a, return_rotations=True)
+    np.testing.assert_allclose(pos, P, atol=1e-12)
+    np.testing.assert_allclose(world, W, atol=1e-12)
+    np.testing.assert_allclose(local, sk.split(a)[1], atol=1e-12)
+    one = fast_fk(sk, a[7])
+    np.testing.assert_allclose(one[0][0], P[7], atol=1e-12)
+    # a live source building frames one at a time gives the frames of the offline source
+    src, m, sk = _motion()
+    fb = FrameBuilder(sk, FPS, meter=4)
+    for i in (0, 29, 30, 77, 149):
+        ref = src.frame(i)
+        f = fb.build(i, ref.time_s, m.angles[i], ref.label, ref.beat, ref.beat_in_bar,
+                     ref.bpm, ref.style)
+        for name in ("positions", "rotations", "local", "angles"):
+            np.testing.assert_allclose(getattr(f, name), getattr(ref, name), atol=1e-12)
+        assert (f.index, f.label, f.beat_in_bar, f.meter, f.style) == \
+            (ref.index, ref.label, ref.beat_in_bar, ref.meter, ref.style)
+        assert f.beat_time == pytest.approx(ref.beat_time, abs=1e-9)
+        assert f.bar_phase == pytest.approx(ref.bar_phase, abs=1e-9)
+
+
+def _producer(stream, src, m, lag):
+    """A live producer: builds each frame from its pose when the wall clock reaches its time
+    plus ``lag`` s (negative: ahead), pushes it, closes the stream at the end."""
+    import threading
+
+    from livedance.sinks.frames import FrameBuilder
+
+    def run():
+        fb = FrameBuilder(src.skeleton, FPS, meter=4)
+        w0 = time.perf_counter()
+        for i in range(len(m.angles)):
+            wait = w0 + i / FPS + lag - time.perf_counter()
+            if wait > 0:
+                time.sleep(wait)
+            ref = src.frame(i)
+            stream.put(fb.build(i, ref.time_s, m.angles[i], ref.label, ref.beat,
+                                ref.beat_in_bar, ref.bpm, ref.style))
+        stream.close()
+
+    th = threading.Thread(target=run, daemon=True)
+    th.start()
+    return th
+
+
+@pytest.mark.parametrize("lag", [-0.03, 0.08])
+def test_a_live_stream_source_feeds_the_player_and_recorder(tmp_path, lag):
+    from livedance.motion.bvh import read_bvh
+    from livedance.sinks.bvhstream import BvhRecorder
+    from livedance.sinks.player import StreamSource, WallClock
+
+    src, m, sk = _motion(n=60, t0=0.0)
+    stream = StreamSource(sk, FPS, t0=0.0)
+    th = _producer(stream, src, m, lag)
+    sink, rec = Collect(), BvhRecorder(tmp_path / "live.bvh", sk, FPS)
+    st = Player(stream, [sink, rec], WallClock(0.0)).run()
+    th.join(5)
+    assert st.stopped == "end" and stream.n_frames == 60
+    idx = [i for i, _ in sink.got]
+    assert idx == sorted(idx) and idx[-1] == 59 and rec.frames == 60
+    if lag < 0:  # the producer keeps ahead: every frame on time, none held
+        assert stream.held == 0 and len(idx) >= 55
+        np.testing.assert_allclose(read_bvh(tmp_path / "live.bvh").angles, m.angles,
+                                   atol=2e-5)
+    else:  # a late producer: its frames go out as they come (late), in order, none lost
+        assert stream.held > 0 and len(idx) >= 55 and st.max_late > 0.05
