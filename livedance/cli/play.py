@@ -10,6 +10,7 @@ OSC_HINT = ("{p}/frame i:index f:time f:beat f:bar_phase | {p}/pose {n}f | "
 
 
 def register(sub):
+    from livedance.cli.common import add_sink_arguments
     from livedance.learn.decode import SCENARIOS
 
     p = add_command(
@@ -36,14 +37,7 @@ def register(sub):
                    help="motion generation: MLPG (default) or the thesis' sampler")
     p.add_argument("--variation", type=float, default=0.5,
                    help="random variation of the figures (0 = the mean performance; 0.5)")
-    p.add_argument("--osc", action="append", metavar="HOST:PORT", default=[],
-                   help="send OSC bundles to HOST:PORT (repeatable)")
-    p.add_argument("--osc-prefix", default="/livedance", help="OSC address prefix (/livedance)")
-    p.add_argument("--vmc", action="append", metavar="HOST[:PORT]", default=[],
-                   help="send the VMC protocol to HOST:PORT (port 39539 if omitted; repeatable)")
-    p.add_argument("--bvh", help="record the played motion as BVH")
-    p.add_argument("--force", action="store_true", help="overwrite the BVH file")
-    p.add_argument("--window", action="store_true", help="show the mannequin in a window")
+    add_sink_arguments(p, "record the played motion as BVH")
     p.add_argument("--no-audio", action="store_true",
                    help="do not play the song; run on the wall clock")
     p.add_argument("--device", help="audio output device (index or part of its name)")

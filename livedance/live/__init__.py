@@ -1,17 +1,17 @@
-"""The live room: the streaming engine and its clock (not built yet).
+"""The live room: the streaming engine and its clock (``docs/live.md``).
 
-What it will connect, all of which already streams block by block:
+:class:`~livedance.live.engine.LiveEngine` connects, block by block:
 
 * a source — :class:`livedance.audio.live.LiveInput` (PortAudio) or
   :class:`livedance.audio.live.ReplayAsLive` (a file played as if live);
-* :class:`livedance.audio.beats.OnlineBeatTracker` — beats, bar lines, tempo, meter and the
-  predicted next beat/downbeat after every block;
-* :class:`livedance.audio.features.CSCC` / ``MFCC`` online forms — the measure features for H^m
-  and the style classifier;
-* the choreography decoded measure by measure with bounded lookahead (the lattice of
-  :mod:`livedance.learn.decode` restricted to the bars known so far);
-* :class:`livedance.motion.synthesize.MotionGenerator` — today it solves a whole choreography
-  jointly; its streaming form solves MLPG over the current figure plus one figure of lookahead
-  on the predicted beat grid and emits frames at the output clock;
-* sinks — :class:`livedance.sinks.avatar.AvatarWindow`, and OSC/VMC senders (to be written).
+* :class:`livedance.audio.beats.OnlineBeatTracker` — beats, bar lines, tempo and meter;
+* the online :class:`livedance.audio.features.CSCC` / ``MFCC`` — the measure features (pooled,
+  standardised causally) and the style classifier's window;
+* :class:`livedance.learn.online.OnlineChoreographer` — each figure decided a few beats before
+  it starts, on a window of the beat/bar lattice;
+* :class:`livedance.motion.stream.MotionStream` and ``FootPlanter`` — the figure's motion on
+  the beat grid, read on the dance clock, feet planted causally;
+
+and :class:`~livedance.live.source.EngineSource` hands its frames to the
+:class:`livedance.sinks.player.Player` and the sinks (OSC, VMC, BVH, window).
 """

@@ -16,6 +16,7 @@ import numpy as np
 
 from livedance.live.engine import LiveEngine, LiveFrame
 from livedance.sinks.base import Frame, StopPlayback
+from livedance.sinks.frames import FrameBuilder
 
 
 class EngineSource:
@@ -28,36 +29,21 @@ class EngineSource:
         self.engine, self.blocks = engine, iter(blocks)
         self.fps, self.t0, self.n_frames = engine.fps, 0.0, None
         self.skeleton = engine.skeleton
+        self.builder = FrameBuilder(engine.skeleton, engine.fps)
         self._frames: deque[Frame] = deque(maxlen=keep)
         self._next = 0  # index of the next frame the engine will produce
         self._done = False
         self.live_frames = 0
 
     def _convert(self, lf: list[LiveFrame]) -> None:
-        if not lf:
-            return
-        sk = self.skeleton
-        A = np.array([f.angles for f in lf])
-        root, local = sk.split(A)
-        pos, world = sk.fk_matrices(root, local, return_rotations=True)
-        meter = self.engine.meter
-        for k, f in enumerate(lf):
-            i = self._next
-            beat = f.beat if np.isfinite(f.beat) else -1.0
-            bib = f.beat_in_bar or 1
-            phase = ((bib - 1) + (beat - np.floor(beat) if beat >= 0 else 0.0)) / meter
-            bt = self._beat_time(beat)
-            self._frames.append(Frame(i, f.time, f.angles, pos[k], world[k], local[k],
-                                      f.figure, float(beat), int(bib), float(phase), meter,
-                                      float(f.bpm) if np.isfinite(f.bpm) else 0.0, bt,
-                                      f.style, self.fps))
+        for f in lf:
+            beat = float(f.beat) if np.isfinite(f.beat) else -1.0
+            bpm = float(f.bpm) if np.isfinite(f.bpm) else 0.0
+            self._frames.append(self.builder.build(self._next, f.time, f.angles, f.figure, beat,
+                                                   f.beat_in_bar or 1, bpm, f.style,
+                                                   meter=self.engine.meter))
             self._next += 1
         self.live_frames += len(lf)
-
-    def _beat_time(self, beat: float) -> float:
-        b = self.engine.beats
-        k = int(np.floor(beat))
-        return float(b[k]) if 0 <= k < len(b) else float("nan")
 
     def frame(self, i: int) -> Frame:
         while self._next <= i:

@@ -182,11 +182,19 @@ class Skeleton:
         pos = np.empty((n, self.n_joints, 3))
         world[:, 0] = local[:, 0]
         pos[:, 0] = root
-        for j in range(1, self.n_joints):
-            p = self.parents[j]
-            world[:, j] = world[:, p] @ local[:, j]
-            pos[:, j] = pos[:, p] + world[:, p] @ self.offsets[j]
+        for js, ps in self._levels():  # one batched product per depth of the tree
+            wp = world[:, ps]
+            world[:, js] = wp @ local[:, js]
+            pos[:, js] = pos[:, ps] + np.einsum("njab,jb->nja", wp, self.offsets[js])
         return (pos, world) if return_rotations else pos
+
+    def _levels(self) -> list[tuple[np.ndarray, np.ndarray]]:
+        """Joints by depth below the root, with their parents: ``[(joints, parents), …]``."""
+        depth = np.zeros(self.n_joints, int)
+        for j in range(1, self.n_joints):
+            depth[j] = depth[self.parents[j]] + 1
+        return [(np.flatnonzero(depth == d), self.parents[depth == d])
+                for d in range(1, int(depth.max()) + 1)]
 
     def hip_height(self) -> float:
         """Rest-pose height of the root above the lowest joint (m)."""
