@@ -66,7 +66,9 @@ def run(args) -> int:
         wav = Path(tmp) / "livedance-demo-tune.wav"
         write_audio(wav, tune.y, tune.sr)
         song = analyse_song(wav, model)
-        style_note = f"style {song.style} ({song.confidence:.0%})"
+        style_note = f"style {song.style} ({song.confidence:.0%} confident"
+        style_note += ": a synthetic tune is not much like the training music)" \
+            if song.confidence < 0.5 else ")"
         if song.style not in {k.split("-")[0] for k in (model.dance.labels_ if model.dance
                                                         else [])}:
             style_note += ", dancing cha-cha (the model has no capture of that style)"
