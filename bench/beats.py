@@ -64,10 +64,10 @@ def ref_meter(bib: np.ndarray) -> int:
     return int(np.bincount(np.diff(down)).argmax())
 
 
-def run_livedance_online(y, sr):
+def run_livedance_online(y, sr, activation="default"):
     from livedance.audio.beats import OnlineBeatTracker
 
-    tr = OnlineBeatTracker(sr)
+    tr = OnlineBeatTracker(sr, activation=activation)
     t0 = _clock()
     for i in range(0, len(y), BLOCK):
         tr.process_online(y[i:i + BLOCK], last=i + BLOCK >= len(y))
@@ -76,10 +76,10 @@ def run_livedance_online(y, sr):
     return r.beats, r.downbeats, r.meter, el
 
 
-def run_livedance_offline(y, sr):
+def run_livedance_offline(y, sr, activation="default"):
     from livedance.audio.beats import OfflineBeatTracker
 
-    tr = OfflineBeatTracker(sr)
+    tr = OfflineBeatTracker(sr, activation=activation)
     t0 = _clock()
     r = tr.process(y)
     el = _clock() - t0
@@ -119,6 +119,10 @@ SYSTEMS = {
     "livedance offline": run_livedance_offline,
     "librosa offline": run_librosa,
 }
+CUES = {  # the hand-made Gamma observation model (activation=None), for comparison
+    "cues online": lambda y, sr, activation=None: run_livedance_online(y, sr, None),
+    "cues offline": lambda y, sr, activation=None: run_livedance_offline(y, sr, None),
+}
 
 
 def scores(ref, refd, est, estd):
@@ -147,7 +151,19 @@ def main(argv=None) -> int:
     ap.add_argument("--ann", type=Path, help="annotation tree parallel to DIR")
     ap.add_argument("--json", type=Path, help="write per-file and mean results here")
     ap.add_argument("--verbose", action="store_true", help="print a line per file")
+    ap.add_argument("--cv", type=Path, help="cross-validation: score every piece listed in "
+                    "DIR/folds.json with DIR/fold<k>.npz, the activation trained without it "
+                    "(bench/beats_train.py --cv K --cv-dir DIR)")
+    ap.add_argument("--cues", action="store_true",
+                    help="also run livedance with the hand-made cues (no learned activation)")
     args = ap.parse_args(argv)
+    systems = dict(SYSTEMS)
+    if args.cues:
+        systems = {**dict(list(SYSTEMS.items())[:1]), "cues online": CUES["cues online"],
+                   **dict(list(SYSTEMS.items())[1:3]), "cues offline": CUES["cues offline"],
+                   **dict(list(SYSTEMS.items())[3:])}
+    folds = json.loads((args.cv / "folds.json").read_text()) if args.cv else {}
+    n_cv = 0
     warnings.filterwarnings("ignore")
     from livedance.audio.io import load_audio
 
@@ -155,18 +171,29 @@ def main(argv=None) -> int:
     if not pairs:
         print(f"no audio with .beats annotations under {args.dir}", file=sys.stderr)
         return 2
-    per = {s: [] for s in SYSTEMS}
+    per = {s: [] for s in systems}
     total = 0.0
     for f, a in pairs:
         ann = np.loadtxt(a, ndmin=2)
         ref, bib = ann[:, 0], ann[:, 1].astype(int)
         refd = ref[bib == 1]
-        y, sr = load_audio(f)
+        y, sr = load_audio(f, allow_truncated=True)  # a few mp3s end mid-frame
         dur = len(y) / sr
         total += dur
         line = [str(f.relative_to(args.dir))]
-        for name, fn in SYSTEMS.items():
-            est, estd, meter, el = fn(y, sr)
+        act = "default"
+        if args.cv:
+            k = folds.get(str(f.resolve()))
+            if k is None:
+                print(f"note: {f} is in no fold of {args.cv}: shipped weights", file=sys.stderr)
+            else:
+                from livedance.audio.activation import BeatActivation
+
+                act = BeatActivation.load(args.cv / f"fold{k}.npz")
+                n_cv += 1
+        for name, fn in systems.items():
+            est, estd, meter, el = (fn(y, sr, act) if name.startswith("livedance")
+                                    else fn(y, sr))
             sc = scores(ref, refd, est, estd)
             sc["seconds"] = float(el[0])  # CPU time of this (single-threaded) process
             sc["wall seconds"] = float(el[1])
@@ -182,6 +209,9 @@ def main(argv=None) -> int:
             print("  ".join(line), flush=True)
     print(f"\n{len(pairs)} pieces, {total:.0f} s of audio, {args.dir}"
           + (f" vs {args.ann}" if args.ann else ""))
+    if args.cv:
+        print(f"livedance: learned activation cross-validated by piece ({n_cv} of {len(pairs)} "
+              f"pieces scored by a fold model that never saw them, {args.cv})")
     hdr = f"{'system':20s} {'beat F':>7s} {'CMLt':>6s} {'AMLt':>6s} {'down F':>7s} " \
           f"{'meter ok':>9s} {'x RT (cpu)':>11s} {'x RT (wall)':>12s}"
     print(hdr)

@@ -29,11 +29,13 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 from scipy.signal import lfilter
 from scipy.special import gammaln
 
+from livedance.audio.activation import BeatActivation, default_weights_path
 from livedance.audio.onset import ANALYSIS_SR, OnsetFeatures
 
 __all__ = [
@@ -294,7 +296,9 @@ class _BarPointer:
                  meter_change: float = 1e-6, obs_lambda: float = 16.0, beat_gain: float = 1.0,
                  down_gain: float = 0.5, harm_gain: float = 2.0, harm_window: int = 20,
                  norm_seconds: float = 3.0, tempo_prior: float = 0.0,
-                 activity_threshold: float = 0.5, offset: float = 0.02, low_gain: float = 1.0):
+                 activity_threshold: float = 0.5, offset: float = 0.02, low_gain: float = 1.0,
+                 activation: BeatActivation | str | Path | None = "default",
+                 act_gain: float = 1.0, down_act_gain: float = 1.0):
         self.sr = sr
         self.fps = fps
         self.min_bpm = min_bpm
@@ -314,8 +318,24 @@ class _BarPointer:
         self.activity_threshold = activity_threshold
         self.offset = offset
         self.low_gain = low_gain
-        self.onset = OnsetFeatures(sr, fps=fps, harm_window=harm_window)
+        self.activation = activation
+        self.act_gain = act_gain
+        self.down_act_gain = down_act_gain
+        if activation is None:
+            self.act_ = None
+        elif isinstance(activation, BeatActivation):
+            self.act_ = activation
+        else:
+            self.act_ = BeatActivation.load(self._default_weights() if activation == "default"
+                                            else activation)
+        self.onset = OnsetFeatures(sr, fps=fps, harm_window=harm_window,
+                                   bands=self.act_ is not None)
         self.fps_ = self.onset.fps
+        if self.act_ is not None and (self.act_.n_bands_ != self.onset.n_bands
+                                      or abs(self.act_.fps_ - self.fps_) > 1e-6):
+            raise ValueError(f"beat activation expects {self.act_.n_bands_} bands at "
+                             f"{self.act_.fps_:g} fps, the front end gives "
+                             f"{self.onset.n_bands} at {self.fps_:g}")
         self.space_ = BarStateSpace(self.fps_, min_bpm, max_bpm, n_tempi, self.meters)
         self.obs_ = ObservationModel(self.space_, self.fps_, obs_lambda, beat_gain, down_gain,
                                      harm_gain, low_gain, harm_window - 1, norm_seconds)
@@ -341,6 +361,55 @@ class _BarPointer:
         self._early = np.nonzero(sp.pos < sp.interval_of_state / 2)[0]
         self._state_tab = [tuple(int(v) for v in row) for row in zip(
             sp.meter, sp.beat, sp.tempo, sp.pos, sp.interval_of_state, strict=True)]
+
+    @staticmethod
+    def _default_weights() -> Path:
+        return default_weights_path()
+
+    def _likelihoods(self, F: np.ndarray, whole: bool = False) -> np.ndarray:
+        """Observation ratios ``(n, 4)`` (non-beat, beat, downbeat, harmonic factor; relative
+        to a non-beat state) of new onset frames (streaming: call in stream order).
+
+        With the learned activation ``(p_b, p_d)`` (madmom's DBN observation): a beat state
+        ``p_b``, a downbeat state ``p_d``, a non-beat state ``(1 - p_b - p_d) / (lambda - 1)``,
+        with the beat-or-not ratio ``(p_b + p_d) / p_non`` raised to ``act_gain`` and the
+        which-beat share ``p_b / (p_b + p_d)`` (or ``p_d / ...``) to ``down_act_gain``; times
+        the Gamma harmonic-change factor (on the activation's normalised harmonic cue) if
+        ``harm_gain > 0``.  Without it: the Gamma cues of :class:`ObservationModel`."""
+        if self.act_ is None:
+            return self.obs_.likelihoods(self.obs_.normalise(F))
+        act = self.act_
+        if whole:
+            P = act.predict(F).astype(np.float64)
+        else:
+            P = act.process_online(F).astype(np.float64)
+        u = act.last_cues_  # the normalised cues of these frames
+        P = np.maximum(P, 1e-6)
+        pbd = P[:, 0] + P[:, 1]
+        pn = np.maximum(1.0 - pbd, 1e-4) / (self.obs_lambda - 1.0)
+        out = np.empty((len(F), 4))
+        out[:, 0] = 1.0
+        r = np.log(P / pbd[:, None])  # which kind of beat
+        r *= self.down_act_gain
+        r += (self.act_gain * np.log(pbd / pn))[:, None]  # a beat or not
+        np.exp(np.minimum(r, 50.0), out=out[:, 1:3])
+        if self.harm_gain > 0:
+            # the Gamma harmonic-change ratio of ObservationModel, on the activation's
+            # normalised harmonic cue (its running mean is over context_seconds)
+            h = np.maximum(u[:, 2].astype(np.float64), 0.01)
+            dk, th1, th0, g1, g0, l1, l0 = (v[3] for v in self.obs_._gconst)
+            r = dk * np.log(h) - h / th1 + h / th0 - g1 + g0 - l1 + l0
+            r *= self.harm_gain
+            np.exp(np.clip(r, -50.0, 50.0), out=out[:, 3])
+        else:
+            out[:, 3] = 1.0
+        return out
+
+    def _reset_observations(self) -> None:
+        self.onset.reset()
+        self.obs_.reset()
+        if self.act_ is not None:
+            self.act_.reset()
 
     def _build_transitions(self) -> None:
         """Stack the first/last states of every beat of every meter, ``(n_beats_total, K)``,
@@ -414,12 +483,13 @@ class OnlineBeatTracker(_BarPointer):
 
     def __init__(self, sr: int = ANALYSIS_SR, **kwargs):
         super().__init__(sr, **kwargs)
+        if self.act_ is not None and not self.act_.causal:
+            raise ValueError("the online tracker needs a causal activation (no negative lags)")
         self.reset()
 
     def reset(self) -> None:
         """Start a new stream."""
-        self.onset.reset()
-        self.obs_.reset()
+        self._reset_observations()
         self._a = self.init_.copy()
         self._spare = np.empty_like(self._a)  # the next posterior is written here
         self._tmp = np.empty_like(self._sincos)
@@ -441,9 +511,9 @@ class OnlineBeatTracker(_BarPointer):
         events: list[BeatEvent] = []
         if len(F) == 0:
             return events
+        lk = self._likelihoods(F).tolist()
+        F = F[:, :3]
         self._onsets.append(F)
-        z = self.obs_.normalise(F)
-        lk = self.obs_.likelihoods(z).tolist()
         flux = F[:, 0].tolist()
         a = 1.0 / self.fps_
         obs, sincos, tmp = self.obs_, self._sincos, self._tmp
@@ -541,13 +611,12 @@ class OfflineBeatTracker(_BarPointer):
 
     def process(self, y: np.ndarray) -> BeatResult:
         """Track a whole signal ``(n,)`` at ``sr``; returns a :class:`BeatResult`."""
-        self.onset.reset()
-        self.obs_.reset()
+        self._reset_observations()
         F = self.onset.process(y)
         if len(F) == 0:
-            return _result(np.zeros(0), np.zeros(0, int), F, self.fps_)
-        z = self.obs_.normalise(F)
-        lk = self.obs_.likelihoods(z)
+            return _result(np.zeros(0), np.zeros(0, int), F[:, :3], self.fps_)
+        lk = self._likelihoods(F, whole=True)
+        F = F[:, :3]
         sp = self.space_
         n = len(F)
         back = np.zeros((max(n - 1, 0),) + self.first_all_.shape, dtype=np.int16)

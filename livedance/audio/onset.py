@@ -19,6 +19,10 @@ audio later than the block.  :meth:`OnsetFeatures.process` (whole signal) and
 :meth:`~OnsetFeatures.process_online` (block by block) give identical frames whatever the block
 size: input is resampled by one ``soxr`` stream (chunking-invariant) and frames are computed
 by the same arithmetic.
+
+With ``bands=True`` every frame also carries its log-magnitude band spectrum (columns ``3:``,
+``log10(1 + 1000 |X|)`` per band of :attr:`OnsetFeatures.band_hz`), the input of the learned
+beat activation (:mod:`livedance.audio.activation`).
 """
 
 from __future__ import annotations
@@ -65,7 +69,8 @@ def chroma_matrix(sr: int, nfft: int, fmin: float = 130.0, fmax: float = 2100.0)
 
 
 class OnsetFeatures:
-    """Streaming onset cues ``(n_frames, 3)`` = (flux, low-band flux, lagged harmonic change).
+    """Streaming onset cues ``(n_frames, 3)`` = (flux, low-band flux, lagged harmonic change),
+    followed by the ``n_bands`` log band magnitudes if ``bands`` (``(n_frames, 3 + n_bands)``).
 
     Parameters
     ----------
@@ -74,9 +79,10 @@ class OnsetFeatures:
     win: analysis window in samples at 22050 Hz (1024 = 46 ms).
     low_hz: upper edge of the low band (Hz).
     harm_window: frames averaged on each side of the harmonic-change comparison.
+    bands: also return the log band spectrum of every frame.
     """
 
-    n_features = 3
+    n_cues = 3
 
     def __init__(
         self,
@@ -86,6 +92,7 @@ class OnsetFeatures:
         low_hz: float = 250.0,
         harm_window: int = 12,
         log_mul: float = 1000.0,
+        bands: bool = False,
     ):
         if sr <= 0:
             raise ValueError(f"sample rate must be positive, got {sr}")
@@ -101,6 +108,9 @@ class OnsetFeatures:
         fb, cf = log_filterbank(self.sr, self.nfft)
         self.fb = fb.T.astype(np.float32)  # (bins, bands)
         self.band_hz = cf
+        self.n_bands = len(cf)
+        self.bands = bool(bands)
+        self.n_features = self.n_cues + (self.n_bands if self.bands else 0)
         self.low_mask = cf < low_hz
         self.chroma = (chroma_matrix(self.sr, self.nfft).T).astype(np.float32)  # (bins, 12)
         self._fb_chroma = np.ascontiguousarray(np.concatenate([self.fb, self.chroma], axis=1))
@@ -137,7 +147,8 @@ class OnsetFeatures:
         return self._n_frames
 
     def process_online(self, block: np.ndarray, last: bool = False) -> np.ndarray:
-        """Feed one block (mono float at ``sr``); return the frames it completes ``(k, 3)``."""
+        """Feed one block (mono float at ``sr``); return the frames it completes
+        ``(k, n_features)``."""
         x = np.asarray(block, dtype=np.float32).reshape(-1)
         if self._rs is not None:
             x = self._rs.resample_chunk(x, last=last)
@@ -165,7 +176,8 @@ class OnsetFeatures:
         return np.concatenate(out)
 
     def process(self, y: np.ndarray) -> np.ndarray:
-        """Whole signal → ``(n_frames, 3)``; equals :meth:`process_online` on any blocking."""
+        """Whole signal → ``(n_frames, n_features)``; equals :meth:`process_online` on any
+        blocking."""
         self.reset()
         out = self.process_online(y, last=True)
         self.reset()
@@ -201,6 +213,8 @@ class OnsetFeatures:
         c = np.sqrt(both[:, nb:].astype(np.float64))  # root-compressed chroma energy
         c /= np.maximum(c.sum(axis=1, keepdims=True), 1e-6)  # pitch-class profile per frame
         out[:, 2] = self._harmonic_change(c)
+        if self.bands:
+            out[:, 3:] = spec
         return out
 
     def _harmonic_change(self, chroma: np.ndarray) -> np.ndarray:

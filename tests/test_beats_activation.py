@@ -1,0 +1,169 @@
+"""The learned causal beat/downbeat activation: behaviour, streaming, training, weight files."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from livedance.audio.activation import BeatActivation, beat_targets, default_weights_path
+from livedance.audio.beats import OfflineBeatTracker, OnlineBeatTracker
+from livedance.audio.onset import OnsetFeatures
+from livedance.audio.synth import click_track, make_tune
+from livedance.errors import LivedanceError
+
+
+@pytest.fixture(scope="module")
+def shipped() -> BeatActivation:
+    return BeatActivation.load()
+
+
+def onsets(y: np.ndarray, sr: int) -> np.ndarray:
+    return OnsetFeatures(sr, harm_window=20, bands=True).process(y)
+
+
+def local_peaks(a: np.ndarray, thresh: float) -> np.ndarray:
+    return np.nonzero((a > np.roll(a, 1)) & (a >= np.roll(a, -1)) & (a > thresh))[0]
+
+
+@pytest.mark.parametrize("bpm,meter", [(72, 3), (120, 4), (170, 4)])
+def test_activation_peaks_on_clicks(shipped, bpm, meter):
+    t = click_track(bpm, meter, duration=14.0, sr=22050)
+    P = shipped.predict(onsets(t.y, t.sr))
+    act = P.sum(axis=1)
+    fps = shipped.fps_
+    beat_f = np.round(t.beats * fps).astype(int)
+    on = np.zeros(len(act), bool)  # within 2 frames (40 ms) of a click
+    for d in (-2, -1, 0, 1, 2):
+        on[np.clip(beat_f + d, 0, len(act) - 1)] = True
+    # nearly every beat has a strong peak within a frame, and nothing strong lies elsewhere
+    peak_near = [act[max(f - 1, 0):f + 2].max() for f in beat_f[2:]]
+    assert np.mean(np.asarray(peak_near) > 0.3) > 0.9
+    assert act[~on].max() < 0.5 * np.median(peak_near)
+    pk = local_peaks(act, 0.3)
+    assert np.all(on[pk])
+
+
+def test_activation_peaks_on_tune_beats(shipped):
+    t = make_tune(110, 4, bars=10, sr=44100, seed=11)
+    act = shipped.predict(onsets(t.y, t.sr)).sum(axis=1)
+    beat_f = np.round(t.beats * shipped.fps_).astype(int)
+    near = np.array([act[f - 1:f + 2].max() for f in beat_f[1:]])
+    # an eighth-note hi-hat sits halfway between beats: the beat frames must stand out
+    mid = np.round((t.beats[1:-1] + np.diff(t.beats)[1:] / 2) * shipped.fps_).astype(int)
+    between = np.array([act[f - 1:f + 2].max() for f in mid])
+    assert np.median(near) > 3 * np.median(between)
+
+
+@pytest.mark.parametrize("sr", [22050, 44100])
+def test_online_equals_offline_for_block_sizes(shipped, sr):
+    t = make_tune(128, 3, bars=8, sr=sr, seed=5)
+    whole = shipped.predict(onsets(t.y, sr))
+    for bs in (100, 512, 2048, 10000):
+        of = OnsetFeatures(sr, harm_window=20, bands=True)
+        shipped.reset()
+        got = [shipped.process_online(of.process_online(t.y[i:i + bs], last=i + bs >= len(t.y)))
+               for i in range(0, len(t.y), bs)]
+        np.testing.assert_allclose(np.concatenate(got), whole, atol=1e-5)
+    assert whole.shape == (len(whole), 2) and np.all((whole >= 0) & (whole <= 1))
+
+
+def test_causal_future_does_not_change_the_past(shipped):
+    t = make_tune(100, 4, bars=6, sr=22050, seed=2)
+    F = onsets(t.y, t.sr)
+    a = shipped.predict(F)
+    G = F.copy()
+    G[300:] = np.random.default_rng(0).random(G[300:].shape)  # change the future only
+    np.testing.assert_array_equal(shipped.predict(G)[:300], a[:300])
+
+
+def test_trackers_use_the_learned_activation_by_default():
+    t = click_track(100, 4, duration=12.0, sr=22050)
+    on, off = OnlineBeatTracker(t.sr), OfflineBeatTracker(t.sr)
+    assert on.act_ is not None and off.act_ is not None
+    cues = OnlineBeatTracker(t.sr, activation=None)
+    assert cues.act_ is None and cues.process(t.y).beats.size > 10
+    r = off.process(t.y)
+    assert r.onset.shape[1] == 3  # the result keeps the three onset cues
+    assert abs(r.tempo - 100) < 3
+
+
+def test_targets_and_fit_score_save_load(tmp_path):
+    fps = 50.0
+    T = beat_targets(100, fps, np.array([0.2, 1.0]), np.array([1, 2]))
+    np.testing.assert_allclose(T.sum(axis=1), 1.0)
+    assert T[10, 2] == 1.0 and T[50, 1] == 1.0 and T[9, 2] == 0.5 and T[30, 0] == 1.0
+    tracks = [click_track(bpm, m, duration=8.0, sr=22050) for bpm, m in
+              ((90, 3), (120, 4), (150, 4), (100, 3))]
+    F = [onsets(t.y, t.sr) for t in tracks]
+    B = [(t.beats, t.beat_in_bar) for t in tracks]
+    m = BeatActivation(lags=(0, 1, 2), hidden=(8,), epochs=40, batch_size=64, seed=1)
+    m.fit(F[:3], B[:3], validation=(F[3:], B[3:]))
+    # better than the best constant predictor (the class frequencies) on the unseen track
+    Tv = beat_targets(len(F[3]), fps, *B[3])
+    prior = np.concatenate([beat_targets(len(f), fps, *b) for f, b in zip(F[:3], B[:3])])
+    prior = prior.mean(axis=0)
+    const = float((Tv * np.log(prior)).sum(axis=1).mean())
+    assert m.score(F[3:], B[3:]) > const
+    p = tmp_path / "w.npz"
+    m.save(p)
+    m2 = BeatActivation.load(p)
+    np.testing.assert_array_equal(m2.predict(F[3]), m.predict(F[3]))
+
+
+def _rewrite(src, dst, **change):
+    with np.load(src, allow_pickle=False) as z:
+        arrays = {k: z[k] for k in z.files}
+    for k, v in change.items():
+        if v is None:
+            arrays.pop(k)
+        else:
+            arrays[k] = v
+    np.savez(dst, **arrays)
+
+
+def test_bad_weight_files_give_one_line_errors(tmp_path):
+    src = default_weights_path()
+    with np.load(src, allow_pickle=False) as z:
+        meta = json.loads(str(z["meta"]))
+        W0 = z["W0"]
+    cases = {}
+    (tmp_path / "garbage.npz").write_bytes(b"this is not a weight file")
+    cases["garbage.npz"] = "not a beat activation weight file"
+    cases["missing.npz"] = "no such file"
+    _rewrite(src, tmp_path / "shape.npz", W0=W0[:-1])
+    cases["shape.npz"] = "layer 0 has shape"
+    nan = W0.copy()
+    nan[0, 0] = np.nan
+    _rewrite(src, tmp_path / "nan.npz", W0=nan)
+    cases["nan.npz"] = "non-finite"
+    _rewrite(src, tmp_path / "nolayer.npz", W1=None)
+    cases["nolayer.npz"] = "missing"
+    _rewrite(src, tmp_path / "tag.npz", meta=np.array(json.dumps({**meta, "format": "x"})))
+    cases["tag.npz"] = "wrong format tag"
+    _rewrite(src, tmp_path / "ver.npz", meta=np.array(json.dumps({**meta, "version": 99})))
+    cases["ver.npz"] = "unsupported version"
+    obj = np.array([{"a": 1}], dtype=object)
+    np.savez(tmp_path / "pickled.npz", meta=obj)
+    cases["pickled.npz"] = "not a beat activation weight file"
+    for name, what in cases.items():
+        with pytest.raises(LivedanceError) as e:
+            BeatActivation.load(tmp_path / name)
+        msg = str(e.value)
+        assert "\n" not in msg and name in msg and what in msg, msg
+    with pytest.raises(LivedanceError):
+        OnlineBeatTracker(22050, activation=tmp_path / "garbage.npz")
+
+
+def test_shipped_weights_are_small_and_packaged():
+    p = default_weights_path()
+    assert p.is_file() and p.stat().st_size < 2_000_000
+    from pathlib import Path
+
+    import tomllib
+
+    pp = Path(__file__).resolve().parents[1] / "pyproject.toml"
+    if pp.exists():
+        data = tomllib.loads(pp.read_text())["tool"]["setuptools"]["package-data"]["livedance"]
+        assert "audio/models/*.npz" in data
