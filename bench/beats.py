@@ -1,12 +1,17 @@
 """Benchmark beat and downbeat tracking against annotations, with peers measured in the same run.
 
-    python bench/beats.py DIR [--ann ANN_DIR] [--json out.json] [--verbose]
+    python bench/beats.py DIR [--ann ANN_DIR] [--json out.json] [--verbose] [--cues]
+                          [--cv CV_DIR [--cv-offline CV_DIR]]
 
 For every audio file ``<name>.flac|wav|mp3|ogg`` under DIR (recursively) with an annotation
 ``<name>.beats`` (``time_s<TAB>beat_in_bar``) next to it, or at the same relative path under
 ``--ann`` (e.g. ``choreonet/music/W/1.mp3`` ↔ ``choreonet/beats/W/1.beats``), runs
 
-* livedance online (causal, fed 512-sample blocks at the file's rate) and offline (Viterbi);
+* livedance online (causal, fed 512-sample blocks at the file's rate) and offline (Viterbi),
+  with the shipped learned activations or, with ``--cv``, the fold models of
+  ``bench/beats_train.py --cv`` that never saw the piece (required for any figure on the
+  shared data, which the shipped weights were trained on); ``--cues`` adds both trackers
+  with the hand-made cues (``activation=None``, the previous default);
 * aubio ``tempo`` (online, window 1024 / hop 512 at 44.1 kHz, scaled to the file's rate)
   and librosa ``beat_track`` (offline);
 
@@ -154,6 +159,8 @@ def main(argv=None) -> int:
     ap.add_argument("--cv", type=Path, help="cross-validation: score every piece listed in "
                     "DIR/folds.json with DIR/fold<k>.npz, the activation trained without it "
                     "(bench/beats_train.py --cv K --cv-dir DIR)")
+    ap.add_argument("--cv-offline", type=Path, help="as --cv, for the offline tracker's "
+                    "look-ahead activation (bench/beats_train.py --offline --cv K ...)")
     ap.add_argument("--cues", action="store_true",
                     help="also run livedance with the hand-made cues (no learned activation)")
     args = ap.parse_args(argv)
@@ -181,19 +188,21 @@ def main(argv=None) -> int:
         dur = len(y) / sr
         total += dur
         line = [str(f.relative_to(args.dir))]
-        act = "default"
-        if args.cv:
+        acts = {"online": "default", "offline": "default"}
+        for kind, d in (("online", args.cv), ("offline", args.cv_offline or args.cv)):
+            if not d:
+                continue
             k = folds.get(str(f.resolve()))
             if k is None:
-                print(f"note: {f} is in no fold of {args.cv}: shipped weights", file=sys.stderr)
+                print(f"note: {f} is in no fold of {d}: shipped weights", file=sys.stderr)
             else:
                 from livedance.audio.activation import BeatActivation
 
-                act = BeatActivation.load(args.cv / f"fold{k}.npz")
-                n_cv += 1
+                acts[kind] = BeatActivation.load(d / f"fold{k}.npz")
+                n_cv += kind == "online"
         for name, fn in systems.items():
-            est, estd, meter, el = (fn(y, sr, act) if name.startswith("livedance")
-                                    else fn(y, sr))
+            est, estd, meter, el = (fn(y, sr, acts[name.split()[1]])
+                                    if name.startswith("livedance") else fn(y, sr))
             sc = scores(ref, refd, est, estd)
             sc["seconds"] = float(el[0])  # CPU time of this (single-threaded) process
             sc["wall seconds"] = float(el[1])
@@ -210,8 +219,9 @@ def main(argv=None) -> int:
     print(f"\n{len(pairs)} pieces, {total:.0f} s of audio, {args.dir}"
           + (f" vs {args.ann}" if args.ann else ""))
     if args.cv:
-        print(f"livedance: learned activation cross-validated by piece ({n_cv} of {len(pairs)} "
-              f"pieces scored by a fold model that never saw them, {args.cv})")
+        print(f"livedance: learned activations cross-validated by piece ({n_cv} of {len(pairs)} "
+              f"pieces scored by fold models that never saw them: online {args.cv}, offline "
+              f"{args.cv_offline or args.cv})")
     hdr = f"{'system':20s} {'beat F':>7s} {'CMLt':>6s} {'AMLt':>6s} {'down F':>7s} " \
           f"{'meter ok':>9s} {'x RT (cpu)':>11s} {'x RT (wall)':>12s}"
     print(hdr)

@@ -81,9 +81,9 @@ class BeatActivation:
     signal: :meth:`predict`.
     """
 
-    def __init__(self, lags: tuple[int, ...] = (0, 1, 2, 3, 5, 8, 12, 18, 25),
+    def __init__(self, lags: tuple[int, ...] = (0, 1, 2, 3, 5, 8, 12, 18, 25, 35, 50),
                  group: int = 3, context_seconds: float = 1.5,
-                 hidden: tuple[int, ...] = (32, 16), epochs: int = 10, batch_size: int = 256,
+                 hidden: tuple[int, ...] = (48, 24), epochs: int = 12, batch_size: int = 256,
                  learning_rate: float = 1e-3, alpha: float = 1e-3, none_keep: float = 0.35,
                  neighbour_weight: float = 0.5, dropout: float = 0.2, input_noise: float = 0.0,
                  seed: int = 0):

@@ -6,15 +6,21 @@ in beat)*: meters 3 and 4; tempo is a beat interval of ``N`` frames (log-spaced 
 ``min_bpm`` and ``max_bpm``); the position advances one frame per frame, and only when it wraps
 onto the next beat may the tempo change (probability ``exp(-lambda |N/N' - 1|)``, plus a small
 floor so that a sudden tempo step can be followed) and, at a bar line, the meter
-(``meter_change``).  Observations are the onset cues of
-:class:`~livedance.audio.onset.OnsetFeatures`:
+(``meter_change``).  Observations (``activation``):
 
-* on the first ``1/obs_lambda`` of a beat the broadband and the low-band flux are expected
-  high, on a downbeat the low-band flux (kick, bass) higher still, and ``harm_window - 1``
-  frames after a bar line the harmonic-change cue (chords change on bar lines).  Each cue,
-  normalised by its running mean, has a Gamma density per state class
-  (:class:`ObservationModel`; measured on ChoreoNet and tutorial music, not on GTZAN), so that
-  no hypothesis is rewarded merely for having more beats or bars.
+* by default (``activation="default"``) the learned, strictly causal per-frame
+  ``(P(beat), P(downbeat))`` of :class:`~livedance.audio.activation.BeatActivation` (shipped
+  weights), used as madmom's DBN does: on the first ``1/obs_lambda`` of a beat a beat state
+  has likelihood ``P(beat)``, a downbeat state ``P(downbeat)``, every other state
+  ``(1 - P(beat) - P(downbeat)) / (obs_lambda - 1)``; times the Gamma harmonic-change factor
+  below (``harm_gain``);
+* with ``activation=None``, the hand-made onset cues of
+  :class:`~livedance.audio.onset.OnsetFeatures`: on the first ``1/obs_lambda`` of a beat the
+  broadband and the low-band flux are expected high, on a downbeat the low-band flux (kick,
+  bass) higher still, and ``harm_window - 1`` frames after a bar line the harmonic-change cue
+  (chords change on bar lines).  Each cue, normalised by its running mean, has a Gamma density
+  per state class (:class:`ObservationModel`; measured on ChoreoNet and tutorial music, not on
+  GTZAN), so that no hypothesis is rewarded merely for having more beats or bars.
 
 :class:`OnlineBeatTracker` filters the state forward (strictly causal) and reports after every
 block the beats so far, the predicted next beat and downbeat, tempo, position in bar, meter and
@@ -147,13 +153,18 @@ class ObservationModel:
     def __init__(self, space: BarStateSpace, fps: float, obs_lambda: float = 16.0,
                  beat_gain: float = 0.5, down_gain: float = 0.5, harm_gain: float = 0.5,
                  low_gain: float = 1.0, harm_lag: int = 12, norm_seconds: float = 3.0,
-                 floors: tuple[float, float, float] = (0.5, 0.1, 0.02)):
+                 floors: tuple[float, float, float] = (0.5, 0.1, 0.02),
+                 min_width: int = 1, round_up: bool = False):
         self.space = space
         self.beat_gain = beat_gain
         self.down_gain = down_gain
         self.harm_gain = harm_gain
         self.low_gain = low_gain
-        width = np.maximum(1, np.round(space.interval_of_state / obs_lambda)).astype(int)
+        # the first 1/obs_lambda of a beat (rounded, or with ``round_up`` rounded up past a
+        # quarter frame), at least ``min_width`` frames, are "beat" frames
+        w = space.interval_of_state / obs_lambda
+        w = np.ceil(w - 0.25) if round_up else np.round(w)
+        width = np.maximum(max(1, int(min_width)), w).astype(int)
         is_beat = space.pos < width
         self.cls = np.where(is_beat, np.where(space.beat == 0, 2, 1), 0).astype(np.int64)
         self.harm_idx = np.nonzero(space.since_bar == harm_lag)[0]
@@ -292,13 +303,15 @@ class _BarPointer:
 
     def __init__(self, sr: int = ANALYSIS_SR, fps: float = 50.0, min_bpm: float = 55.0,
                  max_bpm: float = 215.0, n_tempi: int | None = 48, meters: tuple[int, ...] = (3, 4),
-                 transition_lambda: float = 30.0, tempo_floor: float = 1e-3,
+                 transition_lambda: float | None = None, tempo_floor: float = 1e-3,
                  meter_change: float = 1e-6, obs_lambda: float = 16.0, beat_gain: float = 1.0,
                  down_gain: float = 0.5, harm_gain: float = 2.0, harm_window: int = 20,
                  norm_seconds: float = 3.0, tempo_prior: float = 0.0,
-                 activity_threshold: float = 0.5, offset: float = 0.02, low_gain: float = 1.0,
+                 activity_threshold: float = 0.5, offset: float | None = None,
+                 low_gain: float = 1.0,
                  activation: BeatActivation | str | Path | None = "default",
-                 act_gain: float = 1.0, down_act_gain: float = 1.0):
+                 act_gain: float = 1.0, down_act_gain: float = 1.0,
+                 beat_frames: int | None = None, beat_evidence: float = 0.1):
         self.sr = sr
         self.fps = fps
         self.min_bpm = min_bpm
@@ -337,9 +350,21 @@ class _BarPointer:
                              f"{self.act_.fps_:g} fps, the front end gives "
                              f"{self.onset.n_bands} at {self.fps_:g}")
         self.space_ = BarStateSpace(self.fps_, min_bpm, max_bpm, n_tempi, self.meters)
+        self.beat_frames = beat_frames
+        self.beat_evidence = beat_evidence
+        self.beat_frames_ = 1 if beat_frames is None else int(beat_frames)
         self.obs_ = ObservationModel(self.space_, self.fps_, obs_lambda, beat_gain, down_gain,
-                                     harm_gain, low_gain, harm_window - 1, norm_seconds)
-        T = tempo_transition(self.space_.intervals, transition_lambda, tempo_floor)
+                                     harm_gain, low_gain, harm_window - 1, norm_seconds,
+                                     min_width=self.beat_frames_,
+                                     round_up=self.act_ is not None)
+        # defaults measured per front end (bench/beats.py, GTZAN and ChoreoNet, cross-validated
+        # for the learned one): the learned activation's beats come ~20 ms later than the
+        # cues' and it affords steadier tempo
+        learned = self.act_ is not None
+        self.transition_lambda_ = (45.0 if learned else 30.0) if transition_lambda is None \
+            else float(transition_lambda)
+        self.offset_ = (0.0 if learned else 0.02) if offset is None else float(offset)
+        T = tempo_transition(self.space_.intervals, self.transition_lambda_, tempo_floor)
         if tempo_prior > 0:
             # log-normal preference for tempi near 120 BPM, applied at every beat
             bpm = self.space_.bpm(np.arange(len(self.space_.intervals)))
@@ -384,6 +409,7 @@ class _BarPointer:
         else:
             P = act.process_online(F).astype(np.float64)
         u = act.last_cues_  # the normalised cues of these frames
+        self._act_sum = P[:, 0] + P[:, 1]
         P = np.maximum(P, 1e-6)
         pbd = P[:, 0] + P[:, 1]
         pn = np.maximum(1.0 - pbd, 1e-4) / (self.obs_lambda - 1.0)
@@ -404,6 +430,36 @@ class _BarPointer:
         else:
             out[:, 3] = 1.0
         return out
+
+    def _likelihood_rows(self, F: np.ndarray) -> list[list[float]]:
+        """:meth:`_likelihoods` of the learned activation computed row by row on Python floats
+        (the online path: the same arithmetic whatever the block size, and cheaper than
+        numpy on the one or two frames a block brings)."""
+        act = self.act_
+        P = act.process_online(F).tolist()
+        harm = act.last_cues_[:, 2].tolist()
+        g, dg, hg = self.act_gain, self.down_act_gain, self.harm_gain
+        inv = 1.0 / (self.obs_lambda - 1.0)
+        dk, th1, th0, g1, g0, l1, l0 = (float(v[3]) for v in self.obs_._gconst)
+        hc = -g1 + g0 - l1 + l0
+        log, exp = math.log, math.exp
+        rows = []
+        for (pb, pd), h in zip(P, harm, strict=True):
+            pb = max(pb, 1e-6)
+            pd = max(pd, 1e-6)
+            pbd = pb + pd
+            beat = g * log(pbd / (max(1.0 - pbd, 1e-4) * inv))
+            lb = exp(min(dg * log(pb / pbd) + beat, 50.0))
+            ld = exp(min(dg * log(pd / pbd) + beat, 50.0))
+            if hg > 0:
+                h = max(h, 0.01)
+                r = hg * (dk * log(h) - h / th1 + h / th0 + hc)
+                lh = exp(min(max(r, -50.0), 50.0))
+            else:
+                lh = 1.0
+            rows.append([1.0, lb, ld, lh])
+        self._act_sum = [pb + pd for pb, pd in P]
+        return rows
 
     def _reset_observations(self) -> None:
         self.onset.reset()
@@ -498,6 +554,7 @@ class OnlineBeatTracker(_BarPointer):
         self._bib: list[int] = []
         self._meters: list[int] = []
         self._last_beat_frame = -10**9
+        self._evidence = 0.0  # learned activation: its maximum since the last beat
         self._prev_pos = 0.0
         self._activity = 0.0
         self._conf = 0.0
@@ -511,7 +568,13 @@ class OnlineBeatTracker(_BarPointer):
         events: list[BeatEvent] = []
         if len(F) == 0:
             return events
-        lk = self._likelihoods(F).tolist()
+        learned = self.act_ is not None
+        if learned:
+            lk = self._likelihood_rows(F)
+            acts = self._act_sum
+        else:
+            lk = self._likelihoods(F).tolist()
+        ev_min = self.beat_evidence
         F = F[:, :3]
         self._onsets.append(F)
         flux = F[:, 0].tolist()
@@ -547,16 +610,20 @@ class OnlineBeatTracker(_BarPointer):
             psi = psi / two_pi % 1.0
             wrapped = psi < self._prev_pos - 0.5
             self._prev_pos = psi
-            if active and wrapped:
+            if learned and f - self._last_beat_frame > 2:
+                # the strongest activation since the last beat (not its own peak's tail)
+                self._evidence = max(self._evidence, acts[i])
+            if active and wrapped and (not learned or self._evidence >= ev_min):
                 n = self._state_tab[int(np.argmax(new))][4]  # tempo of the most probable state
                 if f - self._last_beat_frame >= 0.6 * n:
+                    self._evidence = 0.0
                     # label the beat by the most probable (meter, beat in bar) of the states
                     # that have just started a beat
                     w = new[self._early]
                     g = np.bincount(self._group[self._early], weights=w,
                                     minlength=self._n_groups)
                     m, b = self._groups[int(np.argmax(g))]
-                    t = f / self.fps_ + self.offset
+                    t = f / self.fps_ + self.offset_
                     self._beats.append(t)
                     self._bib.append(b + 1)
                     self._meters.append(m)
@@ -575,12 +642,17 @@ class OnlineBeatTracker(_BarPointer):
             return r
         active = self._active
         sp = self.space_
-        j = int(np.argmax(self._a))  # the most probable state
-        n = int(sp.interval_of_state[j])  # its tempo
+        # tempo: the posterior-weighted beat interval around the most probable tempo (within
+        # two grid steps, so that a half- or double-tempo hypothesis does not pull it)
+        pt = np.bincount(sp.tempo, weights=self._a, minlength=len(sp.intervals))
+        k = int(np.argmax(pt))
+        lo, hi = max(k - 2, 0), k + 3
+        w = pt[lo:hi]
+        n = float(w @ sp.intervals[lo:hi] / w.sum()) if w.sum() > 0 else float(sp.intervals[k])
         g = np.bincount(self._group, weights=self._a, minlength=self._n_groups)
         m, b = self._groups[int(np.argmax(g))]  # most probable (meter, beat in bar)
         psi = self._prev_pos  # beat phase in [0, 1), circular mean of the posterior
-        now = (self._frame - 1) / self.fps_ + self.offset
+        now = (self._frame - 1) / self.fps_ + self.offset_
         r.bpm = 60.0 * self.fps_ / n
         r.meter = m
         r.position = b + psi
@@ -607,7 +679,17 @@ class OnlineBeatTracker(_BarPointer):
 
 
 class OfflineBeatTracker(_BarPointer):
-    """Whole-file beat, downbeat and meter tracker: Viterbi decoding of the bar pointer."""
+    """Whole-file beat, downbeat and meter tracker: Viterbi decoding of the bar pointer.
+
+    ``activation="default"`` is the shipped *look-ahead* activation
+    (``beat_activation_offline.npz``: the same features over frames 0.5 s either side),
+    which measures better offline than the causal one; pass a causal
+    :class:`~livedance.audio.activation.BeatActivation` (or its path) to decode exactly the
+    online tracker's evidence."""
+
+    @staticmethod
+    def _default_weights() -> Path:
+        return default_weights_path(offline=True)
 
     def process(self, y: np.ndarray) -> BeatResult:
         """Track a whole signal ``(n,)`` at ``sr``; returns a :class:`BeatResult`."""
@@ -652,7 +734,14 @@ class OfflineBeatTracker(_BarPointer):
         a = 1.0 / self.fps_
         act = lfilter([a], [1.0, -(1.0 - a)], F[:, 0].astype(np.float64))
         starts = np.nonzero((sp.pos[path] == 0) & (act > self.activity_threshold))[0]
-        beats = starts / self.fps_ + self.offset
+        if self.act_ is not None and len(starts):
+            # as online: some beat activation since the previous beat (from its third frame)
+            a = self._act_sum
+            lo = np.r_[0, starts[:-1] + 3]
+            ok = [lo_i > s_i or a[lo_i:s_i + 1].max() >= self.beat_evidence
+                  for lo_i, s_i in zip(lo.tolist(), starts.tolist(), strict=True)]
+            starts = starts[np.asarray(ok, dtype=bool)]
+        beats = starts / self.fps_ + self.offset_
         bib = sp.beat[path[starts]] + 1
         return _result(beats, bib, F, self.fps_)
 
