@@ -67,6 +67,10 @@ def test_online_equals_offline_for_block_sizes(shipped, sr):
                for i in range(0, len(t.y), bs)]
         np.testing.assert_allclose(np.concatenate(got), whole, atol=1e-5)
     assert whole.shape == (len(whole), 2) and np.all((whole >= 0) & (whole <= 1))
+    shipped.reset()  # the tracker's per-row path gives the same probabilities
+    F = onsets(t.y, sr)
+    rows = [r for i in range(0, len(F), 3) for r in shipped.process_rows(F[i:i + 3])]
+    np.testing.assert_allclose(np.array(rows), whole, atol=1e-5)
 
 
 def test_causal_future_does_not_change_the_past(shipped):
@@ -81,7 +85,13 @@ def test_causal_future_does_not_change_the_past(shipped):
 def test_trackers_use_the_learned_activation_by_default():
     t = click_track(100, 4, duration=12.0, sr=22050)
     on, off = OnlineBeatTracker(t.sr), OfflineBeatTracker(t.sr)
-    assert on.act_ is not None and off.act_ is not None
+    assert on.act_ is not None and on.act_.causal
+    assert off.act_ is not None and not off.act_.causal  # the offline one looks ahead
+    with pytest.raises(ValueError, match="causal"):
+        OnlineBeatTracker(t.sr, activation=default_weights_path(offline=True))
+    # the look-ahead model sees the future: predict() only
+    with pytest.raises(ValueError, match="looks ahead"):
+        off.act_.features(onsets(t.y, t.sr)[:10])
     cues = OnlineBeatTracker(t.sr, activation=None)
     assert cues.act_ is None and cues.process(t.y).beats.size > 10
     r = off.process(t.y)
@@ -158,7 +168,8 @@ def test_bad_weight_files_give_one_line_errors(tmp_path):
 
 def test_shipped_weights_are_small_and_packaged():
     p = default_weights_path()
-    assert p.is_file() and p.stat().st_size < 2_000_000
+    q = default_weights_path(offline=True)
+    assert p.is_file() and q.is_file() and p.stat().st_size + q.stat().st_size < 2_000_000
     from pathlib import Path
 
     import tomllib

@@ -23,6 +23,7 @@ Input standardisation is folded into the first layer.  Weights are saved as a sm
 from __future__ import annotations
 
 import json
+import math
 from pathlib import Path
 
 import numpy as np
@@ -241,6 +242,30 @@ class BeatActivation:
         if len(F) == 0:
             return np.zeros((0, 2), dtype=np.float32)
         return self._forward(self.features(F))[:, 1:]
+
+    def process_rows(self, F: np.ndarray) -> list[tuple[float, float]]:
+        """:meth:`process_online` as a list of ``(P(beat), P(downbeat))`` per frame, the
+        softmax done on Python floats (cheaper on the one or two frames of an audio block;
+        equal to :meth:`process_online` within float32 rounding)."""
+        self._check_fitted()
+        if len(F) == 0:
+            return []
+        h = self.features(F)
+        for W, b in self.weights_[:-1]:
+            h = h @ W
+            h += b
+            np.maximum(h, 0.0, out=h)
+        W, b = self.weights_[-1]
+        z = h @ W
+        z += b
+        exp = math.exp
+        out = []
+        for z0, z1, z2 in z.tolist():
+            m = max(z0, z1, z2)
+            e0, e1, e2 = exp(z0 - m), exp(z1 - m), exp(z2 - m)
+            s = e0 + e1 + e2
+            out.append((e1 / s, e2 / s))
+        return out
 
     def _whole_inputs(self, F: np.ndarray):
         """Stacked inputs of a whole stream, in chunks of up to 4096 frames (a look-ahead

@@ -431,17 +431,25 @@ class _BarPointer:
             out[:, 3] = 1.0
         return out
 
+    @property
+    def _harm_const(self) -> tuple[float, float, float, float]:
+        """(k1 - k0, theta1, theta0, constant) of the harmonic-change Gamma ratio."""
+        c = getattr(self, "_harm_const_", None)
+        if c is None:
+            dk, th1, th0, g1, g0, l1, l0 = (float(v[3]) for v in self.obs_._gconst)
+            c = self._harm_const_ = (dk, th1, th0, -g1 + g0 - l1 + l0)
+        return c
+
     def _likelihood_rows(self, F: np.ndarray) -> list[list[float]]:
         """:meth:`_likelihoods` of the learned activation computed row by row on Python floats
         (the online path: the same arithmetic whatever the block size, and cheaper than
         numpy on the one or two frames a block brings)."""
         act = self.act_
-        P = act.process_online(F).tolist()
+        P = act.process_rows(F)
         harm = act.last_cues_[:, 2].tolist()
         g, dg, hg = self.act_gain, self.down_act_gain, self.harm_gain
         inv = 1.0 / (self.obs_lambda - 1.0)
-        dk, th1, th0, g1, g0, l1, l0 = (float(v[3]) for v in self.obs_._gconst)
-        hc = -g1 + g0 - l1 + l0
+        dk, th1, th0, hc = self._harm_const
         log, exp = math.log, math.exp
         rows = []
         for (pb, pd), h in zip(P, harm, strict=True):
