@@ -299,7 +299,18 @@ class BeatResult:
 
 # --------------------------------------------------------------------------- trackers
 class _BarPointer:
-    """Shared hyper-parameters, state space and observation model."""
+    """Shared hyper-parameters, state space and observation model.
+
+    ``activation``: ``"default"`` (the shipped learned activation), a
+    :class:`~livedance.audio.activation.BeatActivation` or the path of its ``.npz``, or
+    ``None`` for the hand-made Gamma cues.  With the learned activation: ``act_gain`` and
+    ``down_act_gain`` weight its beat-or-not and downbeat-or-beat ratios; beat regions are the
+    first ``interval / obs_lambda`` frames rounded up past a quarter frame (at least
+    ``beat_frames``); online, a beat is only emitted if the activation reached
+    ``beat_evidence`` since the previous one (no beats extrapolated into silence after the
+    music).  ``offset`` (s, added to beat times) and ``transition_lambda`` default per front
+    end: 0.0 s and 45 learned, 0.02 s and 30 with the cues.
+    """
 
     def __init__(self, sr: int = ANALYSIS_SR, fps: float = 50.0, min_bpm: float = 55.0,
                  max_bpm: float = 215.0, n_tempi: int | None = 48, meters: tuple[int, ...] = (3, 4),
@@ -742,16 +753,12 @@ class OfflineBeatTracker(_BarPointer):
         a = 1.0 / self.fps_
         act = lfilter([a], [1.0, -(1.0 - a)], F[:, 0].astype(np.float64))
         starts = np.nonzero((sp.pos[path] == 0) & (act > self.activity_threshold))[0]
-        if self.act_ is not None and len(starts):
-            # as online: some beat activation since the previous beat (from its third frame)
-            a = self._act_sum
-            lo = np.r_[0, starts[:-1] + 3]
-            ok = [lo_i > s_i or a[lo_i:s_i + 1].max() >= self.beat_evidence
-                  for lo_i, s_i in zip(lo.tolist(), starts.tolist(), strict=True)]
-            starts = starts[np.asarray(ok, dtype=bool)]
         beats = starts / self.fps_ + self.offset_
         bib = sp.beat[path[starts]] + 1
-        return _result(beats, bib, F, self.fps_)
+        res = _result(beats, bib, F, self.fps_)
+        if len(starts):
+            res.meter = int(np.bincount(sp.meter[path[starts]]).argmax())  # the decoded meter
+        return res
 
 
 def _result(beats: np.ndarray, bib: np.ndarray, F: np.ndarray, fps: float) -> BeatResult:
