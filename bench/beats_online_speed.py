@@ -1,6 +1,6 @@
 """Speed of the online beat tracker per block size, against the offline tracker in the same run.
 
-    python bench/beats_online_speed.py [AUDIO ...] [--sr 44100] [--seconds 30] [--repeat 3]
+    python bench/beats_online_speed.py [AUDIO ...] [--sr 44100] [--seconds 30] [--repeat 3] [--cues]
 
 Each piece (default: ChoreoNet ``C/1.mp3`` and GTZAN ``blues.00000`` from ``/work/shared/data``,
 or a synthetic tune where those are absent) is loaded at ``--sr`` and cut to ``--seconds``.
@@ -43,10 +43,10 @@ def best_cpu(fn, repeat: int) -> tuple[float, object]:
     return best, out
 
 
-def online(y: np.ndarray, sr: int, block: int) -> np.ndarray:
+def online(y: np.ndarray, sr: int, block: int, activation="default") -> np.ndarray:
     from livedance.audio.beats import OnlineBeatTracker
 
-    tr = OnlineBeatTracker(sr)
+    tr = OnlineBeatTracker(sr, activation=activation)
     beats = []
     for i in range(0, len(y), block):
         beats += [e.time for e in tr.process_online(y[i:i + block], last=i + block >= len(y))]
@@ -77,13 +77,19 @@ def main(argv=None) -> int:
     ap.add_argument("--sr", type=int, default=44100)
     ap.add_argument("--seconds", type=float, default=30.0)
     ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--cues", action="store_true", help="also time the online tracker with the "
+                    "hand-made cues (activation=None), 512-sample blocks")
     args = ap.parse_args(argv)
     items = pieces(args.audio or DEFAULT, args.sr, args.seconds)
     total = sum(len(y) for _, y in items) / args.sr
     t_off = 0.0
     t_on = dict.fromkeys(BLOCKS, 0.0)
     same = dict.fromkeys(BLOCKS, True)
+    t_cues = 0.0
     for _name, y in items:
+        if args.cues:
+            t, _ = best_cpu(lambda y=y: online(y, args.sr, 512, None), args.repeat)
+            t_cues += t
         t, _ = best_cpu(lambda y=y: offline(y, args.sr), args.repeat)
         t_off += t
         ref = None
@@ -106,6 +112,9 @@ def main(argv=None) -> int:
         x = total / t_on[b]
         print(f"{f'online, {b}-sample blocks':26s} {x:11.0f} {x / off:10.2f}x "
               f"{'yes' if same[b] else 'NO':>22s}")
+    if args.cues:
+        x = total / t_cues
+        print(f"{'online (cues), 512 blocks':26s} {x:11.0f} {x / off:10.2f}x {'-':>22s}")
     return 0
 
 
