@@ -308,15 +308,18 @@ class _BarPointer:
     first ``interval / obs_lambda`` frames rounded up past a quarter frame (at least
     ``beat_frames``); online, a beat is only emitted if the activation reached
     ``beat_evidence`` since the previous one (no beats extrapolated into silence after the
-    music).  ``offset`` (s, added to beat times) and ``transition_lambda`` default per front
-    end: 0.0 s and 45 learned, 0.02 s and 30 with the cues.
+    music).  ``offset`` (s, added to beat times), ``transition_lambda`` and ``harm_gain``
+    default per front end: 0.0 s, 45 and 2 (online) or 1 (offline) learned; 0.02 s, 30 and 2
+    with the cues (measured with bench/beats.py, cross-validated).
     """
+
+    _learned_harm_gain = 2.0
 
     def __init__(self, sr: int = ANALYSIS_SR, fps: float = 50.0, min_bpm: float = 55.0,
                  max_bpm: float = 215.0, n_tempi: int | None = 48, meters: tuple[int, ...] = (3, 4),
                  transition_lambda: float | None = None, tempo_floor: float = 1e-3,
                  meter_change: float = 1e-6, obs_lambda: float = 16.0, beat_gain: float = 1.0,
-                 down_gain: float = 0.5, harm_gain: float = 2.0, harm_window: int = 20,
+                 down_gain: float = 0.5, harm_gain: float | None = None, harm_window: int = 20,
                  norm_seconds: float = 3.0, tempo_prior: float = 0.0,
                  activity_threshold: float = 0.5, offset: float | None = None,
                  low_gain: float = 1.0,
@@ -364,6 +367,9 @@ class _BarPointer:
         self.beat_frames = beat_frames
         self.beat_evidence = beat_evidence
         self.beat_frames_ = 1 if beat_frames is None else int(beat_frames)
+        if harm_gain is None:  # measured per front end and tracker (see _BarPointer)
+            harm_gain = self._learned_harm_gain if self.act_ is not None else 2.0
+        self.harm_gain_ = float(harm_gain)
         self.obs_ = ObservationModel(self.space_, self.fps_, obs_lambda, beat_gain, down_gain,
                                      harm_gain, low_gain, harm_window - 1, norm_seconds,
                                      min_width=self.beat_frames_,
@@ -430,13 +436,13 @@ class _BarPointer:
         r *= self.down_act_gain
         r += (self.act_gain * np.log(pbd / pn))[:, None]  # a beat or not
         np.exp(np.minimum(r, 50.0), out=out[:, 1:3])
-        if self.harm_gain > 0:
+        if self.harm_gain_ > 0:
             # the Gamma harmonic-change ratio of ObservationModel, on the activation's
             # normalised harmonic cue (its running mean is over context_seconds)
             h = np.maximum(u[:, 2].astype(np.float64), 0.01)
             dk, th1, th0, g1, g0, l1, l0 = (v[3] for v in self.obs_._gconst)
             r = dk * np.log(h) - h / th1 + h / th0 - g1 + g0 - l1 + l0
-            r *= self.harm_gain
+            r *= self.harm_gain_
             np.exp(np.clip(r, -50.0, 50.0), out=out[:, 3])
         else:
             out[:, 3] = 1.0
@@ -458,7 +464,7 @@ class _BarPointer:
         act = self.act_
         P = act.process_rows(F)
         harm = act.last_cues_[:, 2].tolist()
-        g, dg, hg = self.act_gain, self.down_act_gain, self.harm_gain
+        g, dg, hg = self.act_gain, self.down_act_gain, self.harm_gain_
         inv = 1.0 / (self.obs_lambda - 1.0)
         dk, th1, th0, hc = self._harm_const
         log, exp = math.log, math.exp
@@ -705,6 +711,8 @@ class OfflineBeatTracker(_BarPointer):
     which measures better offline than the causal one; pass a causal
     :class:`~livedance.audio.activation.BeatActivation` (or its path) to decode exactly the
     online tracker's evidence."""
+
+    _learned_harm_gain = 1.0  # offline the bar-line chroma cue costs downbeats at 2
 
     @staticmethod
     def _default_weights() -> Path:
