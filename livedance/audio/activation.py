@@ -17,7 +17,10 @@ and offline give the same activation.  A two-hidden-layer ReLU network with a 3-
 annotated frame 1, its neighbours ``neighbour_weight``; early stopping on held-out pieces).
 Input standardisation is folded into the first layer.  Weights are saved as a small ``.npz``
 (no pickle) and validated on load (:meth:`BeatActivation.load`); the package ships
-``models/beat_activation.npz`` (rebuilt by ``bench/beats_train.py``).
+``models/beat_activation.npz`` (causal, lags 0–50 frames: the online and, on request, the
+offline tracker) and ``models/beat_activation_offline.npz`` (lags −25…25: it looks 0.5 s
+ahead, :meth:`~BeatActivation.predict` only; the offline tracker's default), both rebuilt by
+``bench/beats_train.py [--offline]``.
 """
 
 from __future__ import annotations
