@@ -1,12 +1,17 @@
 """Benchmark beat and downbeat tracking against annotations, with peers measured in the same run.
 
-    python bench/beats.py DIR [--ann ANN_DIR] [--json out.json] [--verbose]
+    python bench/beats.py DIR [--ann ANN_DIR] [--json out.json] [--verbose] [--cues]
+                          [--cv CV_DIR [--cv-offline CV_DIR]]
 
 For every audio file ``<name>.flac|wav|mp3|ogg`` under DIR (recursively) with an annotation
 ``<name>.beats`` (``time_s<TAB>beat_in_bar``) next to it, or at the same relative path under
 ``--ann`` (e.g. ``choreonet/music/W/1.mp3`` ↔ ``choreonet/beats/W/1.beats``), runs
 
-* livedance online (causal, fed 512-sample blocks at the file's rate) and offline (Viterbi);
+* livedance online (causal, fed 512-sample blocks at the file's rate) and offline (Viterbi),
+  with the shipped learned activations or, with ``--cv``, the fold models of
+  ``bench/beats_train.py --cv`` that never saw the piece (required for any figure on the
+  shared data, which the shipped weights were trained on); ``--cues`` adds both trackers
+  with the hand-made cues (``activation=None``, the previous default);
 * aubio ``tempo`` (online, window 1024 / hop 512 at 44.1 kHz, scaled to the file's rate)
   and librosa ``beat_track`` (offline);
 
@@ -64,10 +69,10 @@ def ref_meter(bib: np.ndarray) -> int:
     return int(np.bincount(np.diff(down)).argmax())
 
 
-def run_livedance_online(y, sr):
+def run_livedance_online(y, sr, activation="default"):
     from livedance.audio.beats import OnlineBeatTracker
 
-    tr = OnlineBeatTracker(sr)
+    tr = OnlineBeatTracker(sr, activation=activation)
     t0 = _clock()
     for i in range(0, len(y), BLOCK):
         tr.process_online(y[i:i + BLOCK], last=i + BLOCK >= len(y))
@@ -76,10 +81,10 @@ def run_livedance_online(y, sr):
     return r.beats, r.downbeats, r.meter, el
 
 
-def run_livedance_offline(y, sr):
+def run_livedance_offline(y, sr, activation="default"):
     from livedance.audio.beats import OfflineBeatTracker
 
-    tr = OfflineBeatTracker(sr)
+    tr = OfflineBeatTracker(sr, activation=activation)
     t0 = _clock()
     r = tr.process(y)
     el = _clock() - t0
@@ -119,6 +124,10 @@ SYSTEMS = {
     "livedance offline": run_livedance_offline,
     "librosa offline": run_librosa,
 }
+CUES = {  # the hand-made Gamma observation model (activation=None), for comparison
+    "cues online": lambda y, sr, activation=None: run_livedance_online(y, sr, None),
+    "cues offline": lambda y, sr, activation=None: run_livedance_offline(y, sr, None),
+}
 
 
 def scores(ref, refd, est, estd):
@@ -147,7 +156,21 @@ def main(argv=None) -> int:
     ap.add_argument("--ann", type=Path, help="annotation tree parallel to DIR")
     ap.add_argument("--json", type=Path, help="write per-file and mean results here")
     ap.add_argument("--verbose", action="store_true", help="print a line per file")
+    ap.add_argument("--cv", type=Path, help="cross-validation: score every piece listed in "
+                    "DIR/folds.json with DIR/fold<k>.npz, the activation trained without it "
+                    "(bench/beats_train.py --cv K --cv-dir DIR)")
+    ap.add_argument("--cv-offline", type=Path, help="as --cv, for the offline tracker's "
+                    "look-ahead activation (bench/beats_train.py --offline --cv K ...)")
+    ap.add_argument("--cues", action="store_true",
+                    help="also run livedance with the hand-made cues (no learned activation)")
     args = ap.parse_args(argv)
+    systems = dict(SYSTEMS)
+    if args.cues:
+        systems = {**dict(list(SYSTEMS.items())[:1]), "cues online": CUES["cues online"],
+                   **dict(list(SYSTEMS.items())[1:3]), "cues offline": CUES["cues offline"],
+                   **dict(list(SYSTEMS.items())[3:])}
+    folds = json.loads((args.cv / "folds.json").read_text()) if args.cv else {}
+    n_cv = 0
     warnings.filterwarnings("ignore")
     from livedance.audio.io import load_audio
 
@@ -155,18 +178,31 @@ def main(argv=None) -> int:
     if not pairs:
         print(f"no audio with .beats annotations under {args.dir}", file=sys.stderr)
         return 2
-    per = {s: [] for s in SYSTEMS}
+    per = {s: [] for s in systems}
     total = 0.0
     for f, a in pairs:
         ann = np.loadtxt(a, ndmin=2)
         ref, bib = ann[:, 0], ann[:, 1].astype(int)
         refd = ref[bib == 1]
-        y, sr = load_audio(f)
+        y, sr = load_audio(f, allow_truncated=True)  # a few mp3s end mid-frame
         dur = len(y) / sr
         total += dur
         line = [str(f.relative_to(args.dir))]
-        for name, fn in SYSTEMS.items():
-            est, estd, meter, el = fn(y, sr)
+        acts = {"online": "default", "offline": "default"}
+        for kind, d in (("online", args.cv), ("offline", args.cv_offline or args.cv)):
+            if not d:
+                continue
+            k = folds.get(str(f.resolve()))
+            if k is None:
+                print(f"note: {f} is in no fold of {d}: shipped weights", file=sys.stderr)
+            else:
+                from livedance.audio.activation import BeatActivation
+
+                acts[kind] = BeatActivation.load(d / f"fold{k}.npz")
+                n_cv += kind == "online"
+        for name, fn in systems.items():
+            est, estd, meter, el = (fn(y, sr, acts[name.split()[1]])
+                                    if name.startswith("livedance") else fn(y, sr))
             sc = scores(ref, refd, est, estd)
             sc["seconds"] = float(el[0])  # CPU time of this (single-threaded) process
             sc["wall seconds"] = float(el[1])
@@ -182,6 +218,10 @@ def main(argv=None) -> int:
             print("  ".join(line), flush=True)
     print(f"\n{len(pairs)} pieces, {total:.0f} s of audio, {args.dir}"
           + (f" vs {args.ann}" if args.ann else ""))
+    if args.cv:
+        print(f"livedance: learned activations cross-validated by piece ({n_cv} of {len(pairs)} "
+              f"pieces scored by fold models that never saw them: online {args.cv}, offline "
+              f"{args.cv_offline or args.cv})")
     hdr = f"{'system':20s} {'beat F':>7s} {'CMLt':>6s} {'AMLt':>6s} {'down F':>7s} " \
           f"{'meter ok':>9s} {'x RT (cpu)':>11s} {'x RT (wall)':>12s}"
     print(hdr)
