@@ -55,7 +55,7 @@ def _osc_listener():
 
 def test_live_song_streams_the_dance_over_osc_and_bvh(tmp_path, capsys):
     _shipped()
-    tune = make_tune(bpm=150, meter=4, bars=6, sr=22050, seed=4)
+    tune = make_tune(bpm=150, meter=4, bars=9, sr=22050, seed=4)
     write_audio(tmp_path / "t.wav", tune.y, tune.sr)
     sock, got, stop, th = _osc_listener()
     port = sock.getsockname()[1]

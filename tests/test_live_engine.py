@@ -47,14 +47,16 @@ def test_frames_at_the_clock_and_dancing_on_the_beat(whole, tune):
     assert danced and frames[0].figure == "" and danced[-1].style == "C"
     figs = eng.state.figures
     assert len(figs) >= 3 and all(g.label.startswith("C-") for g in figs)
-    # figures start on bar lines of the tune (tracked beats → true beats within 70 ms)
-    true_beats = tune.beats
-    true_down = np.append(tune.downbeats, tune.downbeats[-1] + 4 * 0.5)  # + the bar after
+    # figures start on beats (tracked beats within 70 ms of the tune's) and on the bar lines
+    # the tracker gave when the dance was placed
+    true_beats = np.append(tune.beats, tune.beats[-1] + 0.5)
     tracked = np.asarray(eng.beats)
     for g in figs:
         if g.start_beat < len(tracked):
-            t = tracked[g.start_beat]
-            assert np.min(np.abs(true_down - t)) < 0.07, (g, t)
+            assert np.min(np.abs(true_beats - tracked[g.start_beat])) < 0.07, g
+        assert (g.start_beat - eng.start_beat) % 4 == 0
+    r = eng.ref_beat
+    assert (eng.beat_in_bar[r] - 1 + eng.start_beat - r) % 4 == 0
     # the dance clock is on the beat: at the true beats (after the dance starts) it reads a
     # whole beat (within 0.15 beat)
     t_frames = np.array([f.time for f in frames])

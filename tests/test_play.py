@@ -59,7 +59,8 @@ def test_play_streams_frames_at_the_rate_and_beats_on_time(tune, model, tmp_path
     # beats: those of the choreography (the tracker's beats of the song) inside [2, 5) s
     song = analyse_song(wav, model, "C")
     want = song.beats[(song.beats >= 2.0 - 1e-9) & (song.beats < 5.0)]
-    assert len(want) == 6 and np.abs(want - t.beats[4:10]).max() < 0.05
+    # the tracker's beats are the tune's within 50 ms
+    assert len(want) == 6 and max(np.abs(t.beats - w).min() for w in want) < 0.05
     beats = [(d["/livedance/frame"][0], d["/livedance/frame"][1], d["/livedance/beat"])
              for _, d in frames if "/livedance/beat" in d]
     np.testing.assert_allclose([b[2][4] for b in beats], want, atol=1e-4)

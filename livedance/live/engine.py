@@ -146,6 +146,7 @@ class LiveEngine:
         self.meter = 4
         self.choreo = None
         self.start_beat: int | None = None
+        self.ref_beat: int | None = None  # the beat whose bar position placed the dance
         self.motion = MotionStream(self.generator)
         self.planter = FootPlanter(self.skeleton, self.fps,
                                    floor_radius=2.0 * self.generator.floor_radius)
@@ -260,13 +261,16 @@ class LiveEngine:
             return
         if not self.model.style_labels(self.style):
             return  # music-only style: stand
-        # the reference beat: the last beat heard when the style became known (or the 4th)
+        # the reference beat: one bar after the last beat heard when the style became known
+        # (or after the 4th beat), so that the tracker's bar position has settled a little
         t_style = 0.0 if self.fixed_style is not None else self.style_seconds
         i0 = max(3, int(np.searchsorted(np.asarray(self.beats), t_style, side="right")) - 1)
+        i0 += self.meter
         if len(self.beats) <= i0:
             return
         # the tracker's bar position of that beat where it counts in the style's meter
         pos = (self.beat_in_bar[i0] - 1) % self.meter if self.meters[i0] == self.meter else 0
+        self.ref_beat = i0
         start = i0 + self.lead + 1
         start += (-(pos + self.lead + 1)) % self.meter  # onto a bar line
         self.start_beat = start
