@@ -57,12 +57,18 @@ def run(args) -> int:
         raise LivedanceError(f"{args.song}: window too short to classify (needs at least "
                              f"{model.style.segment_s:g} s)")
     beats = bib = None
+    no_pulse = False
     if model.style.rhythm_weight > 0 and not args.no_rhythm:
         from livedance.learn.beatsource import track_beats
 
-        beats, bib = track_beats(y, sr)
+        try:
+            beats, bib = track_beats(y, sr)
+        except LivedanceError:  # no steady pulse: the timbre alone decides
+            no_pulse = True
     st, conf, _ = model.style.predict(mfcc, beats, bib)
     print(f"{args.song}: {STYLES.get(st, st)} ({st}), confidence {conf:.2f}")
+    if no_pulse:
+        print("  note: no steady beat found, so tempo and meter could not help")
     fam = model.style.familiarity(mfcc)
     if fam < 0.5:
         print(f"  note: only {100 * fam:.0f} % of it sounds like the dance music the model was "

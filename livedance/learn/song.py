@@ -45,7 +45,10 @@ def analyse_song(path: str | os.PathLike, model, style: str | None = None) -> So
 
     y, sr = load_audio(path, sr=SR)
     feats = song_features(path, ("cscc", "mfcc"), SR, y=y)  # cached by file content
-    beats, beat_in_bar = track_beats(y, sr)
+    try:
+        beats, beat_in_bar = track_beats(y, sr)
+    except LivedanceError as exc:
+        raise LivedanceError(f"{path}: {exc}") from exc
     song = SongAnalysis(str(path), y, sr, beats, beat_in_bar, "", 0.0, feats, beat_in_bar)
     if style:
         return with_style(song, model, style)
