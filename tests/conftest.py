@@ -62,3 +62,35 @@ def trained():
     train = [s for s in songs if not s.perf.id.endswith("4")]
     test = [s for s in songs if s.perf.id.endswith("4")]
     return train_model(train), test
+
+
+def run_in_display(script: str, args: list[str], env: dict, timeout: float = 120):
+    """Run ``python -c script args…`` where it can open a window: on ``$DISPLAY`` if set,
+    else on a private Xvfb server (skips if Xvfb is missing); returns the CompletedProcess.
+    Skips when the display has no OpenGL."""
+    import sys
+
+    env = dict(env)
+    xvfb = None
+    if not env.get("DISPLAY"):
+        if shutil.which("Xvfb") is None:
+            pytest.skip("no DISPLAY and no Xvfb (apt-get install xvfb) for the window test")
+        n = next(n for n in range(90, 190) if not Path(f"/tmp/.X11-unix/X{n}").exists()
+                 and not Path(f"/tmp/.X{n}-lock").exists())
+        xvfb = subprocess.Popen(["Xvfb", f":{n}", "-screen", "0", "640x480x24", "-nolisten",
+                                 "tcp"], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        env["DISPLAY"] = f":{n}"
+        for _ in range(50):
+            if Path(f"/tmp/.X11-unix/X{n}").exists():
+                break
+            time.sleep(0.1)
+    try:
+        res = subprocess.run([sys.executable, "-c", script, *args], env=env,
+                             capture_output=True, text=True, timeout=timeout)
+    finally:
+        if xvfb is not None:
+            xvfb.terminate()
+            xvfb.wait(10)
+    if res.returncode != 0 and "cannot open an OpenGL window" in res.stderr:
+        pytest.skip("no OpenGL-capable display: " + res.stderr.strip().splitlines()[-1])
+    return res

@@ -4,14 +4,11 @@ from __future__ import annotations
 
 import json
 import os
-import shutil
-import subprocess
-import sys
-import time
 from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import run_in_display
 
 from livedance.errors import LivedanceError
 from livedance.sinks import testfigure as tf
@@ -198,36 +195,9 @@ win.close()
 """
 
 
-def _free_display() -> int:
-    for n in range(90, 140):
-        if not Path(f"/tmp/.X11-unix/X{n}").exists() and not Path(f"/tmp/.X{n}-lock").exists():
-            return n
-    raise RuntimeError("no free X display number")
-
-
 def test_window_opens_and_captures(tmp_path):
     env = dict(os.environ, PYTHONPATH=str(ROOT), PYGAME_HIDE_SUPPORT_PROMPT="1")
-    xvfb = None
-    if not env.get("DISPLAY"):
-        if shutil.which("Xvfb") is None:
-            pytest.skip("no DISPLAY and no Xvfb (apt-get install xvfb) for the window test")
-        n = _free_display()
-        xvfb = subprocess.Popen(["Xvfb", f":{n}", "-screen", "0", "640x480x24", "-nolisten",
-                                 "tcp"], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-        env["DISPLAY"] = f":{n}"
-        for _ in range(50):
-            if Path(f"/tmp/.X11-unix/X{n}").exists():
-                break
-            time.sleep(0.1)
-    try:
-        res = subprocess.run([sys.executable, "-c", _WINDOW_SCRIPT, str(tmp_path)], env=env,
-                             capture_output=True, text=True, timeout=120)
-    finally:
-        if xvfb is not None:
-            xvfb.terminate()
-            xvfb.wait(10)
-    if res.returncode != 0 and "cannot open an OpenGL window" in res.stderr:
-        pytest.skip("no OpenGL-capable display: " + res.stderr.strip().splitlines()[-1])
+    res = run_in_display(_WINDOW_SCRIPT, [str(tmp_path)], env)
     assert res.returncode == 0, res.stderr
     info = json.loads(res.stdout.strip().splitlines()[-1])
     assert info["shown"] == 5 and info["orbit"] == -10

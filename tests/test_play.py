@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from _udp import Receiver, decode
+from conftest import run_in_display
 
 from livedance.audio.io import write_audio
 from livedance.audio.synth import make_tune
@@ -130,36 +131,11 @@ print(json.dumps(out))
 
 def test_window_sink_shows_frames_and_closing_it_stops_playback(tmp_path):
     import os
-    import shutil
-    import subprocess
-    import sys
-    import time
     from pathlib import Path
 
     tests = Path(__file__).resolve().parent
     env = dict(os.environ, PYTHONPATH=str(tests.parent), PYGAME_HIDE_SUPPORT_PROMPT="1")
-    xvfb = None
-    if not env.get("DISPLAY"):
-        if shutil.which("Xvfb") is None:
-            pytest.skip("no DISPLAY and no Xvfb (apt-get install xvfb) for the window test")
-        n = next(n for n in range(140, 190) if not Path(f"/tmp/.X11-unix/X{n}").exists()
-                 and not Path(f"/tmp/.X{n}-lock").exists())
-        xvfb = subprocess.Popen(["Xvfb", f":{n}", "-screen", "0", "640x480x24", "-nolisten",
-                                 "tcp"], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-        env["DISPLAY"] = f":{n}"
-        for _ in range(50):
-            if Path(f"/tmp/.X11-unix/X{n}").exists():
-                break
-            time.sleep(0.1)
-    try:
-        res = subprocess.run([sys.executable, "-c", _WINDOW_SCRIPT, str(tests)], env=env,
-                             capture_output=True, text=True, timeout=120)
-    finally:
-        if xvfb is not None:
-            xvfb.terminate()
-            xvfb.wait(10)
-    if res.returncode != 0 and "cannot open an OpenGL window" in res.stderr:
-        pytest.skip("no OpenGL-capable display: " + res.stderr.strip().splitlines()[-1])
+    res = run_in_display(_WINDOW_SCRIPT, [str(tests)], env)
     assert res.returncode == 0, res.stderr
     import json
 

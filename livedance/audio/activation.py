@@ -225,7 +225,8 @@ class BeatActivation:
         return np.concatenate(out)
 
     # ------------------------------------------------------------------ network
-    def _forward(self, X: np.ndarray) -> np.ndarray:
+    def _logits(self, X: np.ndarray) -> np.ndarray:
+        """The network before the softmax: ReLU hidden layers, then the output layer."""
         h = X
         for W, b in self.weights_[:-1]:
             h = h @ W
@@ -234,6 +235,10 @@ class BeatActivation:
         W, b = self.weights_[-1]
         z = h @ W
         z += b
+        return z
+
+    def _forward(self, X: np.ndarray) -> np.ndarray:
+        z = self._logits(X)
         z -= z.max(axis=1, keepdims=True)
         np.exp(z, out=z)
         z /= z.sum(axis=1, keepdims=True)
@@ -253,14 +258,7 @@ class BeatActivation:
         self._check_fitted()
         if len(F) == 0:
             return []
-        h = self.features(F)
-        for W, b in self.weights_[:-1]:
-            h = h @ W
-            h += b
-            np.maximum(h, 0.0, out=h)
-        W, b = self.weights_[-1]
-        z = h @ W
-        z += b
+        z = self._logits(self.features(F))
         exp = math.exp
         out = []
         for z0, z1, z2 in z.tolist():

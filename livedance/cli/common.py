@@ -57,3 +57,15 @@ def add_sink_arguments(p, bvh_help: str = "record the motion as BVH") -> None:
     p.add_argument("--bvh", help=bvh_help)
     p.add_argument("--force", action="store_true", help="overwrite the BVH file")
     p.add_argument("--window", action="store_true", help="show the mannequin in a window")
+
+
+def check_motion_args(args, max_fps: float) -> None:
+    """The span, frame rate and variation options of ``render``/``play``: one-line errors."""
+    from livedance.errors import LivedanceError
+
+    if args.start < 0 or (args.duration is not None and args.duration <= 0):
+        raise LivedanceError("--start must be >= 0 and --duration > 0")
+    if not 10 <= args.fps <= max_fps:
+        raise LivedanceError(f"--fps must be between 10 and {max_fps:g}")
+    if args.variation < 0:
+        raise LivedanceError("--variation must be >= 0")

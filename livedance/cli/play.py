@@ -62,17 +62,13 @@ def run(args) -> int:
     import numpy as np
 
     from livedance.cli.classify import load
+    from livedance.cli.common import check_motion_args
     from livedance.cli.render import dance_song
     from livedance.errors import LivedanceError
     from livedance.learn.song import analyse_song, choreograph_song
     from livedance.sinks.player import AudioClock, MotionSource, Player, WallClock
 
-    if args.start < 0 or (args.duration is not None and args.duration <= 0):
-        raise LivedanceError("--start must be >= 0 and --duration > 0")
-    if not 10 <= args.fps <= 240:
-        raise LivedanceError("--fps must be between 10 and 240")
-    if args.variation < 0:
-        raise LivedanceError("--variation must be >= 0")
+    check_motion_args(args, 240)
     osc, vmc = parse_sinks(args)
     if not (osc or vmc or args.bvh or args.window):
         print("livedance play: no sink given (--osc, --vmc, --bvh, --window): playing the "

@@ -128,7 +128,7 @@ def run(args) -> int:
     import numpy as np
 
     from livedance.cli.classify import load
-    from livedance.cli.common import output_path
+    from livedance.cli.common import check_motion_args, output_path
     from livedance.errors import LivedanceError, atomic_write_bytes
     from livedance.learn.song import analyse_song, choreograph_song, choreography_document
 
@@ -138,12 +138,7 @@ def run(args) -> int:
     bvh = output_path(args.bvh, args.force) if args.bvh else None
     js = output_path(args.json_out, args.force) if args.json_out else None
     size = parse_size(args.size)
-    if args.start < 0 or (args.duration is not None and args.duration <= 0):
-        raise LivedanceError("--start must be >= 0 and --duration > 0")
-    if not 10 <= args.fps <= 120:
-        raise LivedanceError("--fps must be between 10 and 120")
-    if args.variation < 0:
-        raise LivedanceError("--variation must be >= 0")
+    check_motion_args(args, 120)
     model = load(args.model)
     song = analyse_song(args.song, model, args.style)
     if args.start >= song.duration:
