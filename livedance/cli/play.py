@@ -63,9 +63,7 @@ def run(args) -> int:
 
     from livedance.cli.classify import load
     from livedance.cli.common import check_motion_args
-    from livedance.cli.render import dance_song
-    from livedance.errors import LivedanceError
-    from livedance.learn.song import analyse_song, choreograph_song
+    from livedance.cli.render import song_dance
     from livedance.sinks.player import AudioClock, MotionSource, Player, WallClock
 
     check_motion_args(args, 240)
@@ -79,12 +77,7 @@ def run(args) -> int:
     model = load(args.model)
     sk = model.skeleton()
     sinks = _make_sinks(args, osc, vmc, prefix, sk)
-    song = analyse_song(args.song, model, args.style)
-    if args.start >= song.duration:
-        raise LivedanceError(f"--start {args.start:g}: the song is {song.duration:.1f} s long")
-    figures = choreograph_song(song, model, args.scenario, args.seed)
-    motion = dance_song(song, model, figures, args.method, args.variation, args.seed,
-                        args.fps, args.start, args.duration)
+    song, figures, motion = song_dance(args, model)
     source = MotionSource.from_song(motion, song, model)
     t_end = motion.t0 + len(motion.angles) / motion.fps
     if args.no_audio:

@@ -57,6 +57,22 @@ def parse_size(text: str) -> tuple[int, int]:
     return w, h
 
 
+def song_dance(args, model):
+    """``args.song`` analysed, choreographed and danced as the options say (``style``,
+    ``scenario``, ``seed``, ``method``, ``variation``, ``fps``, ``start``, ``duration``):
+    ``(SongAnalysis, figure rows, Motion)``."""
+    from livedance.errors import LivedanceError
+    from livedance.learn.song import analyse_song, choreograph_song
+
+    song = analyse_song(args.song, model, args.style)
+    if args.start >= song.duration:
+        raise LivedanceError(f"--start {args.start:g}: the song is {song.duration:.1f} s long")
+    figures = choreograph_song(song, model, args.scenario, args.seed)
+    motion = dance_song(song, model, figures, args.method, args.variation, args.seed,
+                        args.fps, args.start, args.duration)
+    return song, figures, motion
+
+
 def dance_song(song, model, figures: list[dict], method: str = "mlpg", variation: float = 0.5,
                seed: int = 0, fps: float = 60.0, start: float = 0.0,
                duration: float | None = None):
@@ -130,7 +146,7 @@ def run(args) -> int:
     from livedance.cli.classify import load
     from livedance.cli.common import check_motion_args, output_path
     from livedance.errors import LivedanceError, atomic_write_bytes
-    from livedance.learn.song import analyse_song, choreograph_song, choreography_document
+    from livedance.learn.song import choreography_document
 
     out = output_path(args.output, args.force)
     if out.suffix.lower() != ".mp4":
@@ -140,12 +156,7 @@ def run(args) -> int:
     size = parse_size(args.size)
     check_motion_args(args, 120)
     model = load(args.model)
-    song = analyse_song(args.song, model, args.style)
-    if args.start >= song.duration:
-        raise LivedanceError(f"--start {args.start:g}: the song is {song.duration:.1f} s long")
-    figures = choreograph_song(song, model, args.scenario, args.seed)
-    motion = dance_song(song, model, figures, args.method, args.variation, args.seed,
-                        args.fps, args.start, args.duration)
+    song, figures, motion = song_dance(args, model)
     print(f"{args.song}: style {song.style} ({song.confidence:.0%}), "
           f"{60.0 / np.median(np.diff(song.beats)):.0f} BPM, {len(figures)} figures; "
           f"rendering {len(motion.angles)} frames ({len(motion.angles) / args.fps:.1f} s "
