@@ -251,6 +251,10 @@ def test_cli_writes_beats_and_plot(tmp_path, capsys):
     rows = [ln.split("\t") for ln in cap.out.splitlines()]
     assert len(rows) > 20 and all(len(r) == 2 for r in rows)
     assert "online" in cap.err
+    # --cues: the hand-made cue tracker, a different front end, also on the beat
+    assert main(["beats", str(wav), "--cues"]) == 0
+    cues = np.array([float(ln.split("\t")[0]) for ln in capsys.readouterr().out.splitlines()])
+    assert len(cues) > 20 and np.median(np.abs(cues[:, None] - t.beats[None]).min(1)) < 0.05
 
 
 def test_cli_errors(tmp_path, capsys):

@@ -27,6 +27,9 @@ def register(sub):
     p.add_argument("--online", action="store_true", help="causal tracker, fed in blocks")
     p.add_argument("--block", type=int, default=512,
                    help="block size in samples for --online (512)")
+    p.add_argument("--cues", action="store_true",
+                   help="the hand-made onset cues instead of the learned beat activation "
+                        "(sometimes better on expressive or non-western music)")
     p.add_argument("-o", "--output", help="output .beats file (default: stdout)")
     p.add_argument("--plot", help="also write a PNG: waveform, onset strength, beats, bars")
     p.add_argument("--force", action="store_true", help="overwrite existing output files")
@@ -78,7 +81,7 @@ def run(args) -> int:
     sr = info.samplerate
     y = None
     if args.online:
-        tracker = OnlineBeatTracker(sr)
+        tracker = OnlineBeatTracker(sr, activation=None if args.cues else "default")
         blocks = []
         for block in stream_audio(args.file, block_size=args.block):
             tracker.process_online(block)
@@ -90,7 +93,7 @@ def run(args) -> int:
             y = np.concatenate(blocks) if blocks else np.zeros(0, np.float32)
     else:
         y, sr = load_audio(args.file)
-        result = OfflineBeatTracker(sr).process(y)
+        result = OfflineBeatTracker(sr, activation=None if args.cues else "default").process(y)
     text = format_beats(result.beats, result.beat_in_bar)
     if out:
         atomic_write_bytes(out, text.encode())
