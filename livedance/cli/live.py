@@ -119,7 +119,8 @@ def run(args) -> int:
     bpm = 60.0 / np.median(np.diff(engine.beats[-16:])) if len(engine.beats) > 2 else float("nan")
     how = {"end": "", "interrupted": " (interrupted)", "sink": "", "audio": " (audio ended)",
            "stop": " (stopped)"}[st.stopped]
-    print(f"danced {engine.time:.1f} s{how}: style {engine.style or '-'}, {bpm:.0f} BPM, "
+    tempo = f"{bpm:.0f} BPM" if np.isfinite(bpm) else "no steady beat"
+    print(f"danced {engine.time:.1f} s{how}: style {engine.style or '-'}, {tempo}, "
           f"{len(engine.beats)} beats, {len(figs)} figures ("
           + " ".join(g.label for g in figs[:12]) + (" …" if len(figs) > 12 else "")
           + f"); {st.sent} frames sent, {st.dropped} dropped")
