@@ -114,3 +114,21 @@ def test_threaded_engine_gives_the_same_frames(model, tune, whole):
     finally:
         eng.close()
     _same(out, ref)
+
+
+def test_dance_clock_follows_a_tempo_step(model):
+    """110 → 132 BPM halfway: from two bars after the step the dance clock reads a whole beat
+    at every beat of the tune again (within 0.15 beat), and the dance goes on."""
+    bpm = np.concatenate([np.full(40, 110.0), np.full(40, 132.0)])
+    tune = make_tune(bpm=bpm, meter=4, bars=20, sr=SR, seed=6)
+    eng = LiveEngine(model, fps=30, style="C")
+    frames = eng.process(tune.y)
+    t = np.array([f.time for f in frames])
+    clock = np.array([f.beat for f in frames])
+    after = tune.beats[(tune.beats > tune.beats[48]) & (tune.beats < t[-1] - 1.0)]
+    assert len(after) > 20
+    for tb in after:
+        c = np.interp(tb, t, clock)
+        assert abs(c - np.round(c)) < 0.15, (tb, c)
+    late = [f for f in frames if f.time > tune.beats[48]]
+    assert all(f.figure for f in late) and np.isclose(np.median([f.bpm for f in late]), 132, atol=5)
