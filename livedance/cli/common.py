@@ -69,3 +69,18 @@ def check_motion_args(args, max_fps: float) -> None:
         raise LivedanceError(f"--fps must be between 10 and {max_fps:g}")
     if args.variation < 0:
         raise LivedanceError("--variation must be >= 0")
+
+
+def add_dance_arguments(p) -> None:
+    """The dance options shared by ``render``, ``play`` and ``live``: ``--model``, ``--style``,
+    ``--scenario``, ``--seed``, ``--method``, ``--variation``."""
+    from livedance.learn.decode import SCENARIOS
+
+    p.add_argument("--model", help="model file (default: models/default.ldm)")
+    p.add_argument("--style", help="force a style code (C, R, T) instead of classifying")
+    p.add_argument("--scenario", choices=SCENARIOS, default="best", help="synthesis scenario")
+    p.add_argument("--seed", type=int, default=0, help="random seed (figures and variation)")
+    p.add_argument("--method", choices=["mlpg", "thesis"], default="mlpg",
+                   help="motion generation: MLPG (default) or the thesis' sampler (§6.3.2)")
+    p.add_argument("--variation", type=float, default=0.5,
+                   help="random variation of the figures (0 = the mean performance; 0.5)")

@@ -6,8 +6,7 @@ from livedance.cli import add_command
 
 
 def register(sub):
-    from livedance.cli.common import add_sink_arguments
-    from livedance.learn.decode import SCENARIOS
+    from livedance.cli.common import add_dance_arguments, add_sink_arguments
 
     p = add_command(
         sub,
@@ -28,13 +27,7 @@ def register(sub):
     p.add_argument("song", nargs="?", help="audio file played as live (default: live input)")
     p.add_argument("--device", help="audio input device (index or part of its name)")
     p.add_argument("--output-device", help="audio output device for SONG")
-    p.add_argument("--model", help="model file (default: models/default.ldm)")
-    p.add_argument("--style", help="dance this style code (C, R, T) instead of classifying")
-    p.add_argument("--scenario", choices=SCENARIOS, default="best", help="synthesis scenario")
-    p.add_argument("--seed", type=int, default=0, help="random seed (figures and variation)")
-    p.add_argument("--method", choices=["mlpg", "thesis"], default="mlpg",
-                   help="motion generation: MLPG (default) or the thesis' sampler")
-    p.add_argument("--variation", type=float, default=0.5, help="random variation (0.5)")
+    add_dance_arguments(p)
     p.add_argument("--read-ahead", type=float,
                    help="seconds the analysis runs ahead of the output (SONG only; 4)")
     add_sink_arguments(p)

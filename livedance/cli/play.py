@@ -10,8 +10,7 @@ OSC_HINT = ("{p}/frame i:index f:time f:beat f:bar_phase | {p}/pose {n}f | "
 
 
 def register(sub):
-    from livedance.cli.common import add_sink_arguments
-    from livedance.learn.decode import SCENARIOS
+    from livedance.cli.common import add_dance_arguments, add_sink_arguments
 
     p = add_command(
         sub,
@@ -29,14 +28,7 @@ def register(sub):
         ),
     )
     p.add_argument("song", help="audio file (mp3, wav, flac, ogg)")
-    p.add_argument("--model", help="model file (default: models/default.ldm)")
-    p.add_argument("--style", help="force a style code (C, R, T) instead of classifying")
-    p.add_argument("--scenario", choices=SCENARIOS, default="best", help="synthesis scenario")
-    p.add_argument("--seed", type=int, default=0, help="random seed (figures and variation)")
-    p.add_argument("--method", choices=["mlpg", "thesis"], default="mlpg",
-                   help="motion generation: MLPG (default) or the thesis' sampler")
-    p.add_argument("--variation", type=float, default=0.5,
-                   help="random variation of the figures (0 = the mean performance; 0.5)")
+    add_dance_arguments(p)
     add_sink_arguments(p, "record the played motion as BVH")
     p.add_argument("--no-audio", action="store_true",
                    help="do not play the song; run on the wall clock")

@@ -6,7 +6,7 @@ from livedance.cli import add_command
 
 
 def register(sub):
-    from livedance.learn.decode import SCENARIOS
+    from livedance.cli.common import add_dance_arguments
 
     p = add_command(
         sub,
@@ -23,16 +23,9 @@ def register(sub):
     )
     p.add_argument("song", help="audio file (mp3, wav, flac, ogg)")
     p.add_argument("-o", "--output", required=True, help="output .mp4")
-    p.add_argument("--model", help="model file (default: models/default.ldm)")
-    p.add_argument("--scenario", choices=SCENARIOS, default="best", help="synthesis scenario")
-    p.add_argument("--seed", type=int, default=0, help="random seed (figures and variation)")
-    p.add_argument("--style", help="force a style code (C, R, T) instead of classifying")
+    add_dance_arguments(p)
     p.add_argument("--start", type=float, default=0.0, help="start of the clip in the song (s)")
     p.add_argument("--duration", type=float, help="length of the clip (s; default: to the end)")
-    p.add_argument("--method", choices=["mlpg", "thesis"], default="mlpg",
-                   help="motion generation: MLPG (default) or the thesis' sampler (§6.3.2)")
-    p.add_argument("--variation", type=float, default=0.5,
-                   help="random variation of the figures (0 = the mean performance; 0.5)")
     p.add_argument("--fps", type=float, default=60.0, help="video frame rate (60)")
     p.add_argument("--size", default="960x540",
                    help="video size WxH (960x540: exports faster than real time here; 1280x720 "
