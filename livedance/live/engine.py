@@ -129,11 +129,14 @@ class LiveEngine:
         self.tracker = OnlineBeatTracker(SR)
         self.mfcc_ext, self.cscc_ext = MFCC(SR), CSCC(SR)
         self.samples = 0
-        self.beats: list[float] = []
+        self._beat_buf = np.zeros(256)  # beat times (s), grown by doubling; see `beats`
+        self._n_beats = 0
+        self._inter = np.zeros(0)  # dance-clock fit per beat (see _fits)
+        self._slope = np.zeros(0)
         self.beat_in_bar: list[int] = []
         self.bpm: list[float] = []
         self.meters: list[int] = []
-        self._mfcc: list[np.ndarray] = []
+        self._mfcc: list[np.ndarray] = []  # MFCC frames, kept until the style is known
         self._n_mfcc = 0
         self._cscc_rest = np.zeros((0, 36))  # CSCC frames not yet pooled
         self._Xbuf = np.zeros((1024, 36))  # standardised measure features, grown by doubling
@@ -175,6 +178,19 @@ class LiveEngine:
         return self.samples / SR
 
     @property
+    def beats(self) -> np.ndarray:
+        """Beat times tracked so far ``(n,)`` s (a view; never revised)."""
+        return self._beat_buf[: self._n_beats]
+
+    def _add_beat(self, t: float) -> None:
+        if self._n_beats == len(self._beat_buf):
+            grown = np.zeros(2 * len(self._beat_buf))
+            grown[: self._n_beats] = self._beat_buf
+            self._beat_buf = grown
+        self._beat_buf[self._n_beats] = t
+        self._n_beats += 1
+
+    @property
     def X(self) -> np.ndarray:
         """Measure features heard so far ``(n, 36)`` at the model rate (a view)."""
         return self._Xbuf[: self._n_X]
@@ -185,14 +201,15 @@ class LiveEngine:
         block = np.ascontiguousarray(block, dtype=np.float32).ravel()
         self.samples += len(block)
         for ev in self.tracker.process_online(block):
-            self.beats.append(ev.time)
+            self._add_beat(ev.time)
             self.beat_in_bar.append(ev.beat_in_bar)
             self.bpm.append(ev.bpm)
             self.meters.append(ev.meter)
-        m = self.mfcc_ext.process_online(block)
-        if len(m):
-            self._mfcc.append(m)
-            self._n_mfcc += len(m)
+        if self.style is None:  # MFCCs serve only the style decision
+            m = self.mfcc_ext.process_online(block)
+            if len(m):
+                self._mfcc.append(m)
+                self._n_mfcc += len(m)
         self._add_cscc(self.cscc_ext.process_online(block))
         return self._advance(final=False)
 
@@ -244,13 +261,14 @@ class LiveEngine:
             return
         M = np.concatenate(self._mfcc)[:need]
         t = need / 100.0
-        b = np.array([x for x in self.beats if x <= t])
+        b = self.beats[self.beats <= t]
         if self.time < t + 1.0:  # beats up to t are only certain a little after t
             return
         bib = np.array(self.beat_in_bar[: len(b)])
         st, conf = self.model.classify(M, b if len(b) >= 4 else None,
                                        bib if len(b) >= 4 else None)
         self._set_style(st, conf)
+        self._mfcc = []
 
     def _maybe_start(self) -> None:
         """Create the choreographer: the dance starts on the first bar line at least
@@ -264,7 +282,7 @@ class LiveEngine:
         # the reference beat: one bar after the last beat heard when the style became known
         # (or after the 4th beat), so that the tracker's bar position has settled a little
         t_style = 0.0 if self.fixed_style is not None else self.style_seconds
-        i0 = max(3, int(np.searchsorted(np.asarray(self.beats), t_style, side="right")) - 1)
+        i0 = max(3, int(np.searchsorted(self.beats, t_style, side="right")) - 1)
         i0 += self.meter
         if len(self.beats) <= i0:
             return
@@ -305,10 +323,10 @@ class LiveEngine:
             if self.threaded and not final:
                 if self._job is None or self._job.done():
                     self._wait()
-                    self._job = self._pool.submit(self._decide, self.X, np.asarray(self.beats))
+                    self._job = self._pool.submit(self._decide, self.X, self.beats)
             else:
                 self._wait()
-                self._decide(self.X, np.asarray(self.beats))
+                self._decide(self.X, self.beats)
             if final:
                 self.motion.finish()
         t_out = self.time - (0.0 if final else self.read_ahead)
@@ -326,28 +344,38 @@ class LiveEngine:
     BEAT_MARGIN = 0.25
     FIT_BEATS = 8  #: beats in the dance clock's tempo and phase fit
 
+    def _fits(self) -> tuple[np.ndarray, np.ndarray]:
+        """Per beat ``j``: intercept and slope (beats per s) of the least-squares line through
+        beats ``max(0, j-W+1)..j`` (index against time), computed once per new beat."""
+        n, have = self._n_beats, len(self._slope)
+        if n > have:
+            W = self.FIT_BEATS
+            jj = np.arange(have, n)
+            win = jj[:, None] + np.arange(1 - W, 1)[None, :]  # (k, W) beat indices
+            w = (win >= 0).astype(float)
+            tb = self._beat_buf[np.maximum(win, 0)] * w
+            ib = win * w
+            m, st, si = w.sum(1), tb.sum(1), ib.sum(1)
+            stt, sti = (tb * tb).sum(1), (tb * ib).sum(1)
+            var = m * stt - st * st
+            slope = np.where(var > 1e-12, (m * sti - st * si) / np.where(var > 1e-12, var, 1.0),
+                             0.0)
+            self._inter = np.concatenate([self._inter, (si - slope * st) / m])
+            self._slope = np.concatenate([self._slope, slope])
+        return self._inter, self._slope
+
     def _target_beat(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Beat position of output times ``t`` and the tempo (BPM), from the beats usable at
         each: the least-squares line (beat index against time) through the last
         :attr:`FIT_BEATS` of them, which averages out the tracker's ±20 ms jitter; ``nan``
         before two beats."""
-        b = np.asarray(self.beats)
+        b = self.beats
         n = len(b)
         if n < 2:
             return np.full(len(t), np.nan), np.full(len(t), np.nan)
         k = np.searchsorted(b, t + self.read_ahead - self.BEAT_MARGIN, side="right")
         j = np.clip(k - 1, 1, n - 1)
-        # per last beat j: the fit over beats max(0, j-W+1)..j (running sums)
-        W = self.FIT_BEATS
-        idx = np.arange(n, dtype=float)
-        c = [np.concatenate([[0.0], np.cumsum(v)]) for v in (np.ones(n), b, idx, b * b, b * idx)]
-        lo = np.maximum(0, np.arange(n) - W + 1)
-        hi = np.arange(n) + 1
-        m, st, si, stt, sti = (x[hi] - x[lo] for x in c)
-        var = m * stt - st * st
-        slope = np.where(var > 1e-12, (m * sti - st * si) / np.where(var > 1e-12, var, 1.0),
-                         0.0)
-        inter = (si - slope * st) / m
+        inter, slope = self._fits()
         pos = inter[j] + slope[j] * t
         ok = (k >= 2) & (slope[j] > 0)
         return np.where(ok, pos, np.nan), np.where(ok, 60.0 * slope[j], np.nan)
@@ -381,7 +409,7 @@ class LiveEngine:
             # a frame needs motion the worker has not delivered: wait, and decide what the
             # data allow now (what the synchronous engine has done by this block)
             self._wait()
-            self._decide(self.X, np.asarray(self.beats))
+            self._decide(self.X, self.beats)
         if len(ms.euler_):
             on = np.isfinite(clock) & (clock >= ms.start_beat_)
             if on.any():
