@@ -146,21 +146,21 @@ def cross_validate(songs: list[SongData], folds: int = 5, seed: int = 0,
             row = {"song": p.id, "style": p.style, "predicted_style": st,
                    "style_confidence": round(conf, 3), "fold": int(k),
                    "measures": int(len(mstarts)), "penalty": {}}
-            if model.style_labels(st):
+            decodable = bool(model.style_labels(st))
+            lat = None
+            if decodable and lookahead is None:  # one lattice for every offline scenario
                 segs_ref = None
                 if segmentation == "reference":
                     segs_ref = np.array([b for _, b, _ in ref] + [end])
                 lat = model.lattice(s.X, p.beats, p.beat_in_bar, st, ref[0][1], end,
                                     segments=segs_ref)
-            else:
-                lat = None
             for sc in scenarios:
-                if lat is not None and lookahead is not None:
+                if decodable and lookahead is not None:
                     oc = OnlineChoreographer(model, st, lookahead, sc, seed=seed * 1000 + i)
                     segs = oc.process(s.X, p.beats, p.beat_in_bar, start=ref[0][1], end=end)
                     syn_at = beat_labels([(g.label, g.start_beat, g.n_beats) for g in segs],
                                          end + 1)[mstarts]
-                elif lat is not None:
+                elif decodable:
                     segs = model.choreograph(s.X, p.beats, p.beat_in_bar, st, sc,
                                              seed=seed * 1000 + i, lattice=lat)
                     syn = [(g.label, g.start_beat, g.n_beats) for g in segs]

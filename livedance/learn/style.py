@@ -161,16 +161,13 @@ class StyleClassifier:
         mu, sd = self.familiar_
         return -0.5 * np.mean(((stats - mu) / sd) ** 2, axis=1)
 
-    def _familiar(self, mfcc: np.ndarray) -> np.ndarray:
-        """Per segment: does it look like a training segment (bool ``(n_segments,)``)."""
-        if getattr(self, "floor_", None) is None or getattr(self, "familiar_", None) is None:
-            return np.ones(max(1, len(self._prep(mfcc)) // self.seg_frames), dtype=bool)
-        return self._familiar_loglik(self._segment_stats(mfcc)) >= self.floor_
-
     def familiarity(self, mfcc: np.ndarray) -> float:
         """Share of the window's segments that look like training music (1 for dance music
-        like the training songs, near 0 for a steady tone, silence or noise)."""
-        return float(np.mean(self._familiar(mfcc)))
+        like the training songs, near 0 for a steady tone, silence or noise; 1 for a model
+        saved before familiarity existed)."""
+        if getattr(self, "floor_", None) is None or getattr(self, "familiar_", None) is None:
+            return 1.0
+        return float(np.mean(self._familiar_loglik(self._segment_stats(mfcc)) >= self.floor_))
 
     def predict(self, mfcc: np.ndarray, beats: np.ndarray | None = None,
                 beat_in_bar: np.ndarray | None = None) -> tuple[str, float, np.ndarray]:

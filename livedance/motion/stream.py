@@ -217,11 +217,10 @@ class MotionStream:
         ref = self.euler_[-1] if len(self.euler_) else None
         # published last: readers (frames, ready_beat) go by euler_
         self.euler_ = np.concatenate([self.euler_, from_model(out, self.gen.skeleton, ref)])
-        # keep the figures still needed: unfinished ones and the last finished (context)
-        while len(self._figs) > 1 and self._figs[1][0].g0 + self._figs[1][0].n <= upto:
-            self._figs.pop(0)
-        if len(self._figs) > 1 and self._figs[0][0].g0 + self._figs[0][0].n <= upto:
-            self._figs = self._figs[-2:] if self._figs[-1][0].g0 < upto else self._figs[-1:]
+        # keep the figures still needed: the last finished one (context) and the unfinished
+        finished = [i for i, (sp, _, _) in enumerate(self._figs) if sp.g0 + sp.n <= upto]
+        if finished:
+            self._figs = self._figs[finished[-1]:]
         return out
 
     def _solve_thesis(self, done: int, upto: int) -> np.ndarray:
