@@ -33,7 +33,6 @@ class EngineSource:
         self._frames: deque[Frame] = deque(maxlen=keep)
         self._next = 0  # index of the next frame the engine will produce
         self._done = False
-        self.live_frames = 0
 
     def _convert(self, lf: list[LiveFrame]) -> None:
         for f in lf:
@@ -43,7 +42,6 @@ class EngineSource:
                                                    f.beat_in_bar or 1, bpm, f.style,
                                                    meter=self.engine.meter))
             self._next += 1
-        self.live_frames += len(lf)
 
     def frame(self, i: int) -> Frame:
         while self._next <= i:
