@@ -85,7 +85,10 @@ def test_live_errors_are_one_line(tmp_path, capsys):
     for argv, msg in ((["live", "--read-ahead", "2"], "needs SONG"),
                       (["live", str(tmp_path / "nope.wav")], "no such file"),
                       (["live", "--style", "Q", "--duration", "1"], "--style Q"),
-                      (["live", "--osc", "nohost"], "--osc")):
+                      (["live", "--osc", "nohost"], "--osc"),
+                      (["live", "--gap", "0.2"], "--gap"),
+                      (["live", "--recheck", "-1"], "--recheck"),
+                      (["live", "--silence-db", "10"], "--silence-db")):
         rc = main(argv)
         err = capsys.readouterr().err
         assert rc == 2 and err.count("\n") == 1 and msg in err, (argv, err)

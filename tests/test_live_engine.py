@@ -132,3 +132,127 @@ def test_dance_clock_follows_a_tempo_step(model):
         assert abs(c - np.round(c)) < 0.15, (tb, c)
     late = [f for f in frames if f.time > tune.beats[48]]
     assert all(f.figure for f in late) and np.isclose(np.median([f.bpm for f in late]), 132, atol=5)
+
+
+# --- sections (pauses) and style changes --------------------------------------------------
+
+@pytest.fixture(scope="module")
+def set_with_a_pause():
+    """2 s of silence, a 120-BPM tune, 4 s of silence, a 100-BPM tune."""
+    a = make_tune(bpm=120, meter=4, bars=10, sr=SR, seed=3)
+    b = make_tune(bpm=100, meter=4, bars=10, sr=SR, seed=4)
+    t_b = 2.0 + len(a.y) / SR + 4.0
+    y = np.concatenate([np.zeros(2 * SR), a.y, np.zeros(4 * SR), b.y]).astype(np.float32)
+    return y, a, b, t_b
+
+
+def _joint_steps(frames):
+    A = np.array([f.angles for f in frames])
+    return np.abs(np.diff(A[:, 4:], axis=0)).max(axis=1)  # joint rotations, rad per frame
+
+
+def test_a_pause_ends_the_dance_and_the_next_music_starts_a_new_one(model, set_with_a_pause):
+    y, a, b, t_b = set_with_a_pause
+    eng = LiveEngine(model, fps=30, style="C")
+    frames = eng.process(y)
+    s0, s1 = eng.sections
+    assert abs(s0.start - 2.0) < 0.05 and abs(s1.start - t_b) < 0.05
+    assert s0.end - s0.quiet_from == pytest.approx(2.0, abs=0.02)
+    assert s0.quiet_from < t_b - 4.0 + 0.1 and np.isinf(s1.end)
+    d0, d1 = eng.dances
+    assert (d0.section, d1.section) == (0, 1) and d0.end_beat is not None
+    # standing in the pause: no figure, no beat, the rest pose (joint rotations zero)
+    pause = [f for f in frames if s0.end + eng.BLEND_S + 0.05 < f.time < t_b]
+    assert pause and all(f.figure == "" and np.isnan(f.beat) and f.beat_in_bar == 0
+                         for f in pause)
+    assert np.allclose(np.array([f.angles for f in pause])[:, 4:], 0.0)
+    # the second dance: figures on the second tune's beats, on the bar lines it was placed on
+    true_b = t_b + b.beats
+    figs2 = [g for g in eng.state.figures if g.start_beat >= d1.start_beat]
+    assert len(figs2) >= 2
+    for g in figs2:
+        if g.start_beat < len(eng.beats):
+            assert np.min(np.abs(true_b - eng.beats[g.start_beat])) < 0.07, g
+        assert (g.start_beat - d1.start_beat) % 4 == 0
+    assert (eng.beat_in_bar[d1.ref_beat] - 1 + d1.start_beat - d1.ref_beat) % 4 == 0
+    # the clock reads whole beats on the second tune's beats once its dance is on
+    t = np.array([f.time for f in frames])
+    clock = np.array([f.beat for f in frames])
+    on2 = next(f.time for f in frames if f.time > t_b and f.figure)
+    for tb in true_b[(true_b > on2 + 1.0) & (true_b < t[-1] - 1.0)]:
+        c = np.interp(tb, t, clock)
+        assert abs(c - np.round(c)) < 0.15, (tb, c)
+    # no pose jumps where the dance stops or starts: every step within the dancing ones
+    steps = _joint_steps(frames)
+    dancing = np.array([bool(f.figure) for f in frames[1:]])
+    assert steps.max() <= 1.05 * steps[dancing].max()
+
+
+@pytest.mark.parametrize("block", [512, 4096])
+def test_sections_block_by_block_equal_the_whole_signal(model, set_with_a_pause, block):
+    y = set_with_a_pause[0]
+    ref = LiveEngine(model, fps=30, style="C").process(y)
+    eng = LiveEngine(model, fps=30, style="C", threaded=block == 512)
+    try:
+        out = []
+        for i in range(0, len(y), block):
+            out += eng.process_online(y[i:i + block])
+        out += eng.finish()
+    finally:
+        eng.close()
+    _same(out, ref)
+    assert [f.beat_in_bar for f in out] == [f.beat_in_bar for f in ref]
+
+
+class _ScriptedStyles:
+    """The shipped model, but its classifier names the styles of a script, window by window
+    (the engine's switching logic is under test, not the classifier)."""
+
+    def __init__(self, model, script):
+        self._m, self.script, self.calls = model, list(script), 0
+
+    def __getattr__(self, name):
+        return getattr(self._m, name)
+
+    def classify(self, mfcc, beats=None, beat_in_bar=None):
+        st = self.script[min(self.calls, len(self.script) - 1)]
+        self.calls += 1
+        return st
+
+
+def test_a_confident_change_of_style_changes_the_dance(model):
+    if not model.style_labels("R"):
+        pytest.skip("the shipped model has no rumba figures")
+    tune = make_tune(bpm=110, meter=4, bars=30, sr=SR, seed=8)
+    # windows end at 8, 24, 40, 56 s: cha-cha, then rumba twice (confident) -> change at 41 s;
+    # an unconfident vote in between does not count
+    script = [("C", 0.9), ("R", 0.3), ("R", 0.9), ("R", 0.9), ("R", 0.9)]
+    eng = LiveEngine(_ScriptedStyles(model, script), fps=30)
+    frames = eng.process(tune.y)
+    assert [d.style for d in eng.dances] == ["C", "R"]
+    assert [st for _, st in eng.state.switches] == ["C", "R"]
+    assert eng.state.switches[1][0] == pytest.approx(56.0, abs=0.05)
+    d0, d1 = eng.dances
+    assert d1.start_beat >= d0.end_beat and (d1.start_beat - d0.start_beat) % 4 == 0
+    labels = [g.label for g in eng.state.figures]
+    assert {lab[0] for lab in labels} == {"C", "R"}
+    k = labels.index(next(lab for lab in labels if lab.startswith("R")))
+    assert all(lab.startswith("C") for lab in labels[:k]) and \
+        all(lab.startswith("R") for lab in labels[k:])
+    assert {f.style for f in frames if f.figure.startswith("R")} == {"R"}
+    steps = _joint_steps(frames)
+    dancing = np.array([bool(f.figure) for f in frames[1:]])
+    assert steps.max() <= 1.05 * steps[dancing].max()
+    # block by block: the same
+    eng2 = LiveEngine(_ScriptedStyles(model, script), fps=30)
+    out = []
+    for i in range(0, len(tune.y), 2048):
+        out += eng2.process_online(tune.y[i:i + 2048])
+    _same(out + eng2.finish(), frames)
+
+
+def test_silence_throughout_stands_still(model):
+    eng = LiveEngine(model, fps=30)
+    frames = eng.process(np.zeros(5 * SR, dtype=np.float32))
+    assert not eng.sections and not eng.dances and len(frames) == 151  # 0 … 5 s
+    assert all(f.figure == "" and np.isnan(f.beat) for f in frames)

@@ -90,3 +90,23 @@ def test_foot_planter_blocks_equal_whole_and_it_plants(models):
     planted = foot_skating_ratio(SK.fk(whole), fps, feet)
     assert planted < 0.5 * raw, (planted, raw)
     assert SK.fk(whole)[:, feet, 1].min() > 0.0
+
+
+def test_continue_from_starts_where_the_last_stream_left_the_floor(models):
+    """A new stream (a new dance) starts its first figure at the old one's floor position
+    and heading, not at the centre."""
+    gen = MotionGenerator(SK, models, method="mlpg", variation=0.0, seed=1, floor_radius=0)
+    old = MotionStream(gen)
+    old.process([("A", 0, 4), ("B", 4, 2), ("A", 6, 4)])
+    new = MotionStream(gen)
+    new.continue_from(old)
+    new.push("B", 10, 2)
+    new.finish()
+    fresh = MotionStream(gen).process([("B", 10, 2)])
+    end_old = from_model(old.grid_[-1:], SK)[0]
+    start_new = from_model(new.grid_[:1], SK)[0]
+    assert np.hypot(*(end_old[[0, 2]] - start_new[[0, 2]])) < 0.05  # m
+    assert abs(end_old[3] - start_new[3]) < 0.05  # heading, rad
+    assert np.hypot(*from_model(fresh[:1], SK)[0][[0, 2]]) < 0.05  # a fresh one: the centre
+    with pytest.raises(ValueError, match="without figures"):
+        new.continue_from(old)

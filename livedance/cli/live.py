@@ -16,7 +16,8 @@ def register(sub):
         description=(
             "The streaming engine: audio blocks from the sound card (PortAudio; --device, see "
             "'livedance devices') or from SONG played as if live go through the online beat "
-            "tracker, the features and the style classifier (first 8 s; or --style); each "
+            "tracker, the features and the style classifier (first 8 s of each piece, then "
+            "re-checked every --recheck s; or --style); a pause of --gap s ends the dance; each "
             "figure is decided a few beats before it starts, its motion generated on the "
             "beat grid and read on the dance clock, and every output frame goes to the sinks "
             "(--osc, --vmc, --bvh, --window, as 'livedance play').  With SONG the song is "
@@ -35,6 +36,14 @@ def register(sub):
     p.add_argument("--duration", type=float, help="stop after this many seconds")
     p.add_argument("--fps", type=float, default=60.0, help="output frame rate (60)")
     p.add_argument("--block", type=int, default=512, help="audio block size in samples (512)")
+    p.add_argument("--silence-db", type=float, default=-50.0,
+                   help="level (dBFS RMS) below which the input counts as silence (-50)")
+    p.add_argument("--gap", type=float, default=2.0,
+                   help="seconds of silence that end a piece: the dancer steps to rest, and "
+                        "the next music is classified and counted afresh (2)")
+    p.add_argument("--recheck", type=float, default=16.0,
+                   help="re-classify the style every this many seconds; two confident votes "
+                        "for another style change the dance (16; 0 = never)")
     p.set_defaults(func=run)
     return p
 
@@ -58,6 +67,12 @@ def run(args) -> int:
         raise LivedanceError("--variation must be >= 0")
     if not 64 <= args.block <= 16384:
         raise LivedanceError("--block must be between 64 and 16384 samples")
+    if args.gap < 1.0:
+        raise LivedanceError("--gap must be >= 1 s")
+    if args.recheck < 0:
+        raise LivedanceError("--recheck must be >= 0 s")
+    if not -120.0 <= args.silence_db <= 0.0:
+        raise LivedanceError("--silence-db must be between -120 and 0 dBFS")
     if args.read_ahead is not None and (args.read_ahead < 0 or not args.song):
         raise LivedanceError("--read-ahead must be >= 0 and needs SONG (a room cannot be "
                              "heard ahead)")
@@ -72,7 +87,9 @@ def run(args) -> int:
     read_ahead = (4.0 if args.read_ahead is None else args.read_ahead) if args.song else 0.0
     engine = LiveEngine(model, fps=args.fps, style=args.style, scenario=args.scenario,
                         seed=args.seed, read_ahead=read_ahead, method=args.method,
-                        variation=args.variation, threaded=True)
+                        variation=args.variation, threaded=True,
+                        recheck_seconds=args.recheck, silence_db=args.silence_db,
+                        gap_seconds=args.gap)
     sinks = _make_sinks(args, osc, vmc, prefix, engine.skeleton)
     if args.song:
         from livedance.audio.io import load_audio
@@ -117,6 +134,9 @@ def run(args) -> int:
           f"{len(engine.beats)} beats, {len(figs)} figures ("
           + " ".join(g.label for g in figs[:12]) + (" …" if len(figs) > 12 else "")
           + f"); {st.sent} frames sent, {st.dropped} dropped")
+    if len(engine.sections) > 1 or len(engine.state.switches) > 1:
+        print(f"{len(engine.sections)} pieces (pauses of {args.gap:g} s or more), styles: "
+              + ", ".join(f"{st_} from {t:.0f} s" for t, st_ in engine.state.switches))
     for s in sinks:
         if getattr(s, "every_frame", False):
             print(f"{s.path}: {s.frames} frames at {args.fps:g} fps")

@@ -2,30 +2,41 @@
 
 Per audio block (mono, at :data:`SR`):
 
-1. :class:`~livedance.audio.beats.OnlineBeatTracker` — beats, bar positions, tempo;
-2. :class:`~livedance.audio.features.MFCC` / :class:`~livedance.audio.features.CSCC` online —
-   the style classifier's window and the measure features (pooled to the model's rate and
+1. a level gate (RMS per :attr:`LiveEngine.LEVEL_HOP` samples) cuts the stream into *sections*
+   of music: a section ends once the level has stayed below ``silence_db`` for
+   ``gap_seconds``, and the next starts at the first loud hop after it (a pause, the next
+   track of a set);
+2. :class:`~livedance.audio.beats.OnlineBeatTracker` — beats, bar positions, tempo;
+3. :class:`~livedance.audio.features.MFCC` / :class:`~livedance.audio.features.CSCC` online —
+   the style classifier's windows and the measure features (pooled to the model's rate and
    standardised causally, with the running mean and spread of everything heard so far);
-3. the style, once: from the first ``style_seconds`` of music (or given);
-4. :class:`~livedance.learn.online.OnlineChoreographer` — the next figure is decided
-   ``lead`` beats before it starts (the motion must bend into it), from the music heard up to
-   then (``read_ahead`` seconds of it after the output clock when the source can be read ahead,
-   e.g. a file; 0 for a room);
-5. :class:`~livedance.motion.stream.MotionStream` — the figure's beat-grid motion;
+4. the style of each section: from its first ``style_seconds`` (or given), then re-checked every
+   ``recheck_seconds`` on the last ``style_seconds``; after ``switch_windows`` confident
+   (``switch_confidence``) votes in a row for another style the dance changes at the end of the
+   figures already decided (a DJ mixing from a cha-cha into a waltz);
+5. one *dance* per section and style: an :class:`~livedance.learn.online.OnlineChoreographer`
+   decides the next figure ``lead`` beats before it starts (the motion must bend into it),
+   from the music heard up to then (``read_ahead`` seconds of it after the output clock when
+   the source can be read ahead, e.g. a file; 0 for a room), and a
+   :class:`~livedance.motion.stream.MotionStream` makes its beat-grid motion, continuing on the
+   floor where the previous dance left off;
 6. the output clock: frames at ``fps`` for the times ``read_ahead`` behind the analysis, each
-   read at its position on the beat (the *dance clock*: the tracked beats, extrapolated at the
-   current tempo and eased onto each new beat so it never jumps or runs backwards), then
-   :class:`~livedance.motion.stream.FootPlanter`.
+   read at its position on the beat (the *dance clock*: a least-squares line through the last
+   beats of the section, eased onto each new beat so it never jumps or runs backwards within a
+   section), then :class:`~livedance.motion.stream.FootPlanter`.
 
-Before the first figure the dancer stands in the rest pose.  Everything downstream of the audio
-is decided from data only (the beat at which the style was decided, the beats heard up to a
-decision's horizon), so :meth:`LiveEngine.process` on a whole signal and
-:meth:`LiveEngine.process_online` on any blocks give the same frames
+Before a section's first figure the dancer stands; when the music stops it dances out the
+figures already decided on the last tempo and steps into the rest pose over one beat; a new
+dance blends in from the previous pose over its first beat.  Everything downstream of the audio
+is decided from data only (the beats up to :attr:`~LiveEngine.DECIDE_MARGIN` before the time
+of a decision, the level hops, the fixed style windows), so :meth:`LiveEngine.process` on a
+whole signal and :meth:`LiveEngine.process_online` on any blocks give the same frames
 (``tests/test_live_engine.py``).
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -34,15 +45,17 @@ from livedance.audio.beats import OnlineBeatTracker
 from livedance.audio.features import CSCC, MFCC
 
 SR = 22050  #: the engine's sample rate (the models' features are computed at it)
+_ROOT_XZ, _YAW = [0, 2], 3
 
 
 @dataclass
 class LiveFrame:
     """One output pose: ``time`` (s, stream time), ``angles (n_dof,)``, the dance-clock
-    ``beat`` (fractional index into :attr:`LiveEngine.beats`), ``beat_in_bar`` (1-based, of
-    the beat in the dance's meter; 0 before the dance), ``bpm``, ``figure`` (label or
-    ``""`` while standing), ``style`` (``""`` until known), and the events since the previous
-    frame: ``new_beat`` (a beat passed) and ``new_figure`` (a figure started)."""
+    ``beat`` (fractional index into :attr:`LiveEngine.beats`; ``nan`` while no music), the
+    ``beat_in_bar`` (1-based, in the dance's ``meter``; 0 outside a dance), ``bpm``,
+    ``figure`` (label or ``""`` while standing), ``style`` (``""`` until known), and the events
+    since the previous frame: ``new_beat`` (a beat passed) and ``new_figure`` (a figure
+    started)."""
 
     time: float
     angles: np.ndarray
@@ -53,22 +66,61 @@ class LiveFrame:
     style: str
     new_beat: bool = False
     new_figure: bool = False
+    meter: int = 4
+
+
+@dataclass
+class Section:
+    """A stretch of music between silences: ``start`` (s, first loud hop), ``quiet_from`` and
+    ``end`` (s: where the silence after it began and when it had lasted ``gap_seconds``;
+    ``inf`` while the music goes on), ``style`` and its confidence once decided, ``checks``
+    (style windows done) and ``votes`` (consecutive confident votes for ``candidate``)."""
+
+    start: float
+    quiet_from: float = math.inf
+    end: float = math.inf
+    style: str = ""
+    confidence: float = 0.0
+    checks: int = 0
+    votes: int = 0
+    candidate: str = ""
+
+
+@dataclass
+class Dance:
+    """One style's dance within a section: from beat ``start_beat`` (a bar line of ``meter``,
+    placed from the bar position the tracker gave at ``ref_beat``) to ``end_beat`` (the end of
+    its last figure, or where the music stopped, once ended at stream time ``t_end``)."""
+
+    style: str
+    meter: int
+    section: int
+    start_beat: int
+    ref_beat: int
+    choreo: object
+    motion: object
+    end_beat: float | None = None
+    t_end: float = math.inf
+    pushes: list = field(default_factory=list)  # (stream time, beat readable from then on)
 
 
 @dataclass
 class _Clock:
     beat: float = float("nan")  # dance-clock beat position of the last output frame
-    time: float = float("nan")
+    section: int = -1  # the section whose beats it follows
 
 
 @dataclass
 class LiveState:
-    """What the engine knows (for status lines and tests)."""
+    """What the engine knows (for status lines and tests): the latest ``style`` and its
+    confidence, the ``bpm``, every committed figure, and the style changes as
+    ``(stream time s, style)``."""
 
     style: str = ""
     style_confidence: float = 0.0
     bpm: float = float("nan")
     figures: list = field(default_factory=list)
+    switches: list = field(default_factory=list)
 
 
 class LiveEngine:
@@ -78,10 +130,11 @@ class LiveEngine:
     ----------
     model: a :class:`~livedance.learn.model.DanceModel` with motion models (H^d).
     fps: output frame rate (Hz).
-    style: dance this style (else the classifier decides from the first ``style_seconds``).
+    style: dance this style (else the classifier decides, per section).
     scenario, seed: the choreography scenario (:data:`~livedance.learn.decode.SCENARIOS`).
     read_ahead: seconds the analysis runs ahead of the output clock (0 for a live room).
     method, variation: the motion generator's (``"mlpg"``/``"thesis"``, random variation).
+    style_seconds: length of the style windows (s).
     lead: beats before a figure's start at which it is decided (at least the motion's one-beat
         tail + one beat of margin).
     ease: seconds over which the dance clock catches up with a new beat.
@@ -89,16 +142,37 @@ class LiveEngine:
         MLPG takes ~0.1 s: on stage it must not hold up the frames).  The output is the same:
         the worker starts as soon as the data allow and the frames only read motion that is
         final; if a frame needs motion the worker has not delivered, the engine waits for it.
+    recheck_seconds: re-classify the style every this many seconds of a section (0: never).
+    switch_confidence, switch_windows: a re-check votes for another style when its confidence
+        is at least this; that many votes in a row change the dance.
+    silence_db: hops quieter than this RMS level (dB re full scale) are silence.
+    gap_seconds: silence that long ends a section (>= 1 s).
 
     ``process_online(block)`` → new :class:`LiveFrame` s (output times up to the analysed time
     minus ``read_ahead``); ``finish()`` → the remaining frames; ``process(y)`` whole signal;
-    ``reset()``.
+    ``reset()``.  ``sections`` and ``dances`` record what happened.
     """
+
+    #: samples per level-gate hop (11.6 ms): a section's first hop is known before any beat in
+    #: it is reported (the tracker reports a beat >= 23 ms after it), so a beat's section
+    #: never depends on how the stream was cut into blocks
+    LEVEL_HOP = 256
+    BLEND_S = 0.5  #: seconds over which the pose moves into a new dance or the rest pose
+    #: decisions at stream time ``T`` use the beats up to ``T - DECIDE_MARGIN``: by then every
+    #: such beat is reported and the measure features up to it computed (0.26 s latency), so
+    #: what is decided by ``T`` does not depend on how the stream was cut into blocks
+    DECIDE_MARGIN = 0.5
+    #: a beat is used by the clock of output time ``t`` once the analysis has passed its time
+    #: by this much at ``t + read_ahead`` (the tracker reports a beat a few ms after it)
+    BEAT_MARGIN = 0.25
+    FIT_BEATS = 8  #: beats in the dance clock's tempo and phase fit
 
     def __init__(self, model, fps: float = 60.0, style: str | None = None,
                  scenario: str = "best", seed: int = 0, read_ahead: float = 0.0,
                  method: str = "mlpg", variation: float = 0.5, style_seconds: float = 8.0,
-                 lead: int = 3, ease: float = 0.25, threaded: bool = False):
+                 lead: int = 3, ease: float = 0.25, threaded: bool = False,
+                 recheck_seconds: float = 16.0, switch_confidence: float = 0.6,
+                 switch_windows: int = 2, silence_db: float = -50.0, gap_seconds: float = 2.0):
         from livedance.motion.synthesize import MotionGenerator
 
         if model.dance is None:
@@ -109,11 +183,18 @@ class LiveEngine:
             raise ValueError("read_ahead must be >= 0 s")
         if lead < 2:
             raise ValueError("lead must be >= 2 beats")
+        if gap_seconds < 1.0:
+            raise ValueError("gap_seconds must be >= 1 s")
+        if recheck_seconds < 0 or switch_windows < 1:
+            raise ValueError("recheck_seconds must be >= 0 and switch_windows >= 1")
         self.model, self.fps = model, float(fps)
         self.fixed_style, self.scenario, self.seed = style, scenario, seed
         self.read_ahead, self.style_seconds = float(read_ahead), float(style_seconds)
         self.lead, self.ease = int(lead), float(ease)
         self.threaded = bool(threaded)
+        self.recheck_seconds = float(recheck_seconds)
+        self.switch_confidence, self.switch_windows = float(switch_confidence), int(switch_windows)
+        self.silence_db, self.gap_seconds = float(silence_db), float(gap_seconds)
         self._pool = None
         self.skeleton = model.skeleton()
         self.generator = MotionGenerator(self.skeleton, model.motions(), fps=fps, method=method,
@@ -124,7 +205,7 @@ class LiveEngine:
     # ------------------------------------------------------------------------------------
     def reset(self) -> None:
         """Start a new stream."""
-        from livedance.motion.stream import FootPlanter, MotionStream
+        from livedance.motion.stream import FootPlanter
 
         self.tracker = OnlineBeatTracker(SR)
         self.mfcc_ext, self.cscc_ext = MFCC(SR), CSCC(SR)
@@ -133,37 +214,44 @@ class LiveEngine:
         self._n_beats = 0
         self._inter = np.zeros(0)  # dance-clock fit per beat (see _fits)
         self._slope = np.zeros(0)
+        self._beat_sec = np.zeros(0, dtype=int)  # section of each fitted beat
+        self._beat_floor = np.zeros(0, dtype=int)  # first beat of that section
         self.beat_in_bar: list[int] = []
         self.bpm: list[float] = []
         self.meters: list[int] = []
-        self._mfcc: list[np.ndarray] = []  # MFCC frames, kept until the style is known
-        self._n_mfcc = 0
+        self._mf = np.zeros((0, 39))  # MFCC frames kept for the style windows
+        self._mf0 = 0  # global index of self._mf[0]
         self._cscc_rest = np.zeros((0, 36))  # CSCC frames not yet pooled
         self._Xbuf = np.zeros((1024, 36))  # standardised measure features, grown by doubling
         self._n_X = 0
         self._sum = np.zeros(36)
         self._sq = np.zeros(36)
         self._n_raw = 0
+        self._lv_rest = np.zeros(0, dtype=np.float32)  # samples of the unfinished level hop
+        self._lv_hops = 0
+        self._quiet = 0  # quiet hops in a row
+        self._music = False
+        self.sections: list[Section] = []
+        self._gaps: list[int] = []  # sections whose end is yet to be handled
+        self._sec = 0  # the section the decisions are at
         self.state = LiveState()
-        self.style: str | None = None
-        self.meter = 4
-        self.choreo = None
-        self.start_beat: int | None = None
-        self.ref_beat: int | None = None  # the beat whose bar position placed the dance
-        self.motion = MotionStream(self.generator)
+        self.dances: list[Dance] = []
+        self._dance: Dance | None = None  # the dance figures are being decided for
+        self._pending_from: tuple[float, float] | None = None  # (time, beat) a new dance waits
         self.planter = FootPlanter(self.skeleton, self.fps,
                                    floor_radius=2.0 * self.generator.floor_radius)
         self._clock = _Clock()
         self._n_out = 0  # output frames emitted
         self._figure = ""
         self._rest = self._rest_pose()
+        # pose blending state (see _blend): the dance shown, since when, from which pose
+        self._tr = {"id": -1, "t": -np.inf, "src": self._rest, "src_lift": 0.0,
+                    "pose": self._rest, "lift": 0.0, "anchors": {}}
         self._job = None
         if self.threaded and self._pool is None:
             from concurrent.futures import ThreadPoolExecutor
 
             self._pool = ThreadPoolExecutor(1, thread_name_prefix="livedance-choreo")
-        if self.fixed_style is not None:
-            self._set_style(self.fixed_style, 1.0)
 
     def _rest_pose(self) -> np.ndarray:
         from livedance.motion.synthesize import FOOT_CLEARANCE
@@ -171,6 +259,14 @@ class LiveEngine:
         a = np.zeros(self.skeleton.n_dof)
         a[1] = self.skeleton.hip_height() + FOOT_CLEARANCE
         return a
+
+    def _rest_at(self, pose: np.ndarray | None) -> np.ndarray:
+        """The rest pose where ``pose`` stands on the floor (its root xz and heading)."""
+        r = self._rest.copy()
+        if pose is not None:
+            r[_ROOT_XZ] = pose[_ROOT_XZ]
+            r[_YAW] = pose[_YAW]
+        return r
 
     @property
     def time(self) -> float:
@@ -195,21 +291,50 @@ class LiveEngine:
         """Measure features heard so far ``(n, 36)`` at the model rate (a view)."""
         return self._Xbuf[: self._n_X]
 
+    # the latest dance, for status lines and tests
+    @property
+    def style(self) -> str | None:
+        """The style being danced (or decided for the current section), else ``None``."""
+        if self._dance is not None:
+            return self._dance.style
+        if self.fixed_style is not None:
+            return self.fixed_style
+        if self._sec < len(self.sections) and self.sections[self._sec].style:
+            return self.sections[self._sec].style
+        return None
+
+    @property
+    def meter(self) -> int:
+        """Beats per bar of the current (else the last) dance, or of the style."""
+        if self.dances:
+            return self.dances[-1].meter
+        return int(self.model.meters.get(self.style, 4)) if self.style else 4
+
+    @property
+    def start_beat(self) -> int | None:
+        """First beat of the latest dance."""
+        return self.dances[-1].start_beat if self.dances else None
+
+    @property
+    def ref_beat(self) -> int | None:
+        """The beat whose bar position placed the latest dance."""
+        return self.dances[-1].ref_beat if self.dances else None
+
     # ------------------------------------------------------------------------------------
     def process_online(self, block: np.ndarray) -> list[LiveFrame]:
         """Feed a block of mono samples at :data:`SR`; return the frames now due."""
         block = np.ascontiguousarray(block, dtype=np.float32).ravel()
+        self._levels(block)  # before the beats: a beat's section is known when it arrives
         self.samples += len(block)
         for ev in self.tracker.process_online(block):
             self._add_beat(ev.time)
             self.beat_in_bar.append(ev.beat_in_bar)
             self.bpm.append(ev.bpm)
             self.meters.append(ev.meter)
-        if self.style is None:  # MFCCs serve only the style decision
+        if self.fixed_style is None:  # MFCCs serve only the style windows
             m = self.mfcc_ext.process_online(block)
             if len(m):
-                self._mfcc.append(m)
-                self._n_mfcc += len(m)
+                self._mf = np.concatenate([self._mf, m]) if len(self._mf) else m
         self._add_cscc(self.cscc_ext.process_online(block))
         return self._advance(final=False)
 
@@ -224,6 +349,39 @@ class LiveEngine:
         return self.process_online(y) + self.finish()
 
     # ------------------------------------------------------------------------------------
+    def _levels(self, block: np.ndarray) -> None:
+        """The level gate: open a section at the first loud hop, end it after a gap."""
+        H = self.LEVEL_HOP
+        x = np.concatenate([self._lv_rest, block]) if len(self._lv_rest) else block
+        k = len(x) // H
+        self._lv_rest = x[k * H:].copy()
+        if k == 0:
+            return
+        ms = np.mean(np.square(x[: k * H].reshape(k, H), dtype=np.float64), axis=1)
+        quiet = 10.0 * np.log10(ms + 1e-12) < self.silence_db
+        need = int(math.ceil(self.gap_seconds * SR / H))
+        n0 = self._lv_hops
+        self._lv_hops += k
+        if self._music and not quiet.any():  # music goes on
+            self._quiet = 0
+            return
+        if not self._music and quiet.all():  # silence goes on
+            self._quiet += k
+            return
+        for i, q in enumerate(quiet.tolist()):  # only where the level crosses
+            if not q:
+                self._quiet = 0
+                if not self._music:
+                    self._music = True
+                    self.sections.append(Section(start=(n0 + i) * H / SR))
+                continue
+            self._quiet += 1
+            if self._music and self._quiet == need:
+                self._music = False
+                s = self.sections[-1]
+                s.quiet_from, s.end = (n0 + i + 1 - need) * H / SR, (n0 + i + 1) * H / SR
+                self._gaps.append(len(self.sections) - 1)
+
     def _add_cscc(self, frames: np.ndarray) -> None:
         """Pool CSCC frames to the model rate and standardise them causally."""
         if len(frames) == 0:
@@ -248,55 +406,148 @@ class LiveEngine:
         self._Xbuf[self._n_X: self._n_X + k] = Z
         self._n_X += k
 
-    def _set_style(self, style: str, conf: float) -> None:
-        self.style = style
-        self.state.style, self.state.style_confidence = style, conf
-        self.meter = int(self.model.meters.get(style, 4))
+    # ------------------------------------------------------------------------------------
+    def _usable(self, t: float | None) -> int:
+        """Number of beats a decision at stream time ``t`` may use (all for ``None``)."""
+        if t is None:
+            return self._n_beats
+        return int(np.searchsorted(self.beats, t - self.DECIDE_MARGIN, side="right"))
 
-    def _maybe_style(self) -> None:
-        """Decide the style from exactly the first ``style_seconds`` of MFCCs (and the beats
-        in them), once that much has been heard."""
-        need = int(round(self.style_seconds * 100))
-        if self.style is not None or self._n_mfcc < need:
-            return
-        M = np.concatenate(self._mfcc)[:need]
-        t = need / 100.0
-        b = self.beats[self.beats <= t]
-        if self.time < t + 1.0:  # beats up to t are only certain a little after t
-            return
-        bib = np.array(self.beat_in_bar[: len(b)])
-        st, conf = self.model.classify(M, b if len(b) >= 4 else None,
-                                       bib if len(b) >= 4 else None)
-        self._set_style(st, conf)
-        self._mfcc = []
+    def _window_end(self, s: Section) -> float | None:
+        """End (s) of section ``s``'s next style window, or ``None`` when it has no more."""
+        if self.fixed_style is not None:
+            return None
+        k = s.checks
+        if k > 0 and (self.recheck_seconds <= 0 or not s.style):
+            return None
+        w = s.start + self.style_seconds + k * self.recheck_seconds
+        return None if w + 1.0 > s.end else w
 
-    def _maybe_start(self) -> None:
-        """Create the choreographer: the dance starts on the first bar line at least
-        ``lead + 1`` beats after the beat at which the style was known."""
+    def _events(self, final: bool) -> None:
+        """Style windows and section ends, in stream-time order, up to the analysed time."""
+        T = self.time
+        while self._sec < len(self.sections):
+            s = self.sections[self._sec]
+            w = self._window_end(s)
+            t_check = None if w is None else w + 1.0  # beats up to w are reported by then
+            if t_check is not None and t_check <= T:
+                self._catch_up(t_check)
+                self._style_window(s, w, t_check)
+            elif s.end <= T:
+                self._catch_up(s.end)
+                self._end_dance(s.end, s)
+                self._sec += 1
+            else:
+                break
+        keep = self.time - self.style_seconds - 2.0  # MFCC frames a future window may need
+        if self._sec < len(self.sections):
+            w = self._window_end(self.sections[self._sec])
+            if w is not None:
+                keep = min(keep, w - self.style_seconds)
+        drop = int(keep * 100) - self._mf0
+        if drop > 0 and not final:
+            self._mf = self._mf[drop:]
+            self._mf0 += drop
+
+    def _style_window(self, s: Section, w: float, t: float) -> None:
+        """Classify ``[w - style_seconds, w]``; the first window sets the section's style,
+        later ones vote for a change."""
+        a = int(round((w - self.style_seconds) * 100)) - self._mf0
+        e = int(round(w * 100)) - self._mf0
+        s.checks += 1
+        M = self._mf[max(a, 0): e]
+        if len(M) < 0.9 * self.style_seconds * 100:
+            return
+        b = self.beats
+        m = (b >= w - self.style_seconds) & (b <= w)
+        bb, bib = b[m], np.asarray(self.beat_in_bar[: len(b)])[m]
+        st, conf = self.model.classify(M, bb if len(bb) >= 4 else None,
+                                       bib if len(bb) >= 4 else None)
+        self.state.style, self.state.style_confidence = st, conf
+        if not s.style:
+            s.style, s.confidence = st, conf
+            self.state.switches.append((w, st))
+            self._pending_from = (w, 0.0)
+            return
+        if st != s.style and conf >= self.switch_confidence:
+            s.votes = s.votes + 1 if st == s.candidate else 1
+            s.candidate = st
+        else:
+            s.votes, s.candidate = 0, ""
+        if s.votes >= self.switch_windows:
+            s.style, s.confidence, s.votes, s.candidate = st, conf, 0, ""
+            self.state.switches.append((w, st))
+            self._end_dance(t)
+            prev = self.dances[-1].end_beat if self.dances else 0.0
+            self._pending_from = (w, prev or 0.0)
+
+    def _catch_up(self, t: float | None) -> None:
+        """Start a dance and commit figures as far as the data at stream time ``t`` allow."""
+        self._maybe_start(t)
+        d = self._dance
+        if d is not None:
+            self._wait()
+            self._decide(d, self.X, self.beats[: self._usable(t)], self.time if t is None else t)
+
+    def _end_dance(self, t: float, stopped: Section | None = None) -> None:
+        """The current dance takes no more figures: it ends where its last figure ends, or,
+        when the music has ``stopped``, at the first bar line after its last beat."""
+        d = self._dance
+        self._dance = None
+        if d is None:
+            return
+        self._wait()
+        ms = d.motion
+        d.t_end = t
+        end = ms.pushed_beat if ms.pushed_beat is not None else float(d.start_beat)
+        if stopped is not None:
+            j = int(np.searchsorted(self.beats, stopped.quiet_from, side="right")) - 1
+            end = min(end, d.start_beat + d.meter * max(1, -(-(j + 1 - d.start_beat) // d.meter)))
+        d.end_beat = float(end)
+        self._finish(d, t)
+
+    def _maybe_start(self, t: float | None) -> None:
+        """Create the section's dance: it starts on the first bar line at least ``lead + 1``
+        beats after the beat one bar past the style decision (so that the tracker's bar
+        position has settled a little), and after the previous dance's end."""
         from livedance.learn.online import OnlineChoreographer
+        from livedance.motion.stream import MotionStream
 
-        if self.choreo is not None or self.style is None or len(self.beats) < 4:
+        if self._dance is not None or self._sec >= len(self.sections):
             return
-        if not self.model.style_labels(self.style):
+        s = self.sections[self._sec]
+        style = self.fixed_style or s.style
+        if not style or (t is not None and t > s.end):
+            return
+        if not self.model.style_labels(style):
             return  # music-only style: stand
-        # the reference beat: one bar after the last beat heard when the style became known
-        # (or after the 4th beat), so that the tracker's bar position has settled a little
-        t_style = 0.0 if self.fixed_style is not None else self.style_seconds
-        i0 = max(3, int(np.searchsorted(self.beats, t_style, side="right")) - 1)
-        i0 += self.meter
-        if len(self.beats) <= i0:
+        t_ref, earliest = (s.start, 0.0) if self.fixed_style is not None else \
+            (self._pending_from or (s.start, 0.0))
+        if self.fixed_style is not None and self.dances and self.dances[-1].section == self._sec:
+            return  # a fixed style dances once per section
+        n = self._usable(t)
+        b = self.beats[:n]
+        j0 = int(np.searchsorted(b, s.start, side="left"))
+        meter = int(self.model.meters.get(style, 4))
+        i0 = max(j0 + 3, int(np.searchsorted(b, t_ref, side="right")) - 1) + meter
+        if n <= i0:
             return
-        # the tracker's bar position of that beat where it counts in the style's meter
-        pos = (self.beat_in_bar[i0] - 1) % self.meter if self.meters[i0] == self.meter else 0
-        self.ref_beat = i0
-        start = i0 + self.lead + 1
-        start += (-(pos + self.lead + 1)) % self.meter  # onto a bar line
-        self.start_beat = start
+        pos = (self.beat_in_bar[i0] - 1) % meter if self.meters[i0] == meter else 0
+        start = max(i0 + self.lead + 1, int(math.ceil(earliest - 1e-9)))
+        start += (-(pos + start - i0)) % meter  # onto a bar line
         period = 60.0 / self.bpm[i0] if self.bpm else 0.5
         la = int(np.floor(self.read_ahead / period)) - self.lead
-        self.choreo = OnlineChoreographer(self.model, self.style, max(la, -64), self.scenario,
-                                          self.seed)
-        self.choreo.reset(start)
+        k = len(self.dances)
+        choreo = OnlineChoreographer(self.model, style, max(la, -64), self.scenario,
+                                     self.seed + k)
+        choreo.reset(start)
+        motion = MotionStream(self.generator)
+        if self.dances:  # go on from where the last dance left the dancer on the floor
+            motion.continue_from(self.dances[-1].motion)
+        d = Dance(style, meter, self._sec, start, i0, choreo, motion)
+        self.dances.append(d)
+        self._dance = d
+        self._pending_from = None
 
     def close(self) -> None:
         """Stop the worker thread (``threaded``)."""
@@ -305,11 +556,23 @@ class LiveEngine:
             self._pool.shutdown(wait=True)
             self._pool = None
 
-    def _decide(self, X: np.ndarray, beats: np.ndarray) -> None:
-        """Commit the figures the data allow and generate their motion."""
-        for seg in self.choreo.step(X, beats, None, final=False):
-            self.motion.push(seg.label, seg.start_beat, seg.n_beats)
+    def _decide(self, d: Dance, X: np.ndarray, beats: np.ndarray, t: float) -> None:
+        """Commit the figures the data allow (at stream time ``t``) and generate their motion.
+        Each push is stamped with the time its decision became possible (its horizon beat +
+        :attr:`DECIDE_MARGIN`, at most ``t``): frames read the motion as it was then."""
+        la = d.choreo.lookahead
+        for seg in d.choreo.step(X, beats, None, final=False):
+            d.motion.push(seg.label, seg.start_beat, seg.n_beats)
+            h = max(0, seg.start_beat + la)
+            tau = min(float(beats[h]) + self.DECIDE_MARGIN, t) if h < len(beats) else t
+            d.pushes = d.pushes + [(tau, d.motion.readable_beat)]
             self.state.figures.append(seg)
+
+    def _finish(self, d: Dance, t: float) -> None:
+        """No more figures for ``d`` from stream time ``t``: all its motion is readable."""
+        d.motion.finish()
+        if d.pushes:
+            d.pushes = d.pushes + [(max(t, d.pushes[-1][0]), d.motion.readable_beat)]
 
     def _wait(self) -> None:
         if self._job is not None:
@@ -317,18 +580,21 @@ class LiveEngine:
             job.result()  # re-raises a worker error here
 
     def _advance(self, final: bool) -> list[LiveFrame]:
-        self._maybe_style()
-        self._maybe_start()
-        if self.choreo is not None:
+        self._events(final)
+        t_dec = None if final else self.time
+        self._maybe_start(t_dec)
+        d = self._dance
+        if d is not None:
+            beats = self.beats[: self._usable(t_dec)]
             if self.threaded and not final:
                 if self._job is None or self._job.done():
                     self._wait()
-                    self._job = self._pool.submit(self._decide, self.X, self.beats)
+                    self._job = self._pool.submit(self._decide, d, self.X, beats, self.time)
             else:
                 self._wait()
-                self._decide(self.X, self.beats)
+                self._decide(d, self.X, beats, self.time)
             if final:
-                self.motion.finish()
+                self._finish(d, self.time)
         t_out = self.time - (0.0 if final else self.read_ahead)
         n_due = int(np.floor(t_out * self.fps + 1e-9)) + (1 if final else 0)
         if n_due <= self._n_out:
@@ -338,21 +604,22 @@ class LiveEngine:
         return self._frames(t)
 
     # ------------------------------------------------------------------------------------
-    #: a beat is used by the clock of output time ``t`` once the analysis has passed its time
-    #: by this much at ``t + read_ahead`` (the tracker reports a beat a few ms after it), so
-    #: the clock depends on the data only, not on how the stream was cut into blocks
-    BEAT_MARGIN = 0.25
-    FIT_BEATS = 8  #: beats in the dance clock's tempo and phase fit
-
     def _fits(self) -> tuple[np.ndarray, np.ndarray]:
         """Per beat ``j``: intercept and slope (beats per s) of the least-squares line through
-        beats ``max(0, j-W+1)..j`` (index against time), computed once per new beat."""
+        the beats ``max(first of its section, j-W+1)..j`` (index against time), computed once
+        per new beat."""
         n, have = self._n_beats, len(self._slope)
         if n > have:
             W = self.FIT_BEATS
             jj = np.arange(have, n)
+            starts = np.array([s.start for s in self.sections])
+            sec = np.maximum(np.searchsorted(starts, self._beat_buf[have:n], side="right") - 1,
+                             0) if len(starts) else np.zeros(n - have, dtype=int)
+            first = np.searchsorted(self.beats, starts, side="left") if len(starts) else \
+                np.zeros(1, dtype=int)
+            floor = first[sec] if len(starts) else np.zeros(n - have, dtype=int)
             win = jj[:, None] + np.arange(1 - W, 1)[None, :]  # (k, W) beat indices
-            w = (win >= 0).astype(float)
+            w = (win >= floor[:, None]).astype(float)
             tb = self._beat_buf[np.maximum(win, 0)] * w
             ib = win * w
             m, st, si = w.sum(1), tb.sum(1), ib.sum(1)
@@ -360,77 +627,157 @@ class LiveEngine:
             var = m * stt - st * st
             slope = np.where(var > 1e-12, (m * sti - st * si) / np.where(var > 1e-12, var, 1.0),
                              0.0)
-            self._inter = np.concatenate([self._inter, (si - slope * st) / m])
+            self._inter = np.concatenate([self._inter, (si - slope * st) / np.maximum(m, 1.0)])
             self._slope = np.concatenate([self._slope, slope])
+            self._beat_sec = np.concatenate([self._beat_sec, sec])
+            self._beat_floor = np.concatenate([self._beat_floor, floor])
         return self._inter, self._slope
 
-    def _target_beat(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Beat position of output times ``t`` and the tempo (BPM), from the beats usable at
-        each: the least-squares line (beat index against time) through the last
-        :attr:`FIT_BEATS` of them, which averages out the tracker's ±20 ms jitter; ``nan``
-        before two beats."""
+    def _target_beat(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Beat position of output times ``t``, the tempo (BPM) and the section followed, from
+        the beats usable at each: the least-squares line (beat index against time) through the
+        last :attr:`FIT_BEATS` of them in their section, which averages out the tracker's
+        ±20 ms jitter; ``nan`` before two beats of a section."""
         b = self.beats
         n = len(b)
+        nan = np.full(len(t), np.nan)
         if n < 2:
-            return np.full(len(t), np.nan), np.full(len(t), np.nan)
+            return nan, nan, np.full(len(t), -1)
         k = np.searchsorted(b, t + self.read_ahead - self.BEAT_MARGIN, side="right")
-        j = np.clip(k - 1, 1, n - 1)
+        j = np.clip(k - 1, 0, n - 1)
         inter, slope = self._fits()
         pos = inter[j] + slope[j] * t
-        ok = (k >= 2) & (slope[j] > 0)
-        return np.where(ok, pos, np.nan), np.where(ok, 60.0 * slope[j], np.nan)
+        ok = (k >= 1) & (j - self._beat_floor[j] >= 1) & (slope[j] > 0)
+        sec = np.where(k >= 1, self._beat_sec[j], -1)
+        return np.where(ok, pos, np.nan), np.where(ok, 60.0 * slope[j], np.nan), sec
 
     def _frames(self, t: np.ndarray) -> list[LiveFrame]:
-        target, tempo = self._target_beat(t)
+        target, tempo, sec = self._target_beat(t)
         dt = 1.0 / self.fps
         g = 1.0 - np.exp(-dt / self.ease)
         clock = np.empty(len(t))
-        cb = self._clock.beat
+        cb, csec = self._clock.beat, self._clock.section
         rates = (dt * tempo / 60.0).tolist()
-        for i, tb in enumerate(target.tolist()):  # a few flops per output frame (60/s)
-            if not np.isfinite(tb):
+        for i, (tb, si) in enumerate(zip(target.tolist(), sec.tolist(), strict=True)):
+            if not np.isfinite(tb):  # a few flops per output frame (60/s)
                 clock[i] = np.nan
                 continue
-            if not np.isfinite(cb):
-                cb = tb
+            if not np.isfinite(cb) or si != csec:
+                cb, csec = tb, si  # a new section: the clock starts on its beats
             else:
                 pred = cb + rates[i]
                 cb = max(cb, pred + g * (tb - pred))
             clock[i] = cb
         prev_beat = self._clock.beat
-        self._clock.beat = cb
+        self._clock.beat, self._clock.section = cb, csec
         n = len(t)
-        angles = np.repeat(self._rest[None], n, axis=0)
-        lift = np.zeros(n)
+        dpose = np.zeros((n, self.skeleton.n_dof))  # the dances' poses
+        dlift = np.zeros(n)
+        did = np.full(n, -1)  # which dance each frame shows (-1: none)
         labels = np.full(n, "", dtype=object)
-        ms = self.motion
-        if self._job is not None and self.choreo is not None and np.isfinite(clock).any() \
-                and np.nanmax(clock) > ms.readable_beat and np.nanmax(clock) >= self.start_beat:
+        style = np.full(n, "", dtype=object)
+        meter = np.full(n, self.meter)
+        bib = np.zeros(n, dtype=int)
+        d = self._dance
+        if self._job is not None and d is not None and np.isfinite(clock).any() \
+                and np.nanmax(clock) > d.motion.readable_beat \
+                and np.nanmax(clock) >= d.start_beat:
             # a frame needs motion the worker has not delivered: wait, and decide what the
             # data allow now (what the synchronous engine has done by this block)
             self._wait()
-            self._decide(self.X, self.beats)
-        if len(ms.euler_):
-            on = np.isfinite(clock) & (clock >= ms.start_beat_)
-            if on.any():
-                a, li, lab = ms.frames(np.minimum(clock[on], ms.readable_beat))
-                angles[on], lift[on], labels[on] = a, li, lab
+            self._decide(d, self.X, self.beats[: self._usable(self.time)], self.time)
+        fin = np.isfinite(clock)
+        ta = t + self.read_ahead  # the analysis time each frame may use
+        for k, dn in enumerate(self.dances):
+            on = fin & (sec == dn.section) & (clock >= dn.start_beat)
+            nxt = self.dances[k + 1] if k + 1 < len(self.dances) else None
+            holds = nxt is not None and nxt.section == dn.section  # a dance follows: hold
+            if holds:
+                on &= clock < nxt.start_beat
+            if not on.any() or not dn.pushes:
+                continue
+            taus = np.array([p[0] for p in dn.pushes])
+            tops = np.array([p[1] for p in dn.pushes])
+            idx = np.searchsorted(taus, ta[on], side="right") - 1
+            rows = np.flatnonzero(on)[idx >= 0]
+            if not len(rows):
+                continue
+            c, top = clock[rows], tops[idx[idx >= 0]]  # top: readable at that time
+            end = np.inf if dn.end_beat is None else dn.end_beat
+            past = (dn.t_end <= ta[rows]) & (c >= np.minimum(top, end))  # after its figures
+            a, li, lab = dn.motion.frames(np.minimum(c, top))
+            keep = ~past | holds
+            r = rows[keep]
+            dpose[r], dlift[r], did[r] = a[keep], li[keep], k
+            labels[r] = np.where(past[keep], "", lab[keep])
+            style[r], meter[r] = dn.style, dn.meter
+            bib[r] = (np.floor(c[keep]).astype(int) - dn.start_beat) % dn.meter + 1
+        standing = np.zeros(n, dtype=bool)
+        for i, s in enumerate(self.sections):  # after the music: no beats while standing
+            if math.isfinite(s.end):
+                standing |= fin & (sec == i) & (ta >= s.end) & (did < 0)
+        for i in np.flatnonzero(fin & ~standing & (style == "")):
+            if 0 <= sec[i] < len(self.sections):
+                style[i] = self.fixed_style or self.sections[sec[i]].style
+        angles, lift = self._blend(t, did, dpose, dlift)
         angles = self.planter.step(angles, lift)
+        clock = np.where(standing, np.nan, clock)
+        tempo = np.where(standing, np.nan, tempo)
+        bib = np.where(standing, 0, bib)
         out = []
-        style = self.style or ""
         last_int = np.floor(prev_beat) if np.isfinite(prev_beat) else np.nan
         for i in range(n):
             c = clock[i]
             new_beat = bool(np.isfinite(c) and (not np.isfinite(last_int)
-                                                or np.floor(c) > last_int))
-            if np.isfinite(c):
-                last_int = np.floor(c)
+                                                or np.floor(c) != last_int))
+            last_int = np.floor(c) if np.isfinite(c) else np.nan
             fig = str(labels[i])
-            bib = 0
-            if self.start_beat is not None and np.isfinite(c) and c >= self.start_beat:
-                bib = int(np.floor(c) - self.start_beat) % self.meter + 1
-            out.append(LiveFrame(float(t[i]), angles[i], float(c), bib, float(tempo[i]), fig,
-                                 style,
-                                 new_beat, bool(fig) and fig != self._figure))
+            out.append(LiveFrame(float(t[i]), angles[i], float(c), int(bib[i]), float(tempo[i]),
+                                 fig, str(style[i]), new_beat, bool(fig) and fig != self._figure,
+                                 int(meter[i])))
             self._figure = fig
+        return out
+
+    def _blend(self, t: np.ndarray, did: np.ndarray, dpose: np.ndarray, dlift: np.ndarray
+               ) -> tuple[np.ndarray, np.ndarray]:
+        """Output poses: the dance's pose, or the rest pose where the dancer stands, moved into
+        over :attr:`BLEND_S` from the pose shown when the dance (or none) changed.  Each dance
+        is anchored on the floor where the dancer was when it first showed (its root moved and
+        turned so that it starts there, facing the same way): no slide into a new dance."""
+        b = self._tr
+        n = len(t)
+        if n and np.all(did == b["id"]) and t[0] - b["t"] >= self.BLEND_S:  # no change
+            if did[0] < 0:
+                out = np.repeat(self._rest_at(b["src"])[None], n, axis=0), dlift * 0
+            else:
+                out = self._anchored(int(did[0]), dpose), dlift
+            b["pose"], b["lift"] = out[0][-1], float(out[1][-1])
+            return out
+        angles, lift = np.empty_like(dpose), np.empty(n)
+        for i in range(n):  # only around a change
+            k = int(did[i])
+            if k != b["id"]:
+                b.update(id=k, t=float(t[i]), src=b["pose"], src_lift=b["lift"])
+                if k >= 0 and k not in b["anchors"]:
+                    src, p = b["src"], dpose[i]
+                    b["anchors"][k] = (src[_YAW] - p[_YAW], p[_ROOT_XZ].copy(),
+                                       src[_ROOT_XZ].copy())
+            if k >= 0:
+                tgt, tl = self._anchored(k, dpose[i: i + 1])[0], dlift[i]
+            else:
+                tgt, tl = self._rest_at(b["src"]), 0.0
+            w = min(1.0, (t[i] - b["t"]) / self.BLEND_S)
+            angles[i] = b["src"] + w * (tgt - b["src"]) if w < 1.0 else tgt
+            lift[i] = b["src_lift"] + w * (tl - b["src_lift"])
+            b["pose"], b["lift"] = angles[i], float(lift[i])
+        return angles, lift
+
+    def _anchored(self, k: int, pose: np.ndarray) -> np.ndarray:
+        """Dance ``k``'s poses ``(n, n_dof)`` moved by its floor anchor."""
+        from livedance.motion.synthesize import rot_y
+
+        dyaw, p0, q0 = self._tr["anchors"][k]
+        out = pose.copy()
+        out[:, _ROOT_XZ] = q0 + rot_y(dyaw, pose[:, _ROOT_XZ] - p0)
+        out[:, _YAW] += dyaw
         return out

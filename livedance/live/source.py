@@ -40,7 +40,7 @@ class EngineSource:
             bpm = float(f.bpm) if np.isfinite(f.bpm) else 0.0
             self._frames.append(self.builder.build(self._next, f.time, f.angles, f.figure, beat,
                                                    f.beat_in_bar or 1, bpm, f.style,
-                                                   meter=self.engine.meter))
+                                                   meter=f.meter))
             self._next += 1
 
     def frame(self, i: int) -> Frame:

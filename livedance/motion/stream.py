@@ -90,6 +90,14 @@ class MotionStream:
         self._next_g: int | None = None
         self._finished = False
 
+    def continue_from(self, other: MotionStream) -> None:
+        """Start this (empty) stream's first figure where ``other``'s last one left the dancer
+        on the floor (position and heading), e.g. a new dance after a change of style."""
+        if self._next_g is not None:
+            raise ValueError("continue_from() needs a stream without figures")
+        self._state["pos"] = np.array(other._state["pos"], dtype=float, copy=True)
+        self._state["yaw"] = float(other._state["yaw"])
+
     @property
     def g0_(self) -> int:
         return 0 if self.start_beat_ is None else self.start_beat_ * FRAMES_PER_BEAT
