@@ -4,8 +4,8 @@
 
 Feeds a synthetic 120-BPM tune (or ``--song``, decoded at 22.05 kHz) block by block through
 (a) the audio front end alone — online beat tracker + MFCC + CSCC, the baseline — and (b) the
-whole :class:`livedance.live.engine.LiveEngine` with the shipped model (style given, 60 fps
-output, foot planting), and prints × real time, the share of one core, and (b)/(a).  Run it
+whole :class:`livedance.live.engine.LiveEngine` with the shipped model (style given, and
+classified with its re-checks; 60 fps output, foot planting), and prints × real time, the share of one core, and (b)/(a).  Run it
 with ``OPENBLAS_NUM_THREADS=1`` (one core, as on stage).
 """
 
@@ -36,7 +36,7 @@ def front_end(y: np.ndarray, block: int) -> float:
     return time.perf_counter() - t
 
 
-def engine(y: np.ndarray, block: int, model, style: str) -> tuple[float, int, int]:
+def engine(y: np.ndarray, block: int, model, style: str | None) -> tuple[float, int, int]:
     eng = LiveEngine(model, fps=60, style=style)
     t = time.perf_counter()
     n = 0
@@ -69,12 +69,15 @@ def main() -> int:
     fe = min(front_end(y, a.block) for _ in range(a.repeat))
     runs = [engine(y, a.block, model, a.style) for _ in range(a.repeat)]
     en, frames, figs = min(runs)
+    auto = min(engine(y, a.block, model, None) for _ in range(a.repeat))[0]
     print(f"{dur:.0f} s of audio, {a.block}-sample blocks at {SR} Hz, {frames} frames at 60 fps, "
           f"{figs} figures")
     print(f"{'stage':38s}{'x real time':>12s}{'% of a core':>13s}")
     print(f"{'audio front end (beats+MFCC+CSCC)':38s}{dur / fe:12.0f}{100 * fe / dur:13.2f}")
-    print(f"{'live engine (everything)':38s}{dur / en:12.0f}{100 * en / dur:13.2f}")
-    print(f"engine / front end: {en / fe:.2f}")
+    print(f"{'live engine, style ' + a.style:38s}{dur / en:12.0f}{100 * en / dur:13.2f}")
+    print(f"{'live engine, style classified':38s}{dur / auto:12.0f}{100 * auto / dur:13.2f}")
+    print(f"engine / front end: {en / fe:.2f} (style given), {auto / fe:.2f} (classified, "
+          "re-checked every 16 s)")
     return 0
 
 

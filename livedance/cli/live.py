@@ -41,6 +41,9 @@ def register(sub):
     p.add_argument("--gap", type=float, default=2.0,
                    help="seconds of silence that end a piece: the dancer steps to rest, and "
                         "the next music is classified and counted afresh (2)")
+    p.add_argument("--style-seconds", type=float, default=8.0,
+                   help="seconds of each piece heard before its style is decided (8; 16 is "
+                        "right more often, see docs/live.md)")
     p.add_argument("--recheck", type=float, default=16.0,
                    help="re-classify the style every this many seconds; two confident votes "
                         "for another style change the dance (16; 0 = never)")
@@ -69,6 +72,8 @@ def run(args) -> int:
         raise LivedanceError("--block must be between 64 and 16384 samples")
     if args.gap < 1.0:
         raise LivedanceError("--gap must be >= 1 s")
+    if not 2.0 <= args.style_seconds <= 60.0:
+        raise LivedanceError("--style-seconds must be between 2 and 60")
     if args.recheck < 0:
         raise LivedanceError("--recheck must be >= 0 s")
     if not -120.0 <= args.silence_db <= 0.0:
@@ -89,6 +94,7 @@ def run(args) -> int:
                         seed=args.seed, read_ahead=read_ahead, method=args.method,
                         variation=args.variation, threaded=True,
                         recheck_seconds=args.recheck, silence_db=args.silence_db,
+                        style_seconds=args.style_seconds,
                         gap_seconds=args.gap)
     sinks = _make_sinks(args, osc, vmc, prefix, engine.skeleton)
     if args.song:
@@ -116,7 +122,8 @@ def run(args) -> int:
         clock = WallClock(-2.0 * args.block / SR)  # frames are due once their audio is in
     source = EngineSource(engine, blocks)
     print(f"livedance live: {what} → {', '.join(s.describe() for s in sinks) or 'no sink'}; "
-          f"style {args.style or 'from the first 8 s'}, {args.fps:g} fps", flush=True)
+          f"style {args.style or f'from the first {args.style_seconds:g} s'}, "
+          f"{args.fps:g} fps", flush=True)
     if osc:
         print("OSC: " + OSC_HINT.format(p=prefix, n=engine.skeleton.n_dof), flush=True)
     try:
