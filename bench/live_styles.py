@@ -87,7 +87,8 @@ def main() -> int:
     policies = [(2, 0.6, 8.0), (1, 0.6, 8.0), (3, 0.6, 8.0), (2, 0.8, 8.0), (2, 0.6, 16.0),
                 (1, 0.6, 16.0)]
     lengths = sorted({p[2] for p in policies})
-    single = {p: {"wrong": 0, "fixed": 0, "minutes": 0.0} for p in policies}
+    single = {p: {"wrong": 0, "fixed": 0, "minutes": 0.0, "right_40": 0, "right_time": 0.0}
+              for p in policies}
     first_ok = 0
     mixes = {p: [] for p in policies}
     first_lengths = (8.0, 12.0, 16.0, 24.0, 32.0)
@@ -120,6 +121,13 @@ def main() -> int:
                     else:
                         single[pol]["wrong"] += 1
                 single[pol]["minutes"] += dur / 60.0
+                at40 = [st for t, st in dec if t <= 41.0][-1]
+                single[pol]["right_40"] += at40 == p.style
+                # share of the piece (from the first decision on) danced in the right style
+                times = [t for t, _ in dec] + [dur]
+                single[pol]["right_time"] += sum(
+                    (times[i + 1] - times[i]) for i, (_, st) in enumerate(dec) if st == p.style
+                ) / max(dur - dec[0][0], 1e-9)
         for sa in test:
             for sb in test:
                 if sa.perf.style == sb.perf.style:
@@ -147,10 +155,11 @@ def main() -> int:
     print(f"mixes: piece A's first {a.cut:g} s, then piece B of another style "
           f"({len(mixes[policies[0]])} ordered pairs within folds)")
     print()
+    base = 100 * first_ok / max(pieces, 1)
     print(f"{'policy':30s} {'wrong changes':>14s} {'per hour':>9s} {'corrections':>12s} "
-          f"{'follows B':>10s} {'median lag s':>13s}")
-    print(f"{'decided once (baseline)':30s} {0:14d} {0.0:9.1f} {0:12d} {'0.0 %':>10s} "
-          f"{'-':>13s}")
+          f"{'right at 40 s':>14s} {'right time':>11s} {'follows B':>10s} {'median lag s':>13s}")
+    print(f"{'decided once (baseline)':30s} {0:14d} {0.0:9.1f} {0:12d} {base:13.1f}% "
+          f"{base:10.1f}% {'0.0 %':>10s} {'-':>13s}")
     for pol in policies:
         r = single[pol]
         lags = [f for _, f in mixes[pol] if f is not None]
@@ -159,7 +168,9 @@ def main() -> int:
         if pol == policies[0]:
             name += " *"
         print(f"{name:30s} {r['wrong']:14d} {r['wrong'] / max(r['minutes'], 1e-9) * 60:9.1f} "
-              f"{r['fixed']:12d} {share:9.1f} % {np.median(lags) if lags else float('nan'):13.1f}")
+              f"{r['fixed']:12d} {100 * r['right_40'] / pieces:13.1f}% "
+              f"{100 * r['right_time'] / pieces:10.1f}% {share:9.1f} % "
+              f"{np.median(lags) if lags else float('nan'):13.1f}")
     print("\n* the engine's default (recheck_seconds 16 on the last 8 s, switch_windows 2, "
           "switch_confidence 0.6)")
     return 0
