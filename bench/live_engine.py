@@ -5,8 +5,9 @@
 Feeds a synthetic 120-BPM tune (or ``--song``, decoded at 22.05 kHz) block by block through
 (a) the audio front end alone — online beat tracker + MFCC + CSCC, the baseline — and (b) the
 whole :class:`livedance.live.engine.LiveEngine` with the shipped model (style given, and
-classified with its re-checks; 60 fps output, foot planting), and prints × real time, the share of one core, and (b)/(a).  Run it
-with ``OPENBLAS_NUM_THREADS=1`` (one core, as on stage).
+classified with its re-checks; 60 fps output, foot planting), and prints × real time, the
+share of one core, and (b)/(a).  Run it with ``OPENBLAS_NUM_THREADS=1`` (one core, as on
+stage).
 """
 
 from __future__ import annotations
