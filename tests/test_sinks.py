@@ -445,3 +445,35 @@ def test_a_live_stream_source_feeds_the_player_and_recorder(tmp_path, lag):
                                    atol=2e-5)
     else:  # a late producer: its frames go out as they come (late), in order, none lost
         assert stream.held > 0 and len(idx) >= 55 and st.max_late > 0.05
+
+
+def _status_frame(t, beat, bpm, style, label="", bib=1):
+    from livedance.sinks.base import Frame
+
+    z = np.zeros((1, 3))
+    return Frame(0, t, np.zeros(3), z, np.zeros((1, 3, 3)), np.zeros((1, 3, 3)), label, beat,
+                 bib, 0.0, 4, bpm, t, style, 10.0)
+
+
+def test_status_line_reports_events_and_keeps_one_terminal_line():
+    import io
+
+    from livedance.sinks.status import StatusLine
+
+    script = ([(0.1 * i, -1.0, 0.0, "") for i in range(20)]  # listening
+              + [(2.0 + 0.1 * i, 0.2 * i, 120.0, "C") for i in range(40)]  # dancing
+              + [(6.0 + 0.1 * i, -1.0, 0.0, "") for i in range(10)]  # a pause
+              + [(7.0 + 0.1 * i, 20 + 0.2 * i, 100.0, "R") for i in range(10)])  # a rumba
+    for tty in (False, True):
+        buf = io.StringIO()
+        with StatusLine(buf, tty=tty) as st:
+            for t, b, bpm, style in script:
+                st.send(_status_frame(t, b, bpm, style, "C-3" if style else ""))
+        assert [e.split("s  ", 1)[1] for e in st.events] == [
+            "style C (cha-cha)", "beat found", "no beat: standing", "style changes to R (rumba)",
+            "the beat is back"]
+        text = buf.getvalue()
+        if tty:  # a line rewritten in place, events on their own lines, a newline at the end
+            assert text.count("\r") > 10 and "BPM" in text and text.endswith("\n")
+        else:
+            assert text.splitlines() == st.events

@@ -36,6 +36,8 @@ def register(sub):
     p.add_argument("--duration", type=float, help="stop after this many seconds")
     p.add_argument("--fps", type=float, default=60.0, help="output frame rate (60)")
     p.add_argument("--block", type=int, default=512, help="audio block size in samples (512)")
+    p.add_argument("--quiet", action="store_true",
+                   help="no status line on stderr (tempo, beat, figure, style; events)")
     p.add_argument("--silence-db", type=float, default=-50.0,
                    help="level (dBFS RMS) below which the input counts as silence (-50)")
     p.add_argument("--gap", type=float, default=2.0,
@@ -97,6 +99,10 @@ def run(args) -> int:
                         style_seconds=args.style_seconds,
                         gap_seconds=args.gap)
     sinks = _make_sinks(args, osc, vmc, prefix, engine.skeleton)
+    if not args.quiet:
+        from livedance.sinks.status import StatusLine
+
+        sinks.append(StatusLine())
     if args.song:
         from livedance.audio.io import load_audio
         from livedance.audio.live import ReplayAsLive

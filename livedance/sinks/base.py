@@ -120,7 +120,7 @@ class BeatEvents:
             return None
         if prev is None:
             return k if -1e-6 <= frame.time_s - frame.beat_time < 1.0 / frame.fps else None
-        return k if k > prev else None
+        return k if k != prev else None  # the clock only runs back at a new piece
 
     def figure(self, frame: Frame) -> bool:
         """Whether a figure starts at this frame."""
