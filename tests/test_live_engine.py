@@ -256,3 +256,21 @@ def test_silence_throughout_stands_still(model):
     frames = eng.process(np.zeros(5 * SR, dtype=np.float32))
     assert not eng.sections and not eng.dances and len(frames) == 151  # 0 … 5 s
     assert all(f.figure == "" and np.isnan(f.beat) for f in frames)
+
+
+def test_read_ahead_clock_on_the_beat_and_dancing_until_the_music_stops(model, set_with_a_pause):
+    """With the analysis 4 s ahead the clock follows the beats either side of each frame, and
+    the figures still undecided when the music stops are decided then: the dance lasts until
+    the music's last bar, not until the last figure the look-ahead could decide."""
+    y, a, b, t_b = set_with_a_pause
+    eng = LiveEngine(model, fps=30, style="C", read_ahead=4.0)
+    frames = eng.process(y)
+    t = np.array([f.time for f in frames])
+    clock = np.array([f.beat for f in frames])
+    true_a = 2.0 + a.beats
+    start = next(f.time for f in frames if f.figure)
+    for tb in true_a[(true_a > start + 0.5) & (true_a < true_a[-1] - 0.5)]:
+        c = np.interp(tb, t, clock)
+        assert abs(c - np.round(c)) < 0.1, (tb, c)
+    last_danced = max(f.time for f in frames if f.figure and f.time < t_b)
+    assert last_danced >= true_a[-1] - 0.3

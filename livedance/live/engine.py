@@ -499,10 +499,19 @@ class LiveEngine:
         self._wait()
         ms = d.motion
         d.t_end = t
+        if stopped is not None:  # dance to the bar line after the beat the music stopped on
+            n = self._usable(t)
+            j = int(np.searchsorted(self.beats[:n], stopped.quiet_from, side="right")) - 1
+            inter, slope = self._fits()
+            at = inter[j] + slope[j] * stopped.quiet_from if 0 <= j < len(slope) else j
+            at = max(float(at), float(j))
+            bars = max(1, int(math.ceil((at - d.start_beat) / d.meter - 1e-9)))
+            stop_at = d.start_beat + d.meter * bars
+            if len(d.choreo.segments_) or n > 0:  # the figures left, decided now
+                self._decide(d, self.X, self.beats[:n], t, end=stop_at)
         end = ms.pushed_beat if ms.pushed_beat is not None else float(d.start_beat)
         if stopped is not None:
-            j = int(np.searchsorted(self.beats, stopped.quiet_from, side="right")) - 1
-            end = min(end, d.start_beat + d.meter * max(1, -(-(j + 1 - d.start_beat) // d.meter)))
+            end = min(end, stop_at)
         d.end_beat = float(end)
         self._finish(d, t)
 
@@ -556,12 +565,15 @@ class LiveEngine:
             self._pool.shutdown(wait=True)
             self._pool = None
 
-    def _decide(self, d: Dance, X: np.ndarray, beats: np.ndarray, t: float) -> None:
-        """Commit the figures the data allow (at stream time ``t``) and generate their motion.
-        Each push is stamped with the time its decision became possible (its horizon beat +
+    def _decide(self, d: Dance, X: np.ndarray, beats: np.ndarray, t: float,
+                end: int | None = None) -> None:
+        """Commit the figures the data allow (at stream time ``t``) and generate their motion;
+        with ``end`` the music has stopped: the figures left tile the beats up to it.  Each
+        push is stamped with the time its decision became possible (its horizon beat +
         :attr:`DECIDE_MARGIN`, at most ``t``): frames read the motion as it was then."""
         la = d.choreo.lookahead
-        for seg in d.choreo.step(X, beats, None, final=False):
+        segs = d.choreo.step(X, beats, None, final=end is not None, end=end)
+        for seg in segs:
             d.motion.push(seg.label, seg.start_beat, seg.n_beats)
             h = max(0, seg.start_beat + la)
             tau = min(float(beats[h]) + self.DECIDE_MARGIN, t) if h < len(beats) else t
@@ -635,21 +647,45 @@ class LiveEngine:
 
     def _target_beat(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Beat position of output times ``t``, the tempo (BPM) and the section followed, from
-        the beats usable at each: the least-squares line (beat index against time) through the
-        last :attr:`FIT_BEATS` of them in their section, which averages out the tracker's
-        ±20 ms jitter; ``nan`` before two beats of a section."""
+        the beats usable at each (those of ``t``'s own section): between two of them (the
+        analysis reads ahead) the least-squares line through the two beats either side of
+        ``t``; past the last one the line through the last :attr:`FIT_BEATS`, extrapolated.
+        Both average out the tracker's ±20 ms jitter, and a beat the tracker missed bends only
+        the beats around it; ``nan`` before two beats of a section."""
         b = self.beats
         n = len(b)
         nan = np.full(len(t), np.nan)
         if n < 2:
             return nan, nan, np.full(len(t), -1)
         k = np.searchsorted(b, t + self.read_ahead - self.BEAT_MARGIN, side="right")
+        if len(self.sections) > 1:  # not the next section's beats (read ahead past its start)
+            starts = np.array([s.start for s in self.sections])
+            nxt = np.searchsorted(starts, t, side="right")
+            first = np.append(np.searchsorted(b, starts, side="left"), n)
+            k = np.minimum(k, first[np.minimum(nxt, len(starts))])
         j = np.clip(k - 1, 0, n - 1)
         inter, slope = self._fits()
-        pos = inter[j] + slope[j] * t
-        ok = (k >= 1) & (j - self._beat_floor[j] >= 1) & (slope[j] > 0)
+        floor = self._beat_floor[j]
+        pos, rate = inter[j] + slope[j] * t, slope[j]
+        # inside the heard beats: the local line through beats i-1 .. i+2 (i: at or before t)
+        i = np.searchsorted(b, t, side="right") - 1
+        inside = (i >= floor) & (i + 1 <= k - 1)
+        if inside.any():
+            win = i[inside, None] + np.arange(-1, 3)[None, :]
+            w = ((win >= floor[inside, None]) & (win <= (k[inside] - 1)[:, None])).astype(float)
+            tb = b[np.clip(win, 0, n - 1)] * w
+            ib = win * w
+            m, st, si = w.sum(1), tb.sum(1), ib.sum(1)
+            var = m * (tb * tb).sum(1) - st * st
+            sl = (m * (tb * ib).sum(1) - st * si) / np.where(var > 1e-12, var, 1.0)
+            good = var > 1e-12
+            ii = np.flatnonzero(inside)[good]
+            rate = rate.copy()
+            pos[ii] = (si[good] - sl[good] * st[good]) / m[good] + sl[good] * t[ii]
+            rate[ii] = sl[good]
+        ok = (k >= 1) & (j - floor >= 1) & (rate > 0)
         sec = np.where(k >= 1, self._beat_sec[j], -1)
-        return np.where(ok, pos, np.nan), np.where(ok, 60.0 * slope[j], np.nan), sec
+        return np.where(ok, pos, np.nan), np.where(ok, 60.0 * rate, np.nan), sec
 
     def _frames(self, t: np.ndarray) -> list[LiveFrame]:
         target, tempo, sec = self._target_beat(t)
