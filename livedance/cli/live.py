@@ -35,7 +35,9 @@ def register(sub):
     p.add_argument("--no-audio", action="store_true", help="SONG: do not play it (wall clock)")
     p.add_argument("--duration", type=float, help="stop after this many seconds")
     p.add_argument("--fps", type=float, default=60.0, help="output frame rate (60)")
-    p.add_argument("--block", type=int, default=512, help="audio block size in samples (512)")
+    p.add_argument("--block", type=int,
+                   help="audio block size in samples (512 for a live input: 23 ms; 2048 for "
+                        "SONG, which is read ahead anyway: a quarter of the per-block cost)")
     p.add_argument("--quiet", action="store_true",
                    help="no status line on stderr (tempo, beat, figure, style; events)")
     p.add_argument("--silence-db", type=float, default=-50.0,
@@ -70,6 +72,8 @@ def run(args) -> int:
         raise LivedanceError("--fps must be between 10 and 240")
     if args.variation < 0:
         raise LivedanceError("--variation must be >= 0")
+    if args.block is None:
+        args.block = 2048 if args.song else 512
     if not 64 <= args.block <= 16384:
         raise LivedanceError("--block must be between 64 and 16384 samples")
     if args.gap < 1.0:

@@ -102,6 +102,7 @@ class Dance:
     end_beat: float | None = None
     t_end: float = math.inf
     pushes: list = field(default_factory=list)  # (stream time, beat readable from then on)
+    seen: int = 0  # usable beats the figures have been decided with
 
 
 @dataclass
@@ -572,6 +573,7 @@ class LiveEngine:
         push is stamped with the time its decision became possible (its horizon beat +
         :attr:`DECIDE_MARGIN`, at most ``t``): frames read the motion as it was then."""
         la = d.choreo.lookahead
+        d.seen = max(d.seen, len(beats))
         segs = d.choreo.step(X, beats, None, final=end is not None, end=end)
         for seg in segs:
             d.motion.push(seg.label, seg.start_beat, seg.n_beats)
@@ -598,7 +600,9 @@ class LiveEngine:
         d = self._dance
         if d is not None:
             beats = self.beats[: self._usable(t_dec)]
-            if self.threaded and not final:
+            if not final and len(beats) <= d.seen:
+                pass  # no new beat: nothing new can be decided
+            elif self.threaded and not final:
                 if self._job is None or self._job.done():
                     self._wait()
                     self._job = self._pool.submit(self._decide, d, self.X, beats, self.time)
