@@ -153,27 +153,45 @@ class Skeleton:
         """World positions ``(n, len(joints), 3)`` of some joints only (FK along their chains:
         cheaper than :meth:`fk` when a few joints are needed, e.g. the feet)."""
         a = np.atleast_2d(np.asarray(angles, float))
-        need: set[int] = set()
-        for j in joints:
-            while j >= 0 and j not in need:
-                need.add(int(j))
-                j = int(self.parents[j])
-        order = sorted(need)
         n = len(a)
-        kof = {int(j): k for k, j in enumerate(self.rot_joints)}
+        chain, groups, rot_of = self._chain_plan(tuple(int(j) for j in joints))
+        R = {}
+        for order, cols, js in groups:  # one vectorised Euler conversion per order
+            M = euler_to_matrix(a[:, cols].reshape(n, len(js), 3), order)
+            for i, j in enumerate(js):
+                R[j] = M[:, i]
         world: dict[int, np.ndarray] = {}
         pos: dict[int, np.ndarray] = {}
-        for j in order:
-            k = kof.get(j)
-            R = euler_to_matrix(a[:, 3 + 3 * k: 6 + 3 * k], self.orders[j]) if k is not None \
-                else None
+        for j in chain:
             p = int(self.parents[j])
+            Rj = R.get(j) if rot_of[j] else None
             if p < 0:
-                world[j], pos[j] = R, a[:, :3]
+                world[j], pos[j] = Rj, a[:, :3]
                 continue
             pos[j] = pos[p] + world[p] @ self.offsets[j]
-            world[j] = world[p] @ R if R is not None else world[p]
+            world[j] = world[p] @ Rj if Rj is not None else world[p]
         return np.stack([pos[int(j)] for j in joints], axis=1).reshape(n, len(joints), 3)
+
+    def _chain_plan(self, joints: tuple[int, ...]):
+        """Joints on the chains to ``joints`` (parents first), their rotating ones grouped by
+        Euler order ``(order, channel columns, joints)``, and which of them rotate (cached)."""
+        cache = self.__dict__.setdefault("_chain_plans", {})
+        if joints not in cache:
+            need: set[int] = set()
+            for j in joints:
+                while j >= 0 and j not in need:
+                    need.add(int(j))
+                    j = int(self.parents[j])
+            chain = sorted(need)
+            kof = {int(j): k for k, j in enumerate(self.rot_joints)}
+            groups: dict[str, list[int]] = {}
+            for j in chain:
+                if j in kof:
+                    groups.setdefault(self.orders[j], []).append(j)
+            plan = [(o, np.concatenate([np.arange(3 + 3 * kof[j], 6 + 3 * kof[j]) for j in js]),
+                     js) for o, js in groups.items()]
+            cache[joints] = (chain, plan, {j: j in kof for j in chain})
+        return cache[joints]
 
     def fk_matrices(self, root: np.ndarray, local: np.ndarray, return_rotations: bool = False):
         """FK from root translation ``(n, 3)`` and local rotations ``(n, J, 3, 3)``."""

@@ -296,6 +296,9 @@ class FootPlanter:
         self.floor_radius = floor_radius
         self.beta = 1.0 - np.exp(-1.0 / max(tau * self.fps, 1e-9))
         self.feet = [np.array(j) for j in foot_joints(skeleton).values()]
+        if len(self.feet) != 2 or len(self.feet[0]) != len(self.feet[1]):
+            raise ValueError("the skeleton needs two feet with the same joints")
+        self._fj = np.concatenate(self.feet)
         self.reset()
 
     def reset(self) -> None:
@@ -325,34 +328,27 @@ class FootPlanter:
         if n == 0:
             return a
         lift = np.broadcast_to(np.asarray(lift, dtype=float), (n,))
-        fj = np.concatenate(self.feet)
-        pos = np.zeros((n, self.skeleton.n_joints, 3))
-        pos[:, fj] = self.skeleton.fk_joints(a, fj)  # the feet only
-        heights = np.stack([pos[:, j, 1] for j in self.feet], axis=1)  # (n, 2, k)
+        nf = len(self.feet[0])
+        pos = self.skeleton.fk_joints(a, self._fj).reshape(n, 2, nf, 3)  # the feet only
+        heights = pos[..., 1]  # (n, 2, k)
         k_low = np.argmin(heights, axis=2)  # (n, 2)
         low = np.take_along_axis(heights, k_low[:, :, None], axis=2)[:, :, 0] + lift[:, None]
         # never let the lowest foot sink below half the clearance
         sink = np.maximum(0.0, FOOT_CLEARANCE * 0.5 - low.min(axis=1))
         a[:, 1] += lift + sink
         low = low + sink[:, None]
-        xz = np.stack([pos[:, j][:, :, [0, 2]] for j in self.feet], axis=1)  # (n, 2, k, 2)
-        lowxz = np.take_along_axis(xz, k_low[:, :, None, None], axis=2)[:, :, 0]  # (n, 2, 2)
+        lowxz = np.take_along_axis(pos[..., [0, 2]], k_low[:, :, None, None], axis=2)[:, :, 0]
         prev = lowxz[:1] if self._prev_low is None else self._prev_low[None]
         vel = np.diff(np.concatenate([prev, lowxz]), axis=0)  # backward difference, m/frame
         self._prev_low = lowxz[-1].copy()
-        speed = np.linalg.norm(vel, axis=2) * self.fps
+        speed = np.sqrt(np.sum(vel * vel, axis=2)) * self.fps
         t = np.arange(n)
         support = np.argmin(low + 0.01 * speed, axis=1)
         planted = (low[t, support] < FOOT_CLEARANCE + self.contact_margin) & \
             (speed[t, support] < self.contact_speed)
         raw = -vel[t, support] * planted[:, None]  # (n, 2)
         # one-pole smoothing and accumulation: vectorised as a recursive filter
-        from scipy.signal import lfilter
-
-        al = self.alpha
-        corr, _ = lfilter([al], [1.0, al - 1.0], raw, axis=0,
-                           zi=((1.0 - al) * self._corr)[None, :])
-        self._corr = corr[-1].copy()
+        corr, self._corr = _one_pole(raw, self.alpha, self._corr)
         off = self._offset + np.cumsum(corr, axis=0)
         self._offset = off[-1].copy()
         root = a[:, [0, 2]] + off
@@ -363,17 +359,30 @@ class FootPlanter:
 
     def _keep_on_floor(self, root: np.ndarray) -> np.ndarray:
         """Causal slow pull back inside the disc: the overshoot low-passed with ``tau``."""
-        from scipy.signal import lfilter
-
         r = np.hypot(root[:, 0], root[:, 1])
         # the overshoot of the (already pulled) path is not known before the pull: use the
         # raw path's overshoot, which the pull then follows with a lag of ``tau``
         over = np.where(r > self.floor_radius, 1.0 - self.floor_radius / np.maximum(r, 1e-9),
                         0.0)[:, None] * root
-        b = self.beta
-        pull, _ = lfilter([b], [1.0, b - 1.0], over, axis=0, zi=((1.0 - b) * self._pull)[None, :])
-        self._pull = pull[-1].copy()
+        pull, self._pull = _one_pole(over, self.beta, self._pull)
         return root - pull
+
+
+def _one_pole(x: np.ndarray, alpha: float, state: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``y_t = alpha x_t + (1 - alpha) y_{t-1}`` over rows ``x (n, d)`` from ``y_{-1} = state``;
+    returns ``(y, y[-1])`` (a closed form for the few frames of a live block, else lfilter)."""
+    n = len(x)
+    if n <= 16:
+        g = 1.0 - alpha
+        k = np.arange(n)
+        pw = g ** np.maximum(k[:, None] - k[None, :], 0) * (k[:, None] >= k[None, :])
+        y = alpha * (pw @ x) + (g ** (k + 1))[:, None] * state[None, :]
+    else:
+        from scipy.signal import lfilter
+
+        y, _ = lfilter([alpha], [1.0, alpha - 1.0], x, axis=0,
+                       zi=((1.0 - alpha) * state)[None, :])
+    return y, y[-1].copy()
 
 
 def streamed_motion(generator: MotionGenerator, figures, beats: np.ndarray,
