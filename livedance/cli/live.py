@@ -136,6 +136,16 @@ def run(args) -> int:
           f"{args.fps:g} fps", flush=True)
     if osc:
         print("OSC: " + OSC_HINT.format(p=prefix, n=engine.skeleton.n_dof), flush=True)
+    moving = model.motions()
+    still = [st for st in model.style.styles_
+             if 2 * sum(lab in moving for lab in model.style_labels(st))
+             < len(model.style_labels(st))]
+    if still:
+        from livedance.data.corpus import STYLES
+
+        names = ", ".join(f"{st} ({STYLES.get(st, '?')})" for st in still)
+        print(f"note: the model has no motion capture for most {names} figures: "
+              "the dancer stands still to that music", flush=True)
     try:
         source.frame(0)  # prime: the first analysis burst (read-ahead) before the clock runs
         st = Player(source, sinks, clock).run()

@@ -13,9 +13,8 @@ from typing import TextIO
 
 import numpy as np
 
+from livedance.data.corpus import STYLES as STYLE_NAMES
 from livedance.sinks.base import Frame, Sink
-
-STYLE_NAMES = {"C": "cha-cha", "R": "rumba", "T": "tango", "W": "waltz"}
 
 
 class StatusLine(Sink):
