@@ -274,3 +274,24 @@ def test_read_ahead_clock_on_the_beat_and_dancing_until_the_music_stops(model, s
         assert abs(c - np.round(c)) < 0.1, (tb, c)
     last_danced = max(f.time for f in frames if f.figure and f.time < t_b)
     assert last_danced >= true_a[-1] - 0.3
+
+
+def test_real_music_a_cut_from_cha_cha_to_rumba_changes_the_dance(model, shared_data):
+    """ChoreoNet cha-cha C/1 (40 s) cut straight into rumba R/1: the engine starts on cha-cha
+    and, a few style windows after the cut, dances rumba figures (a DJ's set without a pause;
+    the shipped model was trained on these pieces, so this checks the engine, not the
+    classifier's accuracy — that is bench/live_styles.py)."""
+    from livedance.audio.io import load_audio
+
+    choreonet_dir = shared_data / "choreonet"
+    a, _ = load_audio(choreonet_dir / "music" / "C" / "1.mp3", sr=SR, duration=40)
+    b, _ = load_audio(choreonet_dir / "music" / "R" / "1.mp3", sr=SR, offset=10, duration=60)
+    eng = LiveEngine(model, fps=20)
+    frames = eng.process(np.concatenate([a, b]))
+    assert len(eng.sections) == 1  # no pause
+    assert [st for _, st in eng.state.switches] == ["C", "R"]
+    assert 40.0 < eng.state.switches[1][0] < 90.0
+    late = [f for f in frames if f.time > 95.0]
+    assert late and all(f.style == "R" and f.figure.startswith("R-") for f in late)
+    early = [f for f in frames if 15.0 < f.time < 40.0]
+    assert early and all(f.figure.startswith("C-") for f in early)
