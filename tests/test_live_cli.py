@@ -81,6 +81,19 @@ def test_live_song_streams_the_dance_over_osc_and_bvh(tmp_path, capsys):
     assert len(beats) >= 0.7 * (dur - 4) * 150 / 60
 
 
+def test_live_plays_a_set_of_songs_with_a_pause_between(tmp_path, capsys):
+    _shipped()
+    for i, bpm in enumerate((160, 150)):  # 6 s each: the test runs in real time
+        tune = make_tune(bpm=bpm, meter=4, bars=4, sr=22050, seed=i)
+        write_audio(tmp_path / f"{i}.wav", tune.y, tune.sr)
+    rc = main(["live", str(tmp_path / "0.wav"), str(tmp_path / "1.wav"), "--pause", "1.5",
+               "--gap", "1", "--no-audio", "--style", "C", "--fps", "20"])
+    cap = capsys.readouterr()
+    assert rc == 0, cap.out
+    assert "2 songs (1.5 s between)" in cap.out and "2 pieces" in cap.out, cap.out
+    assert "no beat: standing" in cap.err and "the beat is back" in cap.err, cap.err
+
+
 def test_live_errors_are_one_line(tmp_path, capsys):
     for argv, msg in ((["live", "--read-ahead", "2"], "needs SONG"),
                       (["live", str(tmp_path / "nope.wav")], "no such file"),
@@ -88,7 +101,8 @@ def test_live_errors_are_one_line(tmp_path, capsys):
                       (["live", "--osc", "nohost"], "--osc"),
                       (["live", "--gap", "0.2"], "--gap"),
                       (["live", "--recheck", "-1"], "--recheck"),
-                      (["live", "--silence-db", "10"], "--silence-db")):
+                      (["live", "--silence-db", "10"], "--silence-db"),
+                      (["live", "--pause", "-2"], "--pause")):
         rc = main(argv)
         err = capsys.readouterr().err
         assert rc == 2 and err.count("\n") == 1 and msg in err, (argv, err)

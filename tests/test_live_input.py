@@ -49,6 +49,30 @@ def test_replay_as_live_paces_blocks_and_matches_the_file(tmp_path):
         ReplayAsLive(tmp_path / "missing.wav")
 
 
+def test_replay_as_live_plays_a_set_with_pauses(tmp_path):
+    from livedance.audio.io import load_audio
+    from livedance.audio.live import ReplayAsLive
+
+    a = click_track(bpm=120, duration=1.0, sr=22050)
+    b = click_track(bpm=90, duration=0.7, sr=22050)
+    sf.write(tmp_path / "a.wav", a.y, a.sr)
+    sf.write(tmp_path / "b.flac", b.y, b.sr)
+    src = ReplayAsLive([tmp_path / "a.wav", tmp_path / "b.flac"], 22050, 500, realtime=False,
+                       pause=0.25)
+    got = np.concatenate(list(src.blocks()))
+    ya, _ = load_audio(tmp_path / "a.wav")
+    yb, _ = load_audio(tmp_path / "b.flac")
+    want = np.concatenate([ya, np.zeros(int(0.25 * 22050), np.float32), yb])
+    np.testing.assert_array_equal(got, want)
+    y, sr = src.audio()  # the programme to play: the same at the files' rate
+    assert sr == 22050 and np.allclose(y, want, atol=1e-6)
+    assert len(src.audio(duration=0.5)[0]) == 11025
+    with pytest.raises(LivedanceError, match="no such file"):
+        ReplayAsLive([tmp_path / "a.wav", tmp_path / "missing.wav"])
+    with pytest.raises(LivedanceError, match="pause"):
+        ReplayAsLive([tmp_path / "a.wav"], pause=-1)
+
+
 def test_live_input_captures_a_real_pulseaudio_monitor(tmp_path, null_sink):
     from livedance.audio.live import LiveInput
 

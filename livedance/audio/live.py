@@ -129,19 +129,28 @@ class LiveInput:
 
 
 class ReplayAsLive:
-    """A file played as if it came from a sound card: blocks paced at real time.
+    """Files played as if they came from a sound card: blocks paced at real time.
 
-    ``realtime=False`` yields as fast as the consumer takes them (for tests and offline runs);
-    the blocks are identical either way.  Decoding is streamed (constant memory).
+    ``path``: one file, or a list played one after the other with ``pause`` seconds of
+    silence between them (a set).  ``realtime=False`` yields as fast as the consumer takes them
+    (for tests and offline runs); the blocks are identical either way.  Decoding is streamed
+    (constant memory).
     """
 
-    def __init__(self, path: str | os.PathLike, sr: int = 44100, block_size: int = 512,
-                 realtime: bool = True, allow_truncated: bool = False):
+    def __init__(self, path: str | os.PathLike | list, sr: int = 44100, block_size: int = 512,
+                 realtime: bool = True, allow_truncated: bool = False, pause: float = 0.0):
         from livedance.audio.io import audio_info
 
-        audio_info(path)  # validate now: a clear error before anything starts
-        self.path, self.sr, self.block_size = path, int(sr), int(block_size)
-        self.realtime, self.allow_truncated = realtime, allow_truncated
+        self.paths = list(path) if isinstance(path, (list, tuple)) else [path]
+        if not self.paths:
+            raise LivedanceError("no audio file to play")
+        if pause < 0:
+            raise LivedanceError("the pause between songs must be >= 0 s")
+        for p in self.paths:
+            audio_info(p)  # validate now: a clear error before anything starts
+        self.path = self.paths[0]
+        self.sr, self.block_size = int(sr), int(block_size)
+        self.realtime, self.allow_truncated, self.pause = realtime, allow_truncated, float(pause)
         self.dropped = 0
 
     def __enter__(self) -> ReplayAsLive:
@@ -156,12 +165,20 @@ class ReplayAsLive:
     def stop(self) -> None:
         pass
 
-    def blocks(self, duration: float | None = None) -> Iterator[np.ndarray]:
+    def _all_blocks(self) -> Iterator[np.ndarray]:
         from livedance.audio.io import stream_audio
 
+        gap = int(round(self.pause * self.sr))
+        for i, p in enumerate(self.paths):
+            if i and gap:
+                for a in range(0, gap, self.block_size):
+                    yield np.zeros(min(self.block_size, gap - a), dtype=np.float32)
+            yield from stream_audio(p, self.sr, self.block_size, self.allow_truncated)
+
+    def blocks(self, duration: float | None = None) -> Iterator[np.ndarray]:
         t0 = time.perf_counter()
         sent = 0
-        for block in stream_audio(self.path, self.sr, self.block_size, self.allow_truncated):
+        for block in self._all_blocks():
             if duration is not None and sent >= duration * self.sr:
                 return
             if self.realtime:
@@ -171,3 +188,20 @@ class ReplayAsLive:
                     time.sleep(wait)
             sent += len(block)
             yield block
+
+    def audio(self, sr: int | None = None, duration: float | None = None
+              ) -> tuple[np.ndarray, int]:
+        """The whole programme as one signal (to play it): the files at ``sr`` (default the
+        first file's rate) with the pauses, cut at ``duration`` s."""
+        from livedance.audio.io import load_audio
+
+        parts, rate = [], sr
+        for i, p in enumerate(self.paths):
+            y, rate = load_audio(p, sr=rate, allow_truncated=self.allow_truncated)
+            if i:
+                parts.append(np.zeros((int(round(self.pause * rate)),) + y.shape[1:], y.dtype))
+            parts.append(y)
+        y = np.concatenate(parts)
+        if duration is not None:
+            y = y[: int(round(duration * rate))]
+        return y, rate

@@ -22,10 +22,15 @@ def register(sub):
             "beat grid and read on the dance clock, and every output frame goes to the sinks "
             "(--osc, --vmc, --bvh, --window, as 'livedance play').  With SONG the song is "
             "heard through the sound card (unless --no-audio) and the analysis reads "
-            "--read-ahead seconds ahead of it.  Ctrl-C stops cleanly."
+            "--read-ahead seconds ahead of it; several SONGs make a set, played one after the "
+            "other with --pause s of silence between.  Ctrl-C stops cleanly."
         ),
     )
-    p.add_argument("song", nargs="?", help="audio file played as live (default: live input)")
+    p.add_argument("song", nargs="*",
+                   help="audio file(s) played as live, one after the other with --pause s of "
+                        "silence between them (default: the live input)")
+    p.add_argument("--pause", type=float, default=3.0,
+                   help="seconds of silence between two songs (3)")
     p.add_argument("--device", help="audio input device (index or part of its name)")
     p.add_argument("--output-device", help="audio output device for SONG")
     add_dance_arguments(p)
@@ -72,6 +77,8 @@ def run(args) -> int:
         raise LivedanceError("--fps must be between 10 and 240")
     if args.variation < 0:
         raise LivedanceError("--variation must be >= 0")
+    if not 0.0 <= args.pause <= 60.0:
+        raise LivedanceError("--pause must be between 0 and 60 s")
     if args.block is None:
         args.block = 2048 if args.song else 512
     if not 64 <= args.block <= 16384:
@@ -108,18 +115,19 @@ def run(args) -> int:
 
         sinks.append(StatusLine())
     if args.song:
-        from livedance.audio.io import load_audio
         from livedance.audio.live import ReplayAsLive
 
-        src = ReplayAsLive(args.song, SR, args.block, realtime=False)
+        src = ReplayAsLive(args.song, SR, args.block, realtime=False, pause=args.pause)
         blocks = src.blocks(duration=args.duration)
-        what = f"{args.song} (played as live, {read_ahead:g} s read-ahead)"
+        names = args.song[0] if len(args.song) == 1 else \
+            f"{len(args.song)} songs ({args.pause:g} s between)"
+        what = f"{names} (played as live, {read_ahead:g} s read-ahead)"
         if args.no_audio:
             clock = WallClock(0.0)
         else:
             dev = args.output_device
             dev = int(dev) if dev and dev.isdigit() else dev
-            y, sr = load_audio(args.song, sr=None, duration=args.duration)
+            y, sr = src.audio(duration=args.duration)
             clock = AudioClock(y, sr, 0.0, device=dev)
     else:
         from livedance.audio.live import LiveInput
