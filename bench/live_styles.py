@@ -68,6 +68,31 @@ def policy(wins, votes_needed, min_conf):
     return out
 
 
+def policy_cumulative(clf, mfcc, beats, bib, ends, votes_needed, min_conf, cum_conf,
+                      max_cum=60.0, seconds=8.0):
+    """The rule above, plus: the window from the dance's start (at most ``max_cum`` s) voting
+    for another style with confidence >= ``cum_conf`` changes it at once (a wrong first guess
+    corrected by more of the same piece)."""
+    first = windows(clf, mfcc, beats, bib, ends[:1], seconds)[0]
+    cur, cand, votes, since = first[1], "", 0, ends[0] - seconds
+    out = [(ends[0], cur)]
+    for w in ends[1:]:
+        _, st, conf = windows(clf, mfcc, beats, bib, [w], seconds)[0]
+        L = min(w - since, max_cum)
+        _, cst, cconf = windows(clf, mfcc, beats, bib, [w], L, L)[0]
+        if st != cur and conf >= min_conf:
+            votes = votes + 1 if st == cand else 1
+            cand = st
+        else:
+            votes, cand = 0, ""
+        new = st if votes >= votes_needed else (cst if cst != cur and cconf >= cum_conf
+                                                 else None)
+        if new is not None:
+            cur, cand, votes, since = new, "", 0, w - seconds
+            out.append((w, cur))
+    return out
+
+
 def main() -> int:
     ap = argparse.ArgumentParser()
     ap.add_argument("--data", default=str(ROOT.parent / "shared" / "data"))
@@ -85,7 +110,7 @@ def main() -> int:
     cfg = dict(DEFAULT_CONFIG)
     # (votes in a row, minimum confidence, re-check window s)
     policies = [(2, 0.6, 8.0), (1, 0.6, 8.0), (3, 0.6, 8.0), (2, 0.8, 8.0), (2, 0.6, 16.0),
-                (1, 0.6, 16.0)]
+                (2, 0.6, 8.0, 0.6), (2, 0.6, 8.0, 0.8)]  # 4th: + the window since the start
     lengths = sorted({p[2] for p in policies})
     single = {p: {"wrong": 0, "fixed": 0, "minutes": 0.0, "right_40": 0, "right_time": 0.0}
               for p in policies}
@@ -114,7 +139,8 @@ def main() -> int:
                     (p.beats[p.beats <= L], p.beat_in_bar[p.beats <= L])))
                 first_by_len[L] += st == p.style
             for pol in policies:
-                dec = policy(wl[pol[2]], *pol[:2])
+                dec = policy(wl[pol[2]], *pol[:2]) if len(pol) == 3 else policy_cumulative(
+                    clf, s.mfcc, p.beats, p.beat_in_bar, ends, pol[0], pol[1], pol[3])
                 for i, (_, st) in enumerate(dec[1:], 1):
                     if st == p.style and dec[i - 1][1] != p.style:
                         single[pol]["fixed"] += 1
@@ -143,7 +169,8 @@ def main() -> int:
                 ends = np.arange(8.0, min(dur, a.cut + 64.0) + 1e-9, 16.0)
                 wl = {L: windows(clf, mf, beats, bib, ends, L) for L in lengths}
                 for pol in policies:
-                    dec = policy(wl[pol[2]], *pol[:2])
+                    dec = policy(wl[pol[2]], *pol[:2]) if len(pol) == 3 else policy_cumulative(
+                        clf, mf, beats, bib, ends, pol[0], pol[1], pol[3])
                     before = [st for t, st in dec if t < a.cut]
                     after = [(t, st) for t, st in dec if t >= a.cut]
                     followed = next((t - a.cut for t, st in after if st == sb.perf.style), None)
@@ -165,6 +192,8 @@ def main() -> int:
         lags = [f for _, f in mixes[pol] if f is not None]
         share = 100 * len(lags) / max(len(mixes[pol]), 1)
         name = f"{pol[0]} vote(s), conf >= {pol[1]:.1f}, {pol[2]:g} s"
+        if len(pol) == 4:
+            name = f"default + since start >= {pol[3]:.1f}"
         if pol == policies[0]:
             name += " *"
         print(f"{name:30s} {r['wrong']:14d} {r['wrong'] / max(r['minutes'], 1e-9) * 60:9.1f} "
