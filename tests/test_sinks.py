@@ -398,6 +398,17 @@ def test_fast_fk_equals_skeleton_fk_and_frame_builder_equals_motion_source():
             (ref.index, ref.label, ref.beat_in_bar, ref.meter, ref.style)
         assert f.beat_time == pytest.approx(ref.beat_time, abs=1e-9)
         assert f.bar_phase == pytest.approx(ref.bar_phase, abs=1e-9)
+    # several at once (a live block): the same frames
+    idx = [30, 31, 32, 33]
+    rows = [(src.frame(i).time_s, m.angles[i], src.frame(i).label, src.frame(i).beat,
+             src.frame(i).beat_in_bar, src.frame(i).bpm, src.frame(i).style, 4) for i in idx]
+    for i, f in zip(idx, fb.build_many(30, rows), strict=True):
+        ref = src.frame(i)
+        assert f.index == i and f.label == ref.label
+        np.testing.assert_allclose(f.positions, ref.positions, atol=1e-12)
+        np.testing.assert_allclose(f.local, ref.local, atol=1e-12)
+        assert f.bar_phase == pytest.approx(ref.bar_phase, abs=1e-9)
+    assert fb.build_many(0, []) == []
 
 
 def _producer(stream, src, m, lag):

@@ -35,13 +35,11 @@ class EngineSource:
         self._done = False
 
     def _convert(self, lf: list[LiveFrame]) -> None:
-        for f in lf:
-            beat = float(f.beat) if np.isfinite(f.beat) else -1.0
-            bpm = float(f.bpm) if np.isfinite(f.bpm) else 0.0
-            self._frames.append(self.builder.build(self._next, f.time, f.angles, f.figure, beat,
-                                                   f.beat_in_bar or 1, bpm, f.style,
-                                                   meter=f.meter))
-            self._next += 1
+        rows = [(f.time, f.angles, f.figure, float(f.beat) if np.isfinite(f.beat) else -1.0,
+                 f.beat_in_bar or 1, float(f.bpm) if np.isfinite(f.bpm) else 0.0, f.style,
+                 f.meter) for f in lf]
+        self._frames.extend(self.builder.build_many(self._next, rows))
+        self._next += len(rows)
 
     def frame(self, i: int) -> Frame:
         while self._next <= i:

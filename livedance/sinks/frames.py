@@ -43,7 +43,23 @@ class FrameBuilder:
               meter: int | None = None) -> Frame:
         """One frame; ``beat_time`` defaults to the time the current beat began at ``bpm``."""
         a = np.asarray(angles, dtype=float)
-        pos, world, local = fast_fk(self.skeleton, a)
+        return self._frame(index, time_s, a, fast_fk(self.skeleton, a), 0, label, beat,
+                           beat_in_bar, bpm, style, beat_time, meter)
+
+    def build_many(self, first: int, rows: list[tuple]) -> list[Frame]:
+        """Frames ``first, first + 1, …`` of ``rows`` = ``(time_s, angles, label, beat,
+        beat_in_bar, bpm, style, meter)``: one forward-kinematics call for all of them (what a
+        live source produces per audio block)."""
+        if not rows:
+            return []
+        A = np.array([r[1] for r in rows], dtype=float)
+        fk = fast_fk(self.skeleton, A)
+        return [self._frame(first + i, t, A[i], fk, i, lab, b, bib, bpm, st, None, m)
+                for i, (t, _, lab, b, bib, bpm, st, m) in enumerate(rows)]
+
+    def _frame(self, index, time_s, a, fk, i, label, beat, beat_in_bar, bpm, style, beat_time,
+               meter) -> Frame:
+        pos, world, local = fk
         meter = int(meter or self.meter)
         k = np.floor(beat + 1e-6)
         frac = min(max(beat - k, 0.0), 1.0) if np.isfinite(beat) else 0.0
@@ -51,6 +67,6 @@ class FrameBuilder:
             beat_time = time_s - frac * 60.0 / bpm if bpm > 0 else time_s
         bib = int(beat_in_bar)
         phase = ((max(bib, 1) - 1) + frac) / meter
-        return Frame(int(index), float(time_s), a, pos[0], world[0], local[0], str(label),
+        return Frame(int(index), float(time_s), a, pos[i], world[i], local[i], str(label),
                      float(beat), bib, float(phase), meter, float(bpm), float(beat_time),
                      str(style), self.fps)
