@@ -137,7 +137,8 @@ class LiveEngine:
     method, variation: the motion generator's (``"mlpg"``/``"thesis"``, random variation).
     style_seconds: length of the style windows (s).
     lead: beats before a figure's start at which it is decided (at least the motion's one-beat
-        tail + one beat of margin).
+        tail + one beat of margin; more at fast tempi, so that the decision margin and the
+        generation time fit: 4 beats at 200 BPM).
     ease: seconds over which the dance clock catches up with a new beat.
     threaded: decide figures and generate their motion in a worker thread (a 16-beat figure's
         MLPG takes ~0.1 s: on stage it must not hold up the frames).  The output is the same:
@@ -167,6 +168,7 @@ class LiveEngine:
     #: by this much at ``t + read_ahead`` (the tracker reports a beat a few ms after it)
     BEAT_MARGIN = 0.25
     FIT_BEATS = 8  #: beats in the dance clock's tempo and phase fit
+    GENERATE_S = 0.35  #: seconds allowed to decide a figure and generate its motion
 
     def __init__(self, model, fps: float = 60.0, style: str | None = None,
                  scenario: str = "best", seed: int = 0, read_ahead: float = 0.0,
@@ -543,10 +545,13 @@ class LiveEngine:
         if n <= i0:
             return
         pos = (self.beat_in_bar[i0] - 1) % meter if self.meters[i0] == meter else 0
-        start = max(i0 + self.lead + 1, int(math.ceil(earliest - 1e-9)))
+        period = 60.0 / self.bpm[i0] if self.bpm and self.bpm[i0] > 0 else 0.5
+        # decided early enough at fast tempi too: the decision margin, the motion's one-beat
+        # tail and the time to generate a figure (~0.1 s) must fit before it starts
+        lead = max(self.lead, int(math.ceil((self.DECIDE_MARGIN + self.GENERATE_S) / period)) + 1)
+        start = max(i0 + lead + 1, int(math.ceil(earliest - 1e-9)))
         start += (-(pos + start - i0)) % meter  # onto a bar line
-        period = 60.0 / self.bpm[i0] if self.bpm else 0.5
-        la = int(np.floor(self.read_ahead / period)) - self.lead
+        la = int(np.floor(self.read_ahead / period)) - lead
         k = len(self.dances)
         choreo = OnlineChoreographer(self.model, style, max(la, -64), self.scenario,
                                      self.seed + k)
