@@ -447,7 +447,7 @@ class LiveEngine:
             w = self._window_end(self.sections[self._sec])
             if w is not None:
                 keep = min(keep, w - self.style_seconds)
-        drop = int(keep * 100) - self._mf0
+        drop = int(keep * self.mfcc_ext.fps) - self._mf0
         if drop > 0 and not final:
             self._mf = self._mf[drop:]
             self._mf0 += drop
@@ -455,11 +455,12 @@ class LiveEngine:
     def _style_window(self, s: Section, w: float, t: float) -> None:
         """Classify ``[w - style_seconds, w]``; the first window sets the section's style,
         later ones vote for a change."""
-        a = int(round((w - self.style_seconds) * 100)) - self._mf0
-        e = int(round(w * 100)) - self._mf0
+        fr = self.mfcc_ext.fps  # MFCC frames per second (sr / hop: 99.77 at 22.05 kHz)
+        a = int(round((w - self.style_seconds) * fr)) - self._mf0
+        e = int(round(w * fr)) - self._mf0
         s.checks += 1
         M = self._mf[max(a, 0): e]
-        if len(M) < 0.9 * self.style_seconds * 100:
+        if len(M) < 0.9 * self.style_seconds * fr:
             return
         b = self.beats
         m = (b >= w - self.style_seconds) & (b <= w)
