@@ -39,6 +39,11 @@ sys.path.insert(0, str(ROOT))
 
 HARM_WINDOW = 20  # the tracker's default (OnlineBeatTracker harm_window)
 OFFLINE_LAGS = (-25, -18, -12, -8, -5, -3, -2, -1, 0, 1, 2, 3, 5, 8, 12, 18, 25)
+# the online tracker's delayed bar-line model: at frame t it judges frame t - 25 (0.5 s ago),
+# from 1 s before that frame to 0.5 s after it (coarser bands, a smaller network)
+BAR_DELAY = 25
+BAR_PARAMS = {"lags": [0, 2, 4, 8, 12, 16, 20, 23, 25, 27, 30, 35, 45, 60, 75], "group": 6,
+              "hidden": [32, 16], "target_delay": BAR_DELAY}
 
 
 def real_pieces(data: Path) -> dict[str, list[tuple[Path, Path]]]:
@@ -124,6 +129,9 @@ def main(argv=None) -> int:
     ap.add_argument("--offline", action="store_true",
                     help="the offline tracker's model: also looks ahead (lags "
                          f"{OFFLINE_LAGS}); default --out ...beat_activation_offline.npz")
+    ap.add_argument("--bar", action="store_true",
+                    help="the online tracker's delayed bar-line model (causal, judges the frame "
+                         f"{BAR_DELAY} frames back); default --out ...bar_activation.npz")
     ap.add_argument("--params", type=json.loads, default={},
                     help="BeatActivation hyper-parameters as JSON, e.g. '{\"epochs\": 12}'")
     ap.add_argument("--verbose", action="store_true")
@@ -132,6 +140,10 @@ def main(argv=None) -> int:
         args.params = {"lags": list(OFFLINE_LAGS), **args.params}
         if args.out == ap.get_default("out"):
             args.out = args.out.with_name("beat_activation_offline.npz")
+    if args.bar:
+        args.params = {**BAR_PARAMS, **args.params}
+        if args.out == ap.get_default("out"):
+            args.out = args.out.with_name("bar_activation.npz")
     if args.cv and not args.cv_dir:
         ap.error("--cv needs --cv-dir")
     args.cache.mkdir(parents=True, exist_ok=True)

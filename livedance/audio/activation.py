@@ -37,16 +37,18 @@ from livedance.errors import LivedanceError
 __all__ = ["BeatActivation", "beat_targets", "default_weights_path"]
 
 FORMAT = "livedance-beat-activation"
-VERSION = 1
+VERSION = 2  # 2 added ``target_delay``; version 1 files (no delay) still load
 N_CUES = 3
 _CH = 4096  # frames per feature chunk (bounded memory on long streams)
 
 
-def default_weights_path(offline: bool = False) -> Path:
+def default_weights_path(offline: bool = False, bar: bool = False) -> Path:
     """The shipped weights: ``livedance/audio/models/beat_activation.npz`` (causal, online and
-    offline trackers) or, with ``offline``, ``beat_activation_offline.npz`` (looks ahead too;
-    the offline tracker's, where present)."""
-    name = "beat_activation_offline.npz" if offline else "beat_activation.npz"
+    offline trackers), with ``offline`` ``beat_activation_offline.npz`` (looks ahead too;
+    the offline tracker's), with ``bar`` ``bar_activation.npz`` (causal, delayed: the online
+    tracker's bar-line evidence)."""
+    name = ("bar_activation.npz" if bar else
+            "beat_activation_offline.npz" if offline else "beat_activation.npz")
     return Path(__file__).resolve().parent / "models" / name
 
 
@@ -78,7 +80,9 @@ class BeatActivation:
     ``epochs``, ``batch_size``, ``learning_rate``, ``alpha`` (L2), ``none_keep`` (share of
     all-"none" training frames kept, reweighted so the probabilities stay calibrated),
     ``neighbour_weight``, ``dropout`` (of hidden units while training), ``input_noise``
-    (Gaussian, on the standardised inputs while training), ``seed``.  Negative lags look
+    (Gaussian, on the standardised inputs while training), ``target_delay`` (frames: the
+    output at frame ``t`` is about frame ``t - target_delay``, which the model then sees
+    ``target_delay`` frames past while staying causal), ``seed``.  Negative lags look
     ahead (an offline model: :meth:`predict` only).  Fitted: ``weights_`` (list of ``(W, b)``,
     float32, input standardisation folded in), ``n_bands_``, ``fps_``, ``history_``
     (validation loss per epoch).  Streaming: :meth:`reset`, :meth:`process_online`; whole
@@ -90,7 +94,7 @@ class BeatActivation:
                  hidden: tuple[int, ...] = (48, 24), epochs: int = 12, batch_size: int = 256,
                  learning_rate: float = 1e-3, alpha: float = 1e-3, none_keep: float = 0.35,
                  neighbour_weight: float = 0.5, dropout: float = 0.2, input_noise: float = 0.0,
-                 seed: int = 0):
+                 target_delay: int = 0, seed: int = 0):
         self.lags = tuple(int(v) for v in lags)
         self.group = int(group)
         self.context_seconds = float(context_seconds)
@@ -103,6 +107,7 @@ class BeatActivation:
         self.neighbour_weight = float(neighbour_weight)
         self.dropout = float(dropout)
         self.input_noise = float(input_noise)
+        self.target_delay = int(target_delay)
         self.seed = int(seed)
         self.weights_: list[tuple[np.ndarray, np.ndarray]] | None = None
         self.n_bands_: int | None = None
@@ -293,11 +298,21 @@ class BeatActivation:
             raise RuntimeError("BeatActivation is not fitted: call fit() or load()")
 
     # ------------------------------------------------------------------ training
+    def _targets(self, n: int, fps: float, bt: np.ndarray, bib: np.ndarray) -> np.ndarray:
+        """Soft targets of frames ``0..n-1``; with ``target_delay`` ``D``, row ``t`` is the
+        target of frame ``t - D`` (the first ``D`` rows "none")."""
+        T = beat_targets(n, fps, bt, bib, self.neighbour_weight)
+        D = self.target_delay
+        if D > 0:
+            T = np.concatenate([np.tile(np.array([[1.0, 0.0, 0.0]], np.float32), (min(D, n), 1)),
+                                T[:max(n - D, 0)]])
+        return T
+
     def _dataset(self, onsets, beats, fps, rng):
         Xs, Ts, Ws = [], [], []
         for F, (bt, bib) in zip(onsets, beats, strict=True):
             X = np.concatenate(list(self._whole_inputs(F)))
-            T = beat_targets(len(F), fps, bt, bib, self.neighbour_weight)
+            T = self._targets(len(F), fps, bt, bib)
             keep = (T[:, 0] < 1.0) | (rng.random(len(F)) < self.none_keep)
             w = np.where(T[:, 0] < 1.0, 1.0, 1.0 / self.none_keep).astype(np.float32)
             Xs.append(X[keep])
@@ -379,7 +394,7 @@ class BeatActivation:
         for F, (bt, bib) in zip(onsets, beats, strict=True):
             P = self.predict(F)
             P3 = np.column_stack([1.0 - P.sum(axis=1), P])
-            T = beat_targets(len(F), self.fps_, bt, bib, self.neighbour_weight)
+            T = self._targets(len(F), self.fps_, bt, bib)
             tot += float((T * np.log(np.maximum(P3, 1e-7))).sum())
             n += len(F)
         return tot / max(n, 1)
@@ -389,7 +404,7 @@ class BeatActivation:
         return {"format": FORMAT, "version": VERSION, "lags": list(self.lags),
                 "group": self.group, "context_seconds": self.context_seconds,
                 "hidden": list(self.hidden), "n_bands": self.n_bands_, "fps": self.fps_,
-                "neighbour_weight": self.neighbour_weight}
+                "neighbour_weight": self.neighbour_weight, "target_delay": self.target_delay}
 
     def save(self, path: str | Path) -> None:
         """Write the fitted weights as ``.npz`` (arrays and a JSON header, no pickle)."""
@@ -423,14 +438,17 @@ class BeatActivation:
             meta = json.loads(str(arrays["meta"]))
             if meta.get("format") != FORMAT:
                 raise ValueError("wrong format tag")
-            if int(meta.get("version", -1)) != VERSION:
+            if int(meta.get("version", -1)) not in (1, VERSION):
                 raise ValueError(f"unsupported version {meta.get('version')}")
             obj = cls(lags=tuple(meta["lags"]), group=int(meta["group"]),
                       context_seconds=float(meta["context_seconds"]),
                       hidden=tuple(meta["hidden"]),
-                      neighbour_weight=float(meta["neighbour_weight"]))
+                      neighbour_weight=float(meta["neighbour_weight"]),
+                      target_delay=int(meta.get("target_delay", 0)))
             if not obj.lags or max(abs(v) for v in obj.lags) > 1000 or obj.group < 1:
                 raise ValueError("bad lags or group")
+            if not 0 <= obj.target_delay <= 1000:
+                raise ValueError("bad target_delay")
             obj._setup(int(meta["n_bands"]), float(meta["fps"]))
             sizes = [obj.n_inputs, *obj.hidden, 3]
             layers = []

@@ -325,7 +325,9 @@ class _BarPointer:
                  low_gain: float = 1.0,
                  activation: BeatActivation | str | Path | None = "default",
                  act_gain: float = 1.0, down_act_gain: float = 1.0,
-                 beat_frames: int | None = None, beat_evidence: float = 0.1):
+                 beat_frames: int | None = None, beat_evidence: float = 0.1,
+                 bar_activation: BeatActivation | str | Path | None = None,
+                 bar_gain: float = 1.0, bar_prior: float = 0.3):
         self.sr = sr
         self.fps = fps
         self.min_bpm = min_bpm
@@ -355,6 +357,16 @@ class _BarPointer:
         else:
             self.act_ = BeatActivation.load(self._default_weights() if activation == "default"
                                             else activation)
+        self.bar_activation = bar_activation
+        self.bar_gain = bar_gain
+        self.bar_prior = bar_prior
+        if bar_activation is None or self.act_ is None:
+            self.bact_ = None
+        elif isinstance(bar_activation, BeatActivation):
+            self.bact_ = bar_activation
+        else:
+            self.bact_ = BeatActivation.load(default_weights_path(bar=True)
+                                             if bar_activation == "default" else bar_activation)
         self.onset = OnsetFeatures(sr, fps=fps, harm_window=harm_window,
                                    bands=self.act_ is not None)
         self.fps_ = self.onset.fps
@@ -364,6 +376,15 @@ class _BarPointer:
                              f"{self.act_.fps_:g} fps, the front end gives "
                              f"{self.onset.n_bands} at {self.fps_:g}")
         self.space_ = BarStateSpace(self.fps_, min_bpm, max_bpm, n_tempi, self.meters)
+        if self.bact_ is not None:
+            D = self.bact_.target_delay
+            if not self.bact_.causal or not 0 < D < min(self.meters) * self.space_.intervals[0]:
+                raise ValueError("the bar activation must be causal with 0 < target_delay < "
+                                 "the shortest bar")
+            if self.bact_.n_bands_ != self.act_.n_bands_:
+                raise ValueError("the bar activation expects other onset frames")
+            # the states a bar line passed exactly ``target_delay`` frames ago
+            self.bar_idx_ = np.nonzero(self.space_.since_bar == D)[0]
         self.beat_frames = beat_frames
         self.beat_evidence = beat_evidence
         self.beat_frames_ = 1 if beat_frames is None else int(beat_frames)
@@ -401,8 +422,7 @@ class _BarPointer:
         self._cphi, self._sphi = np.cos(phi), np.sin(phi)
         self._sincos = np.stack([self._sphi, self._cphi])  # (2, n_states)
         self._early = np.nonzero(sp.pos < sp.interval_of_state / 2)[0]
-        self._state_tab = [tuple(int(v) for v in row) for row in zip(
-            sp.meter, sp.beat, sp.tempo, sp.pos, sp.interval_of_state, strict=True)]
+        self._interval_list = sp.interval_of_state.tolist()  # per state, as Python ints
 
     @staticmethod
     def _default_weights() -> Path:
@@ -484,13 +504,29 @@ class _BarPointer:
                 lh = 1.0
             rows.append([1.0, lb, ld, lh])
         self._act_sum = [pb + pd for pb, pd in P]
+        if self.bact_ is not None:
+            # the delayed bar-line evidence: did a bar start target_delay frames ago?
+            pi, bg = self.bar_prior, self.bar_gain
+            for row, (qb, qd) in zip(rows, self.bact_.process_rows(F), strict=True):
+                q = (qd + 0.05 * pi) / (qb + qd + 0.05)
+                row.append(exp(min(max(bg * log(q / pi), -50.0), 50.0)))
         return rows
+
+    def _bar_factors(self, F: np.ndarray) -> np.ndarray:
+        """Whole-signal factors ``(n,)`` of the states a bar line passed ``target_delay``
+        frames ago (the arithmetic of :meth:`_likelihood_rows`)."""
+        Q = self.bact_.predict(F).astype(np.float64)
+        pi = self.bar_prior
+        q = (Q[:, 1] + 0.05 * pi) / (Q[:, 0] + Q[:, 1] + 0.05)
+        return np.exp(np.clip(self.bar_gain * np.log(q / pi), -50.0, 50.0))
 
     def _reset_observations(self) -> None:
         self.onset.reset()
         self.obs_.reset()
         if self.act_ is not None:
             self.act_.reset()
+        if self.bact_ is not None:
+            self.bact_.reset()
 
     def _build_transitions(self) -> None:
         """Stack the first/last states of every beat of every meter, ``(n_beats_total, K)``,
@@ -589,7 +625,11 @@ class OnlineBeatTracker(_BarPointer):
 
     def process_online(self, block: np.ndarray, last: bool = False) -> list[BeatEvent]:
         """Feed a block of samples (mono, at ``sr``); return the beats found in it."""
-        F = self.onset.process_online(block, last=last)
+        return self.process_frames(self.onset.process_online(block, last=last))
+
+    def process_frames(self, F: np.ndarray) -> list[BeatEvent]:
+        """Feed the next onset frames ``(k, n_features)`` of :attr:`onset` (what
+        :meth:`process_online` does after the front end); return the beats found."""
         events: list[BeatEvent] = []
         if len(F) == 0:
             return events
@@ -606,6 +646,7 @@ class OnlineBeatTracker(_BarPointer):
         a = 1.0 / self.fps_
         obs, sincos, tmp = self.obs_, self._sincos, self._tmp
         beat_idx, down_idx, harm_idx = obs.beat_idx, obs.down_idx, obs.harm_idx
+        bar_idx = self.bar_idx_ if self.bact_ is not None else None
         conf_len = 2.0 * self.fps_
         two_pi = 2 * np.pi
         for i in range(len(F)):
@@ -621,6 +662,8 @@ class OnlineBeatTracker(_BarPointer):
             new[beat_idx] *= lki[1]
             new[down_idx] *= lki[2]
             new[harm_idx] *= lki[3]
+            if bar_idx is not None:
+                new[bar_idx] *= lki[4]
             s = new.sum()
             if not math.isfinite(s) or s <= 0:
                 new[:] = self.init_
@@ -639,7 +682,7 @@ class OnlineBeatTracker(_BarPointer):
                 # the strongest activation since the last beat (not its own peak's tail)
                 self._evidence = max(self._evidence, acts[i])
             if active and wrapped and (not learned or self._evidence >= ev_min):
-                n = self._state_tab[int(np.argmax(new))][4]  # tempo of the most probable state
+                n = self._interval_list[int(np.argmax(new))]  # tempo of the most probable state
                 if f - self._last_beat_frame >= 0.6 * n:
                     self._evidence = 0.0
                     # label the beat by the most probable (meter, beat in bar) of the states
@@ -721,10 +764,16 @@ class OfflineBeatTracker(_BarPointer):
     def process(self, y: np.ndarray) -> BeatResult:
         """Track a whole signal ``(n,)`` at ``sr``; returns a :class:`BeatResult`."""
         self._reset_observations()
-        F = self.onset.process(y)
+        return self.process_frames(self.onset.process(y))
+
+    def process_frames(self, F: np.ndarray) -> BeatResult:
+        """Decode whole-signal onset frames ``(n, n_features)`` of :attr:`onset` (what
+        :meth:`process` does after the front end)."""
+        self._reset_observations()
         if len(F) == 0:
             return _result(np.zeros(0), np.zeros(0, int), F[:, :3], self.fps_)
         lk = self._likelihoods(F, whole=True)
+        bar = self._bar_factors(F) if self.bact_ is not None else None
         F = F[:, :3]
         sp = self.space_
         n = len(F)
@@ -735,6 +784,8 @@ class OfflineBeatTracker(_BarPointer):
             if i > 0:
                 d, back[i - 1] = self._viterbi_step(d)
             self.obs_.apply(d, lk[i])
+            if bar is not None:
+                d[self.bar_idx_] *= bar[i]
             mx = d.max()
             if mx > 0 and np.isfinite(mx):
                 d = d / mx
