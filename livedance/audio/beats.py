@@ -327,7 +327,7 @@ class _BarPointer:
                  act_gain: float = 1.0, down_act_gain: float = 1.0,
                  beat_frames: int | None = None, beat_evidence: float = 0.1,
                  bar_activation: BeatActivation | str | Path | None = None,
-                 bar_gain: float = 1.0, bar_prior: float = 0.3):
+                 bar_gain: float = 3.0, bar_prior: float | None = None):
         self.sr = sr
         self.fps = fps
         self.min_bpm = min_bpm
@@ -383,8 +383,13 @@ class _BarPointer:
                                  "the shortest bar")
             if self.bact_.n_bands_ != self.act_.n_bands_:
                 raise ValueError("the bar activation expects other onset frames")
-            # the states a bar line passed exactly ``target_delay`` frames ago
-            self.bar_idx_ = np.nonzero(self.space_.since_bar == D)[0]
+            # per meter: the states a bar line passed exactly ``target_delay`` frames ago,
+            # and the prior share of downbeats among beats (1 / meter)
+            sp = self.space_
+            bar = sp.since_bar == D
+            self.bar_idx_ = [np.nonzero(bar & (sp.meter == m))[0] for m in self.meters]
+            self.bar_pi_ = [1.0 / m if bar_prior is None else float(bar_prior)
+                            for m in self.meters]
         self.beat_frames = beat_frames
         self.beat_evidence = beat_evidence
         self.beat_frames_ = 1 if beat_frames is None else int(beat_frames)
@@ -421,6 +426,12 @@ class _BarPointer:
         phi = 2 * np.pi * sp.pos / sp.interval_of_state
         self._cphi, self._sphi = np.cos(phi), np.sin(phi)
         self._sincos = np.stack([self._sphi, self._cphi])  # (2, n_states)
+        # every (meter, beat) block of states has the same (tempo, position) layout, so the
+        # phase sums are one small product of the (blocks, L) posterior with (2, L) sin/cos
+        self.n_blocks_ = nb = sum(self.meters)
+        self._block = sp.n_states // nb
+        assert self._block * nb == sp.n_states
+        self._sincos_block = np.ascontiguousarray(self._sincos[:, :self._block])
         self._early = np.nonzero(sp.pos < sp.interval_of_state / 2)[0]
         self._interval_list = sp.interval_of_state.tolist()  # per state, as Python ints
 
@@ -506,19 +517,23 @@ class _BarPointer:
         self._act_sum = [pb + pd for pb, pd in P]
         if self.bact_ is not None:
             # the delayed bar-line evidence: did a bar start target_delay frames ago?
-            pi, bg = self.bar_prior, self.bar_gain
+            # (q: its downbeat share of the beat mass, pulled to the prior when no beat)
+            bg = self.bar_gain
             for row, (qb, qd) in zip(rows, self.bact_.process_rows(F), strict=True):
-                q = (qd + 0.05 * pi) / (qb + qd + 0.05)
-                row.append(exp(min(max(bg * log(q / pi), -50.0), 50.0)))
+                for pi in self.bar_pi_:
+                    q = (qd + 0.05 * pi) / (qb + qd + 0.05)
+                    row.append(exp(min(max(bg * log(q / pi), -50.0), 50.0)))
         return rows
 
     def _bar_factors(self, F: np.ndarray) -> np.ndarray:
-        """Whole-signal factors ``(n,)`` of the states a bar line passed ``target_delay``
-        frames ago (the arithmetic of :meth:`_likelihood_rows`)."""
+        """Whole-signal factors ``(n, n_meters)`` of the states a bar line passed
+        ``target_delay`` frames ago (the arithmetic of :meth:`_likelihood_rows`)."""
         Q = self.bact_.predict(F).astype(np.float64)
-        pi = self.bar_prior
-        q = (Q[:, 1] + 0.05 * pi) / (Q[:, 0] + Q[:, 1] + 0.05)
-        return np.exp(np.clip(self.bar_gain * np.log(q / pi), -50.0, 50.0))
+        out = np.empty((len(Q), len(self.bar_idx_)))
+        for j, pi in enumerate(self.bar_pi_):
+            q = (Q[:, 1] + 0.05 * pi) / (Q[:, 0] + Q[:, 1] + 0.05)
+            out[:, j] = np.exp(np.clip(self.bar_gain * np.log(q / pi), -50.0, 50.0))
+        return out
 
     def _reset_observations(self) -> None:
         self.onset.reset()
@@ -609,7 +624,6 @@ class OnlineBeatTracker(_BarPointer):
         self._reset_observations()
         self._a = self.init_.copy()
         self._spare = np.empty_like(self._a)  # the next posterior is written here
-        self._tmp = np.empty_like(self._sincos)
         self._frame = 0
         self._beats: list[float] = []
         self._bib: list[int] = []
@@ -644,7 +658,8 @@ class OnlineBeatTracker(_BarPointer):
         self._onsets.append(F)
         flux = F[:, 0].tolist()
         a = 1.0 / self.fps_
-        obs, sincos, tmp = self.obs_, self._sincos, self._tmp
+        obs, sincos = self.obs_, self._sincos_block
+        nb, L = self.n_blocks_, self._block
         beat_idx, down_idx, harm_idx = obs.beat_idx, obs.down_idx, obs.harm_idx
         bar_idx = self.bar_idx_ if self.bact_ is not None else None
         conf_len = 2.0 * self.fps_
@@ -653,17 +668,17 @@ class OnlineBeatTracker(_BarPointer):
             self._activity += a * (flux[i] - self._activity)
             new = self._forward_step(self._a, out=self._spare)
             # beat phase: circular mean of position / interval over the predicted posterior
-            # (before this frame's evidence: a steadier cue than after it); elementwise
-            # products, not BLAS dot, so no thread start-up per frame
-            np.multiply(new, sincos, out=tmp)
-            sy, cx = tmp.sum(axis=1).tolist()  # each row summed as a 1-D array would be
+            # (before this frame's evidence: a steadier cue than after it); a (2, L) x
+            # (L, blocks) product, far below BLAS's threading threshold
+            sy, cx = (sincos @ new.reshape(nb, L).T).sum(axis=1).tolist()
             # the observation (ObservationModel.apply): non-beat states have likelihood 1
             lki = lk[i]
             new[beat_idx] *= lki[1]
             new[down_idx] *= lki[2]
             new[harm_idx] *= lki[3]
             if bar_idx is not None:
-                new[bar_idx] *= lki[4]
+                for j, idx in enumerate(bar_idx, 4):
+                    new[idx] *= lki[j]
             s = new.sum()
             if not math.isfinite(s) or s <= 0:
                 new[:] = self.init_
@@ -785,7 +800,8 @@ class OfflineBeatTracker(_BarPointer):
                 d, back[i - 1] = self._viterbi_step(d)
             self.obs_.apply(d, lk[i])
             if bar is not None:
-                d[self.bar_idx_] *= bar[i]
+                for j, idx in enumerate(self.bar_idx_):
+                    d[idx] *= bar[i, j]
             mx = d.max()
             if mx > 0 and np.isfinite(mx):
                 d = d / mx
