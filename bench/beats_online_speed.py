@@ -8,8 +8,8 @@ The online tracker is fed blocks of 256, 512, 1024 and 2048 samples (issue 3 ask
 >= 100x real time at 512 samples, 44.1 kHz, one core); the offline (Viterbi) tracker runs on
 the whole signal.  Printed: x real time from the process's CPU time (best of ``--repeat``, one
 core: BLAS threads are off), its ratio to the offline tracker's x real time measured in the
-same run, and whether the beats equal those of the 512-sample run (they should: the online
-path is block-size invariant).  Decoding is excluded.
+same run, and whether the beats equal those of the 512-sample run within 1 µs (they should:
+the online path is block-size invariant).  Decoding is excluded.
 """
 
 from __future__ import annotations
@@ -98,7 +98,7 @@ def main(argv=None) -> int:
             t_on[b] += t
             if ref is None:
                 ref = beats
-            same[b] &= len(beats) == len(ref) and bool(np.all(np.abs(beats - ref) <= 1e-9))
+            same[b] &= len(beats) == len(ref) and bool(np.all(np.abs(beats - ref) <= 1e-6))
     print(f"{len(items)} pieces, {total:.0f} s of audio at {args.sr} Hz, best of {args.repeat}, "
           "one core")
     for name, _ in items:

@@ -40,9 +40,10 @@ sys.path.insert(0, str(ROOT))
 HARM_WINDOW = 20  # the tracker's default (OnlineBeatTracker harm_window)
 OFFLINE_LAGS = (-25, -18, -12, -8, -5, -3, -2, -1, 0, 1, 2, 3, 5, 8, 12, 18, 25)
 # the online tracker's delayed bar-line model: at frame t it judges frame t - 25 (0.5 s ago),
-# from 1 s before that frame to 0.5 s after it (coarser bands, a smaller network)
+# from 1 s before that frame to 0.5 s after it (a smaller network; the same base features as
+# the causal model, so the tracker computes them once)
 BAR_DELAY = 25
-BAR_PARAMS = {"lags": [0, 2, 4, 8, 12, 16, 20, 23, 25, 27, 30, 35, 45, 60, 75], "group": 6,
+BAR_PARAMS = {"lags": [0, 2, 4, 8, 12, 16, 20, 23, 25, 27, 30, 35, 45, 60, 75], "group": 3,
               "hidden": [32, 16], "target_delay": BAR_DELAY}
 
 

@@ -128,15 +128,33 @@ class BeatActivation:
         self._max_lag = max(max(self.lags), 0)
         self._max_future = max(0, -min(self.lags))
         self.causal = self._max_future == 0  # only past frames: streaming is possible
-        self._H = max(self._max_lag, 3)  # history rows kept (S_{t-3} for the 60 ms difference)
-        self._lag_idx = self._H - np.asarray(self.lags)
-        # gather index of the stacked inputs of the rows of one chunk (rows H.. of the buffer)
-        self._stack_idx = np.arange(_CH)[:, None] + self._lag_idx[None, :]
+        self._set_history(max(self._max_lag, 3))  # (S_{t-3} for the 60 ms difference)
         self._ema = 1.0 / max(1.0, self.context_seconds * fps)
         self._cue_floor = np.array([0.5, 0.1, 0.02], dtype=np.float64)
         self._x = np.empty((_CH, n_groups + N_CUES), dtype=np.float64)
         self._before = np.empty_like(self._x)
         self.reset()
+
+    def _set_history(self, H: int) -> None:
+        """Keep ``H`` rows of base-feature history (at least the largest lag)."""
+        self._H = int(H)
+        self._lag_idx = self._H - np.asarray(self.lags)
+        # gather index of the stacked inputs of the rows of one chunk (rows H.. of the buffer)
+        self._stack_idx = np.arange(_CH)[:, None] + self._lag_idx[None, :]
+        self._one_idx = -np.asarray(self.lags)  # rows of one frame's lags, relative to it
+
+    def shares_base(self, other: BeatActivation) -> bool:
+        """Whether ``other`` computes the same per-frame base features (then
+        :meth:`process_rows_from` can reuse its stream instead of computing them again)."""
+        return (self.n_bands_ == other.n_bands_ and self.fps_ == other.fps_
+                and self.group == other.group and self.context_seconds == other.context_seconds)
+
+    def keep_history(self, lag: int) -> None:
+        """Keep base features ``lag`` frames back (for another model's
+        :meth:`process_rows_from`); restarts the stream."""
+        if lag > self._H:
+            self._set_history(lag)
+            self.reset()
 
     @property
     def n_inputs(self) -> int:
@@ -147,19 +165,34 @@ class BeatActivation:
         if self.n_bands_ is None:
             return
         self._mean = np.zeros(self.n_groups_ + N_CUES, dtype=np.float64)  # EMA of (S, cues)
-        # base rows: H rows of history, then room for one chunk of new frames
+        # base rows: H rows of history, then room for one chunk of new frames; new rows are
+        # written from row ``_p`` on, and the last H rows move to the front when it is full
         self._buf = np.zeros((self._H + _CH, self.n_base_), dtype=np.float32)
+        self._p = self._H
+
+    def _room(self, n: int) -> int:
+        """Make room for ``n <= 4096`` new rows; return the row they start at."""
+        H, p = self._H, self._p
+        if p + n > H + _CH:
+            self._buf[:H] = self._buf[p - H:p]
+            self._p = p = H
+        return p
 
     def _push(self, F: np.ndarray) -> None:
         """Base features of onset frames ``(n <= 4096, 3 + n_bands)`` into buffer rows
-        ``H .. H+n`` (the ``H`` rows before them hold the history)."""
-        n, ng, H = len(F), self.n_groups_, self._H
+        ``p .. p+n`` (the rows before them hold the history); advances ``p``."""
+        n, ng = len(F), self.n_groups_
+        p = self._room(n)
         buf = self._buf
-        new = buf[H:H + n]
+        if n == 1:
+            self._push1(F[0], p)
+            self._p = p + 1
+            return
+        new = buf[p:p + n]
         S = new[:, :ng]
         np.matmul(F[:, N_CUES:], self._G, out=S)  # grouped log bands (n, groups)
-        np.subtract(S, buf[H - 1:H - 1 + n, :ng], out=new[:, ng:2 * ng])
-        np.subtract(S, buf[H - 3:H - 3 + n, :ng], out=new[:, 2 * ng:3 * ng])
+        np.subtract(S, buf[p - 1:p - 1 + n, :ng], out=new[:, ng:2 * ng])
+        np.subtract(S, buf[p - 3:p - 3 + n, :ng], out=new[:, 2 * ng:3 * ng])
         np.maximum(new[:, ng:3 * ng], 0.0, out=new[:, ng:3 * ng])
         # exponential means of (S, cues) over the frames before each frame
         x, before = self._x[:n], self._before[:n]
@@ -182,11 +215,28 @@ class BeatActivation:
         c = x[:, ng:] / (before[:, ng:] + self._cue_floor)
         new[:, 4 * ng:] = np.log1p(c, out=c)
         self.last_cues_ = c  # normalised cues of these frames (n, 3), for the tracker
+        self._p = p + n
 
-    def _shift(self, n: int) -> None:
-        """Keep the last ``H`` base rows as history after a chunk of ``n`` frames."""
-        H = self._H
-        self._buf[:H] = self._buf[n:n + H]
+    def _push1(self, f: np.ndarray, p: int) -> None:
+        """:meth:`_push` of one frame ``(3 + n_bands,)`` into row ``p``, with as few numpy
+        calls as possible (the online case; the same arithmetic)."""
+        ng = self.n_groups_
+        buf = self._buf
+        row = buf[p]
+        S = row[:ng]
+        np.matmul(f[N_CUES:], self._G, out=S)
+        d = row[ng:3 * ng].reshape(2, ng)
+        np.subtract(S, buf[p - 1:p - 4:-2, :ng], out=d)  # rows p-1 and p-3
+        np.maximum(d, 0.0, out=d)
+        m = self._mean
+        x = self._x[0]
+        x[:ng] = S
+        x[ng:] = f[:N_CUES]
+        np.subtract(S, m[:ng], out=row[3 * ng:4 * ng], casting="same_kind")
+        c = x[ng:] / (m[ng:] + self._cue_floor)
+        row[4 * ng:] = np.log1p(c, out=c)
+        self.last_cues_ = c[None, :]
+        self._mean = self._ema * x + (1.0 - self._ema) * m
 
     def _check_columns(self, F: np.ndarray) -> np.ndarray:
         F = np.asarray(F, dtype=np.float32)
@@ -202,9 +252,8 @@ class BeatActivation:
         for s in range(0, len(F), _CH):
             c = F[s:s + _CH]
             self._push(c)
-            out.append(self._buf[self._H:self._H + len(c)].copy())
+            out.append(self._buf[self._p - len(c):self._p].copy())
             cues.append(self.last_cues_)
-            self._shift(len(c))
         if not out:
             return np.zeros((0, self.n_base_), np.float32)
         self.last_cues_ = np.concatenate(cues)
@@ -215,15 +264,18 @@ class BeatActivation:
         if not self.causal:
             raise ValueError("this activation looks ahead (negative lags): use predict()")
         F = self._check_columns(F)
+        if len(F) == 1:  # the online case
+            self._push(F)
+            return self._buf[self._one_idx + (self._p - 1)].reshape(1, -1)
         out = []
         cues = []
         for s in range(0, len(F), _CH):
             c = F[s:s + _CH]
             n = len(c)
             self._push(c)
-            out.append(self._buf[self._stack_idx[:n]].reshape(n, -1))
+            out.append(self._buf[self._stack_idx[:n] + (self._p - n - self._H)]
+                       .reshape(n, -1))
             cues.append(self.last_cues_)
-            self._shift(n)
         if len(out) == 1:
             return out[0]
         self.last_cues_ = np.concatenate(cues)
@@ -263,7 +315,25 @@ class BeatActivation:
         self._check_fitted()
         if len(F) == 0:
             return []
-        z = self._logits(self.features(F))
+        return self._softmax_rows(self._logits(self.features(F)))
+
+    def process_rows_from(self, other: BeatActivation, n: int) -> list[tuple[float, float]]:
+        """:meth:`process_rows` of the ``n`` frames ``other`` has just streamed (its
+        :meth:`process_rows` or :meth:`features`), on ``other``'s base features: requires
+        :meth:`shares_base` and ``other.keep_history(max(lags))``; causal models only."""
+        self._check_fitted()
+        if n == 0:
+            return []
+        p = other._p
+        if n == 1:
+            X = other._buf[self._one_idx + (p - 1)].reshape(1, -1)
+        else:
+            X = other._buf[(p - n + np.arange(n))[:, None] - np.asarray(self.lags)[None, :]]
+            X = X.reshape(n, -1)
+        return self._softmax_rows(self._logits(X))
+
+    @staticmethod
+    def _softmax_rows(z: np.ndarray) -> list[tuple[float, float]]:
         exp = math.exp
         out = []
         for z0, z1, z2 in z.tolist():

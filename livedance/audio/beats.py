@@ -327,7 +327,8 @@ class _BarPointer:
                  act_gain: float = 1.0, down_act_gain: float = 1.0,
                  beat_frames: int | None = None, beat_evidence: float = 0.1,
                  bar_activation: BeatActivation | str | Path | None = None,
-                 bar_gain: float = 3.0, bar_prior: float | None = None):
+                 bar_gain: float = 3.0, bar_prior: float | None = None,
+                 subframe: bool = True):
         self.sr = sr
         self.fps = fps
         self.min_bpm = min_bpm
@@ -360,6 +361,7 @@ class _BarPointer:
         self.bar_activation = bar_activation
         self.bar_gain = bar_gain
         self.bar_prior = bar_prior
+        self.subframe = subframe
         if bar_activation is None or self.act_ is None:
             self.bact_ = None
         elif isinstance(bar_activation, BeatActivation):
@@ -383,6 +385,10 @@ class _BarPointer:
                                  "the shortest bar")
             if self.bact_.n_bands_ != self.act_.n_bands_:
                 raise ValueError("the bar activation expects other onset frames")
+            # the same base features as the beat activation: computed once, by it
+            self._bar_shared = self.bact_.shares_base(self.act_)
+            if self._bar_shared:
+                self.act_.keep_history(max(self.bact_.lags))
             # per meter: the states a bar line passed exactly ``target_delay`` frames ago,
             # and the prior share of downbeats among beats (1 / meter)
             sp = self.space_
@@ -492,6 +498,14 @@ class _BarPointer:
         """:meth:`_likelihoods` of the learned activation computed row by row on Python floats
         (the online path: the same arithmetic whatever the block size, and cheaper than
         numpy on the one or two frames a block brings)."""
+        if len(F) > 4096 and self.bact_ is not None and self._bar_shared:
+            # the shared base features are kept for one chunk of frames at a time
+            rows, sums = [], []
+            for s in range(0, len(F), 4096):
+                rows += self._likelihood_rows(F[s:s + 4096])
+                sums += self._act_sum
+            self._act_sum = sums
+            return rows
         act = self.act_
         P = act.process_rows(F)
         harm = act.last_cues_[:, 2].tolist()
@@ -519,7 +533,9 @@ class _BarPointer:
             # the delayed bar-line evidence: did a bar start target_delay frames ago?
             # (q: its downbeat share of the beat mass, pulled to the prior when no beat)
             bg = self.bar_gain
-            for row, (qb, qd) in zip(rows, self.bact_.process_rows(F), strict=True):
+            Q = (self.bact_.process_rows_from(act, len(F)) if self._bar_shared
+                 else self.bact_.process_rows(F))
+            for row, (qb, qd) in zip(rows, Q, strict=True):
                 for pi in self.bar_pi_:
                     q = (qd + 0.05 * pi) / (qb + qd + 0.05)
                     row.append(exp(min(max(bg * log(q / pi), -50.0), 50.0)))
@@ -691,7 +707,8 @@ class OnlineBeatTracker(_BarPointer):
             self._conf += (float(np.hypot(sy, cx)) - self._conf) / conf_len
             psi = float(np.arctan2(sy, cx))
             psi = psi / two_pi % 1.0
-            wrapped = psi < self._prev_pos - 0.5
+            prev = self._prev_pos
+            wrapped = psi < prev - 0.5
             self._prev_pos = psi
             if learned and f - self._last_beat_frame > 2:
                 # the strongest activation since the last beat (not its own peak's tail)
@@ -706,7 +723,10 @@ class OnlineBeatTracker(_BarPointer):
                     g = np.bincount(self._group[self._early], weights=w,
                                     minlength=self._n_groups)
                     m, b = self._groups[int(np.argmax(g))]
-                    t = f / self.fps_ + self.offset_
+                    # the phase wrapped between the last frame and this one: place the beat
+                    # where it crossed 0 (linear in the phase), a fraction of a frame back
+                    frac = psi / (psi + 1.0 - prev) if self.subframe else 0.0
+                    t = (f - frac) / self.fps_ + self.offset_
                     self._beats.append(t)
                     self._bib.append(b + 1)
                     self._meters.append(m)
