@@ -1,7 +1,7 @@
 """Benchmark beat and downbeat tracking against annotations, with peers measured in the same run.
 
     python bench/beats.py DIR [--ann ANN_DIR] [--json out.json] [--verbose] [--cues]
-                          [--cv CV_DIR [--cv-offline CV_DIR]]
+                          [--cv CV_DIR [--cv-offline CV_DIR] [--cv-bar CV_DIR]]
 
 For every audio file ``<name>.flac|wav|mp3|ogg`` under DIR (recursively) with an annotation
 ``<name>.beats`` (``time_s<TAB>beat_in_bar``) next to it, or at the same relative path under
@@ -10,8 +10,9 @@ For every audio file ``<name>.flac|wav|mp3|ogg`` under DIR (recursively) with an
 * livedance online (causal, fed 512-sample blocks at the file's rate) and offline (Viterbi),
   with the shipped learned activations or, with ``--cv``, the fold models of
   ``bench/beats_train.py --cv`` that never saw the piece (required for any figure on the
-  shared data, which the shipped weights were trained on); ``--cues`` adds both trackers
-  with the hand-made cues (``activation=None``, the previous default);
+  shared data, which the shipped weights were trained on; ``--cv-bar`` gives the online
+  tracker's delayed bar-line folds, ``bench/beats_train.py --bar --cv``); ``--cues`` adds
+  both trackers with the hand-made cues (``activation=None``, the previous default);
 * aubio ``tempo`` (online, window 1024 / hop 512 at 44.1 kHz, scaled to the file's rate)
   and librosa ``beat_track`` (offline);
 
@@ -69,10 +70,10 @@ def ref_meter(bib: np.ndarray) -> int:
     return int(np.bincount(np.diff(down)).argmax())
 
 
-def run_livedance_online(y, sr, activation="default"):
+def run_livedance_online(y, sr, activation="default", bar="auto"):
     from livedance.audio.beats import OnlineBeatTracker
 
-    tr = OnlineBeatTracker(sr, activation=activation)
+    tr = OnlineBeatTracker(sr, activation=activation, bar_activation=bar)
     t0 = _clock()
     for i in range(0, len(y), BLOCK):
         tr.process_online(y[i:i + BLOCK], last=i + BLOCK >= len(y))
@@ -161,6 +162,8 @@ def main(argv=None) -> int:
                     "(bench/beats_train.py --cv K --cv-dir DIR)")
     ap.add_argument("--cv-offline", type=Path, help="as --cv, for the offline tracker's "
                     "look-ahead activation (bench/beats_train.py --offline --cv K ...)")
+    ap.add_argument("--cv-bar", type=Path, help="as --cv, for the online tracker's delayed "
+                    "bar-line activation (bench/beats_train.py --bar --cv K ...)")
     ap.add_argument("--cues", action="store_true",
                     help="also run livedance with the hand-made cues (no learned activation)")
     args = ap.parse_args(argv)
@@ -188,8 +191,9 @@ def main(argv=None) -> int:
         dur = len(y) / sr
         total += dur
         line = [str(f.relative_to(args.dir))]
-        acts = {"online": "default", "offline": "default"}
-        for kind, d in (("online", args.cv), ("offline", args.cv_offline or args.cv)):
+        acts = {"online": "default", "offline": "default", "bar": "auto"}
+        for kind, d in (("online", args.cv), ("offline", args.cv_offline or args.cv),
+                        ("bar", args.cv_bar)):
             if not d:
                 continue
             k = folds.get(str(f.resolve()))
@@ -201,8 +205,12 @@ def main(argv=None) -> int:
                 acts[kind] = BeatActivation.load(d / f"fold{k}.npz")
                 n_cv += kind == "online"
         for name, fn in systems.items():
-            est, estd, meter, el = (fn(y, sr, acts[name.split()[1]])
-                                    if name.startswith("livedance") else fn(y, sr))
+            if name == "livedance online":
+                est, estd, meter, el = fn(y, sr, acts["online"], acts["bar"])
+            elif name.startswith("livedance"):
+                est, estd, meter, el = fn(y, sr, acts["offline"])
+            else:
+                est, estd, meter, el = fn(y, sr)
             sc = scores(ref, refd, est, estd)
             sc["seconds"] = float(el[0])  # CPU time of this (single-threaded) process
             sc["wall seconds"] = float(el[1])
@@ -221,7 +229,8 @@ def main(argv=None) -> int:
     if args.cv:
         print(f"livedance: learned activations cross-validated by piece ({n_cv} of {len(pairs)} "
               f"pieces scored by fold models that never saw them: online {args.cv}, offline "
-              f"{args.cv_offline or args.cv})")
+              f"{args.cv_offline or args.cv}, bar lines "
+              f"{args.cv_bar or 'SHIPPED (trained on these pieces: give --cv-bar)'})")
     hdr = f"{'system':20s} {'beat F':>7s} {'CMLt':>6s} {'AMLt':>6s} {'down F':>7s} " \
           f"{'meter ok':>9s} {'x RT (cpu)':>11s} {'x RT (wall)':>12s}"
     print(hdr)

@@ -38,7 +38,8 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 HARM_WINDOW = 20  # the tracker's default (OnlineBeatTracker harm_window)
-OFFLINE_LAGS = (-25, -18, -12, -8, -5, -3, -2, -1, 0, 1, 2, 3, 5, 8, 12, 18, 25)
+OFFLINE_LAGS = (-50, -35, -25, -18, -12, -8, -5, -3, -2, -1, 0, 1, 2, 3, 5, 8, 12, 18, 25, 35,
+                50)  # +-1 s
 # the online tracker's delayed bar-line model: at frame t it judges frame t - 25 (0.5 s ago),
 # from 1 s before that frame to 0.5 s after it (a smaller network; the same base features as
 # the causal model, so the tracker computes them once)
@@ -135,6 +136,9 @@ def main(argv=None) -> int:
                          f"{BAR_DELAY} frames back); default --out ...bar_activation.npz")
     ap.add_argument("--params", type=json.loads, default={},
                     help="BeatActivation hyper-parameters as JSON, e.g. '{\"epochs\": 12}'")
+    ap.add_argument("--crop", type=float, default=0.0,
+                    help="train on only the first CROP seconds of every ChoreoNet piece (0: all; "
+                         "they are long and machine-annotated, and outweigh the other sets)")
     ap.add_argument("--verbose", action="store_true")
     args = ap.parse_args(argv)
     if args.offline:
@@ -157,6 +161,9 @@ def main(argv=None) -> int:
     for name, pairs in sets.items():
         for i, (f, a) in enumerate(pairs):
             F, b = load_real(f, a, args.cache)
+            if args.crop > 0 and name == "choreonet":
+                n = int(args.crop * 50)
+                F, b = F[:n], (b[0][b[0] < n / 50], b[1][b[0] < n / 50])
             real.append((name, i, f, F, b))
     synth = synthetic(args.synthetic)
     n_frames = sum(len(r[3]) for r in real) + sum(len(s[0]) for s in synth)

@@ -178,3 +178,58 @@ def test_shipped_weights_are_small_and_packaged():
     if pp.exists():
         data = tomllib.loads(pp.read_text())["tool"]["setuptools"]["package-data"]["livedance"]
         assert "audio/models/*.npz" in data
+
+
+def test_delayed_targets_and_version_1_files(tmp_path):
+    T = beat_targets(50, 50.0, np.array([0.2]), np.array([1]))
+    m = BeatActivation(target_delay=5)
+    Td = m._targets(50, 50.0, np.array([0.2]), np.array([1]))
+    np.testing.assert_array_equal(Td[5:], T[:-5])  # row t is the target of frame t - 5
+    assert np.all(Td[:5, 0] == 1.0)
+    # version 1 files (before target_delay) still load, with no delay
+    src = default_weights_path()
+    with np.load(src, allow_pickle=False) as z:
+        meta = json.loads(str(z["meta"]))
+    meta.pop("target_delay", None)
+    _rewrite(src, tmp_path / "v1.npz", meta=np.array(json.dumps({**meta, "version": 1})))
+    assert BeatActivation.load(tmp_path / "v1.npz").target_delay == 0
+
+
+def test_bar_activation_shares_the_beat_models_features(shipped):
+    bar = BeatActivation.load(default_weights_path(bar=True))
+    assert bar.causal and bar.target_delay > 0 and bar.shares_base(shipped)
+    t = make_tune(120, 4, bars=6, sr=22050, seed=2)
+    F = onsets(t.y, t.sr)
+    own = bar.predict(F)
+    beat = BeatActivation.load()
+    beat.keep_history(max(bar.lags))
+    got = []
+    cuts = list(range(0, 30, 3)) + list(range(30, len(F) + 1))  # 3 frames, then one by one
+    for i, j in zip(cuts[:-1], cuts[1:]):
+        beat.process_rows(F[i:j])
+        got += bar.process_rows_from(beat, j - i)
+    np.testing.assert_allclose(np.array(got), own, atol=1e-5)
+    # the online tracker uses it by default (the offline one looks ahead already)
+    on, off = OnlineBeatTracker(22050), OfflineBeatTracker(22050)
+    assert on.bact_ is not None and on._bar_shared and off.bact_ is None
+    with pytest.raises(ValueError, match="target_delay"):
+        OnlineBeatTracker(22050, bar_activation=default_weights_path())  # no delay
+
+
+def test_tune_bar_lines_lock_sooner_with_the_bar_activation():
+    # make_tune: kick on beats 1 and 3 (softer on 3), chords change on the bar line; without
+    # the delayed bar-line evidence the online tracker kept the bar line on beat 3 for bars
+    firsts = {}
+    for bar in ("auto", None):
+        firsts[bar] = []
+        for bpm, bars, sr, seed in ((120, 14, 22050, 3), (150, 9, 22050, 4),
+                                    (132, 12, 44100, 6), (100, 10, 22050, 7)):
+            t = make_tune(bpm, 4, bars=bars, sr=sr, seed=seed)
+            r = OnlineBeatTracker(sr, bar_activation=bar).process(t.y)
+            r_b = r.beats[r.beats < t.beats[-1] + 0.035]
+            near = np.abs(r_b[:, None] - t.beats[None, :]).argmin(axis=1)
+            assert np.all(np.abs(r_b - t.beats[near])[4:] < 0.07)
+            ok = r.beat_in_bar[:len(r_b)] == t.beat_in_bar[near]
+            firsts[bar].append(next(i for i in range(len(ok) + 1) if ok[i:].all()))
+    # every label right from the fifth bar on, and sooner than without it
+    assert max(firsts["auto"]) <= 16 and sum(firsts["auto"]) < sum(firsts[None]), firsts

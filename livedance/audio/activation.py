@@ -18,9 +18,12 @@ annotated frame 1, its neighbours ``neighbour_weight``; early stopping on held-o
 Input standardisation is folded into the first layer.  Weights are saved as a small ``.npz``
 (no pickle) and validated on load (:meth:`BeatActivation.load`); the package ships
 ``models/beat_activation.npz`` (causal, lags 0–50 frames: the online and, on request, the
-offline tracker) and ``models/beat_activation_offline.npz`` (lags −25…25: it looks 0.5 s
-ahead, :meth:`~BeatActivation.predict` only; the offline tracker's default), both rebuilt by
-``bench/beats_train.py [--offline]``.
+offline tracker), ``models/beat_activation_offline.npz`` (lags −50…50: it looks 1 s ahead,
+:meth:`~BeatActivation.predict` only; the offline tracker's default) and
+``models/bar_activation.npz`` (causal with ``target_delay=25``: at frame ``t`` it judges
+frame ``t - 25`` from 1 s before it to 0.5 s after it; the online tracker's delayed bar-line
+evidence, on the same base features as the first, :meth:`~BeatActivation.process_rows_from`),
+all rebuilt by ``bench/beats_train.py [--offline | --bar]``.
 """
 
 from __future__ import annotations

@@ -13,7 +13,9 @@ floor so that a sudden tempo step can be followed) and, at a bar line, the meter
   weights), used as madmom's DBN does: on the first ``1/obs_lambda`` of a beat a beat state
   has likelihood ``P(beat)``, a downbeat state ``P(downbeat)``, every other state
   ``(1 - P(beat) - P(downbeat)) / (obs_lambda - 1)``; times the Gamma harmonic-change factor
-  below (``harm_gain``);
+  below (``harm_gain``); online also a delayed bar-line factor (``bar_activation``): 0.5 s
+  after each frame a second small network, having heard that 0.5 s, says whether the frame
+  was a bar line, and the states a bar line passed 0.5 s ago are weighted by it;
 * with ``activation=None``, the hand-made onset cues of
   :class:`~livedance.audio.onset.OnsetFeatures`: on the first ``1/obs_lambda`` of a beat the
   broadband and the low-band flux are expected high, on a downbeat the low-band flux (kick,
@@ -308,27 +310,37 @@ class _BarPointer:
     first ``interval / obs_lambda`` frames rounded up past a quarter frame (at least
     ``beat_frames``); online, a beat is only emitted if the activation reached
     ``beat_evidence`` since the previous one (no beats extrapolated into silence after the
-    music).  ``offset`` (s, added to beat times), ``transition_lambda`` and ``harm_gain``
-    default per front end: 0.0 s, 45 and 2 (online) or 1 (offline) learned; 0.02 s, 30 and 2
-    with the cues (measured with bench/beats.py, cross-validated).
+    music).  ``bar_activation`` (``"auto"``: the shipped one online, none offline; or a
+    causal :class:`~livedance.audio.activation.BeatActivation` with a ``target_delay`` ``D``,
+    or its path, or ``None``) is the delayed bar-line evidence: at frame ``t`` it judges
+    frame ``t - D`` having heard ``D`` frames past it, and the states a bar line passed ``D``
+    frames ago are weighted by ``(q / pi) ** bar_gain``, ``q`` its downbeat share of the beat
+    mass and ``pi`` the prior share (``bar_prior``, default ``1 / meter``).
+    ``offset`` (s, added to beat times), ``transition_lambda``, ``tempo_floor``,
+    ``harm_gain``, ``down_act_gain`` default per tracker and front end (``_LEARNED``,
+    ``_CUES``; measured with bench/beats.py, the learned ones cross-validated by piece).
     """
 
-    _learned_harm_gain = 2.0
+    # defaults with the learned activation, per tracker (measured with bench/beats.py on
+    # GTZAN and ChoreoNet, cross-validated by piece); the hand-made cues: _CUES
+    _LEARNED = {"transition_lambda": 70.0, "tempo_floor": 1e-5, "harm_gain": 2.0,
+                "down_act_gain": 0.5, "offset": 0.0, "bar_activation": "default"}
+    _CUES = {"transition_lambda": 30.0, "tempo_floor": 1e-3, "harm_gain": 2.0,
+             "down_act_gain": 1.0, "offset": 0.02, "bar_activation": None}
 
     def __init__(self, sr: int = ANALYSIS_SR, fps: float = 50.0, min_bpm: float = 55.0,
                  max_bpm: float = 215.0, n_tempi: int | None = 48, meters: tuple[int, ...] = (3, 4),
-                 transition_lambda: float | None = None, tempo_floor: float = 1e-3,
+                 transition_lambda: float | None = None, tempo_floor: float | None = None,
                  meter_change: float = 1e-6, obs_lambda: float = 16.0, beat_gain: float = 1.0,
                  down_gain: float = 0.5, harm_gain: float | None = None, harm_window: int = 20,
                  norm_seconds: float = 3.0, tempo_prior: float = 0.0,
                  activity_threshold: float = 0.5, offset: float | None = None,
                  low_gain: float = 1.0,
                  activation: BeatActivation | str | Path | None = "default",
-                 act_gain: float = 1.0, down_act_gain: float = 1.0,
+                 act_gain: float = 1.0, down_act_gain: float | None = None,
                  beat_frames: int | None = None, beat_evidence: float = 0.1,
-                 bar_activation: BeatActivation | str | Path | None = None,
-                 bar_gain: float = 3.0, bar_prior: float | None = None,
-                 subframe: bool = True):
+                 bar_activation: BeatActivation | str | Path | None = "auto",
+                 bar_gain: float = 2.0, bar_prior: float | None = None):
         self.sr = sr
         self.fps = fps
         self.min_bpm = min_bpm
@@ -359,9 +371,17 @@ class _BarPointer:
             self.act_ = BeatActivation.load(self._default_weights() if activation == "default"
                                             else activation)
         self.bar_activation = bar_activation
+        dflt = self._LEARNED if self.act_ is not None else self._CUES
+
+        def pick(name, value):
+            return dflt[name] if value is None else value
+
+        if bar_activation == "auto":
+            bar_activation = dflt["bar_activation"]
+        self.tempo_floor_ = float(pick("tempo_floor", tempo_floor))
+        self.down_act_gain_ = float(pick("down_act_gain", down_act_gain))
         self.bar_gain = bar_gain
         self.bar_prior = bar_prior
-        self.subframe = subframe
         if bar_activation is None or self.act_ is None:
             self.bact_ = None
         elif isinstance(bar_activation, BeatActivation):
@@ -399,21 +419,15 @@ class _BarPointer:
         self.beat_frames = beat_frames
         self.beat_evidence = beat_evidence
         self.beat_frames_ = 1 if beat_frames is None else int(beat_frames)
-        if harm_gain is None:  # measured per front end and tracker (see _BarPointer)
-            harm_gain = self._learned_harm_gain if self.act_ is not None else 2.0
+        harm_gain = pick("harm_gain", harm_gain)
         self.harm_gain_ = float(harm_gain)
         self.obs_ = ObservationModel(self.space_, self.fps_, obs_lambda, beat_gain, down_gain,
                                      harm_gain, low_gain, harm_window - 1, norm_seconds,
                                      min_width=self.beat_frames_,
                                      round_up=self.act_ is not None)
-        # defaults measured per front end (bench/beats.py, GTZAN and ChoreoNet, cross-validated
-        # for the learned one): the learned activation's beats come ~20 ms later than the
-        # cues' and it affords steadier tempo
-        learned = self.act_ is not None
-        self.transition_lambda_ = (45.0 if learned else 30.0) if transition_lambda is None \
-            else float(transition_lambda)
-        self.offset_ = (0.0 if learned else 0.02) if offset is None else float(offset)
-        T = tempo_transition(self.space_.intervals, self.transition_lambda_, tempo_floor)
+        self.transition_lambda_ = float(pick("transition_lambda", transition_lambda))
+        self.offset_ = float(pick("offset", offset))
+        T = tempo_transition(self.space_.intervals, self.transition_lambda_, self.tempo_floor_)
         if tempo_prior > 0:
             # log-normal preference for tempi near 120 BPM, applied at every beat
             bpm = self.space_.bpm(np.arange(len(self.space_.intervals)))
@@ -470,7 +484,7 @@ class _BarPointer:
         out = np.empty((len(F), 4))
         out[:, 0] = 1.0
         r = np.log(P / pbd[:, None])  # which kind of beat
-        r *= self.down_act_gain
+        r *= self.down_act_gain_
         r += (self.act_gain * np.log(pbd / pn))[:, None]  # a beat or not
         np.exp(np.minimum(r, 50.0), out=out[:, 1:3])
         if self.harm_gain_ > 0:
@@ -509,7 +523,7 @@ class _BarPointer:
         act = self.act_
         P = act.process_rows(F)
         harm = act.last_cues_[:, 2].tolist()
-        g, dg, hg = self.act_gain, self.down_act_gain, self.harm_gain_
+        g, dg, hg = self.act_gain, self.down_act_gain_, self.harm_gain_
         inv = 1.0 / (self.obs_lambda - 1.0)
         dk, th1, th0, hc = self._harm_const
         log, exp = math.log, math.exp
@@ -707,8 +721,7 @@ class OnlineBeatTracker(_BarPointer):
             self._conf += (float(np.hypot(sy, cx)) - self._conf) / conf_len
             psi = float(np.arctan2(sy, cx))
             psi = psi / two_pi % 1.0
-            prev = self._prev_pos
-            wrapped = psi < prev - 0.5
+            wrapped = psi < self._prev_pos - 0.5
             self._prev_pos = psi
             if learned and f - self._last_beat_frame > 2:
                 # the strongest activation since the last beat (not its own peak's tail)
@@ -723,10 +736,7 @@ class OnlineBeatTracker(_BarPointer):
                     g = np.bincount(self._group[self._early], weights=w,
                                     minlength=self._n_groups)
                     m, b = self._groups[int(np.argmax(g))]
-                    # the phase wrapped between the last frame and this one: place the beat
-                    # where it crossed 0 (linear in the phase), a fraction of a frame back
-                    frac = psi / (psi + 1.0 - prev) if self.subframe else 0.0
-                    t = (f - frac) / self.fps_ + self.offset_
+                    t = f / self.fps_ + self.offset_
                     self._beats.append(t)
                     self._bib.append(b + 1)
                     self._meters.append(m)
@@ -790,7 +800,10 @@ class OfflineBeatTracker(_BarPointer):
     :class:`~livedance.audio.activation.BeatActivation` (or its path) to decode exactly the
     online tracker's evidence."""
 
-    _learned_harm_gain = 1.0  # offline the bar-line chroma cue costs downbeats at 2
+    # offline the bar-line chroma cue costs downbeats at 2 (at 0 a 180 BPM tune decodes at a
+    # third of its tempo), and the look-ahead activation needs no delayed bar-line model
+    _LEARNED = {"transition_lambda": 45.0, "tempo_floor": 1e-3, "harm_gain": 1.0,
+                "down_act_gain": 1.0, "offset": 0.0, "bar_activation": None}
 
     @staticmethod
     def _default_weights() -> Path:
