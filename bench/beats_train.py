@@ -1,7 +1,11 @@
 """Train the learned beat/downbeat activation (livedance.audio.activation) from the shared data.
 
-    python bench/beats_train.py [--data /work/shared/data] [--out WEIGHTS.npz] [--offline]
+    python bench/beats_train.py [--data /work/shared/data] [--out WEIGHTS.npz] [--offline | --bar]
                                 [--cv 5 --cv-dir DIR] [--folds 0,1] [--cache DIR] [--params JSON]
+
+Three models: the causal beat activation (default), the offline tracker's look-ahead one
+(``--offline``, +-1 s) and the online tracker's delayed bar-line one (``--bar``: causal, trained
+to say at frame ``t`` whether frame ``t - 25`` was a beat or a downbeat).
 
 Pieces: the GTZAN clips and the tutorial clips of ``DATA/beats`` (human beats and downbeats),
 the ChoreoNet music against its *machine* annotations ``DATA/choreonet/beats``, and synthetic
@@ -136,9 +140,6 @@ def main(argv=None) -> int:
                          f"{BAR_DELAY} frames back); default --out ...bar_activation.npz")
     ap.add_argument("--params", type=json.loads, default={},
                     help="BeatActivation hyper-parameters as JSON, e.g. '{\"epochs\": 12}'")
-    ap.add_argument("--crop", type=float, default=0.0,
-                    help="train on only the first CROP seconds of every ChoreoNet piece (0: all; "
-                         "they are long and machine-annotated, and outweigh the other sets)")
     ap.add_argument("--verbose", action="store_true")
     args = ap.parse_args(argv)
     if args.offline:
@@ -161,9 +162,6 @@ def main(argv=None) -> int:
     for name, pairs in sets.items():
         for i, (f, a) in enumerate(pairs):
             F, b = load_real(f, a, args.cache)
-            if args.crop > 0 and name == "choreonet":
-                n = int(args.crop * 50)
-                F, b = F[:n], (b[0][b[0] < n / 50], b[1][b[0] < n / 50])
             real.append((name, i, f, F, b))
     synth = synthetic(args.synthetic)
     n_frames = sum(len(r[3]) for r in real) + sum(len(s[0]) for s in synth)

@@ -169,7 +169,9 @@ def test_bad_weight_files_give_one_line_errors(tmp_path):
 def test_shipped_weights_are_small_and_packaged():
     p = default_weights_path()
     q = default_weights_path(offline=True)
-    assert p.is_file() and q.is_file() and p.stat().st_size + q.stat().st_size < 2_000_000
+    b = default_weights_path(bar=True)
+    assert p.is_file() and q.is_file() and b.is_file()
+    assert p.stat().st_size + q.stat().st_size + b.stat().st_size < 2_000_000
     from pathlib import Path
 
     import tomllib

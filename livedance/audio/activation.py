@@ -267,9 +267,19 @@ class BeatActivation:
         if not self.causal:
             raise ValueError("this activation looks ahead (negative lags): use predict()")
         F = self._check_columns(F)
-        if len(F) == 1:  # the online case
+        n = len(F)
+        if n == 1:  # the online case
             self._push(F)
             return self._buf[self._one_idx + (self._p - 1)].reshape(1, -1)
+        if n <= 8:  # a few frames (an audio block's): one by one, then one gather
+            p = self._room(n)
+            cues = []
+            for j in range(n):
+                self._push1(F[j], p + j)
+                cues.append(self.last_cues_)
+            self._p = p + n
+            self.last_cues_ = np.concatenate(cues)
+            return self._buf[self._stack_idx[:n] + (p - self._H)].reshape(n, -1)
         out = []
         cues = []
         for s in range(0, len(F), _CH):

@@ -718,8 +718,8 @@ class OnlineBeatTracker(_BarPointer):
             f = self._frame
             active = self._activity > self.activity_threshold
             # confidence: concentration of the beat phase (resultant length), over ~2 s
-            self._conf += (float(np.hypot(sy, cx)) - self._conf) / conf_len
-            psi = float(np.arctan2(sy, cx))
+            self._conf += (math.hypot(sy, cx) - self._conf) / conf_len
+            psi = math.atan2(sy, cx)
             psi = psi / two_pi % 1.0
             wrapped = psi < self._prev_pos - 0.5
             self._prev_pos = psi
