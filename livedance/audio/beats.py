@@ -451,7 +451,8 @@ class _BarPointer:
         self.n_blocks_ = nb = sum(self.meters)
         self._block = sp.n_states // nb
         assert self._block * nb == sp.n_states
-        self._sincos_block = np.ascontiguousarray(self._sincos[:, :self._block])
+        self._sincos_block = np.ascontiguousarray(  # rows sin, cos, 1 (the mass)
+            np.vstack([self._sincos[:, :self._block], np.ones(self._block)]))
         self._early = np.nonzero(sp.pos < sp.interval_of_state / 2)[0]
         self._interval_list = sp.interval_of_state.tolist()  # per state, as Python ints
 
@@ -698,9 +699,18 @@ class OnlineBeatTracker(_BarPointer):
             self._activity += a * (flux[i] - self._activity)
             new = self._forward_step(self._a, out=self._spare)
             # beat phase: circular mean of position / interval over the predicted posterior
-            # (before this frame's evidence: a steadier cue than after it); a (2, L) x
-            # (L, blocks) product, far below BLAS's threading threshold
-            sy, cx = (sincos @ new.reshape(nb, L).T).sum(axis=1).tolist()
+            # (before this frame's evidence: a steadier cue than after it), and its mass: a
+            # (3, L) x (L, blocks) product, far below BLAS's threading threshold.  The
+            # posterior is kept unnormalised (the transitions keep its mass, so this mass is
+            # the last frame's normaliser) and rescaled only when it drifts far from 1.
+            sy, cx, mass = (sincos @ new.reshape(nb, L).T).sum(axis=1).tolist()
+            if not (1e-100 < mass < 1e100):
+                if not math.isfinite(mass) or mass <= 0:
+                    new[:] = self.init_
+                    sy, cx, mass = (sincos @ new.reshape(nb, L).T).sum(axis=1).tolist()
+                else:
+                    new *= 1.0 / mass
+                    sy, cx, mass = sy / mass, cx / mass, 1.0
             # the observation (ObservationModel.apply): non-beat states have likelihood 1
             lki = lk[i]
             new[beat_idx] *= lki[1]
@@ -709,16 +719,11 @@ class OnlineBeatTracker(_BarPointer):
             if bar_idx is not None:
                 for j, idx in enumerate(bar_idx, 4):
                     new[idx] *= lki[j]
-            s = new.sum()
-            if not math.isfinite(s) or s <= 0:
-                new[:] = self.init_
-                s = 1.0
-            new /= s
             self._spare, self._a = self._a, new
             f = self._frame
             active = self._activity > self.activity_threshold
             # confidence: concentration of the beat phase (resultant length), over ~2 s
-            self._conf += (math.hypot(sy, cx) - self._conf) / conf_len
+            self._conf += (math.hypot(sy, cx) / mass - self._conf) / conf_len
             psi = math.atan2(sy, cx)
             psi = psi / two_pi % 1.0
             wrapped = psi < self._prev_pos - 0.5
