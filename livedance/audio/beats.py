@@ -317,23 +317,25 @@ class _BarPointer:
     frames ago are weighted by ``(q / pi) ** bar_gain``, ``q`` its downbeat share of the beat
     mass and ``pi`` the prior share (``bar_prior``, default ``1 / meter``).
     ``offset`` (s, added to beat times), ``transition_lambda``, ``tempo_floor``,
-    ``harm_gain``, ``down_act_gain`` default per tracker and front end (``_LEARNED``,
+    ``tempo_prior`` (strength of a log-normal preference for tempi near 120 BPM at every
+    beat), ``harm_gain``, ``down_act_gain`` default per tracker and front end (``_LEARNED``,
     ``_CUES``; measured with bench/beats.py, the learned ones cross-validated by piece).
     """
 
     # defaults with the learned activation, per tracker (measured with bench/beats.py on
     # GTZAN and ChoreoNet, cross-validated by piece); the hand-made cues: _CUES
     _LEARNED = {"transition_lambda": 70.0, "tempo_floor": 1e-5, "harm_gain": 2.0,
-                "down_act_gain": 0.5, "offset": 0.0, "bar_activation": "default"}
+                "tempo_prior": 0.0, "down_act_gain": 0.5, "offset": 0.0,
+                "bar_activation": "default"}
     _CUES = {"transition_lambda": 30.0, "tempo_floor": 1e-3, "harm_gain": 2.0,
-             "down_act_gain": 1.0, "offset": 0.02, "bar_activation": None}
+             "tempo_prior": 0.0, "down_act_gain": 1.0, "offset": 0.02, "bar_activation": None}
 
     def __init__(self, sr: int = ANALYSIS_SR, fps: float = 50.0, min_bpm: float = 55.0,
                  max_bpm: float = 215.0, n_tempi: int | None = 48, meters: tuple[int, ...] = (3, 4),
                  transition_lambda: float | None = None, tempo_floor: float | None = None,
                  meter_change: float = 1e-6, obs_lambda: float = 16.0, beat_gain: float = 1.0,
                  down_gain: float = 0.5, harm_gain: float | None = None, harm_window: int = 20,
-                 norm_seconds: float = 3.0, tempo_prior: float = 0.0,
+                 norm_seconds: float = 3.0, tempo_prior: float | None = None,
                  activity_threshold: float = 0.5, offset: float | None = None,
                  low_gain: float = 1.0,
                  activation: BeatActivation | str | Path | None = "default",
@@ -428,10 +430,11 @@ class _BarPointer:
         self.transition_lambda_ = float(pick("transition_lambda", transition_lambda))
         self.offset_ = float(pick("offset", offset))
         T = tempo_transition(self.space_.intervals, self.transition_lambda_, self.tempo_floor_)
-        if tempo_prior > 0:
+        self.tempo_prior_ = float(pick("tempo_prior", tempo_prior))
+        if self.tempo_prior_ > 0:
             # log-normal preference for tempi near 120 BPM, applied at every beat
             bpm = self.space_.bpm(np.arange(len(self.space_.intervals)))
-            w = np.exp(-0.5 * tempo_prior * np.log2(bpm / 120.0) ** 2)
+            w = np.exp(-0.5 * self.tempo_prior_ * np.log2(bpm / 120.0) ** 2)
             T = T * w[None, :]
         self.T_ = T
         sp = self.space_
@@ -808,7 +811,7 @@ class OfflineBeatTracker(_BarPointer):
     # offline the bar-line chroma cue costs downbeats at 2 (at 0 a 180 BPM tune decodes at a
     # third of its tempo), and the look-ahead activation needs no delayed bar-line model
     _LEARNED = {"transition_lambda": 45.0, "tempo_floor": 1e-3, "harm_gain": 1.0,
-                "down_act_gain": 1.0, "offset": 0.0, "bar_activation": None}
+                "tempo_prior": 2.0, "down_act_gain": 1.0, "offset": 0.0, "bar_activation": None}
 
     @staticmethod
     def _default_weights() -> Path:
