@@ -18,9 +18,12 @@ annotated frame 1, its neighbours ``neighbour_weight``; early stopping on held-o
 Input standardisation is folded into the first layer.  Weights are saved as a small ``.npz``
 (no pickle) and validated on load (:meth:`BeatActivation.load`); the package ships
 ``models/beat_activation.npz`` (causal, lags 0–50 frames: the online and, on request, the
-offline tracker) and ``models/beat_activation_offline.npz`` (lags −25…25: it looks 0.5 s
-ahead, :meth:`~BeatActivation.predict` only; the offline tracker's default), both rebuilt by
-``bench/beats_train.py [--offline]``.
+offline tracker), ``models/beat_activation_offline.npz`` (lags −50…50: it looks 1 s ahead,
+:meth:`~BeatActivation.predict` only; the offline tracker's default) and
+``models/bar_activation.npz`` (causal with ``target_delay=25``: at frame ``t`` it judges
+frame ``t - 25`` from 1 s before it to 0.5 s after it; the online tracker's delayed bar-line
+evidence, on the same base features as the first, :meth:`~BeatActivation.process_rows_from`),
+all rebuilt by ``bench/beats_train.py [--offline | --bar]``.
 """
 
 from __future__ import annotations
@@ -37,16 +40,18 @@ from livedance.errors import LivedanceError
 __all__ = ["BeatActivation", "beat_targets", "default_weights_path"]
 
 FORMAT = "livedance-beat-activation"
-VERSION = 1
+VERSION = 2  # 2 added ``target_delay``; version 1 files (no delay) still load
 N_CUES = 3
 _CH = 4096  # frames per feature chunk (bounded memory on long streams)
 
 
-def default_weights_path(offline: bool = False) -> Path:
+def default_weights_path(offline: bool = False, bar: bool = False) -> Path:
     """The shipped weights: ``livedance/audio/models/beat_activation.npz`` (causal, online and
-    offline trackers) or, with ``offline``, ``beat_activation_offline.npz`` (looks ahead too;
-    the offline tracker's, where present)."""
-    name = "beat_activation_offline.npz" if offline else "beat_activation.npz"
+    offline trackers), with ``offline`` ``beat_activation_offline.npz`` (looks ahead too;
+    the offline tracker's), with ``bar`` ``bar_activation.npz`` (causal, delayed: the online
+    tracker's bar-line evidence)."""
+    name = ("bar_activation.npz" if bar else
+            "beat_activation_offline.npz" if offline else "beat_activation.npz")
     return Path(__file__).resolve().parent / "models" / name
 
 
@@ -78,7 +83,9 @@ class BeatActivation:
     ``epochs``, ``batch_size``, ``learning_rate``, ``alpha`` (L2), ``none_keep`` (share of
     all-"none" training frames kept, reweighted so the probabilities stay calibrated),
     ``neighbour_weight``, ``dropout`` (of hidden units while training), ``input_noise``
-    (Gaussian, on the standardised inputs while training), ``seed``.  Negative lags look
+    (Gaussian, on the standardised inputs while training), ``target_delay`` (frames: the
+    output at frame ``t`` is about frame ``t - target_delay``, which the model then sees
+    ``target_delay`` frames past while staying causal), ``seed``.  Negative lags look
     ahead (an offline model: :meth:`predict` only).  Fitted: ``weights_`` (list of ``(W, b)``,
     float32, input standardisation folded in), ``n_bands_``, ``fps_``, ``history_``
     (validation loss per epoch).  Streaming: :meth:`reset`, :meth:`process_online`; whole
@@ -90,7 +97,7 @@ class BeatActivation:
                  hidden: tuple[int, ...] = (48, 24), epochs: int = 12, batch_size: int = 256,
                  learning_rate: float = 1e-3, alpha: float = 1e-3, none_keep: float = 0.35,
                  neighbour_weight: float = 0.5, dropout: float = 0.2, input_noise: float = 0.0,
-                 seed: int = 0):
+                 target_delay: int = 0, seed: int = 0):
         self.lags = tuple(int(v) for v in lags)
         self.group = int(group)
         self.context_seconds = float(context_seconds)
@@ -103,6 +110,7 @@ class BeatActivation:
         self.neighbour_weight = float(neighbour_weight)
         self.dropout = float(dropout)
         self.input_noise = float(input_noise)
+        self.target_delay = int(target_delay)
         self.seed = int(seed)
         self.weights_: list[tuple[np.ndarray, np.ndarray]] | None = None
         self.n_bands_: int | None = None
@@ -123,15 +131,33 @@ class BeatActivation:
         self._max_lag = max(max(self.lags), 0)
         self._max_future = max(0, -min(self.lags))
         self.causal = self._max_future == 0  # only past frames: streaming is possible
-        self._H = max(self._max_lag, 3)  # history rows kept (S_{t-3} for the 60 ms difference)
-        self._lag_idx = self._H - np.asarray(self.lags)
-        # gather index of the stacked inputs of the rows of one chunk (rows H.. of the buffer)
-        self._stack_idx = np.arange(_CH)[:, None] + self._lag_idx[None, :]
+        self._set_history(max(self._max_lag, 3))  # (S_{t-3} for the 60 ms difference)
         self._ema = 1.0 / max(1.0, self.context_seconds * fps)
         self._cue_floor = np.array([0.5, 0.1, 0.02], dtype=np.float64)
         self._x = np.empty((_CH, n_groups + N_CUES), dtype=np.float64)
         self._before = np.empty_like(self._x)
         self.reset()
+
+    def _set_history(self, H: int) -> None:
+        """Keep ``H`` rows of base-feature history (at least the largest lag)."""
+        self._H = int(H)
+        self._lag_idx = self._H - np.asarray(self.lags)
+        # gather index of the stacked inputs of the rows of one chunk (rows H.. of the buffer)
+        self._stack_idx = np.arange(_CH)[:, None] + self._lag_idx[None, :]
+        self._one_idx = -np.asarray(self.lags)  # rows of one frame's lags, relative to it
+
+    def shares_base(self, other: BeatActivation) -> bool:
+        """Whether ``other`` computes the same per-frame base features (then
+        :meth:`process_rows_from` can reuse its stream instead of computing them again)."""
+        return (self.n_bands_ == other.n_bands_ and self.fps_ == other.fps_
+                and self.group == other.group and self.context_seconds == other.context_seconds)
+
+    def keep_history(self, lag: int) -> None:
+        """Keep base features ``lag`` frames back (for another model's
+        :meth:`process_rows_from`); restarts the stream."""
+        if lag > self._H:
+            self._set_history(lag)
+            self.reset()
 
     @property
     def n_inputs(self) -> int:
@@ -142,19 +168,34 @@ class BeatActivation:
         if self.n_bands_ is None:
             return
         self._mean = np.zeros(self.n_groups_ + N_CUES, dtype=np.float64)  # EMA of (S, cues)
-        # base rows: H rows of history, then room for one chunk of new frames
+        # base rows: H rows of history, then room for one chunk of new frames; new rows are
+        # written from row ``_p`` on, and the last H rows move to the front when it is full
         self._buf = np.zeros((self._H + _CH, self.n_base_), dtype=np.float32)
+        self._p = self._H
+
+    def _room(self, n: int) -> int:
+        """Make room for ``n <= 4096`` new rows; return the row they start at."""
+        H, p = self._H, self._p
+        if p + n > H + _CH:
+            self._buf[:H] = self._buf[p - H:p]
+            self._p = p = H
+        return p
 
     def _push(self, F: np.ndarray) -> None:
         """Base features of onset frames ``(n <= 4096, 3 + n_bands)`` into buffer rows
-        ``H .. H+n`` (the ``H`` rows before them hold the history)."""
-        n, ng, H = len(F), self.n_groups_, self._H
+        ``p .. p+n`` (the rows before them hold the history); advances ``p``."""
+        n, ng = len(F), self.n_groups_
+        p = self._room(n)
         buf = self._buf
-        new = buf[H:H + n]
+        if n == 1:
+            self._push1(F[0], p)
+            self._p = p + 1
+            return
+        new = buf[p:p + n]
         S = new[:, :ng]
         np.matmul(F[:, N_CUES:], self._G, out=S)  # grouped log bands (n, groups)
-        np.subtract(S, buf[H - 1:H - 1 + n, :ng], out=new[:, ng:2 * ng])
-        np.subtract(S, buf[H - 3:H - 3 + n, :ng], out=new[:, 2 * ng:3 * ng])
+        np.subtract(S, buf[p - 1:p - 1 + n, :ng], out=new[:, ng:2 * ng])
+        np.subtract(S, buf[p - 3:p - 3 + n, :ng], out=new[:, 2 * ng:3 * ng])
         np.maximum(new[:, ng:3 * ng], 0.0, out=new[:, ng:3 * ng])
         # exponential means of (S, cues) over the frames before each frame
         x, before = self._x[:n], self._before[:n]
@@ -177,11 +218,28 @@ class BeatActivation:
         c = x[:, ng:] / (before[:, ng:] + self._cue_floor)
         new[:, 4 * ng:] = np.log1p(c, out=c)
         self.last_cues_ = c  # normalised cues of these frames (n, 3), for the tracker
+        self._p = p + n
 
-    def _shift(self, n: int) -> None:
-        """Keep the last ``H`` base rows as history after a chunk of ``n`` frames."""
-        H = self._H
-        self._buf[:H] = self._buf[n:n + H]
+    def _push1(self, f: np.ndarray, p: int) -> None:
+        """:meth:`_push` of one frame ``(3 + n_bands,)`` into row ``p``, with as few numpy
+        calls as possible (the online case; the same arithmetic)."""
+        ng = self.n_groups_
+        buf = self._buf
+        row = buf[p]
+        S = row[:ng]
+        np.matmul(f[N_CUES:], self._G, out=S)
+        d = row[ng:3 * ng].reshape(2, ng)
+        np.subtract(S, buf[p - 1:p - 4:-2, :ng], out=d)  # rows p-1 and p-3
+        np.maximum(d, 0.0, out=d)
+        m = self._mean
+        x = self._x[0]
+        x[:ng] = S
+        x[ng:] = f[:N_CUES]
+        np.subtract(S, m[:ng], out=row[3 * ng:4 * ng], casting="same_kind")
+        c = x[ng:] / (m[ng:] + self._cue_floor)
+        row[4 * ng:] = np.log1p(c, out=c)
+        self.last_cues_ = c[None, :]
+        self._mean = self._ema * x + (1.0 - self._ema) * m
 
     def _check_columns(self, F: np.ndarray) -> np.ndarray:
         F = np.asarray(F, dtype=np.float32)
@@ -197,9 +255,8 @@ class BeatActivation:
         for s in range(0, len(F), _CH):
             c = F[s:s + _CH]
             self._push(c)
-            out.append(self._buf[self._H:self._H + len(c)].copy())
+            out.append(self._buf[self._p - len(c):self._p].copy())
             cues.append(self.last_cues_)
-            self._shift(len(c))
         if not out:
             return np.zeros((0, self.n_base_), np.float32)
         self.last_cues_ = np.concatenate(cues)
@@ -210,15 +267,28 @@ class BeatActivation:
         if not self.causal:
             raise ValueError("this activation looks ahead (negative lags): use predict()")
         F = self._check_columns(F)
+        n = len(F)
+        if n == 1:  # the online case
+            self._push(F)
+            return self._buf[self._one_idx + (self._p - 1)].reshape(1, -1)
+        if n <= 8:  # a few frames (an audio block's): one by one, then one gather
+            p = self._room(n)
+            cues = []
+            for j in range(n):
+                self._push1(F[j], p + j)
+                cues.append(self.last_cues_)
+            self._p = p + n
+            self.last_cues_ = np.concatenate(cues)
+            return self._buf[self._stack_idx[:n] + (p - self._H)].reshape(n, -1)
         out = []
         cues = []
         for s in range(0, len(F), _CH):
             c = F[s:s + _CH]
             n = len(c)
             self._push(c)
-            out.append(self._buf[self._stack_idx[:n]].reshape(n, -1))
+            out.append(self._buf[self._stack_idx[:n] + (self._p - n - self._H)]
+                       .reshape(n, -1))
             cues.append(self.last_cues_)
-            self._shift(n)
         if len(out) == 1:
             return out[0]
         self.last_cues_ = np.concatenate(cues)
@@ -258,7 +328,25 @@ class BeatActivation:
         self._check_fitted()
         if len(F) == 0:
             return []
-        z = self._logits(self.features(F))
+        return self._softmax_rows(self._logits(self.features(F)))
+
+    def process_rows_from(self, other: BeatActivation, n: int) -> list[tuple[float, float]]:
+        """:meth:`process_rows` of the ``n`` frames ``other`` has just streamed (its
+        :meth:`process_rows` or :meth:`features`), on ``other``'s base features: requires
+        :meth:`shares_base` and ``other.keep_history(max(lags))``; causal models only."""
+        self._check_fitted()
+        if n == 0:
+            return []
+        p = other._p
+        if n == 1:
+            X = other._buf[self._one_idx + (p - 1)].reshape(1, -1)
+        else:
+            X = other._buf[(p - n + np.arange(n))[:, None] - np.asarray(self.lags)[None, :]]
+            X = X.reshape(n, -1)
+        return self._softmax_rows(self._logits(X))
+
+    @staticmethod
+    def _softmax_rows(z: np.ndarray) -> list[tuple[float, float]]:
         exp = math.exp
         out = []
         for z0, z1, z2 in z.tolist():
@@ -293,11 +381,21 @@ class BeatActivation:
             raise RuntimeError("BeatActivation is not fitted: call fit() or load()")
 
     # ------------------------------------------------------------------ training
+    def _targets(self, n: int, fps: float, bt: np.ndarray, bib: np.ndarray) -> np.ndarray:
+        """Soft targets of frames ``0..n-1``; with ``target_delay`` ``D``, row ``t`` is the
+        target of frame ``t - D`` (the first ``D`` rows "none")."""
+        T = beat_targets(n, fps, bt, bib, self.neighbour_weight)
+        D = self.target_delay
+        if D > 0:
+            T = np.concatenate([np.tile(np.array([[1.0, 0.0, 0.0]], np.float32), (min(D, n), 1)),
+                                T[:max(n - D, 0)]])
+        return T
+
     def _dataset(self, onsets, beats, fps, rng):
         Xs, Ts, Ws = [], [], []
         for F, (bt, bib) in zip(onsets, beats, strict=True):
             X = np.concatenate(list(self._whole_inputs(F)))
-            T = beat_targets(len(F), fps, bt, bib, self.neighbour_weight)
+            T = self._targets(len(F), fps, bt, bib)
             keep = (T[:, 0] < 1.0) | (rng.random(len(F)) < self.none_keep)
             w = np.where(T[:, 0] < 1.0, 1.0, 1.0 / self.none_keep).astype(np.float32)
             Xs.append(X[keep])
@@ -379,7 +477,7 @@ class BeatActivation:
         for F, (bt, bib) in zip(onsets, beats, strict=True):
             P = self.predict(F)
             P3 = np.column_stack([1.0 - P.sum(axis=1), P])
-            T = beat_targets(len(F), self.fps_, bt, bib, self.neighbour_weight)
+            T = self._targets(len(F), self.fps_, bt, bib)
             tot += float((T * np.log(np.maximum(P3, 1e-7))).sum())
             n += len(F)
         return tot / max(n, 1)
@@ -389,7 +487,7 @@ class BeatActivation:
         return {"format": FORMAT, "version": VERSION, "lags": list(self.lags),
                 "group": self.group, "context_seconds": self.context_seconds,
                 "hidden": list(self.hidden), "n_bands": self.n_bands_, "fps": self.fps_,
-                "neighbour_weight": self.neighbour_weight}
+                "neighbour_weight": self.neighbour_weight, "target_delay": self.target_delay}
 
     def save(self, path: str | Path) -> None:
         """Write the fitted weights as ``.npz`` (arrays and a JSON header, no pickle)."""
@@ -423,14 +521,17 @@ class BeatActivation:
             meta = json.loads(str(arrays["meta"]))
             if meta.get("format") != FORMAT:
                 raise ValueError("wrong format tag")
-            if int(meta.get("version", -1)) != VERSION:
+            if int(meta.get("version", -1)) not in (1, VERSION):
                 raise ValueError(f"unsupported version {meta.get('version')}")
             obj = cls(lags=tuple(meta["lags"]), group=int(meta["group"]),
                       context_seconds=float(meta["context_seconds"]),
                       hidden=tuple(meta["hidden"]),
-                      neighbour_weight=float(meta["neighbour_weight"]))
+                      neighbour_weight=float(meta["neighbour_weight"]),
+                      target_delay=int(meta.get("target_delay", 0)))
             if not obj.lags or max(abs(v) for v in obj.lags) > 1000 or obj.group < 1:
                 raise ValueError("bad lags or group")
+            if not 0 <= obj.target_delay <= 1000:
+                raise ValueError("bad target_delay")
             obj._setup(int(meta["n_bands"]), float(meta["fps"]))
             sizes = [obj.n_inputs, *obj.hidden, 3]
             layers = []

@@ -13,7 +13,9 @@ floor so that a sudden tempo step can be followed) and, at a bar line, the meter
   weights), used as madmom's DBN does: on the first ``1/obs_lambda`` of a beat a beat state
   has likelihood ``P(beat)``, a downbeat state ``P(downbeat)``, every other state
   ``(1 - P(beat) - P(downbeat)) / (obs_lambda - 1)``; times the Gamma harmonic-change factor
-  below (``harm_gain``);
+  below (``harm_gain``); online also a delayed bar-line factor (``bar_activation``): 0.5 s
+  after each frame a second small network, having heard that 0.5 s, says whether the frame
+  was a bar line, and the states a bar line passed 0.5 s ago are weighted by it;
 * with ``activation=None``, the hand-made onset cues of
   :class:`~livedance.audio.onset.OnsetFeatures`: on the first ``1/obs_lambda`` of a beat the
   broadband and the low-band flux are expected high, on a downbeat the low-band flux (kick,
@@ -308,24 +310,39 @@ class _BarPointer:
     first ``interval / obs_lambda`` frames rounded up past a quarter frame (at least
     ``beat_frames``); online, a beat is only emitted if the activation reached
     ``beat_evidence`` since the previous one (no beats extrapolated into silence after the
-    music).  ``offset`` (s, added to beat times), ``transition_lambda`` and ``harm_gain``
-    default per front end: 0.0 s, 45 and 2 (online) or 1 (offline) learned; 0.02 s, 30 and 2
-    with the cues (measured with bench/beats.py, cross-validated).
+    music).  ``bar_activation`` (``"auto"``: the shipped one online, none offline; or a
+    causal :class:`~livedance.audio.activation.BeatActivation` with a ``target_delay`` ``D``,
+    or its path, or ``None``) is the delayed bar-line evidence: at frame ``t`` it judges
+    frame ``t - D`` having heard ``D`` frames past it, and the states a bar line passed ``D``
+    frames ago are weighted by ``(q / pi) ** bar_gain``, ``q`` its downbeat share of the beat
+    mass and ``pi`` the prior share (``bar_prior``, default ``1 / meter``).
+    ``offset`` (s, added to beat times), ``transition_lambda``, ``tempo_floor``,
+    ``tempo_prior`` (strength of a log-normal preference for tempi near 120 BPM at every
+    beat), ``harm_gain``, ``down_act_gain`` default per tracker and front end (``_LEARNED``,
+    ``_CUES``; measured with bench/beats.py, the learned ones cross-validated by piece).
     """
 
-    _learned_harm_gain = 2.0
+    # defaults with the learned activation, per tracker (measured with bench/beats.py on
+    # GTZAN and ChoreoNet, cross-validated by piece); the hand-made cues: _CUES
+    _LEARNED = {"transition_lambda": 70.0, "tempo_floor": 1e-5, "harm_gain": 2.0,
+                "tempo_prior": 0.0, "down_act_gain": 0.5, "offset": 0.0,
+                "bar_activation": "default"}
+    _CUES = {"transition_lambda": 30.0, "tempo_floor": 1e-3, "harm_gain": 2.0,
+             "tempo_prior": 0.0, "down_act_gain": 1.0, "offset": 0.02, "bar_activation": None}
 
     def __init__(self, sr: int = ANALYSIS_SR, fps: float = 50.0, min_bpm: float = 55.0,
                  max_bpm: float = 215.0, n_tempi: int | None = 48, meters: tuple[int, ...] = (3, 4),
-                 transition_lambda: float | None = None, tempo_floor: float = 1e-3,
+                 transition_lambda: float | None = None, tempo_floor: float | None = None,
                  meter_change: float = 1e-6, obs_lambda: float = 16.0, beat_gain: float = 1.0,
                  down_gain: float = 0.5, harm_gain: float | None = None, harm_window: int = 20,
-                 norm_seconds: float = 3.0, tempo_prior: float = 0.0,
+                 norm_seconds: float = 3.0, tempo_prior: float | None = None,
                  activity_threshold: float = 0.5, offset: float | None = None,
                  low_gain: float = 1.0,
                  activation: BeatActivation | str | Path | None = "default",
-                 act_gain: float = 1.0, down_act_gain: float = 1.0,
-                 beat_frames: int | None = None, beat_evidence: float = 0.1):
+                 act_gain: float = 1.0, down_act_gain: float | None = None,
+                 beat_frames: int | None = None, beat_evidence: float = 0.1,
+                 bar_activation: BeatActivation | str | Path | None = "auto",
+                 bar_gain: float = 2.0, bar_prior: float | None = None):
         self.sr = sr
         self.fps = fps
         self.min_bpm = min_bpm
@@ -355,6 +372,25 @@ class _BarPointer:
         else:
             self.act_ = BeatActivation.load(self._default_weights() if activation == "default"
                                             else activation)
+        self.bar_activation = bar_activation
+        dflt = self._LEARNED if self.act_ is not None else self._CUES
+
+        def pick(name, value):
+            return dflt[name] if value is None else value
+
+        if bar_activation == "auto":
+            bar_activation = dflt["bar_activation"]
+        self.tempo_floor_ = float(pick("tempo_floor", tempo_floor))
+        self.down_act_gain_ = float(pick("down_act_gain", down_act_gain))
+        self.bar_gain = bar_gain
+        self.bar_prior = bar_prior
+        if bar_activation is None or self.act_ is None:
+            self.bact_ = None
+        elif isinstance(bar_activation, BeatActivation):
+            self.bact_ = bar_activation
+        else:
+            self.bact_ = BeatActivation.load(default_weights_path(bar=True)
+                                             if bar_activation == "default" else bar_activation)
         self.onset = OnsetFeatures(sr, fps=fps, harm_window=harm_window,
                                    bands=self.act_ is not None)
         self.fps_ = self.onset.fps
@@ -364,28 +400,41 @@ class _BarPointer:
                              f"{self.act_.fps_:g} fps, the front end gives "
                              f"{self.onset.n_bands} at {self.fps_:g}")
         self.space_ = BarStateSpace(self.fps_, min_bpm, max_bpm, n_tempi, self.meters)
+        if self.bact_ is not None:
+            D = self.bact_.target_delay
+            if not self.bact_.causal or not 0 < D < min(self.meters) * self.space_.intervals[0]:
+                raise ValueError("the bar activation must be causal with 0 < target_delay < "
+                                 "the shortest bar")
+            if self.bact_.n_bands_ != self.act_.n_bands_:
+                raise ValueError("the bar activation expects other onset frames")
+            # the same base features as the beat activation: computed once, by it
+            self._bar_shared = self.bact_.shares_base(self.act_)
+            if self._bar_shared:
+                self.act_.keep_history(max(self.bact_.lags))
+            # per meter: the states a bar line passed exactly ``target_delay`` frames ago,
+            # and the prior share of downbeats among beats (1 / meter)
+            sp = self.space_
+            bar = sp.since_bar == D
+            self.bar_idx_ = [np.nonzero(bar & (sp.meter == m))[0] for m in self.meters]
+            self.bar_pi_ = [1.0 / m if bar_prior is None else float(bar_prior)
+                            for m in self.meters]
         self.beat_frames = beat_frames
         self.beat_evidence = beat_evidence
         self.beat_frames_ = 1 if beat_frames is None else int(beat_frames)
-        if harm_gain is None:  # measured per front end and tracker (see _BarPointer)
-            harm_gain = self._learned_harm_gain if self.act_ is not None else 2.0
+        harm_gain = pick("harm_gain", harm_gain)
         self.harm_gain_ = float(harm_gain)
         self.obs_ = ObservationModel(self.space_, self.fps_, obs_lambda, beat_gain, down_gain,
                                      harm_gain, low_gain, harm_window - 1, norm_seconds,
                                      min_width=self.beat_frames_,
                                      round_up=self.act_ is not None)
-        # defaults measured per front end (bench/beats.py, GTZAN and ChoreoNet, cross-validated
-        # for the learned one): the learned activation's beats come ~20 ms later than the
-        # cues' and it affords steadier tempo
-        learned = self.act_ is not None
-        self.transition_lambda_ = (45.0 if learned else 30.0) if transition_lambda is None \
-            else float(transition_lambda)
-        self.offset_ = (0.0 if learned else 0.02) if offset is None else float(offset)
-        T = tempo_transition(self.space_.intervals, self.transition_lambda_, tempo_floor)
-        if tempo_prior > 0:
+        self.transition_lambda_ = float(pick("transition_lambda", transition_lambda))
+        self.offset_ = float(pick("offset", offset))
+        T = tempo_transition(self.space_.intervals, self.transition_lambda_, self.tempo_floor_)
+        self.tempo_prior_ = float(pick("tempo_prior", tempo_prior))
+        if self.tempo_prior_ > 0:
             # log-normal preference for tempi near 120 BPM, applied at every beat
             bpm = self.space_.bpm(np.arange(len(self.space_.intervals)))
-            w = np.exp(-0.5 * tempo_prior * np.log2(bpm / 120.0) ** 2)
+            w = np.exp(-0.5 * self.tempo_prior_ * np.log2(bpm / 120.0) ** 2)
             T = T * w[None, :]
         self.T_ = T
         sp = self.space_
@@ -400,9 +449,15 @@ class _BarPointer:
         phi = 2 * np.pi * sp.pos / sp.interval_of_state
         self._cphi, self._sphi = np.cos(phi), np.sin(phi)
         self._sincos = np.stack([self._sphi, self._cphi])  # (2, n_states)
+        # every (meter, beat) block of states has the same (tempo, position) layout, so the
+        # phase sums are one small product of the (blocks, L) posterior with (2, L) sin/cos
+        self.n_blocks_ = nb = sum(self.meters)
+        self._block = sp.n_states // nb
+        assert self._block * nb == sp.n_states
+        self._sincos_block = np.ascontiguousarray(  # rows sin, cos, 1 (the mass)
+            np.vstack([self._sincos[:, :self._block], np.ones(self._block)]))
         self._early = np.nonzero(sp.pos < sp.interval_of_state / 2)[0]
-        self._state_tab = [tuple(int(v) for v in row) for row in zip(
-            sp.meter, sp.beat, sp.tempo, sp.pos, sp.interval_of_state, strict=True)]
+        self._interval_list = sp.interval_of_state.tolist()  # per state, as Python ints
 
     @staticmethod
     def _default_weights() -> Path:
@@ -433,7 +488,7 @@ class _BarPointer:
         out = np.empty((len(F), 4))
         out[:, 0] = 1.0
         r = np.log(P / pbd[:, None])  # which kind of beat
-        r *= self.down_act_gain
+        r *= self.down_act_gain_
         r += (self.act_gain * np.log(pbd / pn))[:, None]  # a beat or not
         np.exp(np.minimum(r, 50.0), out=out[:, 1:3])
         if self.harm_gain_ > 0:
@@ -461,10 +516,18 @@ class _BarPointer:
         """:meth:`_likelihoods` of the learned activation computed row by row on Python floats
         (the online path: the same arithmetic whatever the block size, and cheaper than
         numpy on the one or two frames a block brings)."""
+        if len(F) > 4096 and self.bact_ is not None and self._bar_shared:
+            # the shared base features are kept for one chunk of frames at a time
+            rows, sums = [], []
+            for s in range(0, len(F), 4096):
+                rows += self._likelihood_rows(F[s:s + 4096])
+                sums += self._act_sum
+            self._act_sum = sums
+            return rows
         act = self.act_
         P = act.process_rows(F)
         harm = act.last_cues_[:, 2].tolist()
-        g, dg, hg = self.act_gain, self.down_act_gain, self.harm_gain_
+        g, dg, hg = self.act_gain, self.down_act_gain_, self.harm_gain_
         inv = 1.0 / (self.obs_lambda - 1.0)
         dk, th1, th0, hc = self._harm_const
         log, exp = math.log, math.exp
@@ -484,13 +547,35 @@ class _BarPointer:
                 lh = 1.0
             rows.append([1.0, lb, ld, lh])
         self._act_sum = [pb + pd for pb, pd in P]
+        if self.bact_ is not None:
+            # the delayed bar-line evidence: did a bar start target_delay frames ago?
+            # (q: its downbeat share of the beat mass, pulled to the prior when no beat)
+            bg = self.bar_gain
+            Q = (self.bact_.process_rows_from(act, len(F)) if self._bar_shared
+                 else self.bact_.process_rows(F))
+            for row, (qb, qd) in zip(rows, Q, strict=True):
+                for pi in self.bar_pi_:
+                    q = (qd + 0.05 * pi) / (qb + qd + 0.05)
+                    row.append(exp(min(max(bg * log(q / pi), -50.0), 50.0)))
         return rows
+
+    def _bar_factors(self, F: np.ndarray) -> np.ndarray:
+        """Whole-signal factors ``(n, n_meters)`` of the states a bar line passed
+        ``target_delay`` frames ago (the arithmetic of :meth:`_likelihood_rows`)."""
+        Q = self.bact_.predict(F).astype(np.float64)
+        out = np.empty((len(Q), len(self.bar_idx_)))
+        for j, pi in enumerate(self.bar_pi_):
+            q = (Q[:, 1] + 0.05 * pi) / (Q[:, 0] + Q[:, 1] + 0.05)
+            out[:, j] = np.exp(np.clip(self.bar_gain * np.log(q / pi), -50.0, 50.0))
+        return out
 
     def _reset_observations(self) -> None:
         self.onset.reset()
         self.obs_.reset()
         if self.act_ is not None:
             self.act_.reset()
+        if self.bact_ is not None:
+            self.bact_.reset()
 
     def _build_transitions(self) -> None:
         """Stack the first/last states of every beat of every meter, ``(n_beats_total, K)``,
@@ -573,7 +658,6 @@ class OnlineBeatTracker(_BarPointer):
         self._reset_observations()
         self._a = self.init_.copy()
         self._spare = np.empty_like(self._a)  # the next posterior is written here
-        self._tmp = np.empty_like(self._sincos)
         self._frame = 0
         self._beats: list[float] = []
         self._bib: list[int] = []
@@ -589,7 +673,11 @@ class OnlineBeatTracker(_BarPointer):
 
     def process_online(self, block: np.ndarray, last: bool = False) -> list[BeatEvent]:
         """Feed a block of samples (mono, at ``sr``); return the beats found in it."""
-        F = self.onset.process_online(block, last=last)
+        return self.process_frames(self.onset.process_online(block, last=last))
+
+    def process_frames(self, F: np.ndarray) -> list[BeatEvent]:
+        """Feed the next onset frames ``(k, n_features)`` of :attr:`onset` (what
+        :meth:`process_online` does after the front end); return the beats found."""
         events: list[BeatEvent] = []
         if len(F) == 0:
             return events
@@ -604,34 +692,42 @@ class OnlineBeatTracker(_BarPointer):
         self._onsets.append(F)
         flux = F[:, 0].tolist()
         a = 1.0 / self.fps_
-        obs, sincos, tmp = self.obs_, self._sincos, self._tmp
+        obs, sincos = self.obs_, self._sincos_block
+        nb, L = self.n_blocks_, self._block
         beat_idx, down_idx, harm_idx = obs.beat_idx, obs.down_idx, obs.harm_idx
+        bar_idx = self.bar_idx_ if self.bact_ is not None else None
         conf_len = 2.0 * self.fps_
         two_pi = 2 * np.pi
         for i in range(len(F)):
             self._activity += a * (flux[i] - self._activity)
             new = self._forward_step(self._a, out=self._spare)
             # beat phase: circular mean of position / interval over the predicted posterior
-            # (before this frame's evidence: a steadier cue than after it); elementwise
-            # products, not BLAS dot, so no thread start-up per frame
-            np.multiply(new, sincos, out=tmp)
-            sy, cx = tmp.sum(axis=1).tolist()  # each row summed as a 1-D array would be
+            # (before this frame's evidence: a steadier cue than after it), and its mass: a
+            # (3, L) x (L, blocks) product, far below BLAS's threading threshold.  The
+            # posterior is kept unnormalised (the transitions keep its mass, so this mass is
+            # the last frame's normaliser) and rescaled only when it drifts far from 1.
+            sy, cx, mass = (sincos @ new.reshape(nb, L).T).sum(axis=1).tolist()
+            if not (1e-100 < mass < 1e100):
+                if not math.isfinite(mass) or mass <= 0:
+                    new[:] = self.init_
+                    sy, cx, mass = (sincos @ new.reshape(nb, L).T).sum(axis=1).tolist()
+                else:
+                    new *= 1.0 / mass
+                    sy, cx, mass = sy / mass, cx / mass, 1.0
             # the observation (ObservationModel.apply): non-beat states have likelihood 1
             lki = lk[i]
             new[beat_idx] *= lki[1]
             new[down_idx] *= lki[2]
             new[harm_idx] *= lki[3]
-            s = new.sum()
-            if not math.isfinite(s) or s <= 0:
-                new[:] = self.init_
-                s = 1.0
-            new /= s
+            if bar_idx is not None:
+                for j, idx in enumerate(bar_idx, 4):
+                    new[idx] *= lki[j]
             self._spare, self._a = self._a, new
             f = self._frame
             active = self._activity > self.activity_threshold
             # confidence: concentration of the beat phase (resultant length), over ~2 s
-            self._conf += (float(np.hypot(sy, cx)) - self._conf) / conf_len
-            psi = float(np.arctan2(sy, cx))
+            self._conf += (math.hypot(sy, cx) / mass - self._conf) / conf_len
+            psi = math.atan2(sy, cx)
             psi = psi / two_pi % 1.0
             wrapped = psi < self._prev_pos - 0.5
             self._prev_pos = psi
@@ -639,7 +735,7 @@ class OnlineBeatTracker(_BarPointer):
                 # the strongest activation since the last beat (not its own peak's tail)
                 self._evidence = max(self._evidence, acts[i])
             if active and wrapped and (not learned or self._evidence >= ev_min):
-                n = self._state_tab[int(np.argmax(new))][4]  # tempo of the most probable state
+                n = self._interval_list[int(np.argmax(new))]  # tempo of the most probable state
                 if f - self._last_beat_frame >= 0.6 * n:
                     self._evidence = 0.0
                     # label the beat by the most probable (meter, beat in bar) of the states
@@ -712,7 +808,10 @@ class OfflineBeatTracker(_BarPointer):
     :class:`~livedance.audio.activation.BeatActivation` (or its path) to decode exactly the
     online tracker's evidence."""
 
-    _learned_harm_gain = 1.0  # offline the bar-line chroma cue costs downbeats at 2
+    # offline the bar-line chroma cue costs downbeats at 2 (at 0 a 180 BPM tune decodes at a
+    # third of its tempo), and the look-ahead activation needs no delayed bar-line model
+    _LEARNED = {"transition_lambda": 45.0, "tempo_floor": 1e-3, "harm_gain": 1.0,
+                "tempo_prior": 2.0, "down_act_gain": 1.0, "offset": 0.0, "bar_activation": None}
 
     @staticmethod
     def _default_weights() -> Path:
@@ -721,10 +820,16 @@ class OfflineBeatTracker(_BarPointer):
     def process(self, y: np.ndarray) -> BeatResult:
         """Track a whole signal ``(n,)`` at ``sr``; returns a :class:`BeatResult`."""
         self._reset_observations()
-        F = self.onset.process(y)
+        return self.process_frames(self.onset.process(y))
+
+    def process_frames(self, F: np.ndarray) -> BeatResult:
+        """Decode whole-signal onset frames ``(n, n_features)`` of :attr:`onset` (what
+        :meth:`process` does after the front end)."""
+        self._reset_observations()
         if len(F) == 0:
             return _result(np.zeros(0), np.zeros(0, int), F[:, :3], self.fps_)
         lk = self._likelihoods(F, whole=True)
+        bar = self._bar_factors(F) if self.bact_ is not None else None
         F = F[:, :3]
         sp = self.space_
         n = len(F)
@@ -735,6 +840,9 @@ class OfflineBeatTracker(_BarPointer):
             if i > 0:
                 d, back[i - 1] = self._viterbi_step(d)
             self.obs_.apply(d, lk[i])
+            if bar is not None:
+                for j, idx in enumerate(self.bar_idx_):
+                    d[idx] *= bar[i, j]
             mx = d.max()
             if mx > 0 and np.isfinite(mx):
                 d = d / mx
