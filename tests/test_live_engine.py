@@ -285,13 +285,13 @@ def test_real_music_a_cut_from_cha_cha_to_rumba_changes_the_dance(model, shared_
 
     choreonet_dir = shared_data / "choreonet"
     a, _ = load_audio(choreonet_dir / "music" / "C" / "1.mp3", sr=SR, duration=40)
-    b, _ = load_audio(choreonet_dir / "music" / "R" / "1.mp3", sr=SR, offset=10, duration=60)
+    b, _ = load_audio(choreonet_dir / "music" / "R" / "1.mp3", sr=SR, offset=10, duration=80)
     eng = LiveEngine(model, fps=20)
     frames = eng.process(np.concatenate([a, b]))
     assert len(eng.sections) == 1  # no pause
     assert [st for _, st in eng.state.switches] == ["C", "R"]
-    assert 40.0 < eng.state.switches[1][0] < 90.0
-    late = [f for f in frames if f.time > 95.0]
+    assert 40.0 < eng.state.switches[1][0] < 100.0  # style windows end at 8 + 16 k s
+    late = [f for f in frames if f.time > 112.0]
     assert late and all(f.style == "R" and f.figure.startswith("R-") for f in late)
     early = [f for f in frames if 15.0 < f.time < 40.0]
     assert early and all(f.figure.startswith("C-") for f in early)
