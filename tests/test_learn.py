@@ -323,3 +323,20 @@ def test_style_confidence_is_low_for_unfamiliar_sound(trained, tmp_path):
     back = load_model(tmp_path / "m.ldm")
     assert back.style.floor_ == pytest.approx(model.style.floor_)
     assert back.style.predict(odd)[1] == pytest.approx(conf)
+
+
+def test_rhythm_weight_can_be_set_per_call(trained):
+    """``predict(…, rhythm_weight=w)`` adds ``w`` × the tempo-and-meter scores to the MFCC
+    scores (0: MFCC only), whatever the weight fitted."""
+    model, test = trained
+    s = test[0]
+    p = s.perf
+    clf = model.style
+    _, _, mfcc_only = clf.predict(s.mfcc)
+    rh = clf.rhythm_scores(p.beats, p.beat_in_bar)
+    assert np.any(rh != 0)
+    for w in (0.0, 1.0, 2.5):
+        _, _, tot = clf.predict(s.mfcc, p.beats, p.beat_in_bar, rhythm_weight=w)
+        np.testing.assert_allclose(tot, mfcc_only + w * rh, atol=1e-9)
+    assert model.classify(s.mfcc, p.beats, p.beat_in_bar, 2.5)[0] == \
+        clf.styles_[int(np.argmax(mfcc_only + 2.5 * rh))]

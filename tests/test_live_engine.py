@@ -214,7 +214,8 @@ class _ScriptedStyles:
     def __getattr__(self, name):
         return getattr(self._m, name)
 
-    def classify(self, mfcc, beats=None, beat_in_bar=None):
+    def classify(self, mfcc, beats=None, beat_in_bar=None, rhythm_weight=None):
+        assert rhythm_weight == 2.0  # the engine weighs the rhythm term of short windows more
         st = self.script[min(self.calls, len(self.script) - 1)]
         self.calls += 1
         return st

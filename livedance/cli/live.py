@@ -51,11 +51,11 @@ def register(sub):
                    help="seconds of silence that end a piece: the dancer steps to rest, and "
                         "the next music is classified and counted afresh (2)")
     p.add_argument("--style-seconds", type=float, default=8.0,
-                   help="seconds of each piece heard before its style is decided (8; 16 is "
-                        "right more often, see docs/live.md)")
+                   help="seconds of each piece heard before its style is decided (8; longer "
+                        "is right more often, see docs/live.md)")
     p.add_argument("--recheck", type=float, default=16.0,
-                   help="re-classify the style every this many seconds; two confident votes "
-                        "for another style change the dance (16; 0 = never)")
+                   help="re-classify the style every this many seconds; two confident "
+                        "(>= 0.8) votes for another style change the dance (16; 0 = never)")
     p.set_defaults(func=run)
     return p
 

@@ -170,18 +170,21 @@ class StyleClassifier:
         return float(np.mean(self._familiar_loglik(self._segment_stats(mfcc)) >= self.floor_))
 
     def predict(self, mfcc: np.ndarray, beats: np.ndarray | None = None,
-                beat_in_bar: np.ndarray | None = None) -> tuple[str, float, np.ndarray]:
+                beat_in_bar: np.ndarray | None = None, rhythm_weight: float | None = None
+                ) -> tuple[str, float, np.ndarray]:
         """Style of a window ``(n, 39)``: ``(style, confidence in [0, 1], scores)``.
 
-        ``beats``/``beat_in_bar`` of the window add the rhythm term (``rhythm_weight``).  The
+        ``beats``/``beat_in_bar`` of the window add the rhythm term (``rhythm_weight``, or the
+        fitted one; short windows gain from a larger one: ``livedance.live.engine``).  The
         confidence is the share of segments voting for the winner, times the share that sound
         like training music (:meth:`familiarity`).
         """
         sc = self.segment_scores(mfcc)
         sc = np.where(np.isfinite(sc), sc, -1e12) / self.seg_frames  # nats per frame
         rhythm = np.zeros(len(self.styles_))
-        if beats is not None and beat_in_bar is not None and self.rhythm_weight > 0:
-            rhythm = self.rhythm_weight * self.rhythm_scores(beats, beat_in_bar)
+        rw = self.rhythm_weight if rhythm_weight is None else float(rhythm_weight)
+        if beats is not None and beat_in_bar is not None and rw > 0:
+            rhythm = rw * self.rhythm_scores(beats, beat_in_bar)
         total = sc.mean(axis=0) + rhythm
         best = int(np.argmax(total))
         votes = np.argmax(sc + rhythm[None, :], axis=1)

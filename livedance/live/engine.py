@@ -149,6 +149,10 @@ class LiveEngine:
         is at least this; that many votes in a row change the dance.
     silence_db: hops quieter than this RMS level (dB re full scale) are silence.
     gap_seconds: silence that long ends a section (>= 1 s).
+    rhythm_weight: weight of the classifier's tempo-and-meter term in the style windows (2:
+        an 8-s window's MFCCs say less than a whole piece's; ``bench/live_styles.py``).
+    settle_seconds: the tracker's beats of a section's first seconds (it is still locking on)
+        do not enter the rhythm term.
 
     ``process_online(block)`` → new :class:`LiveFrame` s (output times up to the analysed time
     minus ``read_ahead``); ``finish()`` → the remaining frames; ``process(y)`` whole signal;
@@ -174,8 +178,9 @@ class LiveEngine:
                  scenario: str = "best", seed: int = 0, read_ahead: float = 0.0,
                  method: str = "mlpg", variation: float = 0.5, style_seconds: float = 8.0,
                  lead: int = 3, ease: float = 0.25, threaded: bool = False,
-                 recheck_seconds: float = 16.0, switch_confidence: float = 0.6,
-                 switch_windows: int = 2, silence_db: float = -50.0, gap_seconds: float = 2.0):
+                 recheck_seconds: float = 16.0, switch_confidence: float = 0.8,
+                 switch_windows: int = 2, silence_db: float = -50.0, gap_seconds: float = 2.0,
+                 rhythm_weight: float = 2.0, settle_seconds: float = 5.0):
         from livedance.motion.synthesize import MotionGenerator
 
         if model.dance is None:
@@ -198,6 +203,7 @@ class LiveEngine:
         self.recheck_seconds = float(recheck_seconds)
         self.switch_confidence, self.switch_windows = float(switch_confidence), int(switch_windows)
         self.silence_db, self.gap_seconds = float(silence_db), float(gap_seconds)
+        self.rhythm_weight, self.settle_seconds = float(rhythm_weight), float(settle_seconds)
         self._pool = None
         self.skeleton = model.skeleton()
         self.generator = MotionGenerator(self.skeleton, model.motions(), fps=fps, method=method,
@@ -463,10 +469,10 @@ class LiveEngine:
         if len(M) < 0.9 * self.style_seconds * fr:
             return
         b = self.beats
-        m = (b >= w - self.style_seconds) & (b <= w)
+        m = (b >= max(w - self.style_seconds, s.start + self.settle_seconds)) & (b <= w)
         bb, bib = b[m], np.asarray(self.beat_in_bar[: len(b)])[m]
         st, conf = self.model.classify(M, bb if len(bb) >= 4 else None,
-                                       bib if len(bb) >= 4 else None)
+                                       bib if len(bb) >= 4 else None, self.rhythm_weight)
         self.state.style, self.state.style_confidence = st, conf
         if not s.style:
             s.style, s.confidence = st, conf
