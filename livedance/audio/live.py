@@ -148,7 +148,6 @@ class ReplayAsLive:
             raise LivedanceError("the pause between songs must be >= 0 s")
         for p in self.paths:
             audio_info(p)  # validate now: a clear error before anything starts
-        self.path = self.paths[0]
         self.sr, self.block_size = int(sr), int(block_size)
         self.realtime, self.allow_truncated, self.pause = realtime, allow_truncated, float(pause)
         self.dropped = 0

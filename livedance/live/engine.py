@@ -48,6 +48,21 @@ SR = 22050  #: the engine's sample rate (the models' features are computed at it
 _ROOT_XZ, _YAW = [0, 2], 3
 
 
+def _index_lines(times: np.ndarray, win: np.ndarray, mask: np.ndarray
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Least-squares lines of beat index against time, one per row of ``win (k, W)`` (beat
+    indices into ``times``; only those where ``mask``): ``(intercept, slope in beats per s,
+    ok)`` per row; a row without two distinct times gets slope 0 and ``ok`` False."""
+    w = mask.astype(float)
+    tb = times[np.clip(win, 0, len(times) - 1)] * w
+    ib = win * w
+    m, st, si = w.sum(1), tb.sum(1), ib.sum(1)
+    var = m * (tb * tb).sum(1) - st * st
+    ok = var > 1e-12
+    slope = np.where(ok, (m * (tb * ib).sum(1) - st * si) / np.where(ok, var, 1.0), 0.0)
+    return (si - slope * st) / np.maximum(m, 1.0), slope, ok
+
+
 @dataclass
 class LiveFrame:
     """One output pose: ``time`` (s, stream time), ``angles (n_dof,)``, the dance-clock
@@ -228,8 +243,8 @@ class LiveEngine:
         self.beat_in_bar: list[int] = []
         self.bpm: list[float] = []
         self.meters: list[int] = []
-        self._mf = np.zeros((0, 39))  # MFCC frames kept for the style windows
-        self._mf0 = 0  # global index of self._mf[0]
+        self._mf: list[np.ndarray] = []  # MFCC chunks kept for the style windows
+        self._mf0 = 0  # global frame index of the first kept chunk's first frame
         self._cscc_rest = np.zeros((0, 36))  # CSCC frames not yet pooled
         self._Xbuf = np.zeros((1024, 36))  # standardised measure features, grown by doubling
         self._n_X = 0
@@ -241,7 +256,6 @@ class LiveEngine:
         self._quiet = 0  # quiet hops in a row
         self._music = False
         self.sections: list[Section] = []
-        self._gaps: list[int] = []  # sections whose end is yet to be handled
         self._sec = 0  # the section the decisions are at
         self.state = LiveState()
         self.dances: list[Dance] = []
@@ -343,7 +357,7 @@ class LiveEngine:
         if self.fixed_style is None:  # MFCCs serve only the style windows
             m = self.mfcc_ext.process_online(block)
             if len(m):
-                self._mf = np.concatenate([self._mf, m]) if len(self._mf) else m
+                self._mf.append(m)
         self._add_cscc(self.cscc_ext.process_online(block))
         return self._advance(final=False)
 
@@ -389,7 +403,6 @@ class LiveEngine:
                 self._music = False
                 s = self.sections[-1]
                 s.quiet_from, s.end = (n0 + i + 1 - need) * H / SR, (n0 + i + 1) * H / SR
-                self._gaps.append(len(self.sections) - 1)
 
     def _add_cscc(self, frames: np.ndarray) -> None:
         """Pool CSCC frames to the model rate and standardise them causally."""
@@ -454,9 +467,9 @@ class LiveEngine:
             if w is not None:
                 keep = min(keep, w - self.style_seconds)
         drop = int(keep * self.mfcc_ext.fps) - self._mf0
-        if drop > 0 and not final:
-            self._mf = self._mf[drop:]
-            self._mf0 += drop
+        while not final and self._mf and len(self._mf[0]) <= drop:  # whole chunks only
+            drop -= len(self._mf[0])
+            self._mf0 += len(self._mf.pop(0))
 
     def _style_window(self, s: Section, w: float, t: float) -> None:
         """Classify ``[w - style_seconds, w]``; the first window sets the section's style,
@@ -465,7 +478,7 @@ class LiveEngine:
         a = int(round((w - self.style_seconds) * fr)) - self._mf0
         e = int(round(w * fr)) - self._mf0
         s.checks += 1
-        M = self._mf[max(a, 0): e]
+        M = np.concatenate(self._mf)[max(a, 0): e] if self._mf else np.zeros((0, 39))
         if len(M) < 0.9 * self.style_seconds * fr:
             return
         b = self.beats
@@ -647,15 +660,8 @@ class LiveEngine:
                 np.zeros(1, dtype=int)
             floor = first[sec] if len(starts) else np.zeros(n - have, dtype=int)
             win = jj[:, None] + np.arange(1 - W, 1)[None, :]  # (k, W) beat indices
-            w = (win >= floor[:, None]).astype(float)
-            tb = self._beat_buf[np.maximum(win, 0)] * w
-            ib = win * w
-            m, st, si = w.sum(1), tb.sum(1), ib.sum(1)
-            stt, sti = (tb * tb).sum(1), (tb * ib).sum(1)
-            var = m * stt - st * st
-            slope = np.where(var > 1e-12, (m * sti - st * si) / np.where(var > 1e-12, var, 1.0),
-                             0.0)
-            self._inter = np.concatenate([self._inter, (si - slope * st) / np.maximum(m, 1.0)])
+            inter, slope, _ = _index_lines(self._beat_buf, win, win >= floor[:, None])
+            self._inter = np.concatenate([self._inter, inter])
             self._slope = np.concatenate([self._slope, slope])
             self._beat_sec = np.concatenate([self._beat_sec, sec])
             self._beat_floor = np.concatenate([self._beat_floor, floor])
@@ -688,17 +694,12 @@ class LiveEngine:
         inside = (i >= floor) & (i + 1 <= k - 1)
         if inside.any():
             win = i[inside, None] + np.arange(-1, 3)[None, :]
-            w = ((win >= floor[inside, None]) & (win <= (k[inside] - 1)[:, None])).astype(float)
-            tb = b[np.clip(win, 0, n - 1)] * w
-            ib = win * w
-            m, st, si = w.sum(1), tb.sum(1), ib.sum(1)
-            var = m * (tb * tb).sum(1) - st * st
-            sl = (m * (tb * ib).sum(1) - st * si) / np.where(var > 1e-12, var, 1.0)
-            good = var > 1e-12
+            li, ls, good = _index_lines(b, win, (win >= floor[inside, None])
+                                        & (win <= (k[inside] - 1)[:, None]))
             ii = np.flatnonzero(inside)[good]
             rate = rate.copy()
-            pos[ii] = (si[good] - sl[good] * st[good]) / m[good] + sl[good] * t[ii]
-            rate[ii] = sl[good]
+            pos[ii] = li[good] + ls[good] * t[ii]
+            rate[ii] = ls[good]
         ok = (k >= 1) & (j - floor >= 1) & (rate > 0)
         sec = np.where(k >= 1, self._beat_sec[j], -1)
         return np.where(ok, pos, np.nan), np.where(ok, 60.0 * rate, np.nan), sec
