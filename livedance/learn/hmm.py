@@ -140,15 +140,35 @@ class LeftToRightHMM:
         return [np.concatenate(p) for p in parts], mean_len
 
     def _init_params(self, sequences: list[np.ndarray]) -> None:
-        rng = np.random.default_rng(self.random_state)
-        d = sequences[0].shape[1]
-        n, m = self.n_states, self.n_mix
         parts, mean_len = self._segments(sequences)
         stay = float(np.clip(1.0 - 1.0 / max(mean_len, 1.0), 0.05, 0.99))
+        self._params_from_parts(parts, stay, np.concatenate(sequences).var(axis=0))
+
+    @classmethod
+    def from_alignment(cls, parts: list[np.ndarray], n_visits: int, **hyper) -> LeftToRightHMM:
+        """Segmental (Viterbi) re-estimation: the model whose state ``i`` emits the frames
+        ``parts[i] (n_i, d)`` aligned to it, ``n_visits`` sequences having passed through every
+        state (no skips), so ``a_ii = 1 - n_visits / n_i``.  ``hyper``: as ``__init__``."""
+        model = cls(n_states=len(parts), **hyper)
+        if model.skip:
+            raise ValueError("from_alignment needs a model without skips")
+        n = np.array([len(p) for p in parts], dtype=float)
+        stay = np.clip(1.0 - n_visits / np.maximum(n, 1.0), 0.01, 0.99)
+        model.n_features_ = parts[0].shape[1]
+        model._params_from_parts(parts, stay, np.concatenate(parts).var(axis=0))
+        model._prepare()
+        return model
+
+    def _params_from_parts(self, parts: list[np.ndarray], stay, gvar: np.ndarray) -> None:
+        """Parameters from the frames of each state (means, covariances, k-means mixture
+        components) with self-loop probabilities ``stay`` (scalar or per state)."""
+        rng = np.random.default_rng(self.random_state)
+        d = parts[0].shape[1]
+        n, m = self.n_states, self.n_mix
         self.startprob_ = np.zeros(n)
         self.startprob_[0] = 1.0
         self.transmat_ = left_to_right_transmat(n, stay, self.skip)
-        gvar = np.concatenate(sequences).var(axis=0) + self.min_covar
+        gvar = gvar + self.min_covar
         self.weights_ = np.full((n, m), 1.0 / m)
         self.means_ = np.zeros((n, m, d))
         if self.full:
