@@ -30,6 +30,7 @@ COMMAND_MODULES = [
     "live",
     "train",
     "evaluate",
+    "discover",
 ]
 
 

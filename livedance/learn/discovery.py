@@ -137,8 +137,9 @@ class ParallelHMM:
             self.components_ = np.eye(d)
             return
         Z = (allX - self.mean_) / self.scale_
-        _, s, vt = np.linalg.svd(Z, full_matrices=False)
-        self.components_ = vt[:k] / np.maximum(s[:k, None] / np.sqrt(len(Z)), 1e-8)
+        w, V = np.linalg.eigh(Z.T @ Z / len(Z))  # ascending eigenvalues
+        top = np.argsort(w)[::-1][:k]
+        self.components_ = V[:, top].T / np.sqrt(np.maximum(w[top], 1e-12))[:, None]
 
     def transform(self, X: np.ndarray) -> np.ndarray:
         """Frames ``(T, d)`` → the modelled space ``(T, k)``."""
@@ -511,3 +512,427 @@ class OnlineSegmenter:
                            _segments(labels, np.asarray(self._entered, dtype=bool)), score)
         self._agreed(final=True)
         return seg
+
+
+# --------------------------------------------------------------------------------------------
+# choosing M (Fig. 4.1)
+# --------------------------------------------------------------------------------------------
+@dataclass
+class BranchSelection:
+    """``candidates (K,)`` M values tried, ``alpha (K,)`` and ``beta (K,)`` (nats per frame,
+    eqs. 4.5–4.6), ``best`` the chosen M, ``models`` the fitted model per candidate."""
+
+    candidates: np.ndarray
+    alpha: np.ndarray
+    beta: np.ndarray
+    best: int
+    models: list[ParallelHMM]
+
+    @property
+    def model(self) -> ParallelHMM:
+        return self.models[int(np.flatnonzero(self.candidates == self.best)[0])]
+
+
+def _normalise(v: np.ndarray) -> np.ndarray:
+    span = v.max() - v.min()
+    return (v - v.min()) / span if span > 0 else np.zeros_like(v)
+
+
+def crossing(alpha: np.ndarray, beta: np.ndarray) -> int:
+    """Index where the min–max normalised α and β curves meet (α rising, β falling): the
+    first candidate at which normalised α reaches normalised β, or the nearer of the two
+    candidates around the crossing."""
+    a, b = _normalise(np.asarray(alpha, float)), _normalise(np.asarray(beta, float))
+    diff = a - b
+    over = np.flatnonzero(diff >= 0)
+    if len(over) == 0:
+        return int(np.argmin(np.abs(diff)))
+    k = int(over[0])
+    if k > 0 and abs(diff[k - 1]) < abs(diff[k]):
+        return k - 1
+    return k
+
+
+def select_branches(streams: list[np.ndarray], candidates=range(2, 9), n_states: int = 8,
+                    progress=None, **kw) -> BranchSelection:
+    """Fit a :class:`ParallelHMM` for every M in ``candidates`` on ``streams`` and pick M at
+    the crossing of the normalised α and β (thesis §4.1, Fig. 4.1).  ``kw``: further
+    :class:`ParallelHMM` parameters; ``progress(M)`` is called after each fit."""
+    cand = np.array(sorted(set(int(c) for c in candidates)))
+    if len(cand) == 0 or cand.min() < 1:
+        raise ValueError("candidates must be positive numbers of branches")
+    models, alpha, beta = [], [], []
+    T = sum(len(X) for X in streams)
+    for M in cand:
+        h = ParallelHMM(int(M), n_states, **kw).fit(streams)
+        Zs = [h.transform(X) for X in streams]
+        segs = h.segment_many(Zs, transformed=True)
+        alpha.append(sum(s.loglik for s in segs) / T)
+        beta.append(sum(h.separation(Z, s, transformed=True) * len(Z)
+                        for Z, s in zip(Zs, segs, strict=True)) / T)
+        models.append(h)
+        if progress:
+            progress(int(M))
+    alpha_a, beta_a = np.array(alpha), np.array(beta)
+    best = int(cand[crossing(alpha_a, beta_a)]) if len(cand) > 1 else int(cand[0])
+    return BranchSelection(cand, alpha_a, beta_a, best, models)
+
+
+# --------------------------------------------------------------------------------------------
+# correlation analysis (§4.2)
+# --------------------------------------------------------------------------------------------
+def cooccurrence(a, b, n_a: int | None = None, n_b: int | None = None) -> np.ndarray:
+    """Frame counts ``(n_a, n_b)`` of label ``i`` in stream ``a`` together with ``j`` in ``b``
+    (label arrays of equal length, or lists of them, one per piece)."""
+    a = np.concatenate([np.asarray(x, int) for x in a]) if isinstance(a, list) else np.asarray(a)
+    b = np.concatenate([np.asarray(x, int) for x in b]) if isinstance(b, list) else np.asarray(b)
+    if a.shape != b.shape:
+        raise ValueError(f"label streams differ in length: {a.shape} vs {b.shape}")
+    n_a = int(a.max()) + 1 if n_a is None else n_a
+    n_b = int(b.max()) + 1 if n_b is None else n_b
+    C = np.zeros((n_a, n_b), dtype=np.int64)
+    np.add.at(C, (a, b), 1)
+    return C
+
+
+def row_percentages(C: np.ndarray) -> np.ndarray:
+    """Each row of a co-occurrence matrix as percentages (Tables 4.1–4.6)."""
+    C = np.asarray(C, float)
+    s = C.sum(axis=1, keepdims=True)
+    return 100.0 * np.divide(C, s, out=np.zeros_like(C), where=s > 0)
+
+
+def mutual_information(C: np.ndarray) -> float:
+    """Mutual information (bits) of the joint distribution given by counts ``C``."""
+    C = np.asarray(C, float)
+    n = C.sum()
+    if n <= 0:
+        return 0.0
+    P = C / n
+    pa, pb = P.sum(axis=1, keepdims=True), P.sum(axis=0, keepdims=True)
+    nz = P > 0
+    return float((P[nz] * np.log2(P[nz] / (pa @ pb)[nz])).sum())
+
+
+def _agreement(fi: np.ndarray, ki: np.ndarray) -> tuple[float, float]:
+    from sklearn.metrics import normalized_mutual_info_score
+
+    C = cooccurrence(fi, ki)
+    return (float(normalized_mutual_info_score(ki, fi)),
+            float(C.max(axis=1).sum() / max(C.sum(), 1)))
+
+
+def label_agreement(found: list[np.ndarray], known: list[np.ndarray],
+                    segments: list[np.ndarray] | None = None, n_chance: int = 20,
+                    seed: int = 0) -> dict:
+    """How well discovered frame labels ``found`` match known labels ``known`` (one array per
+    piece each): normalised mutual information (0–1) and purity (share of frames whose
+    discovered label's most common known label is theirs).
+
+    With the discovered ``segments`` (``[start, end, label]`` rows per piece), also the chance
+    level: the same segments with their labels permuted at random (same durations, same label
+    counts), mean of ``n_chance`` draws (``nmi_chance``, ``purity_chance``)."""
+    f = np.concatenate([np.asarray(x) for x in found])
+    _, ki = np.unique(np.concatenate([np.asarray(x) for x in known]), return_inverse=True)
+    _, fi = np.unique(f, return_inverse=True)
+    nmi, purity = _agreement(fi, ki)
+    out = {"nmi": nmi, "purity": purity, "n_found": int(fi.max()) + 1,
+           "n_known": int(ki.max()) + 1}
+    if segments is not None:
+        rng = np.random.default_rng(seed)
+        allseg = [np.asarray(s, int) for s in segments]
+        labs = np.concatenate([s[:, 2] for s in allseg])
+        draws = []
+        for _ in range(n_chance):
+            perm = rng.permutation(labs)
+            parts, k = [], 0
+            for s in allseg:
+                parts.append(np.repeat(perm[k:k + len(s)], s[:, 1] - s[:, 0]))
+                k += len(s)
+            draws.append(_agreement(np.concatenate(parts), ki))
+        d = np.array(draws)
+        out["nmi_chance"], out["purity_chance"] = float(d[:, 0].mean()), float(d[:, 1].mean())
+    return out
+
+
+def shift_test(a: list[np.ndarray], b: list[np.ndarray], n_shifts: int = 200,
+               min_shift: int = 50, seed: int = 0) -> dict:
+    """Is the co-occurrence of label streams ``a`` and ``b`` (per piece, equal lengths) more
+    than chance?  The mutual information of the aligned streams against its distribution when
+    every piece's ``b`` is circularly shifted by a random lag of at least ``min_shift`` frames
+    (keeps each stream's own statistics and durations, breaks their alignment).
+
+    Returns ``{"mi", "null_mean", "null_std", "z", "p"}`` (MI in bits; ``p`` the share of
+    shifted MIs at or above the aligned one, with the usual +1 correction)."""
+    rng = np.random.default_rng(seed)
+    a = [np.asarray(x, int) for x in a]
+    b = [np.asarray(x, int) for x in b]
+    n_a = max(int(x.max()) for x in a if len(x)) + 1
+    n_b = max(int(x.max()) for x in b if len(x)) + 1
+    mi = mutual_information(cooccurrence(a, b, n_a, n_b))
+    null = np.empty(n_shifts)
+    for k in range(n_shifts):
+        sb = []
+        for x in b:
+            n = len(x)
+            lo = min(min_shift, max(n // 4, 1))
+            lag = int(rng.integers(lo, max(n - lo, lo + 1))) if n > 1 else 0
+            sb.append(np.roll(x, lag))
+        null[k] = mutual_information(cooccurrence(a, sb, n_a, n_b))
+    sd = float(null.std())
+    return {"mi": mi, "null_mean": float(null.mean()), "null_std": sd,
+            "z": float((mi - null.mean()) / sd) if sd > 0 else float("inf"),
+            "p": float((1 + np.sum(null >= mi)) / (n_shifts + 1))}
+
+
+# --------------------------------------------------------------------------------------------
+# the streams of a danced piece (§4.3)
+# --------------------------------------------------------------------------------------------
+#: Joints of the body-part streams (the thesis' second case: arms and legs separately).
+BODY_PARTS = {
+    "left_arm": ("LeftArm", "LeftForeArm", "LeftHand", "LeftHandEnd"),
+    "right_arm": ("RightArm", "RightForeArm", "RightHand", "RightHandEnd"),
+    "left_leg": ("LeftLeg", "LeftFoot", "LeftToe"),
+    "right_leg": ("RightLeg", "RightFoot", "RightToe"),
+}
+
+
+@dataclass
+class PieceStreams:
+    """A danced piece on one frame grid: ``times (T,)`` s, ``music (T, 39)`` MFCC means per
+    frame, ``motion (T, 9J)`` joint displacements ``[f, Δf, Δ²f]`` (§3.2.1) of the whole body,
+    ``parts`` the same for each :data:`BODY_PARTS` entry, ``figures (T,)`` the expert's figure
+    label of every frame (``HOLD`` included)."""
+
+    id: str
+    style: str
+    fps: float
+    times: np.ndarray
+    music: np.ndarray
+    motion: np.ndarray
+    parts: dict
+    figures: np.ndarray
+
+
+def _take_positions(corpus, take, cache: dict) -> np.ndarray:
+    """Joint world positions ``(n, J, 3)`` of a capture take on the canonical skeleton."""
+    if take.take not in cache:
+        sk = corpus.skeleton
+        a = take.angles
+        src = corpus.subjects.get(take.subject) if take.subject is not None else None
+        if src is not None:
+            a = sk.retarget(a, src)
+        cache[take.take] = sk.fk(a)
+    return cache[take.take]
+
+
+def piece_streams(corpus, perf, mfcc: np.ndarray, mfcc_fps: float, fps: float = 25.0,
+                  cache: dict | None = None) -> PieceStreams | None:
+    """The expert's choreography of ``perf`` danced with its own capture takes (each take
+    time-warped onto the piece's beats), and the piece's MFCC frames ``(n, 39)`` at
+    ``mfcc_fps``, on a common grid of ``fps`` frames per second over the danced span.
+
+    A figure without a capture (``HOLD``) holds the pose it starts from.  Returns ``None``
+    when a figure's take is not in ``corpus`` (e.g. the waltz, which has no capture).
+    """
+    from livedance.data.corpus import beat_time
+    from livedance.motion.features import displacement_features
+
+    cache = {} if cache is None else cache
+    figs = perf.figures
+    if not figs:
+        return None
+    takes = []
+    for f in figs:
+        if f.take is None:
+            takes.append(None)
+            continue
+        try:
+            takes.append(corpus.find_take(f.take))
+        except KeyError:
+            return None
+    t0 = beat_time(perf.beats, figs[0].start_beat)
+    t1 = beat_time(perf.beats, figs[-1].end_beat)
+    times = t0 + np.arange(int(np.floor((t1 - t0) * fps))) / fps
+    if len(times) < 2:
+        return None
+    # fractional beat index of every frame (beats extrapolated at the edge periods)
+    nb = max(figs[-1].end_beat + 1, len(perf.beats))
+    grid = np.array([beat_time(perf.beats, i) for i in range(nb)])
+    b = np.interp(times, grid, np.arange(nb, dtype=float))
+    starts = np.array([f.start_beat for f in figs])
+    k = np.clip(np.searchsorted(starts, b, side="right") - 1, 0, len(figs) - 1)
+    J = len(corpus.skeleton.names)
+    pos = np.full((len(times), J, 3), np.nan)
+    for i, (f, tk) in enumerate(zip(figs, takes, strict=True)):
+        on = np.flatnonzero(k == i)
+        if tk is None or len(on) == 0:
+            continue
+        P = _take_positions(corpus, tk, cache)
+        u = np.clip((b[on] - f.start_beat) / f.n_beats, 0.0, 1.0) * (len(P) - 1)
+        lo = np.floor(u).astype(int)
+        hi = np.minimum(lo + 1, len(P) - 1)
+        w = (u - lo)[:, None, None]
+        pos[on] = (1 - w) * P[lo] + w * P[hi]
+    have = np.flatnonzero(~np.isnan(pos[:, 0, 0]))
+    if len(have) == 0:
+        return None
+    # HOLD: the last pose before (or the first after, at the start)
+    fill = have[np.clip(np.searchsorted(have, np.arange(len(times)), side="right") - 1,
+                        0, len(have) - 1)]
+    fill = np.where(np.arange(len(times)) < have[0], have[0], fill)
+    pos = pos[fill]
+    names = list(corpus.skeleton.names)
+    motion = displacement_features(pos, names)
+    parts = {}
+    for name, joints in BODY_PARTS.items():
+        idx = [names.index(j) for j in joints if j in names]
+        cols = np.concatenate([np.arange(3 * i, 3 * i + 3) + o for o in (0, 3 * J, 6 * J)
+                               for i in idx])
+        parts[name] = motion[:, np.sort(cols)]
+    # MFCC means over every output frame's span
+    n = len(mfcc)
+    e0 = np.clip(np.round(times * mfcc_fps).astype(int), 0, n - 1)
+    e1 = np.clip(np.round((times + 1.0 / fps) * mfcc_fps).astype(int), e0 + 1, n)
+    cs = np.concatenate([np.zeros((1, mfcc.shape[1])), np.cumsum(mfcc, axis=0)])
+    music = (cs[e1] - cs[e0]) / (e1 - e0)[:, None]
+    labels = np.array([figs[i].label for i in k])
+    return PieceStreams(perf.id, perf.style, fps, times, music, motion, parts, labels)
+
+
+# --------------------------------------------------------------------------------------------
+# the whole analysis of a corpus
+# --------------------------------------------------------------------------------------------
+#: What each stream models: (description, states per branch N, principal components).
+STREAMS = {
+    "motion": ("whole-body joint displacements", 8, 12),
+    "music": ("MFCC", 5, None),
+    "left_arm": ("left arm joint displacements", 8, 6),
+    "right_arm": ("right arm joint displacements", 8, 6),
+    "left_leg": ("left leg joint displacements", 8, 6),
+    "right_leg": ("right leg joint displacements", 8, 6),
+}
+
+#: Stream pairs whose co-occurrence is tabulated (thesis Tables 4.1–4.6).
+PAIRS = (("music", "motion"), ("right_arm", "left_arm"), ("right_leg", "left_leg"),
+         ("left_arm", "left_leg"), ("right_arm", "right_leg"), ("right_arm", "music"))
+
+
+def _stream(p: PieceStreams, name: str) -> np.ndarray:
+    return p.music if name == "music" else p.motion if name == "motion" else p.parts[name]
+
+
+def analyse(pieces: list[PieceStreams], streams=("motion", "music"), candidates=range(2, 9),
+            n_shifts: int = 200, seed: int = 0, progress=None) -> dict:
+    """Thesis ch. 4 on the pieces of one style: for every stream a :class:`ParallelHMM`
+    with M chosen by :func:`select_branches`, its segmentation of every piece, the agreement
+    of its patterns with the expert's figures (against chance), and the co-occurrence of every
+    pair of :data:`PAIRS` among ``streams`` with its shift test.  ``progress(stream, M)``.
+    Returns a JSON-ready dict (models under ``"_models"``)."""
+    fps = pieces[0].fps
+    res: dict = {"pieces": [p.id for p in pieces], "fps": fps,
+                 "frames": int(sum(len(p.times) for p in pieces)), "streams": {}, "pairs": [],
+                 "_models": {}}
+    labels = {}
+    for name in streams:
+        desc, N, k = STREAMS[name]
+        X = [_stream(p, name) for p in pieces]
+        sel = select_branches(X, candidates, n_states=N, n_components=k, random_state=seed,
+                              progress=(lambda M, n=name: progress(n, M)) if progress else None)
+        h = sel.model
+        segs = h.segment_many(X)
+        labels[name] = [s.labels for s in segs]
+        agree = label_agreement(labels[name], [p.figures for p in pieces],
+                                [s.segments for s in segs], seed=seed)
+        lens = np.concatenate([s.segments[:, 1] - s.segments[:, 0] for s in segs]) / fps
+        res["streams"][name] = {
+            "what": desc, "n_states": N, "n_components": k, "n_features": int(X[0].shape[1]),
+            "candidates": sel.candidates.tolist(), "alpha": sel.alpha.round(4).tolist(),
+            "beta": sel.beta.round(4).tolist(), "branches": sel.best,
+            "segments": int(len(lens)), "mean_segment_s": round(float(lens.mean()), 3),
+            "figures": {k2: (round(v, 4) if isinstance(v, float) else v)
+                        for k2, v in agree.items()},
+            "per_piece": {p.id: [[round(float(p.times[0] + a / fps), 2),
+                                  round(float(p.times[0] + b / fps), 2), int(m)]
+                                 for a, b, m in s.segments] for p, s in zip(pieces, segs,
+                                                                            strict=True)},
+        }
+        res["_models"][name] = h
+    for a, b in PAIRS:
+        if a not in labels or b not in labels:
+            continue
+        na, nb = res["streams"][a]["branches"], res["streams"][b]["branches"]
+        C = cooccurrence(labels[a], labels[b], na, nb)
+        test = shift_test(labels[a], labels[b], n_shifts=n_shifts, min_shift=int(2 * fps),
+                          seed=seed)
+        res["pairs"].append({"rows": a, "cols": b, "counts": C.tolist(),
+                             "row_percent": row_percentages(C).round(2).tolist(),
+                             **{k: round(v, 5) for k, v in test.items()}})
+    return res
+
+
+def pattern_names(stream: str, m: int) -> list[str]:
+    """Table labels of a stream's patterns, as in the thesis: A_a… (music), V_a… (motion),
+    LArm_a… for body parts."""
+    pre = {"music": "A", "motion": "V", "left_arm": "LArm", "right_arm": "RArm",
+           "left_leg": "LLeg", "right_leg": "RLeg"}.get(stream, stream)
+    return [f"{pre}_{chr(ord('a') + i)}" for i in range(m)]
+
+
+def format_report(results: dict) -> str:
+    """Plain-text tables of :func:`analyse` results per style (``{style: result}``)."""
+    from livedance.data.corpus import STYLES
+
+    lines = []
+    for st, r in results.items():
+        lines.append(f"== {STYLES.get(st, st)} ({st}): {len(r['pieces'])} pieces, "
+                     f"{r['frames']} frames ({r['frames'] / r['fps'] / 60:.1f} min) at "
+                     f"{r['fps']:g} fps ==")
+        for name, s in r["streams"].items():
+            pcs = f", {s['n_components']} principal components" if s["n_components"] else ""
+            lines.append(f"{name}: {s['what']} ({s['n_features']} values{pcs}), N = "
+                         f"{s['n_states']} states per branch")
+            lines.append("  M      " + "".join(f"{m:>8d}" for m in s["candidates"]))
+            lines.append("  alpha  " + "".join(f"{v:8.2f}" for v in s["alpha"]))
+            lines.append("  beta   " + "".join(f"{v:8.2f}" for v in s["beta"]))
+            f = s["figures"]
+            lines.append(f"  M = {s['branches']} (normalised alpha/beta crossing): "
+                         f"{s['segments']} segments, mean {s['mean_segment_s']:.2f} s; vs the "
+                         f"expert's {f['n_known']} figure labels: NMI {f['nmi']:.3f} (chance "
+                         f"{f.get('nmi_chance', float('nan')):.3f}), purity {f['purity']:.3f} "
+                         f"(chance {f.get('purity_chance', float('nan')):.3f})")
+        for pr in r["pairs"]:
+            rows = pattern_names(pr["rows"], len(pr["counts"]))
+            cols = pattern_names(pr["cols"], len(pr["counts"][0]))
+            lines.append(f"co-occurrence {pr['rows']} x {pr['cols']} (% of each row's "
+                         f"frames):")
+            lines.append("  " + " " * 8 + "".join(f"{c:>8s}" for c in cols))
+            for name, row in zip(rows, pr["row_percent"], strict=True):
+                lines.append(f"  {name:<8s}" + "".join(f"{v:8.1f}" for v in row))
+            lines.append(f"  mutual information {pr['mi']:.4f} bits; circularly shifted "
+                         f"{pr['null_mean']:.4f} +- {pr['null_std']:.4f} (z {pr['z']:.1f}, "
+                         f"p {pr['p']:.3f})")
+        lines.append("")
+    return "\n".join(lines).rstrip() + "\n"
+
+
+def corpus_pieces(corpus, styles=None, fps: float = 25.0, progress=None
+                  ) -> dict[str, list[PieceStreams]]:
+    """:func:`piece_streams` of every danced piece of a loaded corpus with music and capture,
+    grouped by style (``styles``: only those).  ``progress()`` is called per piece."""
+    from livedance.audio.features import MFCC
+    from livedance.learn.features import SR, song_features
+
+    mfcc_fps = MFCC(SR).fps
+    cache: dict = {}
+    out: dict[str, list[PieceStreams]] = {}
+    for p in corpus.performances:
+        if p.audio is None or not p.figures or (styles and p.style not in styles):
+            continue
+        mf = song_features(p.audio, ("mfcc",), SR, allow_truncated=True)["mfcc"]
+        ps = piece_streams(corpus, p, mf, mfcc_fps, fps, cache)
+        if ps is not None:
+            out.setdefault(p.style, []).append(ps)
+        if progress:
+            progress()
+    return out
