@@ -385,8 +385,10 @@ class ParallelHMM:
 
 def _segments(labels: np.ndarray, entered: np.ndarray) -> np.ndarray:
     """``[start, end, branch]`` rows from frame labels and segment-entry flags."""
+    if len(labels) == 0:
+        return np.zeros((0, 3), dtype=int)
     starts = np.flatnonzero(entered)
-    if len(labels) and (len(starts) == 0 or starts[0] != 0):
+    if len(starts) == 0 or starts[0] != 0:
         starts = np.concatenate([[0], starts])
     ends = np.concatenate([starts[1:], [len(labels)]])
     return np.stack([starts, ends, labels[starts]], axis=1).astype(int).reshape(-1, 3)
