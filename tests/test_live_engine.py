@@ -134,6 +134,24 @@ def test_dance_clock_follows_a_tempo_step(model):
     assert all(f.figure for f in late) and np.isclose(np.median([f.bpm for f in late]), 132, atol=5)
 
 
+def test_dance_clock_keeps_the_beat_through_a_tempo_ramp(model):
+    """The thesis' speed-up scenario (§5.3): 100 → 130 BPM over 24 beats.  During the ramp and
+    after it the dance clock reads a whole beat (within 0.12 beat) at the tune's beats: it
+    follows the last beat interval (a line through the last eight beats fell behind: 81 % of
+    these beats)."""
+    bpm = np.concatenate([np.full(32, 100.0), np.linspace(100, 130, 24), np.full(32, 130.0)])
+    tune = make_tune(bpm=bpm, meter=4, bars=22, sr=SR, seed=9)
+    eng = LiveEngine(model, fps=30, style="C")
+    frames = eng.process(tune.y)
+    t = np.array([f.time for f in frames])
+    clock = np.array([f.beat for f in frames])
+    ramp = tune.beats[(tune.beats >= tune.beats[36]) & (tune.beats < t[-1] - 1.0)]
+    c = np.interp(ramp, t, clock)
+    err = np.abs(c - np.round(c))
+    assert len(ramp) > 40
+    assert np.mean(err < 0.12) > 0.9, np.round(err, 2)
+
+
 # --- sections (pauses) and style changes --------------------------------------------------
 
 @pytest.fixture(scope="module")

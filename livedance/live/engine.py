@@ -21,8 +21,8 @@ Per audio block (mono, at :data:`SR`):
    :class:`~livedance.motion.stream.MotionStream` makes its beat-grid motion, continuing on the
    floor where the previous dance left off;
 6. the output clock: frames at ``fps`` for the times ``read_ahead`` behind the analysis, each
-   read at its position on the beat (the *dance clock*: a least-squares line through the last
-   beats of the section, eased onto each new beat so it never jumps or runs backwards within a
+   read at its position on the beat (the *dance clock*: the line through the section's last
+   two beats, eased onto each new beat so it never jumps or runs backwards within a
    section), then :class:`~livedance.motion.stream.FootPlanter`.
 
 Before a section's first figure the dancer stands; when the music stops it dances out the
@@ -186,13 +186,13 @@ class LiveEngine:
     #: a beat is used by the clock of output time ``t`` once the analysis has passed its time
     #: by this much at ``t + read_ahead`` (the tracker reports a beat a few ms after it)
     BEAT_MARGIN = 0.25
-    FIT_BEATS = 8  #: beats in the dance clock's tempo and phase fit
+    FIT_BEATS = 2  #: beats in the dance clock's line (the last beat interval; bench/live_tempo.py)
     GENERATE_S = 0.35  #: seconds allowed to decide a figure and generate its motion
 
     def __init__(self, model, fps: float = 60.0, style: str | None = None,
                  scenario: str = "best", seed: int = 0, read_ahead: float = 0.0,
                  method: str = "mlpg", variation: float = 0.5, style_seconds: float = 8.0,
-                 lead: int = 3, ease: float = 0.25, threaded: bool = False,
+                 lead: int = 3, ease: float = 0.4, threaded: bool = False,
                  recheck_seconds: float = 16.0, switch_confidence: float = 0.8,
                  switch_windows: int = 2, silence_db: float = -50.0, gap_seconds: float = 2.0,
                  rhythm_weight: float = 2.0, settle_seconds: float = 5.0):
@@ -671,9 +671,10 @@ class LiveEngine:
         """Beat position of output times ``t``, the tempo (BPM) and the section followed, from
         the beats usable at each (those of ``t``'s own section): between two of them (the
         analysis reads ahead) the least-squares line through the two beats either side of
-        ``t``; past the last one the line through the last :attr:`FIT_BEATS`, extrapolated.
-        Both average out the tracker's ±20 ms jitter, and a beat the tracker missed bends only
-        the beats around it; ``nan`` before two beats of a section."""
+        ``t`` (averaging the tracker's ±20 ms jitter; a beat it missed bends only the beats
+        around it); past the last one the line through the last :attr:`FIT_BEATS` (2: the last
+        beat interval), extrapolated — a longer fit lags behind tempo changes
+        (``bench/live_tempo.py``); ``nan`` before two beats of a section."""
         b = self.beats
         n = len(b)
         nan = np.full(len(t), np.nan)
