@@ -89,19 +89,22 @@ def run(args) -> int:
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         corpus = load_corpus(root, progress=False)
-        with tqdm(desc="streams", unit="piece", leave=False) as bar:
+        with tqdm(desc="streams", unit="piece", leave=False, disable=None) as bar:
             pieces = dsc.corpus_pieces(corpus, args.style, args.fps, progress=bar.update)
     if args.style:
         unknown = sorted(set(args.style) - set(pieces))
         if unknown:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                have = sorted(dsc.corpus_pieces(corpus, None, args.fps))
             raise LivedanceError(f"--style {', '.join(unknown)}: no danced piece with music and "
-                                 f"capture of that style (have: {', '.join(sorted(pieces))})")
+                                 f"capture of that style (have: {', '.join(have) or 'none'})")
     if not pieces:
         raise LivedanceError(f"{root}: no danced piece has both music and capture takes")
     streams = ["motion", "music"] + (list(dsc.BODY_PARTS) if args.parts else [])
     results = {}
     total = len(pieces) * len(streams) * len(cand)
-    with tqdm(total=total, desc="fitting", unit="model", leave=False) as bar:
+    with tqdm(total=total, desc="fitting", unit="model", leave=False, disable=None) as bar:
         for st in sorted(pieces):
             results[st] = dsc.analyse(pieces[st], streams, cand, n_shifts=args.shifts,
                                       seed=args.seed, progress=lambda s, m: bar.update(1))

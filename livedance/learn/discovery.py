@@ -898,7 +898,8 @@ def format_report(results: dict) -> str:
             lines.append("  alpha  " + "".join(f"{v:8.2f}" for v in s["alpha"]))
             lines.append("  beta   " + "".join(f"{v:8.2f}" for v in s["beta"]))
             f = s["figures"]
-            lines.append(f"  M = {s['branches']} (normalised alpha/beta crossing): "
+            how = "normalised alpha/beta crossing" if len(s["candidates"]) > 1 else "given"
+            lines.append(f"  M = {s['branches']} ({how}): "
                          f"{s['segments']} segments, mean {s['mean_segment_s']:.2f} s; vs the "
                          f"expert's {f['n_known']} figure labels: NMI {f['nmi']:.3f} (chance "
                          f"{f.get('nmi_chance', float('nan')):.3f}), purity {f['purity']:.3f} "
