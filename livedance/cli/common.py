@@ -24,6 +24,19 @@ def fresh_path(stem: str, suffix: str, directory: str | os.PathLike = ".") -> Pa
     return p
 
 
+def plots_dir(arg: str | None) -> Path | None:
+    """``--plots DIR``: the directory (created), or ``None``; refuses a path that is a file."""
+    from livedance.errors import LivedanceError
+
+    if not arg:
+        return None
+    d = Path(arg)
+    if d.exists() and not d.is_dir():
+        raise LivedanceError(f"{d}: exists and is not a directory")
+    d.mkdir(parents=True, exist_ok=True)
+    return d
+
+
 def pyplot():
     """matplotlib.pyplot on the non-interactive Agg backend."""
     import matplotlib

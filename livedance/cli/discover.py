@@ -7,7 +7,7 @@ import json
 from pathlib import Path
 
 from livedance.cli import add_command
-from livedance.cli.common import output_path
+from livedance.cli.common import output_path, plots_dir
 
 
 def register(sub):
@@ -78,11 +78,7 @@ def run(args) -> int:
     if args.shifts < 1:
         raise LivedanceError("--shifts must be at least 1")
     js = output_path(args.json, args.force) if args.json else None
-    plots = None
-    if args.plots:
-        plots = Path(args.plots)
-        if plots.exists() and not plots.is_dir():
-            raise LivedanceError(f"{plots}: exists and is not a directory")
+    plots = plots_dir(args.plots)
     root = Path(args.corpus)
     if not root.is_dir():
         raise LivedanceError(f"{root}: not a directory")
@@ -102,13 +98,17 @@ def run(args) -> int:
     if not pieces:
         raise LivedanceError(f"{root}: no danced piece has both music and capture takes")
     streams = ["motion", "music"] + (list(dsc.BODY_PARTS) if args.parts else [])
+    if plots:  # refuse to overwrite before minutes of fitting, not after
+        for n in plot_names(sorted(pieces), streams, plots):
+            output_path(n, args.force)
     results = {}
     total = len(pieces) * len(streams) * len(cand)
     with tqdm(total=total, desc="fitting", unit="model", leave=False, disable=None) as bar:
         for st in sorted(pieces):
             results[st] = dsc.analyse(pieces[st], streams, cand, n_shifts=args.shifts,
                                       seed=args.seed, progress=lambda s, m: bar.update(1))
-    models = {st: r.pop("_models") for st, r in results.items()}
+    for r in results.values():
+        r.pop("_models")  # fitted models: not part of the report
     print(dsc.format_report(results), end="")
     if js:
         atomic_write_bytes(js, (json.dumps(results, indent=1) + "\n").encode())
@@ -116,36 +116,30 @@ def run(args) -> int:
     if plots:
         written = write_plots(results, plots, args.force)
         print(f"wrote {len(written)} plots to {plots}")
-    del models
     return 0
+
+
+def plot_names(styles: list[str], streams: list[str], out: Path) -> list[Path]:
+    """The PNGs :func:`write_plots` writes for these styles and streams."""
+    from livedance.learn.discovery import PAIRS
+
+    names = [out / f"{st}_fitness.png" for st in styles]
+    names += [out / f"{st}_{a}_x_{b}.png" for st in styles for a, b in PAIRS
+              if a in streams and b in streams]
+    return names
 
 
 def write_plots(results: dict, out: Path, force: bool) -> list[Path]:
     """Fig. 4.1-style alpha/beta curves per style and stream, and co-occurrence heat maps."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    from livedance.errors import atomic_write_bytes
-    from livedance.learn.discovery import _normalise, pattern_names
-
-    out.mkdir(parents=True, exist_ok=True)
-    names = [out / f"{st}_fitness.png" for st in results]
-    names += [out / f"{st}_{p['rows']}_x_{p['cols']}.png" for st, r in results.items()
-              for p in r["pairs"]]
-    for n in names:
-        output_path(n, force)
-    import io
-
     import numpy as np
 
-    def save(fig, path):
-        buf = io.BytesIO()
-        fig.savefig(buf, format="png", dpi=110, bbox_inches="tight")
-        plt.close(fig)
-        atomic_write_bytes(path, buf.getvalue())
+    from livedance.cli.common import pyplot, save_figure
+    from livedance.learn.discovery import _normalise, pattern_names
 
+    plt = pyplot()
+    names = plot_names(list(results), list(next(iter(results.values()))["streams"]), out)
+    for n in names:
+        output_path(n, force)
     for st, r in results.items():
         k = len(r["streams"])
         fig, axes = plt.subplots(1, k, figsize=(3.6 * k, 3.0), squeeze=False)
@@ -156,7 +150,7 @@ def write_plots(results: dict, out: Path, force: bool) -> list[Path]:
             ax.set_title(f"{st} {name}: M = {s['branches']}")
             ax.set_xlabel("M (patterns)")
             ax.legend(fontsize=8)
-        save(fig, out / f"{st}_fitness.png")
+        save_figure(fig, out / f"{st}_fitness.png")
         for p in r["pairs"]:
             P = np.array(p["row_percent"])
             fig, ax = plt.subplots(figsize=(1.0 + 0.6 * P.shape[1], 0.8 + 0.5 * P.shape[0]))
@@ -167,5 +161,5 @@ def write_plots(results: dict, out: Path, force: bool) -> list[Path]:
                 ax.text(j, i, f"{v:.0f}", ha="center", va="center",
                         color="w" if v < 60 else "k", fontsize=8)
             ax.set_title(f"{st}: MI {p['mi']:.3f} bits (p {p['p']:.3f})", fontsize=9)
-            save(fig, out / f"{st}_{p['rows']}_x_{p['cols']}.png")
+            save_figure(fig, out / f"{st}_{p['rows']}_x_{p['cols']}.png")
     return names

@@ -3,10 +3,9 @@
 from __future__ import annotations
 
 import json
-from pathlib import Path
 
 from livedance.cli import add_command
-from livedance.cli.common import output_path
+from livedance.cli.common import output_path, plots_dir
 
 
 def register(sub):
@@ -59,12 +58,8 @@ def run(args) -> int:
         raise LivedanceError("--lookahead decodes the figure boundaries too; it cannot be "
                              "combined with --segmentation reference")
     js = output_path(args.json, args.force) if args.json else None
-    plots = None
-    if args.plots:
-        plots = Path(args.plots)
-        if plots.exists() and not plots.is_dir():
-            raise LivedanceError(f"{plots}: exists and is not a directory")
-        plots.mkdir(parents=True, exist_ok=True)
+    plots = plots_dir(args.plots)
+    if plots:
         names = [plots / f"confusion_{s}.png" for s in ("best", "exchangeable")]
         names += [plots / "levels.png", plots / "style_confusion.png"]
         for n in names:
