@@ -165,6 +165,10 @@ def test_piece_streams_lay_the_takes_on_the_beats():
     assert np.ptp(hold, axis=0).max() < 1e-9  # HOLD keeps the pose
     moving = ps.parts["left_arm"][105:145, :12]
     assert np.ptp(moving, axis=0).max() > 0.05
+    # a figure naming no take is danced with its label's first take
+    perf.figures[2].take = None
+    again = dsc.piece_streams(corpus, perf, mfcc, 100.0, fps=25.0)
+    assert np.allclose(again.motion, ps.motion)
     # a take the corpus does not have: no streams
     perf.figures[0].take = "C-7-1"
     perf.figures[0].label = "C-7"

@@ -734,7 +734,8 @@ def piece_streams(corpus, perf, mfcc: np.ndarray, mfcc_fps: float, fps: float = 
     time-warped onto the piece's beats), and the piece's MFCC frames ``(n, 39)`` at
     ``mfcc_fps``, on a common grid of ``fps`` frames per second over the danced span.
 
-    A figure without a capture (``HOLD``) holds the pose it starts from.  Returns ``None``
+    A figure that names no take is danced with its label's first take; one without any
+    capture (``HOLD``) holds the pose it starts from.  Returns ``None``
     when a figure's take is not in ``corpus`` (e.g. the waltz, which has no capture).
     """
     from livedance.data.corpus import beat_time
@@ -746,8 +747,9 @@ def piece_streams(corpus, perf, mfcc: np.ndarray, mfcc_fps: float, fps: float = 
         return None
     takes = []
     for f in figs:
-        if f.take is None:
-            takes.append(None)
+        if f.take is None:  # HOLD, or a corpus that does not name takes: the label's first
+            first = corpus.takes.get(f.label) or [None]
+            takes.append(first[0])
             continue
         try:
             takes.append(corpus.find_take(f.take))
