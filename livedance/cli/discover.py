@@ -28,7 +28,8 @@ def register(sub):
             "circular-shift test."
         ),
     )
-    p.add_argument("corpus", help="corpus directory (ChoreoNet layout, with raw_c3d/)")
+    p.add_argument("corpus", help="corpus directory: ChoreoNet layout with raw_c3d/, or a "
+                                  "corpus manifest with capture takes (docs/corpus.md)")
     p.add_argument("--style", action="append", metavar="C",
                    help="style(s) to analyse (repeatable; default: every style with capture)")
     p.add_argument("--parts", action="store_true",
