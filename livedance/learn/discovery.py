@@ -98,13 +98,13 @@ class ParallelHMM:
     Parameters
     ----------
     n_branches: M, the number of recurrent patterns.
-    n_states: N, states per branch (a pattern lasts at least N frames).
-    n_mix: diagonal Gaussians per state.
+    n_states: N, states per branch, each one diagonal Gaussian (a pattern lasts at least N
+        frames).
     n_components: principal components the standardised frames are projected on (whitened)
         before modelling; ``None`` keeps all features.
     min_covar: variance floor (standardised units).
-    n_iter: segmental re-estimation rounds; ``hmm_iter``: Baum–Welch iterations per branch and
-        round; ``tol``: stop when α gains less than this (nats per frame).
+    n_iter: segmental re-estimation rounds at most; ``tol``: stop when α gains less than this
+        (nats per frame).
 
     Fitted: ``mean_ (d,)``, ``scale_ (d,)``, ``components_ (k, d)`` (projection),
     ``branches_`` (M :class:`~livedance.learn.hmm.LeftToRightHMM`), ``log_prior_ (M,)``
@@ -401,8 +401,8 @@ class OnlineSegmenter:
     :meth:`process_online` returns the segments ``(k, 3)`` ``[start, end, branch]`` that every
     surviving path now agrees on (convergence-point traceback); :meth:`finish` ends the stream
     and returns the whole :class:`Segmentation`, identical to
-    :meth:`ParallelHMM.segment` on the whole stream.  Memory and work per block grow only with
-    the frames not yet agreed on.
+    :meth:`ParallelHMM.segment` on the whole stream.  The work per block grows only with the
+    frames not yet agreed on (the agreed labels are kept, one int per frame, for ``finish``).
     """
 
     def __init__(self, model: ParallelHMM):
@@ -420,7 +420,8 @@ class OnlineSegmenter:
         self._labels: list[int] = []         # committed frames
         self._states: list[int] = []
         self._entered: list[bool] = []
-        self._emitted = 0                    # committed segments already returned
+        self._open: tuple[int, int] | None = None  # (start, branch) of the last agreed segment
+        self._closed: list[tuple[int, int, int]] = []  # agreed, not yet returned
 
     def _feed(self, lb: np.ndarray) -> None:
         m = self.model
@@ -482,18 +483,22 @@ class OnlineSegmenter:
             ent.append(c == _ENTER)
             m = self._froms[t] if c == _ENTER else m
             i = i if c == _STAY else (i - 1 if c == _NEXT else N - 1)
-        self._labels.extend(lab[::-1])
-        self._states.extend(st[::-1])
-        self._entered.extend(ent[::-1])
+        base = len(self._labels)
+        lab, st, ent = lab[::-1], st[::-1], ent[::-1]
+        for j in np.flatnonzero(ent).tolist() + ([] if base or ent[0] else [0]):
+            if self._open is not None and self._open[0] < base + j:
+                self._closed.append((self._open[0], base + j, self._open[1]))
+            if self._open is None or self._open[0] < base + j:
+                self._open = (base + j, lab[j])
+        self._labels.extend(lab)
+        self._states.extend(st)
+        self._entered.extend(ent)
         del self._codes[: k + 1]
         del self._froms[: k + 1]
 
-    def _agreed(self, final: bool = False) -> np.ndarray:
-        segs = _segments(np.asarray(self._labels, dtype=int), np.asarray(self._entered))
-        if not final and len(segs):
-            segs = segs[:-1]  # the last committed segment may still go on
-        out = segs[self._emitted:]
-        self._emitted = len(segs)
+    def _agreed(self) -> np.ndarray:
+        out = np.array(self._closed, dtype=int).reshape(-1, 3)
+        self._closed = []
         return out
 
     def finish(self) -> Segmentation:
@@ -512,7 +517,7 @@ class OnlineSegmenter:
         labels = np.asarray(self._labels, dtype=int)
         seg = Segmentation(labels, np.asarray(self._states, dtype=int),
                            _segments(labels, np.asarray(self._entered, dtype=bool)), score)
-        self._agreed(final=True)
+        self._closed, self._open = [], None
         return seg
 
 
