@@ -152,6 +152,8 @@ class LeftToRightHMM:
         model = cls(n_states=len(parts), **hyper)
         if model.skip:
             raise ValueError("from_alignment needs a model without skips")
+        if any(len(p) == 0 for p in parts):
+            raise ValueError("from_alignment: every state needs at least one aligned frame")
         n = np.array([len(p) for p in parts], dtype=float)
         stay = np.clip(1.0 - n_visits / np.maximum(n, 1.0), 0.01, 0.99)
         model.n_features_ = parts[0].shape[1]
