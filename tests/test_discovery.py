@@ -205,3 +205,16 @@ def test_discover_cli_on_the_shared_corpus(shared_data, tmp_path):
                         str(shared_data / "choreonet"), "--style", "W"],
                        capture_output=True, text=True)
     assert r.returncode == 2 and "no danced piece" in r.stderr
+
+
+def test_from_alignment_is_the_segmental_m_step():
+    from livedance.learn.hmm import LeftToRightHMM
+
+    rng = np.random.default_rng(0)
+    parts = [rng.normal(m, 0.5, (n, 2)) for m, n in ((0.0, 40), (5.0, 20))]
+    h = LeftToRightHMM.from_alignment(parts, 10, emission="gmm", n_mix=1, min_covar=1e-3)
+    assert np.allclose(h.means_[:, 0], [p.mean(0) for p in parts])
+    assert np.allclose(np.diag(h.transmat_)[0], 1 - 10 / 40)  # ten visits of 40 frames
+    assert np.isfinite(h.score(np.concatenate(parts)))
+    with pytest.raises(ValueError):
+        LeftToRightHMM.from_alignment([parts[0], parts[0][:0]], 1, emission="gmm")
