@@ -85,6 +85,24 @@ def _viterbi_step(d: np.ndarray, lb: np.ndarray, stay: np.ndarray, nxt: np.ndarr
     return new + lb, code, frm
 
 
+def _back_one(code: int, frm: int, m: int, i: int, n_states: int) -> tuple[int, int]:
+    """The state one frame before state ``(m, i)``, reached by ``code`` (scalar form of
+    :func:`_predecessors`)."""
+    if code == _ENTER:
+        return int(frm), n_states - 1
+    return m, (i if code == _STAY else i - 1)
+
+
+def _end_state(d: np.ndarray) -> tuple[int, int]:
+    """Best final state of scores ``d (M, N)``: in a branch's last state where one is
+    reachable, else anywhere."""
+    N = d.shape[1]
+    if d[:, N - 1].max() > _NEG / 2:
+        return int(np.argmax(d[:, N - 1])), N - 1
+    m, i = np.unravel_index(int(np.argmax(d)), d.shape)
+    return int(m), int(i)
+
+
 def _predecessors(code: np.ndarray, frm, bm: np.ndarray, bi: np.ndarray, n_states: int):
     """States one frame earlier of states ``(bm, bi)`` reached by ``code`` (their codes)."""
     pm = np.where(code == _ENTER, frm, bm)
@@ -325,21 +343,17 @@ class ParallelHMM:
         T = len(codes)
         if T == 0:
             return Segmentation(np.zeros(0, int), np.zeros(0, int), np.zeros((0, 3), int), 0.0)
-        if d[:, N - 1].max() > _NEG / 2:  # end in a last state where possible
-            m, i = int(np.argmax(d[:, N - 1])), N - 1
-        else:
-            m, i = (int(v) for v in np.unravel_index(int(np.argmax(d)), d.shape))
+        m, i = _end_state(d)
         score = float(d[m, i]) + offset
         labels = np.empty(T, dtype=int)
         states = np.empty(T, dtype=int)
         entered = np.zeros(T, dtype=bool)
         for t in range(T - 1, -1, -1):
             labels[t], states[t] = m, i
-            c = codes[t, m, i]
+            c = int(codes[t, m, i])
             entered[t] = c == _ENTER
             if t:
-                m = int(froms[t]) if c == _ENTER else m
-                i = i if c == _STAY else (i - 1 if c == _NEXT else N - 1)
+                m, i = _back_one(c, froms[t], m, i, N)
         return Segmentation(labels, states, _segments(labels, entered), score)
 
     def segment(self, X: np.ndarray, transformed: bool = False) -> Segmentation:
@@ -481,8 +495,7 @@ class OnlineSegmenter:
             lab.append(m)
             st.append(i)
             ent.append(c == _ENTER)
-            m = self._froms[t] if c == _ENTER else m
-            i = i if c == _STAY else (i - 1 if c == _NEXT else N - 1)
+            m, i = _back_one(c, self._froms[t], m, i, N)
         base = len(self._labels)
         lab, st, ent = lab[::-1], st[::-1], ent[::-1]
         for j in np.flatnonzero(ent).tolist() + ([] if base or ent[0] else [0]):
@@ -503,17 +516,11 @@ class OnlineSegmenter:
 
     def finish(self) -> Segmentation:
         """End the stream: commit the best path (into a branch's last state where possible)."""
-        if self._d is not None and self._codes:
-            N = self.model.n_states
-            d = self._d[0]
-            if d[:, N - 1].max() > _NEG / 2:
-                m, i = int(np.argmax(d[:, N - 1])), N - 1
-            else:
-                m, i = (int(v) for v in np.unravel_index(int(np.argmax(d)), d.shape))
-            score = float(d[m, i]) + self._off
+        score = 0.0
+        if self._d is not None:  # the last frame is always pending: commit the best path
+            m, i = _end_state(self._d[0])
+            score = float(self._d[0, m, i]) + self._off
             self._fix(len(self._codes) - 1, m, i)
-        else:
-            score = float(self._d[0].max()) + self._off if self._d is not None else 0.0
         labels = np.asarray(self._labels, dtype=int)
         seg = Segmentation(labels, np.asarray(self._states, dtype=int),
                            _segments(labels, np.asarray(self._entered, dtype=bool)), score)
