@@ -13,8 +13,8 @@ import warnings
 from pathlib import Path
 
 from livedance.cli.corpus import summarise
+from livedance.corpus import load_corpus
 from livedance.data.corpus import STYLES
-from livedance.data.loader import load_corpus
 
 
 def main() -> None:

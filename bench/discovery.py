@@ -47,7 +47,7 @@ def main() -> int:
     if not root.is_dir():
         print(f"skip: {root} not found")
         return 0
-    from livedance.data.loader import load_corpus
+    from livedance.corpus import load_corpus
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")

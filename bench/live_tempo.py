@@ -95,7 +95,7 @@ def main() -> int:
         print(f"skip: {root} not found")
         return 0
     from livedance.audio.io import load_audio
-    from livedance.data.choreonet import read_beats
+    from livedance.data.beatfile import read_beats
     from livedance.learn.modelfile import default_model_path, load_model
 
     model = load_model(default_model_path())

@@ -61,8 +61,9 @@ def main() -> int:
     ap.add_argument("--json", help="write the per-piece figures as JSON")
     args = ap.parse_args()
 
-    from livedance.data.loader import load_corpus
-    from livedance.learn.model import DEFAULT_CONFIG, _fit_dance, dance_training_data, label_key
+    from livedance.corpus import load_corpus
+    from livedance.data.corpus import label_key
+    from livedance.learn.model import DEFAULT_CONFIG, _fit_dance, dance_training_data
     from livedance.motion.stream import streamed_motion
     from livedance.motion.synthesize import (
         FigureMotion,

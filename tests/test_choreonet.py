@@ -10,11 +10,11 @@ import numpy as np
 import pytest
 import soundfile as sf
 
+from livedance.data.beatfile import read_beats
 from livedance.data.choreonet import (
     ChoreoNetWarning,
     load_performances,
     parse_movement,
-    read_beats,
     read_choreography,
 )
 from livedance.data.corpus import HOLD

@@ -11,8 +11,8 @@ import pytest
 from _synth import synth_angles, synth_markers, synth_skeleton
 
 from livedance.cli import main
+from livedance.corpus import load_corpus
 from livedance.data.c3d import write_c3d
-from livedance.data.loader import load_corpus
 from livedance.errors import LivedanceError
 from livedance.motion.bvh import read_bvh, write_bvh
 

@@ -5,8 +5,9 @@ from __future__ import annotations
 import numpy as np
 
 from livedance.cli import add_command
-from livedance.cli.common import output_path, pyplot, save_figure
+from livedance.cli.common import output_path
 from livedance.errors import atomic_write_bytes
+from livedance.plots import pyplot, save_figure
 
 
 def register(sub):

@@ -37,28 +37,6 @@ def plots_dir(arg: str | None) -> Path | None:
     return d
 
 
-def pyplot():
-    """matplotlib.pyplot on the non-interactive Agg backend."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
-
-
-def save_figure(fig, path) -> None:
-    """Lay out, write atomically as PNG (never a half-written file) and close a figure."""
-    from livedance.errors import atomic_output
-
-    fig.tight_layout()
-    with atomic_output(path) as tmp:
-        fig.savefig(tmp, format="png")
-    import matplotlib.pyplot as plt
-
-    plt.close(fig)
-
-
 def add_sink_arguments(p, bvh_help: str = "record the motion as BVH") -> None:
     """The streaming sinks' options shared by ``play`` and ``live``: ``--osc`` (repeatable),
     ``--osc-prefix``, ``--vmc`` (repeatable), ``--bvh``, ``--force``, ``--window``."""

@@ -57,7 +57,7 @@ def register(sub):
 def _load(args) -> Corpus:
     import sys
 
-    from livedance.data.loader import load_corpus
+    from livedance.corpus import load_corpus
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")

@@ -69,7 +69,7 @@ def run(args) -> int:
 
     from tqdm import tqdm
 
-    from livedance.data.loader import load_corpus
+    from livedance.corpus import load_corpus
     from livedance.errors import LivedanceError, atomic_write_bytes
     from livedance.learn import discovery as dsc
 
@@ -134,8 +134,8 @@ def write_plots(results: dict, out: Path, force: bool) -> list[Path]:
     """Fig. 4.1-style alpha/beta curves per style and stream, and co-occurrence heat maps."""
     import numpy as np
 
-    from livedance.cli.common import pyplot, save_figure
     from livedance.learn.discovery import _normalise, pattern_names
+    from livedance.plots import pyplot, save_figure
 
     plt = pyplot()
     names = plot_names(list(results), list(next(iter(results.values()))["streams"]), out)

@@ -7,8 +7,9 @@ import io
 import numpy as np
 
 from livedance.cli import add_command
-from livedance.cli.common import output_path, pyplot, save_figure
+from livedance.cli.common import output_path
 from livedance.errors import atomic_write_bytes
+from livedance.plots import pyplot, save_figure
 
 
 def register(sub):

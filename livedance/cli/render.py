@@ -74,8 +74,8 @@ def dance_song(song, model, figures: list[dict], method: str = "mlpg", variation
     Only the figures overlapping ``[start, start + duration)`` are generated; frames cover
     exactly that window (clipped to the danced part of the song).
     """
+    from livedance.data.corpus import label_key
     from livedance.errors import LivedanceError
-    from livedance.learn.model import label_key
     from livedance.motion.synthesize import MotionGenerator
 
     if model.dance is None:
@@ -109,7 +109,7 @@ def export_motion(out, song, model, motion, audio, size: tuple[int, int], force:
     caption of the figure and the beat in the bar; returns the number of frames written."""
     import numpy as np
 
-    from livedance.learn.model import display_label
+    from livedance.data.corpus import display_label
     from livedance.sinks.video import export_dance
 
     sk = model.skeleton()

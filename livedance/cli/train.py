@@ -50,7 +50,7 @@ def load_training_songs(corpus: str, jobs: int, bar=None):
         if root.is_dir() and (root / "choreography").is_dir():
             perfs = load_performances(root, music_only=True)
         else:  # a corpus manifest (livedance.data.manifest), or a folder holding one
-            from livedance.data.loader import load_corpus
+            from livedance.corpus import load_corpus
 
             perfs = load_corpus(root, progress=False).performances
     perfs = [p for p in perfs if p.audio is not None]
@@ -69,7 +69,7 @@ def load_takes(corpus: str):
     and per-performer skeletons; ``({}, None, {})`` when the corpus has no motion capture."""
     import warnings
 
-    from livedance.data.loader import load_corpus
+    from livedance.corpus import load_corpus
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")

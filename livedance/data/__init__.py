@@ -1,12 +1,11 @@
-"""data room: corpus structures and readers.
+"""data room: the parsers and types of dance data (corpus structures, ChoreoNet's files,
+manifests, C3D, beat files).
 
-``load_corpus(root)`` reads the ChoreoNet corpus or a manifest-described one (see
-:mod:`livedance.data.manifest`); ``load_performances(root)`` only the ChoreoNet music side.
+``load_performances(root)`` reads the ChoreoNet music side; whole corpora with their solved
+captures are loaded by :func:`livedance.corpus.load_corpus`.
 """
 
 from livedance.data.choreonet import load_performances
 from livedance.data.corpus import Corpus, FigureSpan, FigureTake, Performance
-from livedance.data.loader import load_corpus
 
-__all__ = ["Corpus", "FigureSpan", "FigureTake", "Performance", "load_corpus",
-           "load_performances"]
+__all__ = ["Corpus", "FigureSpan", "FigureTake", "Performance", "load_performances"]

@@ -35,6 +35,8 @@ from pathlib import Path
 
 import numpy as np
 
+from livedance.audio.io import SUPPORTED_EXTENSIONS, audio_info
+from livedance.data.beatfile import read_beats
 from livedance.data.corpus import HOLD, STYLES, FigureSpan, Performance
 from livedance.errors import LivedanceError, check_readable_dir, check_readable_file
 
@@ -49,7 +51,8 @@ END_TOLERANCE_BEATS = 4.0
 #: ... or when more than this many beats had to be extrapolated past the tracked ones.
 MAX_EXTRAPOLATED_BEATS = 8
 
-_MOVE_RE = re.compile(r"^([A-Z])-(\d+)-(\d+)$")
+#: A figure take's name in ``movement_interval.csv``: ``<style>-<figure>-<take>``.
+MOVE_RE = re.compile(r"^([A-Z])-(\d+)-(\d+)$")
 
 
 class ChoreoNetWarning(UserWarning):
@@ -79,7 +82,7 @@ def parse_movement(style: str, name: str) -> tuple[str, str | None]:
         return HOLD, None
     if name == "START":
         return f"{style}-0", None
-    m = _MOVE_RE.match(name)
+    m = MOVE_RE.match(name)
     if not m or m.group(1) != style:
         raise ValueError(f"unexpected movement name {name!r} in style {style}")
     return f"{m.group(1)}-{int(m.group(2))}", name
@@ -127,37 +130,6 @@ def read_choreography(path: str | os.PathLike) -> list[Dance]:
     return dances
 
 
-def read_beats(path: str | os.PathLike) -> tuple[np.ndarray, np.ndarray]:
-    """Read a ``.beats`` file: ``(times_s (n,), beat_in_bar (n,) int)``.
-
-    Accepts one column (times only; ``beat_in_bar`` is then all zeros) or two.  Times must be
-    finite and strictly increasing.
-    """
-    p = check_readable_file(path)
-    rows = []
-    for ln, line in enumerate(p.read_text(encoding="utf-8", errors="replace").splitlines(), 1):
-        line = line.strip()
-        if not line or line.startswith("#"):
-            continue
-        parts = line.split()
-        try:
-            t = float(parts[0])
-            b = int(float(parts[1])) if len(parts) > 1 else 0
-        except ValueError as exc:
-            raise LivedanceError(f"{p}: line {ln}: expected 'time_s<TAB>beat_in_bar'") from exc
-        rows.append((t, b))
-    if not rows:
-        raise LivedanceError(f"{p}: no beats in file")
-    arr = np.array(rows, dtype=float)
-    t, b = arr[:, 0], arr[:, 1].astype(int)
-    if not np.all(np.isfinite(t)):
-        raise LivedanceError(f"{p}: non-finite beat time")
-    if np.any(np.diff(t) <= 0):
-        i = int(np.argmax(np.diff(t) <= 0)) + 1
-        raise LivedanceError(f"{p}: beat times not increasing (beat {i + 1} at {t[i]:.3f} s)")
-    return t, b
-
-
 def _audio_duration(path: Path) -> float | None:
     """Length of an audio file in s from its container header (PyAV: quiet and fast on mp3),
     else from libsndfile; ``None`` if neither can tell."""
@@ -169,8 +141,6 @@ def _audio_duration(path: Path) -> float | None:
                 return c.duration / 1e6
     except Exception:  # noqa: BLE001 - any decoder failure: fall back to libsndfile
         pass
-    from livedance.audio.io import audio_info
-
     try:
         return audio_info(path).duration
     except LivedanceError:
@@ -300,8 +270,6 @@ def read_dances(root: str | os.PathLike) -> list[Dance]:
 
 
 def _find_music(root: Path, style: str, dance_id: str) -> Path | None:
-    from livedance.audio.io import SUPPORTED_EXTENSIONS
-
     for ext in (".mp3",) + SUPPORTED_EXTENSIONS:
         q = root / "music" / style / f"{dance_id}{ext}"
         if q.is_file():
@@ -411,77 +379,3 @@ def read_intervals(path: str | os.PathLike) -> list[Interval]:
         out.append(Interval(row[ix["c3d_file"]].strip(), row[ix["movement_tag"]].strip(),
                             s, e, nb, ln))
     return out
-
-
-def load_choreonet(root: str | os.PathLike, progress: bool = True, use_cache: bool = True,
-                   cache_path: str | os.PathLike | None = None):
-    """The whole ChoreoNet corpus: performances (:func:`load_performances`) and figure takes.
-
-    Takes come from ``movement_interval.csv``: each referenced ``raw_c3d/<file>.c3d`` is solved
-    once (cached), and each row's frame range becomes a :class:`FigureTake` of label
-    ``<style>-<figure>``.  Rows whose capture is absent (the waltz), rows that are not figures
-    (``NIL``), rows without a beat count and rows outside their capture are skipped with a
-    :class:`ChoreoNetWarning` summarising them.  The canonical skeleton is the left/right
-    symmetric mean of the subjects' skeletons.
-    """
-    from tqdm import tqdm
-
-    from livedance.data.corpus import Corpus, FigureTake
-    from livedance.data.loader import solve_capture
-    from livedance.motion.mocap import average_skeleton
-
-    r = check_readable_dir(root)
-    perfs = load_performances(r)
-    notes: list[str] = []
-    takes: dict[str, list[FigureTake]] = {}
-    subjects: dict = {}
-    csv_path = r / "movement_interval.csv"
-    rows = read_intervals(csv_path) if csv_path.is_file() else []
-    if not csv_path.is_file():
-        notes.append(f"{csv_path}: absent, no figure takes")
-    by_file: dict[str, list[Interval]] = {}
-    skipped: dict[str, list[str]] = {}
-    for row in rows:
-        if not _MOVE_RE.match(row.take):
-            skipped.setdefault("not a figure", []).append(row.take)
-            continue
-        if row.n_beats is None or row.n_beats <= 0:
-            skipped.setdefault("no beat count", []).append(row.take)
-            continue
-        by_file.setdefault(row.c3d, []).append(row)
-    files = sorted(by_file)
-    absent = [f for f in files if not (r / "raw_c3d" / f"{f}.c3d").is_file()]
-    for f in absent:
-        skipped.setdefault(f"capture {f}.c3d absent", []).extend(x.take for x in by_file[f])
-    present = [f for f in files if f not in absent]
-    for f in tqdm(present, desc="solving capture", unit="file", disable=not progress):
-        path = r / "raw_c3d" / f"{f}.c3d"
-        solved = solve_capture(path, use_cache=use_cache, cache_path=cache_path)
-        subjects[f] = solved.skeleton
-        notes.extend(solved.notes)
-        n = len(solved.angles)
-        for row in by_file[f]:
-            if row.start >= n:
-                skipped.setdefault(f"outside {f}.c3d", []).append(row.take)
-                continue
-            end = min(row.end, n)
-            if end < row.end:
-                notes.append(f"{row.take}: frames {row.start}-{row.end} clipped to {n} frames "
-                             f"of {f}.c3d")
-            label, _ = parse_movement(row.take.split("-")[0], row.take)
-            err = solved.error[row.start:end]
-            takes.setdefault(label, []).append(FigureTake(
-                label=label, take=row.take, angles=solved.angles[row.start:end].copy(),
-                fps=solved.fps, n_beats=int(row.n_beats), source=path,
-                frames=(row.start, end), subject=f,
-                fk_rms=float(np.sqrt(np.mean(err ** 2)))))
-    for why, names in skipped.items():
-        notes.append(f"skipped {len(names)} take row(s), {why}: " + ", ".join(names[:8])
-                     + (" ..." if len(names) > 8 else ""))
-        warnings.warn(f"ChoreoNet: skipped {len(names)} take row(s) of {csv_path.name} ({why})",
-                      ChoreoNetWarning, stacklevel=2)
-    canon = average_skeleton(list(subjects.values()))
-    for lab in takes:
-        takes[lab].sort(key=lambda t: t.take)
-    return Corpus(performances=perfs, takes=takes, skeleton=canon, root=r,
-                  subjects=subjects, notes=notes)

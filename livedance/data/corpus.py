@@ -19,6 +19,17 @@ STYLES = {"C": "cha-cha", "R": "rumba", "T": "tango", "W": "waltz"}
 HOLD = "HOLD"
 
 
+def label_key(label: str, style: str) -> str:
+    """Model-internal figure name: :data:`HOLD` is shared by all styles, so it becomes
+    ``"<style>-HOLD"`` (every other label already starts with its style)."""
+    return f"{style}-{HOLD}" if label == HOLD else label
+
+
+def display_label(key: str) -> str:
+    """Inverse of :func:`label_key` (``"R-HOLD"`` → ``"HOLD"``)."""
+    return HOLD if key.endswith(f"-{HOLD}") else key
+
+
 @dataclass
 class FigureSpan:
     """One figure of a choreography, counted in beats.

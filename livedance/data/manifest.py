@@ -49,7 +49,8 @@ from pathlib import Path
 
 import numpy as np
 
-from livedance.data.corpus import FigureSpan, FigureTake, Performance
+from livedance.data.beatfile import read_beats
+from livedance.data.corpus import FigureSpan, Performance
 from livedance.errors import LivedanceError, check_readable_file
 
 try:  # Python >= 3.11
@@ -114,9 +115,9 @@ def read_manifest(path: str | os.PathLike) -> dict:
     return data
 
 
-def _performance(q: dict, base: Path, where: str) -> Performance:
-    from livedance.data.choreonet import read_beats
-
+def read_performance(q: dict, base: Path, where: str) -> Performance:
+    """One ``performances`` entry ``q`` of a checked manifest (paths from ``base``; ``where``
+    names it in errors) → :class:`Performance`."""
     b = q["beats"]
     if isinstance(b, str):
         t, bib = read_beats(base / b)
@@ -147,70 +148,3 @@ def _performance(q: dict, base: Path, where: str) -> Performance:
     fit = {"start_beat": i0, "n_beats": s - i0, "tracked_beats": len(t), "ok": True,
            "problems": [], "notes": []}
     return Performance(str(q["id"]), str(q["style"]), audio, t, bib, figs, meter, fit)
-
-
-def load_manifest(path: str | os.PathLike, progress: bool = True, use_cache: bool = True,
-                  cache_path: str | os.PathLike | None = None):
-    """Load the corpus a manifest describes (see the module documentation)."""
-    from tqdm import tqdm
-
-    from livedance.data.corpus import Corpus
-    from livedance.data.loader import solve_capture
-    from livedance.motion.bvh import read_bvh
-    from livedance.motion.mocap import average_skeleton
-    from livedance.motion.skeleton import canonical_skeleton
-
-    p = Path(path)
-    data = read_manifest(p)
-    base = p.parent
-    perfs = [_performance(q, base, f"{p}: performances[{k}]")
-             for k, q in enumerate(data.get("performances", []))]
-    takes: dict[str, list[FigureTake]] = {}
-    subjects: dict = {}
-    bvh_skeleton = None
-    solved_cache: dict[Path, object] = {}
-    kinds = set()
-    for k, t in enumerate(tqdm(data.get("takes", []), desc="reading takes", unit="take",
-                               disable=not progress)):
-        where = f"{p}: takes[{k}]"
-        f = base / t["file"]
-        ext = f.suffix.lower()
-        if ext == ".bvh":
-            kinds.add("bvh")
-            mot = read_bvh(f, units=t.get("units", "m"), like=canonical_skeleton())
-            sk, angles, fps = mot.skeleton, mot.angles, mot.fps
-            if bvh_skeleton is None:
-                bvh_skeleton = sk
-            elif (sk.names != bvh_skeleton.names
-                  or list(sk.parents) != list(bvh_skeleton.parents)):
-                raise LivedanceError(f"{where}: {f.name} has a different hierarchy than the "
-                                     f"other BVH takes")
-            subj = f.stem
-        elif ext == ".c3d":
-            kinds.add("c3d")
-            if f not in solved_cache:
-                solved_cache[f] = solve_capture(f, use_cache=use_cache, cache_path=cache_path)
-            s = solved_cache[f]
-            sk, angles, fps, subj = s.skeleton, s.angles, s.fps, f.stem
-        else:
-            raise LivedanceError(f"{where}: take file {f.name} is neither .bvh nor .c3d")
-        subjects[subj] = sk
-        a, b = t.get("frames") or [0, len(angles)]
-        if b > len(angles):
-            raise LivedanceError(f"{where}: frames [{a}, {b}) outside {f.name} "
-                                 f"({len(angles)} frames)")
-        label = str(t["label"])
-        takes.setdefault(label, []).append(FigureTake(
-            label=label, take=str(t.get("take") or f"{label}#{k}"),
-            angles=angles[a:b].copy(), fps=float(fps), n_beats=int(t.get("beats", 0)),
-            source=f, frames=(a, b), subject=subj))
-    if kinds == {"bvh", "c3d"} and bvh_skeleton is not None:
-        ref = canonical_skeleton()
-        if bvh_skeleton.names != ref.names or list(bvh_skeleton.parents) != list(ref.parents):
-            raise LivedanceError(f"{p}: BVH takes with a foreign hierarchy cannot be mixed "
-                                 f"with C3D takes")
-    if "c3d" in kinds:
-        skel = average_skeleton([s for s in subjects.values()])
-    else:
-        skel = bvh_skeleton
-    return Corpus(perfs, takes, skel, p.parent, subjects, [])

@@ -232,7 +232,7 @@ def format_report(res: dict) -> str:
 
 def plot_confusion(pairs: list[tuple[str, str, int]], title: str, path) -> None:
     """Fig. 6.5: reference × synthesised figure counts, coloured by assessment level."""
-    from livedance.cli.common import pyplot, save_figure
+    from livedance.plots import pyplot, save_figure
 
     plt = pyplot()
     def natural(lab: str):
@@ -273,7 +273,7 @@ def plot_confusion(pairs: list[tuple[str, str, int]], title: str, path) -> None:
 
 def plot_levels(res: dict, path) -> None:
     """Fig. 6.6: measures per assessment level for every scenario."""
-    from livedance.cli.common import pyplot, save_figure
+    from livedance.plots import pyplot, save_figure
 
     plt = pyplot()
     scs = list(res["scenarios"])
@@ -291,7 +291,7 @@ def plot_levels(res: dict, path) -> None:
 
 
 def plot_style_confusion(res: dict, path) -> None:
-    from livedance.cli.common import pyplot, save_figure
+    from livedance.plots import pyplot, save_figure
 
     plt = pyplot()
     st = res["style"]

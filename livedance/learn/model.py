@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from livedance.data.corpus import HOLD, Performance, beat_time
+from livedance.data.corpus import HOLD, Performance, beat_time, display_label, label_key
 from livedance.learn.choreo import ChoreographyModel
 from livedance.learn.dance import DanceFigureModels
 from livedance.learn.decode import SCENARIOS, Segment, beat_frames, build_lattice
@@ -84,17 +84,6 @@ class SongData:
     X: np.ndarray
     mfcc: np.ndarray
     fps: float
-
-
-def label_key(label: str, style: str) -> str:
-    """Model-internal figure name: :data:`HOLD` is shared by all styles, so it becomes
-    ``"<style>-HOLD"`` (every other label already starts with its style)."""
-    return f"{style}-{HOLD}" if label == HOLD else label
-
-
-def display_label(key: str) -> str:
-    """Inverse of :func:`label_key` (``"R-HOLD"`` → ``"HOLD"``)."""
-    return HOLD if key.endswith(f"-{HOLD}") else key
 
 
 def song_labels(perf: Performance) -> list[tuple[str, int, int]]:

@@ -167,7 +167,7 @@ class OscSink(Sink):
                 float(frame.beat_time)])
             self.beats += 1
         if self.events.figure(frame):
-            from livedance.learn.model import display_label
+            from livedance.data.corpus import display_label
 
             extra += message_element(f"{self.prefix}/figure",
                                      [display_label(str(frame.label)), str(frame.style)])

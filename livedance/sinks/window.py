@@ -32,7 +32,7 @@ class WindowSink(Sink):
         return self
 
     def send(self, frame: Frame) -> None:
-        from livedance.learn.model import display_label
+        from livedance.data.corpus import display_label
 
         if self.win is None:
             self.open()

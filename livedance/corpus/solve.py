@@ -1,7 +1,7 @@
-"""``load_corpus``: one entry point for the ChoreoNet corpus and for manifest-described ones.
+"""A C3D capture solved to the livedance skeleton (markers → joint centres → angles), cached.
 
-Solving a capture (markers → angles) is the slow step; its results are cached per file content
-(see :mod:`livedance.data.cache`), so a second load only reads ``.npz`` files.
+Solving is the slow step of loading a corpus; its results are cached per file content and
+solver version (:mod:`livedance.corpus.cache`), so a second load only reads ``.npz`` files.
 """
 
 from __future__ import annotations
@@ -13,9 +13,10 @@ from pathlib import Path
 
 import numpy as np
 
-from livedance.data import cache as _cache
-from livedance.data.corpus import Corpus
-from livedance.errors import LivedanceError
+from livedance.corpus import cache
+from livedance.data.c3d import MocapWarning, read_c3d
+from livedance.motion import mocap
+from livedance.motion.mocap import REQUIRED, SolvedCapture, solve
 from livedance.motion.skeleton import Skeleton, canonical_skeleton
 
 #: Bump when the solver changes what it computes.
@@ -24,8 +25,6 @@ SOLVER_VERSION = "1"
 
 def solver_tag() -> str:
     """Cache tag: solver version plus a hash of the skeleton definition and solver constants."""
-    from livedance.motion import mocap
-
     consts = (mocap.KNEE_OFFSET, mocap.ANKLE_OFFSET, mocap.ELBOW_OFFSET, mocap.SHOULDER_DROP)
     h = hashlib.sha1((canonical_skeleton().to_json() + repr(consts)).encode()).hexdigest()[:12]
     return f"mocap-v{SOLVER_VERSION}-{h}"
@@ -36,14 +35,11 @@ def solve_capture(path: str | os.PathLike, use_cache: bool = True,
     """Read and solve one C3D capture → :class:`~livedance.motion.mocap.SolvedCapture`
     (``targets`` is ``None`` when it came from the cache).  Repairs are warned about either way.
     """
-    from livedance.data.c3d import MocapWarning, read_c3d
-    from livedance.motion.mocap import REQUIRED, SolvedCapture, solve
-
     p = Path(path)
-    d = _cache.cache_dir(cache_path)
-    key = _cache.file_key(p, solver_tag()) if use_cache else ""
+    d = cache.cache_dir(cache_path)
+    key = cache.file_key(p, solver_tag()) if use_cache else ""
     if use_cache:
-        z = _cache.load(d, key, "solved")
+        z = cache.load(d, key, "solved")
         if z is not None:
             try:
                 sk = Skeleton([str(x) for x in z["names"]], z["parents"], z["offsets"],
@@ -66,40 +62,10 @@ def solve_capture(path: str | os.PathLike, use_cache: bool = True,
     solved.notes = notes
     if use_cache:
         sk = solved.skeleton
-        _cache.save(d, key, "solved", {
+        cache.save(d, key, "solved", {
             "angles": solved.angles, "error": solved.error.astype(np.float32),
             "names": np.array(sk.names), "parents": sk.parents, "offsets": sk.offsets,
             "orders": np.array(sk.orders), "name": np.array(sk.name),
             "fps": np.array(solved.fps), "notes": np.array(notes, dtype=str),
         })
     return solved
-
-
-def find_manifest(root: Path) -> Path | None:
-    if root.is_file():
-        return root
-    for name in ("corpus.json", "corpus.toml", "livedance-corpus.json", "livedance-corpus.toml"):
-        if (root / name).is_file():
-            return root / name
-    return None
-
-
-def load_corpus(root: str | os.PathLike, progress: bool = True, use_cache: bool = True,
-                cache_path: str | os.PathLike | None = None) -> Corpus:
-    """Load a corpus: a ChoreoNet directory (with ``choreography/``), a manifest file (JSON or
-    TOML, see :mod:`livedance.data.manifest`) or a directory holding ``corpus.json`` /
-    ``corpus.toml``.  ``progress`` shows a tqdm bar while captures are solved."""
-    r = Path(root)
-    if not r.exists():
-        raise LivedanceError(f"{r}: no such file or directory")
-    if r.is_dir() and (r / "choreography").is_dir():
-        from livedance.data.choreonet import load_choreonet
-
-        return load_choreonet(r, progress=progress, use_cache=use_cache, cache_path=cache_path)
-    m = find_manifest(r)
-    if m is None:
-        raise LivedanceError(f"{r}: not a corpus (no choreography/ folder and no corpus.json or "
-                             f"corpus.toml manifest)")
-    from livedance.data.manifest import load_manifest
-
-    return load_manifest(m, progress=progress, use_cache=use_cache, cache_path=cache_path)
