@@ -120,7 +120,7 @@ def _run(out: Path, name: str, argv: list[str], files: list[str] = ()) -> None:
         print(f"  {name}: ok")
 
 
-def write(out: Path, corpus: Path, quick: bool) -> int:
+def write(out: Path, corpus: Path, quick: bool, only: set[str] | None = None) -> int:
     from livedance.learn.modelfile import default_model_path, load_model
 
     out.mkdir(parents=True, exist_ok=True)
@@ -131,16 +131,23 @@ def write(out: Path, corpus: Path, quick: bool) -> int:
     model = load_model(default_model_path())
     sk = model.skeleton()
     c1, r1, r2, t2 = (str(music / p) for p in ("C/1.mp3", "R/1.mp3", "R/2.mp3", "T/2.mp3"))
-    print("live engine on a set (cha-cha, pause, rumba)")
-    dur = 150.0 if quick else None
-    frames, extra = _engine_frames(model, [c1, r1], 2048, 4.0, 3.0,
-                                   duration=None if dur is None else 2 * dur)
-    _save_frames(out / "live-set.npz", frames, extra, sk)
-    print(f"  {len(frames)} frames")
-    print("live engine as in a room (read-ahead 0, 512-sample blocks)")
-    frames, extra = _engine_frames(model, [t2], 512, 0.0, 0.0, duration=90.0)
-    _save_frames(out / "live-room.npz", frames, extra, sk)
-    print(f"  {len(frames)} frames")
+    def want(name: str) -> bool:
+        return only is None or name in only
+
+    if want("live-set"):
+        print("live engine on a set (cha-cha, pause, rumba)")
+        dur = 150.0 if quick else None
+        frames, extra = _engine_frames(model, [c1, r1], 2048, 4.0, 3.0,
+                                       duration=None if dur is None else 2 * dur)
+        _save_frames(out / "live-set.npz", frames, extra, sk)
+        print(f"  {len(frames)} frames")
+    if want("live-room"):
+        print("live engine as in a room (read-ahead 0, 512-sample blocks)")
+        frames, extra = _engine_frames(model, [t2], 512, 0.0, 0.0, duration=90.0)
+        _save_frames(out / "live-room.npz", frames, extra, sk)
+        print(f"  {len(frames)} frames")
+    if only is not None and not only - {"live-set", "live-room"}:
+        return 0
 
     print("play: the offline dance's frames")
     from livedance.cli import build_parser
@@ -269,12 +276,14 @@ def main() -> int:
     w.add_argument("dir")
     w.add_argument("--corpus", default=str(ROOT.parent / "shared/data/choreonet"))
     w.add_argument("--quick", action="store_true", help="shorter set, no train")
+    w.add_argument("--only", nargs="*", help="only these parts (live-set, live-room)")
     c = sub.add_parser("compare")
     c.add_argument("a")
     c.add_argument("b")
     args = ap.parse_args()
     if args.cmd == "write":
-        return write(Path(args.dir).resolve(), Path(args.corpus).resolve(), args.quick)
+        return write(Path(args.dir).resolve(), Path(args.corpus).resolve(), args.quick,
+                     set(args.only) if args.only else None)
     return compare(Path(args.a), Path(args.b))
 
 

@@ -19,6 +19,7 @@ the engine's clock parameters (defaults: the engine's).
 from __future__ import annotations
 
 import argparse
+import inspect
 import sys
 import warnings
 from pathlib import Path
@@ -57,17 +58,17 @@ def warp(y: np.ndarray, sr: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 
 def clock_errors(y: np.ndarray, ref: np.ndarray, model, style: str, ease: float | None,
-                 block: int = 2048):
+                 fit_beats: int, block: int = 2048):
     """Dance-clock error (beats, signed) and local beat period (s) at each reference beat, and
     per output frame its time and the clock's rate relative to the reference tempo."""
-    kw = {} if ease is None else {"ease": ease}
+    kw = {"fit_beats": fit_beats} if ease is None else {"ease": ease, "fit_beats": fit_beats}
     eng = LiveEngine(model, fps=60, style=style, read_ahead=0.0, **kw)
     frames = []
     for k in range(0, len(y), block):
         frames += eng.process_online(y[k:k + block])
     frames += eng.finish()
-    t = np.array([f.time for f in frames])
-    c = np.array([f.beat for f in frames])
+    t = np.array([f.time_s for f in frames])
+    c = np.array([f.beat if f.has_beat else np.nan for f in frames])
     at = np.interp(ref, t, c, left=np.nan, right=np.nan)
     err = at - np.round(at)
     period = np.gradient(ref)
@@ -86,9 +87,8 @@ def main() -> int:
     ap.add_argument("--fit-beats", type=int, help="beats in the clock's line fit")
     ap.add_argument("--ease", type=float, help="seconds the clock takes to catch up")
     a = ap.parse_args()
-    if a.fit_beats:
-        LiveEngine.FIT_BEATS = a.fit_beats
-    print(f"dance clock: line through the last {LiveEngine.FIT_BEATS} beats, ease "
+    fit = a.fit_beats or inspect.signature(LiveEngine).parameters["fit_beats"].default
+    print(f"dance clock: line through the last {fit} beats, ease "
           f"{a.ease if a.ease is not None else 'default'}")
     root = Path(a.data) / "choreonet"
     if not root.is_dir():
@@ -109,8 +109,8 @@ def main() -> int:
         yw, t_out, t_src = warp(y, SR)
         ref_w = np.interp(beats, t_src, t_out, right=np.nan)
         ref_w = ref_w[np.isfinite(ref_w)]
-        err_w, per_w, tf_w, rel_w = clock_errors(yw, ref_w, model, style, a.ease)
-        err_o, per_o, tf_o, rel_o = clock_errors(y, beats, model, style, a.ease)
+        err_w, per_w, tf_w, rel_w = clock_errors(yw, ref_w, model, style, a.ease, fit)
+        err_o, per_o, tf_o, rel_o = clock_errors(y, beats, model, style, a.ease, fit)
         src_of_w = np.interp(ref_w, t_out, t_src)
         for name, lo, hi in STRETCHES:
             on = (ref_w >= lo) & (ref_w < min(hi, t_out[-1] - 5))

@@ -63,7 +63,7 @@ def main() -> int:
 
     from livedance.corpus import load_corpus
     from livedance.data.corpus import label_key
-    from livedance.learn.model import DEFAULT_CONFIG, _fit_dance, dance_training_data
+    from livedance.learn.model import DEFAULT_CONFIG, dance_training_data, fit_dance
     from livedance.motion.stream import streamed_motion
     from livedance.motion.synthesize import (
         FigureMotion,
@@ -78,7 +78,7 @@ def main() -> int:
         corpus = load_corpus(args.corpus, progress=False)
     sk = corpus.skeleton
     feats, trajs, _ = dance_training_data(corpus.takes, sk, corpus.subjects)
-    dance = _fit_dance(feats, trajs, DEFAULT_CONFIG)
+    dance = fit_dance(feats, trajs, DEFAULT_CONFIG)
     motions = motions_from_dance_models(dance)
     real = {}
     for lab, m in motions.items():

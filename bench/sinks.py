@@ -7,7 +7,7 @@ frame by frame through each stage.  Printed per stage: CPU time per frame (µs, 
 ``--repeat``, one core: BLAS threads are off), its ratio to the baseline — ``Skeleton.fk`` of a
 single frame, measured in the same run — and the fraction of one core the stage needs at
 60 fps.  Stages: the frame source (block-vectorised FK + the Frame), a frame built from one
-pose at a time (what a live source does: :func:`~livedance.sinks.frames.fast_fk`), OSC packing
+pose at a time (what a live source does: :func:`~livedance.frames.fast_fk`), OSC packing
 (template) and packing + UDP send to 127.0.0.1, the same bundle built with python-osc's
 builders (what the template replaces; same quaternion code), VMC packing and sending, BVH
 recording to a temp file.
@@ -32,9 +32,9 @@ sys.path.insert(0, str(ROOT))
 
 
 def dance(n: int):
+    from livedance.frames import MotionSource
     from livedance.motion.skeleton import canonical_skeleton
     from livedance.motion.synthesize import Motion
-    from livedance.sinks.player import MotionSource
 
     sk = canonical_skeleton()
     rng = np.random.default_rng(0)
@@ -109,12 +109,13 @@ def main() -> None:
         src.frame(i)
 
     rows.append(("frame source (block FK + Frame)", per_frame(source_frames, n, args.repeat)))
-    from livedance.sinks.frames import FrameBuilder
+    from livedance.frames import FrameBuilder
 
     fb = FrameBuilder(sk, 60.0)
     rows.append(("FrameBuilder (one pose: fast FK + Frame)",
-                 per_frame(lambda i: fb.build(i, i / 60.0, m.angles[i], "C-1", i / 30.0, 1,
-                                              120.0, "C"), n, args.repeat)))
+                 per_frame(lambda i: fb.build([i / 60.0], m.angles[i:i + 1], ["C-1"],
+                                              [i / 30.0], [1], [120.0], ["C"]), n,
+                           args.repeat)))
     rows.append(("OSC pack (template)", per_frame(lambda i: osc.pack(frames[i]), n,
                                                   args.repeat)))
     rows.append(("OSC pack + UDP send", per_frame(lambda i: osc.send(frames[i]), n,

@@ -42,17 +42,20 @@ def test_streamed_equals_whole_song_for_any_feeding(trained, lookahead):
     rng = np.random.default_rng(abs(lookahead))
     for _ in range(2):
         oc = OnlineChoreographer(model, p.style, lookahead=lookahead)
-        got, n = [], 0
+        got, n, k = [], 0, 0
         while n < len(p.beats):
-            n = min(len(p.beats), n + int(rng.integers(1, 6)))
-            t_end = p.beats[n - 1] + 0.2  # features a little past the last tracked beat
-            got += oc.step(s.X[: int(t_end * s.fps)], p.beats[:n], p.beat_in_bar[:n])
-        got += oc.step(s.X, p.beats, p.beat_in_bar, final=True)
+            m = min(len(p.beats), n + int(rng.integers(1, 6)))
+            t_end = p.beats[m - 1] + 0.2  # features a little past the last tracked beat
+            kk = max(k, int(t_end * s.fps))
+            got += oc.process_online(s.X[k:kk], p.beats[n:m], p.beat_in_bar[n:m])
+            n, k = m, kk
+        got += oc.process_online(s.X[k:], [], []) + oc.finish()
         assert _tuples(got) == _tuples(whole) == _tuples(oc.segments_)
     if lookahead < 0:  # decided before it starts: when its start beat had not been tracked
         oc = OnlineChoreographer(model, p.style, lookahead=lookahead)
+        oc.process_online(s.X, [], [])
         for n in range(1, len(p.beats)):
-            for g in oc.step(s.X, p.beats[:n], p.beat_in_bar[:n]):
+            for g in oc.process_online(s.X[:0], p.beats[n - 1:n], p.beat_in_bar[n - 1:n]):
                 assert g.start_beat + lookahead <= max(n - 1, 0) < g.start_beat or n == 1
 
 

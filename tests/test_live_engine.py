@@ -32,7 +32,7 @@ def whole(model, tune):
 
 def _same(a, b):
     assert len(a) == len(b)
-    assert [f.figure for f in a] == [f.figure for f in b]
+    assert [f.label for f in a] == [f.label for f in b]
     assert np.allclose([f.beat for f in a], [f.beat for f in b], equal_nan=True, atol=1e-9)
     assert np.allclose(np.array([f.angles for f in a]), np.array([f.angles for f in b]),
                        atol=1e-7)
@@ -42,9 +42,9 @@ def test_frames_at_the_clock_and_dancing_on_the_beat(whole, tune):
     eng, frames = whole
     dur = len(tune.y) / SR
     assert abs(len(frames) - dur * 30) <= 1
-    assert np.allclose(np.diff([f.time for f in frames]), 1 / 30)
-    danced = [f for f in frames if f.figure]
-    assert danced and frames[0].figure == "" and danced[-1].style == "C"
+    assert np.allclose(np.diff([f.time_s for f in frames]), 1 / 30)
+    danced = [f for f in frames if f.label]
+    assert danced and frames[0].label == "" and danced[-1].style == "C"
     figs = eng.state.figures
     assert len(figs) >= 3 and all(g.label.startswith("C-") for g in figs)
     # figures start on beats (tracked beats within 70 ms of the tune's) and on the bar lines
@@ -59,16 +59,17 @@ def test_frames_at_the_clock_and_dancing_on_the_beat(whole, tune):
     assert (eng.beat_in_bar[r] - 1 + eng.start_beat - r) % 4 == 0
     # the dance clock is on the beat: at the true beats (after the dance starts) it reads a
     # whole beat (within 0.15 beat)
-    t_frames = np.array([f.time for f in frames])
-    clock = np.array([f.beat for f in frames])
-    start_t = next(f.time for f in danced)
+    t_frames = np.array([f.time_s for f in frames])
+    clock = np.array([f.beat if f.has_beat else np.nan for f in frames])
+    start_t = next(f.time_s for f in danced)
     for tb in true_beats[(true_beats > start_t + 1.0) & (true_beats < dur - 1.0)]:
         c = np.interp(tb, t_frames, clock)
         assert abs(c - np.round(c)) < 0.15, (tb, c)
     # a new figure event on each figure start, a beat event per beat
-    starts = [f for f in frames if f.new_figure]
-    assert len(starts) == len({(f.figure, round(f.beat)) for f in starts})
-    assert sum(f.new_beat for f in danced) >= 0.9 * (danced[-1].beat - danced[0].beat)
+    starts = [f for f in frames if f.figure_start and f.label]
+    assert len(starts) == len({(f.label, round(f.beat)) for f in starts})
+    assert sum(f.beat_start is not None for f in danced) >= \
+        0.9 * (danced[-1].beat - danced[0].beat)
 
 
 @pytest.mark.parametrize("block", [512, 1000, 4096])
@@ -88,11 +89,11 @@ def test_read_ahead_and_auto_style(model, tune):
     eng = LiveEngine(model, fps=20, read_ahead=2.0, style_seconds=6.0)
     y = tune.y
     out = eng.process_online(y[: 10 * SR])
-    assert abs(out[-1].time - (10.0 - 2.0)) <= 0.05
+    assert abs(out[-1].time_s - (10.0 - 2.0)) <= 0.05
     out += eng.process_online(y[10 * SR:]) + eng.finish()
     assert eng.style in model.style.styles_
     if model.style_labels(eng.style) and model.dance is not None:
-        assert any(f.figure for f in out)
+        assert any(f.label for f in out)
 
 
 def test_bad_arguments(model):
@@ -123,15 +124,15 @@ def test_dance_clock_follows_a_tempo_step(model):
     tune = make_tune(bpm=bpm, meter=4, bars=20, sr=SR, seed=6)
     eng = LiveEngine(model, fps=30, style="C")
     frames = eng.process(tune.y)
-    t = np.array([f.time for f in frames])
-    clock = np.array([f.beat for f in frames])
+    t = np.array([f.time_s for f in frames])
+    clock = np.array([f.beat if f.has_beat else np.nan for f in frames])
     after = tune.beats[(tune.beats > tune.beats[48]) & (tune.beats < t[-1] - 1.0)]
     assert len(after) > 20
     for tb in after:
         c = np.interp(tb, t, clock)
         assert abs(c - np.round(c)) < 0.15, (tb, c)
-    late = [f for f in frames if f.time > tune.beats[48]]
-    assert all(f.figure for f in late) and np.isclose(np.median([f.bpm for f in late]), 132, atol=5)
+    late = [f for f in frames if f.time_s > tune.beats[48]]
+    assert all(f.label for f in late) and np.isclose(np.median([f.bpm for f in late]), 132, atol=5)
 
 
 def test_dance_clock_keeps_the_beat_through_a_tempo_ramp(model):
@@ -143,8 +144,8 @@ def test_dance_clock_keeps_the_beat_through_a_tempo_ramp(model):
     tune = make_tune(bpm=bpm, meter=4, bars=22, sr=SR, seed=9)
     eng = LiveEngine(model, fps=30, style="C")
     frames = eng.process(tune.y)
-    t = np.array([f.time for f in frames])
-    clock = np.array([f.beat for f in frames])
+    t = np.array([f.time_s for f in frames])
+    clock = np.array([f.beat if f.has_beat else np.nan for f in frames])
     ramp = tune.beats[(tune.beats >= tune.beats[36]) & (tune.beats < t[-1] - 1.0)]
     c = np.interp(ramp, t, clock)
     err = np.abs(c - np.round(c))
@@ -180,8 +181,8 @@ def test_a_pause_ends_the_dance_and_the_next_music_starts_a_new_one(model, set_w
     d0, d1 = eng.dances
     assert (d0.section, d1.section) == (0, 1) and d0.end_beat is not None
     # standing in the pause: no figure, no beat, the rest pose (joint rotations zero)
-    pause = [f for f in frames if s0.end + eng.BLEND_S + 0.05 < f.time < t_b]
-    assert pause and all(f.figure == "" and np.isnan(f.beat) and f.beat_in_bar == 0
+    pause = [f for f in frames if s0.end + eng.BLEND_S + 0.05 < f.time_s < t_b]
+    assert pause and all(f.label == "" and not f.has_beat
                          for f in pause)
     assert np.allclose(np.array([f.angles for f in pause])[:, 4:], 0.0)
     # the second dance: figures on the second tune's beats, on the bar lines it was placed on
@@ -194,15 +195,15 @@ def test_a_pause_ends_the_dance_and_the_next_music_starts_a_new_one(model, set_w
         assert (g.start_beat - d1.start_beat) % 4 == 0
     assert (eng.beat_in_bar[d1.ref_beat] - 1 + d1.start_beat - d1.ref_beat) % 4 == 0
     # the clock reads whole beats on the second tune's beats once its dance is on
-    t = np.array([f.time for f in frames])
-    clock = np.array([f.beat for f in frames])
-    on2 = next(f.time for f in frames if f.time > t_b and f.figure)
+    t = np.array([f.time_s for f in frames])
+    clock = np.array([f.beat if f.has_beat else np.nan for f in frames])
+    on2 = next(f.time_s for f in frames if f.time_s > t_b and f.label)
     for tb in true_b[(true_b > on2 + 1.0) & (true_b < t[-1] - 1.0)]:
         c = np.interp(tb, t, clock)
         assert abs(c - np.round(c)) < 0.15, (tb, c)
     # no pose jumps where the dance stops or starts: every step within the dancing ones
     steps = _joint_steps(frames)
-    dancing = np.array([bool(f.figure) for f in frames[1:]])
+    dancing = np.array([bool(f.label) for f in frames[1:]])
     assert steps.max() <= 1.05 * steps[dancing].max()
 
 
@@ -258,9 +259,9 @@ def test_a_confident_change_of_style_changes_the_dance(model):
     k = labels.index(next(lab for lab in labels if lab.startswith("R")))
     assert all(lab.startswith("C") for lab in labels[:k]) and \
         all(lab.startswith("R") for lab in labels[k:])
-    assert {f.style for f in frames if f.figure.startswith("R")} == {"R"}
+    assert {f.style for f in frames if f.label.startswith("R")} == {"R"}
     steps = _joint_steps(frames)
-    dancing = np.array([bool(f.figure) for f in frames[1:]])
+    dancing = np.array([bool(f.label) for f in frames[1:]])
     assert steps.max() <= 1.05 * steps[dancing].max()
     # block by block: the same
     eng2 = LiveEngine(_ScriptedStyles(model, script), fps=30)
@@ -274,7 +275,7 @@ def test_silence_throughout_stands_still(model):
     eng = LiveEngine(model, fps=30)
     frames = eng.process(np.zeros(5 * SR, dtype=np.float32))
     assert not eng.sections and not eng.dances and len(frames) == 151  # 0 … 5 s
-    assert all(f.figure == "" and np.isnan(f.beat) for f in frames)
+    assert all(f.label == "" and not f.has_beat for f in frames)
 
 
 def test_read_ahead_clock_on_the_beat_and_dancing_until_the_music_stops(model, set_with_a_pause):
@@ -284,14 +285,14 @@ def test_read_ahead_clock_on_the_beat_and_dancing_until_the_music_stops(model, s
     y, a, b, t_b = set_with_a_pause
     eng = LiveEngine(model, fps=30, style="C", read_ahead=4.0)
     frames = eng.process(y)
-    t = np.array([f.time for f in frames])
-    clock = np.array([f.beat for f in frames])
+    t = np.array([f.time_s for f in frames])
+    clock = np.array([f.beat if f.has_beat else np.nan for f in frames])
     true_a = 2.0 + a.beats
-    start = next(f.time for f in frames if f.figure)
+    start = next(f.time_s for f in frames if f.label)
     for tb in true_a[(true_a > start + 0.5) & (true_a < true_a[-1] - 0.5)]:
         c = np.interp(tb, t, clock)
         assert abs(c - np.round(c)) < 0.1, (tb, c)
-    last_danced = max(f.time for f in frames if f.figure and f.time < t_b)
+    last_danced = max(f.time_s for f in frames if f.label and f.time_s < t_b)
     assert last_danced >= true_a[-1] - 0.3
 
 
@@ -310,7 +311,7 @@ def test_real_music_a_cut_from_cha_cha_to_rumba_changes_the_dance(model, shared_
     assert len(eng.sections) == 1  # no pause
     assert [st for _, st in eng.state.switches] == ["C", "R"]
     assert 40.0 < eng.state.switches[1][0] < 100.0  # style windows end at 8 + 16 k s
-    late = [f for f in frames if f.time > 112.0]
-    assert late and all(f.style == "R" and f.figure.startswith("R-") for f in late)
-    early = [f for f in frames if 15.0 < f.time < 40.0]
-    assert early and all(f.figure.startswith("C-") for f in early)
+    late = [f for f in frames if f.time_s > 112.0]
+    assert late and all(f.style == "R" and f.label.startswith("R-") for f in late)
+    early = [f for f in frames if 15.0 < f.time_s < 40.0]
+    assert early and all(f.label.startswith("C-") for f in early)

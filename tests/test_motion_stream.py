@@ -10,6 +10,7 @@ from livedance.evaluate.motion_metrics import foot_skating_ratio
 from livedance.motion.features import from_model
 from livedance.motion.stream import FootPlanter, MotionStream
 from livedance.motion.synthesize import FRAMES_PER_BEAT, MotionGenerator
+from livedance.stream import check_streaming
 
 FIGS = [("A", 2, 4), ("B", 6, 2), ("HOLD", 8, 2), ("A", 10, 4), ("B", 14, 2), ("A", 16, 4)]
 
@@ -43,6 +44,12 @@ def test_mlpg_stream_is_close_to_the_joint_solve(models, variation):
     joint = _joint_grid(gen, FIGS)
     assert st.shape == joint.shape
     assert np.abs(st - joint).max() < 1e-3
+
+
+@pytest.mark.parametrize("method", ["mlpg", "thesis"])
+def test_figures_pushed_in_any_groups_give_the_whole_choreographys_grid(models, method):
+    gen = MotionGenerator(SK, models, method=method, variation=1.0, seed=5)
+    assert all(check_streaming(lambda: MotionStream(gen), FIGS, (1, 2, 4)).values())
 
 
 def test_push_makes_all_but_the_tail_final(models):
@@ -80,9 +87,13 @@ def test_foot_planter_blocks_equal_whole_and_it_plants(models):
     parts, i = [], 0
     while i < len(ang):
         n = int(rng.integers(1, 40))
-        parts.append(fp.step(ang[i:i + n], lift[i:i + n]))
+        parts.append(fp.process_online(ang[i:i + n], lift[i:i + n]))
         i += n
     assert np.allclose(np.concatenate(parts), whole, atol=1e-12)
+    # the one-pole filter is closed-form on blocks of <= 16 frames, lfilter on longer ones
+    res = check_streaming(lambda: FootPlanter(SK, fps), (ang, lift), (1, 16, 17, 1000),
+                          equal=lambda a, b: np.allclose(a, b, atol=1e-12))
+    assert all(res.values()), res
     feet = [SK.index(n) for n in ("LeftToe", "RightToe", "LeftFoot", "RightFoot")]
     lifted = ang.copy()
     lifted[:, 1] += lift

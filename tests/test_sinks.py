@@ -9,10 +9,11 @@ import pytest
 from _udp import Receiver, decode
 
 from livedance.errors import LivedanceError
+from livedance.frames import Frame, FrameBuilder, MotionSource, StopPlayback, fast_fk
 from livedance.motion.skeleton import canonical_skeleton
 from livedance.motion.synthesize import Motion
-from livedance.sinks.base import Sink, StopPlayback, parse_host_port
-from livedance.sinks.player import MotionSource, Player
+from livedance.sinks.base import Sink, parse_host_port
+from livedance.sinks.player import Player
 
 FPS = 60.0
 
@@ -352,14 +353,17 @@ def test_fast_quaternions_equal_scipy_including_half_turns():
 
 
 def test_a_stream_starting_just_after_a_beat_announces_it():
-    from livedance.sinks.base import BeatEvents
-
-    ev = BeatEvents()
     src, m, sk = _motion(n=10, t0=0.505)  # 5 ms after beat 1 (0.5 s)
-    assert ev.beat(src.frame(0)) == 1 and ev.beat(src.frame(1)) is None
-    ev.reset()
+    assert src.frame(0).beat_start == 1 and src.frame(1).beat_start is None
     src, m, sk = _motion(n=10, t0=0.52)  # 20 ms after: more than a frame, not announced
-    assert ev.beat(src.frame(0)) is None
+    assert src.frame(0).beat_start is None
+
+
+def test_a_beat_starts_on_the_first_frame_that_reaches_it_and_figures_on_each_change():
+    src, m, sk = _motion()  # 120 BPM from t0 = 0.25 s at 60 fps: a beat every 30 frames
+    starts = [(f.index, f.beat_start) for f in src if f.beat_start is not None]
+    assert starts == [(15, 1), (45, 2), (75, 3), (105, 4), (135, 5)]
+    assert [f.index for f in src if f.figure_start] == [0, 50, 90]
 
 
 def test_audio_clock_without_portaudio_gives_the_install_hint(monkeypatch):
@@ -374,8 +378,6 @@ def test_audio_clock_without_portaudio_gives_the_install_hint(monkeypatch):
 
 
 def test_fast_fk_equals_skeleton_fk_and_frame_builder_equals_motion_source():
-    from livedance.sinks.frames import FrameBuilder, fast_fk
-
     sk = canonical_skeleton()
     a = np.random.default_rng(4).uniform(-3.0, 3.0, (40, sk.n_dof))
     pos, world, local = fast_fk(sk, a)
@@ -385,82 +387,55 @@ def test_fast_fk_equals_skeleton_fk_and_frame_builder_equals_motion_source():
     np.testing.assert_allclose(local, sk.split(a)[1], atol=1e-12)
     one = fast_fk(sk, a[7])
     np.testing.assert_allclose(one[0][0], P[7], atol=1e-12)
-    # a live source building frames one at a time gives the frames of the offline source
+    # a live source building frames block by block gives the frames of the offline source,
+    # events included
     src, m, sk = _motion()
-    fb = FrameBuilder(sk, FPS, meter=4)
-    for i in (0, 29, 30, 77, 149):
-        ref = src.frame(i)
-        f = fb.build(i, ref.time_s, m.angles[i], ref.label, ref.beat, ref.beat_in_bar,
-                     ref.bpm, ref.style)
-        for name in ("positions", "rotations", "local", "angles"):
-            np.testing.assert_allclose(getattr(f, name), getattr(ref, name), atol=1e-12)
-        assert (f.index, f.label, f.beat_in_bar, f.meter, f.style) == \
-            (ref.index, ref.label, ref.beat_in_bar, ref.meter, ref.style)
-        assert f.beat_time == pytest.approx(ref.beat_time, abs=1e-9)
-        assert f.bar_phase == pytest.approx(ref.bar_phase, abs=1e-9)
-    # several at once (a live block): the same frames
-    idx = [30, 31, 32, 33]
-    rows = [(src.frame(i).time_s, m.angles[i], src.frame(i).label, src.frame(i).beat,
-             src.frame(i).beat_in_bar, src.frame(i).bpm, src.frame(i).style, 4) for i in idx]
-    for i, f in zip(idx, fb.build_many(30, rows), strict=True):
-        ref = src.frame(i)
-        assert f.index == i and f.label == ref.label
-        np.testing.assert_allclose(f.positions, ref.positions, atol=1e-12)
-        np.testing.assert_allclose(f.local, ref.local, atol=1e-12)
-        assert f.bar_phase == pytest.approx(ref.bar_phase, abs=1e-9)
-    assert fb.build_many(0, []) == []
+    ref = list(src)
+    for cut in ([150], [1] * 150, [7, 60, 1, 82]):
+        fb = FrameBuilder(sk, FPS, meter=4)
+        got, i = [], 0
+        for n in cut:
+            rows = ref[i:i + n]
+            got += fb.build([f.time_s for f in rows], m.angles[i:i + n],
+                            [f.label for f in rows], [f.beat for f in rows],
+                            [f.beat_in_bar for f in rows], [f.bpm for f in rows],
+                            [f.style for f in rows], [4] * n)
+            i += n
+        assert [f.index for f in got] == list(range(150))
+        for f, r in zip(got, ref, strict=True):
+            for name in ("positions", "rotations", "local", "angles"):
+                np.testing.assert_allclose(getattr(f, name), getattr(r, name), atol=1e-12)
+            assert (f.label, f.beat_in_bar, f.meter, f.style, f.figure_start) == \
+                (r.label, r.beat_in_bar, r.meter, r.style, r.figure_start)
+            assert f.beat_start == r.beat_start
+            assert f.bar_phase == pytest.approx(r.bar_phase, abs=1e-9)
+            assert f.beat_time == pytest.approx(r.beat_time, abs=1e-9)
+    assert FrameBuilder(sk, FPS).build([], [], [], [], [], [], []) == []
 
 
-def _producer(stream, src, m, lag):
-    """A live producer: builds each frame from its pose when the wall clock reaches its time
-    plus ``lag`` s (negative: ahead), pushes it, closes the stream at the end."""
-    import threading
+def test_a_late_player_carries_the_skipped_frames_beat_and_figure_onto_the_next_frame():
+    """A sink that holds the player up makes it skip frames; the frame it then sends says that
+    a beat and a figure started meanwhile, so a beat-driven receiver misses none."""
 
-    from livedance.sinks.frames import FrameBuilder
+    class Slow(Collect):
+        def send(self, frame):
+            super().send(frame)
+            self.frames = getattr(self, "frames", []) + [frame]
+            if frame.index == 40:
+                time.sleep(0.25)  # 15 frames late: frames 41..55 are skipped
 
-    def run():
-        fb = FrameBuilder(src.skeleton, FPS, meter=4)
-        w0 = time.perf_counter()
-        for i in range(len(m.angles)):
-            wait = w0 + i / FPS + lag - time.perf_counter()
-            if wait > 0:
-                time.sleep(wait)
-            ref = src.frame(i)
-            stream.put(fb.build(i, ref.time_s, m.angles[i], ref.label, ref.beat,
-                                ref.beat_in_bar, ref.bpm, ref.style))
-        stream.close()
-
-    th = threading.Thread(target=run, daemon=True)
-    th.start()
-    return th
-
-
-@pytest.mark.parametrize("lag", [-0.03, 0.08])
-def test_a_live_stream_source_feeds_the_player_and_recorder(tmp_path, lag):
-    from livedance.motion.bvh import read_bvh
-    from livedance.sinks.bvhstream import BvhRecorder
-    from livedance.sinks.player import StreamSource, WallClock
-
-    src, m, sk = _motion(n=60, t0=0.0)
-    stream = StreamSource(sk, FPS, t0=0.0)
-    th = _producer(stream, src, m, lag)
-    sink, rec = Collect(), BvhRecorder(tmp_path / "live.bvh", sk, FPS)
-    st = Player(stream, [sink, rec], WallClock(0.0)).run()
-    th.join(5)
-    assert st.stopped == "end" and stream.n_frames == 60
-    idx = [i for i, _ in sink.got]
-    assert idx == sorted(idx) and idx[-1] == 59 and rec.frames == 60
-    if lag < 0:  # the producer keeps ahead: every frame on time, none held
-        assert stream.held == 0 and len(idx) >= 55
-        np.testing.assert_allclose(read_bvh(tmp_path / "live.bvh").angles, m.angles,
-                                   atol=2e-5)
-    else:  # a late producer: its frames go out as they come (late), in order, none lost
-        assert stream.held > 0 and len(idx) >= 55 and st.max_late > 0.05
+    src, m, sk = _motion()
+    sink = Slow()
+    st = Player(src, [sink]).run()
+    assert st.dropped >= 10
+    got = {f.index: f for f in sink.frames}
+    after = min(i for i in got if i > 41)
+    assert 45 not in got and 50 not in got  # beat 2 and figure C-2 started in the skipped
+    assert got[after].beat_start == 2 and got[after].figure_start
+    assert sum(f.beat_start is not None for f in sink.frames) == 5
 
 
 def _status_frame(t, beat, bpm, style, label="", bib=1):
-    from livedance.sinks.base import Frame
-
     z = np.zeros((1, 3))
     return Frame(0, t, np.zeros(3), z, np.zeros((1, 3, 3)), np.zeros((1, 3, 3)), label, beat,
                  bib, 0.0, 4, bpm, t, style, 10.0)

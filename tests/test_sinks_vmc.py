@@ -9,9 +9,9 @@ from _udp import Receiver, decode
 from scipy.spatial.transform import Rotation
 from test_sinks import _motion
 
+from livedance.frames import MotionSource
 from livedance.motion.skeleton import canonical_skeleton
 from livedance.motion.synthesize import Motion
-from livedance.sinks.player import MotionSource
 
 #: Unity's HumanBodyBones hierarchy (body part, without fingers/eyes/jaw), no UpperChest.
 UNITY_PARENT = {

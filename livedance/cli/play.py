@@ -56,7 +56,8 @@ def run(args) -> int:
     from livedance.cli.classify import load
     from livedance.cli.common import check_motion_args
     from livedance.cli.render import song_dance
-    from livedance.sinks.player import AudioClock, MotionSource, Player, WallClock
+    from livedance.frames import MotionSource
+    from livedance.sinks.player import AudioClock, Player, WallClock
 
     check_motion_args(args, 240)
     osc, vmc = parse_sinks(args)

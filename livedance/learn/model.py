@@ -279,7 +279,7 @@ def _fit_exchange(songs: list[SongData], cfg: dict) -> ExchangeableFigures:
                                min_lift=cfg["x_min_lift"]).fit(exchange_pieces(songs))
 
 
-def _fit_dance(features: dict, trajectories: dict | None, cfg: dict) -> DanceFigureModels:
+def fit_dance(features: dict, trajectories: dict | None, cfg: dict) -> DanceFigureModels:
     allf = np.concatenate([f for v in features.values() for f in v])
     mu, sd = allf.mean(axis=0), allf.std(axis=0)
     sd = np.where(sd > 1e-9, sd, 1.0)
@@ -312,7 +312,7 @@ def _run_part(name: str):
         elif name == "exchangeable figures X":
             m = _fit_exchange(j["songs"], j["cfg"])
         else:
-            m = _fit_dance(j["features"], j["trajectories"], j["cfg"])
+            m = fit_dance(j["features"], j["trajectories"], j["cfg"])
     return m, round(time.perf_counter() - t, 2)
 
 

@@ -28,10 +28,12 @@ from __future__ import annotations
 
 import numpy as np
 
+from livedance.history import History
 from livedance.learn.decode import SCENARIOS, Segment, build_lattice
+from livedance.stream import Stage
 
 
-class OnlineChoreographer:
+class OnlineChoreographer(Stage):
     """Commit figures one at a time from a growing stream of measure features and beats.
 
     Parameters
@@ -45,10 +47,10 @@ class OnlineChoreographer:
         and ``transition`` draw from ``seed``'s generator one figure at a time).
     seed: random seed of the drawing scenarios.
 
-    Streaming: :meth:`step` with everything heard so far (``X (T, d)`` song frames at
-    ``model.fps``, beat times so far) returns the newly committed :class:`Segment` s; ``final``
-    marks the end of the song.  :meth:`process` is the whole-song form.  ``segments_`` holds
-    every committed figure.
+    Streaming (:class:`~livedance.stream.Stage`): :meth:`process_online` with the next measure
+    frames (``X (k, d)`` at ``model.fps``) and beat times returns the newly committed
+    :class:`Segment` s; :meth:`finish` marks the end of the song; :meth:`process` is the
+    whole-song form.  ``segments_`` holds every committed figure.
     """
 
     def __init__(self, model, style: str, lookahead: int | None = 8, scenario: str = "best",
@@ -72,7 +74,7 @@ class OnlineChoreographer:
 
     def reset(self, start: int | None = None) -> None:
         """Forget the stream; the first figure will start at beat ``start`` (default: the first
-        beat given with ``beat_in_bar == 1`` to :meth:`step`, else beat 0)."""
+        beat given with ``beat_in_bar == 1``, else beat 0)."""
         self.origin = start
         self.cursor = start
         self.prev: int | None = None
@@ -80,32 +82,54 @@ class OnlineChoreographer:
         self.rng = np.random.default_rng(self.seed)
         self._groups = (self.model.groups(self.labels) if self.scenario == "exchangeable"
                         else None)
+        self._X: History | None = None  # the measure frames heard (rows made on first use)
+        self._beats = History(dtype=np.float64)
+        self._bib = History(dtype=np.int64)
+        self._bib_given = False
+
+    @property
+    def X(self) -> np.ndarray:
+        """The measure frames heard so far ``(T, d)`` (a view)."""
+        return self._X.view() if self._X is not None else np.zeros((0, 0))
+
+    @property
+    def beats(self) -> np.ndarray:
+        """The beat times heard so far ``(n,)`` s (a view)."""
+        return self._beats.view()
 
     # ----------------------------------------------------------------------------------
-    def step(self, X: np.ndarray, beats: np.ndarray, beat_in_bar: np.ndarray | None = None,
-             final: bool = False, end: int | None = None) -> list[Segment]:
-        """Commit every figure whose horizon has been heard.
-
-        ``X (T, d)``: the song frames heard so far; ``beats (n,)``: beat times (s) tracked so
-        far; ``beat_in_bar``: their bar positions (to find the first downbeat); ``final``: the
-        song has ended — the remaining figures then tile the beats up to beat ``end`` (default
-        ``n``: the end of the last beat, as the offline decoder).  Returns the figures
-        committed by this call.
-        """
-        beats = np.asarray(beats, dtype=float)
-        if self.cursor is None:
-            db = (np.flatnonzero(np.asarray(beat_in_bar) == 1) if beat_in_bar is not None
-                  else np.zeros(1 if len(beats) else 0, dtype=int))
-            if len(db) == 0 and not (final and len(beats)):
-                return []
-            self.origin = self.cursor = int(db[0]) if len(db) else 0
-        new = self._run(X, beats, None)  # what the stream could decide before the end is known
-        if final:
-            new += self._run(X, beats, len(beats) if end is None else int(end))
+    def process_online(self, X: np.ndarray, beats: np.ndarray,
+                       beat_in_bar: np.ndarray | None = None) -> list[Segment]:
+        """Feed the next measure frames ``X (k, d)`` (at ``model.fps``) and beats ``(m,)`` s
+        (with their bar positions, to find the first downbeat); commit every figure whose
+        horizon has now been heard and return them."""
+        X = np.asarray(X, dtype=float)
+        if self._X is None and X.ndim == 2:
+            self._X = History(X.shape[1:], dtype=np.float64, capacity=1024)
+        if len(X):
+            self._X.extend(X)
+        self._beats.extend(np.asarray(beats, dtype=float))
+        if beat_in_bar is not None:
+            self._bib_given = True
+            self._bib.extend(np.asarray(beat_in_bar)[: len(beats)])
+        if not self._start(final=False):
+            return []
+        new = self._run(self.X, self.beats, None)
         self.segments_ += new
         return new
 
-    def process(self, X: np.ndarray, beats: np.ndarray, beat_in_bar: np.ndarray,
+    def finish(self, end: int | None = None) -> list[Segment]:
+        """The song has ended: the remaining figures tile the beats up to beat ``end``
+        (default ``n``: the end of the last beat, as the offline decoder); returns them."""
+        if not self._start(final=True):
+            return []
+        beats = self.beats
+        new = self._run(self.X, beats, None)  # what the stream could decide before the end
+        new += self._run(self.X, beats, len(beats) if end is None else int(end))
+        self.segments_ += new
+        return new
+
+    def process(self, X: np.ndarray, beats: np.ndarray, beat_in_bar: np.ndarray | None = None,
                 start: int | None = None, end: int | None = None) -> list[Segment]:
         """Whole-song form: what the stream commits when ``X``/``beats`` come at once and end
         (``start``: first figure's beat, default the first downbeat; ``end``: the last beat)."""
@@ -113,7 +137,20 @@ class OnlineChoreographer:
         b = np.asarray(beats, dtype=float)
         if end is not None:
             b = b[: int(end) + 1]
-        return self.step(X, b, beat_in_bar, final=True, end=end)
+        return self.process_online(X, b, beat_in_bar) + self.finish(end)
+
+    def _start(self, final: bool) -> bool:
+        """Place the first figure (at the first downbeat heard) if not done yet; whether the
+        stream can decide anything."""
+        if self.cursor is not None:
+            return True
+        n = len(self.beats)
+        db = (np.flatnonzero(self._bib.view() == 1) if self._bib_given
+              else np.zeros(1 if n else 0, dtype=int))
+        if len(db) == 0 and not (final and n):
+            return False
+        self.origin = self.cursor = int(db[0]) if len(db) else 0
+        return True
 
     # ----------------------------------------------------------------------------------
     def _run(self, X: np.ndarray, beats: np.ndarray, stop: int | None) -> list[Segment]:

@@ -1,17 +1,20 @@
-"""The live room: the streaming engine and its clock (``docs/live.md``).
+"""The live room: the streaming engine, split into its parts (``docs/live.md``).
 
-:class:`~livedance.live.engine.LiveEngine` connects, block by block:
+:class:`~livedance.live.engine.LiveEngine` orchestrates, block by block:
 
-* a source — :class:`livedance.audio.live.LiveInput` (PortAudio) or
-  :class:`livedance.audio.live.ReplayAsLive` (a file played as if live);
-* :class:`livedance.audio.beats.OnlineBeatTracker` — beats, bar lines, tempo and meter;
-* the online :class:`livedance.audio.features.CSCC` / ``MFCC`` — the measure features (pooled,
-  standardised causally) and the style classifier's window;
-* :class:`livedance.learn.online.OnlineChoreographer` — each figure decided a few beats before
-  it starts, on a window of the beat/bar lattice;
-* :class:`livedance.motion.stream.MotionStream` and ``FootPlanter`` — the figure's motion on
-  the beat grid, read on the dance clock, feet planted causally;
+* :class:`~livedance.live.sections.LevelGate` — the stream cut into sections of music;
+* :class:`livedance.audio.beats.OnlineBeatTracker` — beats, bar lines, tempo and meter, kept in
+  a :class:`~livedance.live.beatlog.BeatLog`;
+* the online :class:`livedance.audio.features.CSCC` / ``MFCC`` —
+  :class:`~livedance.live.measure.CausalStandardiser` (the measure features) and
+  :class:`~livedance.live.style_watch.StyleWatch` (the style windows and votes);
+* :class:`~livedance.live.dances.Dances` — each dance's figures decided a few beats before they
+  start (:class:`livedance.learn.online.OnlineChoreographer`), their motion made on the beat
+  grid (:class:`livedance.motion.stream.MotionStream`), in a worker thread;
+* :class:`~livedance.live.clock.DanceClock` — each output frame's beat position;
+* :class:`~livedance.live.pose.PoseBlender` and :class:`livedance.motion.stream.FootPlanter` —
+  the pose shown, on the floor;
 
-and :class:`~livedance.live.source.EngineSource` hands its frames to the
-:class:`livedance.sinks.player.Player` and the sinks (OSC, VMC, BVH, window).
+and builds :class:`livedance.frames.Frame` s, which :class:`~livedance.live.source.EngineSource`
+hands to :class:`livedance.sinks.player.Player` and the sinks.
 """

@@ -1,10 +1,9 @@
-"""The live engine as a :class:`~livedance.sinks.player.FrameSource` for the player.
+"""The live engine as a :class:`~livedance.frames.FrameSource` for the player.
 
 :class:`EngineSource` pulls audio blocks from a source (a
 :class:`~livedance.audio.live.LiveInput` or :class:`~livedance.audio.live.ReplayAsLive`) into a
-:class:`~livedance.live.engine.LiveEngine` until the frame the player asks for exists, and
-turns the engine's :class:`~livedance.live.engine.LiveFrame` into the sinks'
-:class:`~livedance.sinks.base.Frame` (forward kinematics once per batch of new frames).
+:class:`~livedance.live.engine.LiveEngine` until the frame the player asks for exists, and keeps
+the last ``keep`` frames for the player's catch-up.
 """
 
 from __future__ import annotations
@@ -14,32 +13,29 @@ from collections.abc import Iterator
 
 import numpy as np
 
-from livedance.live.engine import LiveEngine, LiveFrame
-from livedance.sinks.base import Frame, StopPlayback
-from livedance.sinks.frames import FrameBuilder
+from livedance.frames import Frame, StopPlayback
+from livedance.live.engine import LiveEngine
+
+__all__ = ["EngineSource"]
 
 
 class EngineSource:
     """Frames of ``engine`` fed from ``blocks`` (an iterator of mono blocks at the engine's
     rate).  ``n_frames`` is ``None`` (the end is not known in advance): when the blocks run
-    out the remaining frames are served and then :class:`StopPlayback` ends the player.
-    ``keep``: frames kept for the player's catch-up (older ones are dropped)."""
+    out the remaining frames are served and then :class:`~livedance.frames.StopPlayback` ends
+    the player.  ``keep``: frames kept for the player's catch-up (older ones are dropped)."""
 
     def __init__(self, engine: LiveEngine, blocks: Iterator[np.ndarray], keep: int = 600):
         self.engine, self.blocks = engine, iter(blocks)
         self.fps, self.t0, self.n_frames = engine.fps, 0.0, None
         self.skeleton = engine.skeleton
-        self.builder = FrameBuilder(engine.skeleton, engine.fps)
         self._frames: deque[Frame] = deque(maxlen=keep)
         self._next = 0  # index of the next frame the engine will produce
         self._done = False
 
-    def _convert(self, lf: list[LiveFrame]) -> None:
-        rows = [(f.time, f.angles, f.figure, float(f.beat) if np.isfinite(f.beat) else -1.0,
-                 f.beat_in_bar or 1, float(f.bpm) if np.isfinite(f.bpm) else 0.0, f.style,
-                 f.meter) for f in lf]
-        self._frames.extend(self.builder.build_many(self._next, rows))
-        self._next += len(rows)
+    def _add(self, frames: list[Frame]) -> None:
+        self._frames.extend(frames)
+        self._next += len(frames)
 
     def frame(self, i: int) -> Frame:
         while self._next <= i:
@@ -49,9 +45,9 @@ class EngineSource:
                 block = next(self.blocks)
             except StopIteration:
                 self._done = True
-                self._convert(self.engine.finish())
+                self._add(self.engine.finish())
                 continue
-            self._convert(self.engine.process_online(block))
+            self._add(self.engine.process_online(block))
         first = self._next - len(self._frames)
         if i < first:
             raise IndexError(f"frame {i} is no longer kept (oldest {first})")

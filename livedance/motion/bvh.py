@@ -20,7 +20,8 @@ from livedance.errors import LivedanceError, atomic_write_bytes, check_readable_
 from livedance.motion.rotations import check_order
 from livedance.motion.skeleton import Skeleton
 
-_UNITS = {"m": 1.0, "cm": 100.0, "mm": 1000.0}
+#: Length units of BVH files and their scale from metres.
+UNITS = {"m": 1.0, "cm": 100.0, "mm": 1000.0}
 
 
 @dataclass
@@ -39,8 +40,8 @@ def _fmt(x: float) -> str:
 
 def bvh_text(sk: Skeleton, angles: np.ndarray, fps: float, units: str = "m") -> str:
     """The BVH text of pose frames ``(n, n_dof)`` on skeleton ``sk``."""
-    if units not in _UNITS:
-        raise ValueError(f"units must be one of {', '.join(_UNITS)}")
+    if units not in UNITS:
+        raise ValueError(f"units must be one of {', '.join(UNITS)}")
     a = np.atleast_2d(np.asarray(angles, float))
     if a.shape[1] != sk.n_dof:
         raise ValueError(f"expected {sk.n_dof} values per frame, got {a.shape[1]}")
@@ -48,7 +49,7 @@ def bvh_text(sk: Skeleton, angles: np.ndarray, fps: float, units: str = "m") -> 
         raise ValueError("pose frames contain NaN or inf")
     if fps <= 0:
         raise ValueError("fps must be positive")
-    scale = _UNITS[units]
+    scale = UNITS[units]
     out = io.StringIO()
     out.write("HIERARCHY\n")
 
@@ -98,9 +99,9 @@ def read_bvh(path: str | os.PathLike, units: str = "m", like: Skeleton | None = 
     rotation channels; anything else is a :class:`LivedanceError` naming the file and line.
     """
     p = check_readable_file(path)
-    if units not in _UNITS:
-        raise ValueError(f"units must be one of {', '.join(_UNITS)}")
-    scale = 1.0 / _UNITS[units]
+    if units not in UNITS:
+        raise ValueError(f"units must be one of {', '.join(UNITS)}")
+    scale = 1.0 / UNITS[units]
     try:
         text = p.read_text(encoding="ascii", errors="strict")
     except UnicodeDecodeError as exc:

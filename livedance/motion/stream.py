@@ -24,30 +24,36 @@ as in the joint generator.
 :class:`FootPlanter` — the output frames' foot contact, causally: lift to the floor (per figure,
 from its final grid frames' lowest foot), support-foot slip removed by moving the root (backward
 differences, one-pole smoothing) and a slow pull back inside the floor disc.  ``process`` (whole
-signal) and ``step`` (blocks) give identical frames.
+signal) and ``process_online`` (blocks) give the same frames.
 """
 
 from __future__ import annotations
 
 import numpy as np
+from scipy.signal import lfilter
 
+from livedance.data.corpus import beat_time
+from livedance.motion.features import from_model
 from livedance.motion.generate import mlpg, smooth_boundaries, thesis_generate
 from livedance.motion.synthesize import (
-    _YAW,
     FOOT_CLEARANCE,
     FRAMES_PER_BEAT,
+    YAW,
+    Motion,
     MotionGenerator,
-    _Span,
+    Span,
     foot_joints,
     mdl_yaw,
     resample_rows,
     rot_y,
+    time_to_beat,
 )
+from livedance.stream import Stage
 
 __all__ = ["FootPlanter", "MotionStream"]
 
 
-class MotionStream:
+class MotionStream(Stage):
     """The beat grid of a choreography, one figure at a time, with a fixed lag.
 
     Parameters
@@ -75,10 +81,10 @@ class MotionStream:
     def reset(self) -> None:
         """Forget the choreography (the same seed draws the same variation again)."""
         self.rng = np.random.default_rng(self.gen.seed)
-        self._state = self.gen._floor_state()
+        self._state = self.gen.floor_state()
         # pushed figures whose frames are not all final (+ the last final one, for context):
         # (span, composed mean trajectory, deviation (mlpg) or raw sample (thesis))
-        self._figs: list[tuple[_Span, np.ndarray, np.ndarray | None]] = []
+        self._figs: list[tuple[Span, np.ndarray, np.ndarray | None]] = []
         D = self.gen.skeleton.n_dof
         self._hist_m = np.zeros((0, 3, D))  # mlpg: targets of the last final frames
         self._hist_v = np.zeros((0, 3, D))
@@ -122,8 +128,6 @@ class MotionStream:
     # ------------------------------------------------------------------------------------
     def push(self, label: str, start_beat: int, n_beats: int) -> np.ndarray:
         """Add the next figure; returns the grid frames made final by it."""
-        from livedance.motion.features import from_model
-
         if self._finished:
             raise ValueError("the stream is finished; reset() it first")
         g0 = int(start_beat) * FRAMES_PER_BEAT
@@ -135,10 +139,10 @@ class MotionStream:
         if self.start_beat_ is None:
             self.start_beat_ = int(start_beat)
         self._next_g = g0 + n
-        sp = _Span(label, g0, n, self.gen.models.get(label))
-        comp = self.gen._compose_one(sp, self._state)
+        sp = Span(label, g0, n, self.gen.models.get(label))
+        comp = self.gen.compose_one(sp, self._state)
         if self.gen.method == "mlpg":
-            extra = self.gen._span_deviation(sp, comp, self.rng) if self.gen.variation > 0 \
+            extra = self.gen.span_deviation(sp, comp, self.rng) if self.gen.variation > 0 \
                 else None
         else:
             extra = self._thesis_raw(sp, comp)
@@ -156,13 +160,12 @@ class MotionStream:
         self._finished = True
         return self._emit(self._next_g)
 
-    def process(self, figures) -> np.ndarray:
-        """Whole-choreography form: the grid of ``[(label, start_beat, n_beats), …]``."""
-        self.reset()
-        for f in figures:
-            self.push(*f)
-        self.finish()
-        return self.grid_.copy()
+    def process_online(self, figures) -> np.ndarray:
+        """Push the next figures ``[(label, start_beat, n_beats), …]``; returns the grid
+        frames made final by them ``(n, D)`` (``process`` on the whole choreography is the
+        grid of the whole-choreography solve)."""
+        out = [self.push(*f) for f in figures]
+        return np.concatenate(out) if out else self.grid_[:0]
 
     def frames(self, beat: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Poses at fractional beat indices ``beat (n,)`` (clipped to the final grid):
@@ -199,11 +202,11 @@ class MotionStream:
         return angles, lift, labels
 
     # ------------------------------------------------------------------------------------
-    def _thesis_raw(self, sp: _Span, comp: np.ndarray) -> np.ndarray:
+    def _thesis_raw(self, sp: Span, comp: np.ndarray) -> np.ndarray:
         if sp.model is None:
             return comp
         mdl = sp.model
-        yaw = comp[:, _YAW] - mdl_yaw(sp, comp)
+        yaw = comp[:, YAW] - mdl_yaw(sp, comp)
         x = thesis_generate(mdl.means, mdl.covars, mdl.transmat, sp.n, mdl.mean_traj,
                             oversample=4, variation=self.gen.variation, rng=self.rng)
         dev = x - resample_rows(mdl.mean_traj, sp.n)
@@ -220,8 +223,6 @@ class MotionStream:
         else:
             out = self._solve_mlpg(done, upto)
         self.grid_ = np.concatenate([self.grid_, out])
-        from livedance.motion.features import from_model
-
         ref = self.euler_[-1] if len(self.euler_) else None
         # published last: readers (frames, ready_beat) go by euler_
         self.euler_ = np.concatenate([self.euler_, from_model(out, self.gen.skeleton, ref)])
@@ -247,7 +248,7 @@ class MotionStream:
             if end <= done:
                 continue
             last = idx == len(self._figs) - 1
-            m, v = g._span_targets(sp, comp, sp.g0 > self.g0_, not (last and self._finished))
+            m, v = g.span_targets(sp, comp, sp.g0 > self.g0_, not (last and self._finished))
             if dev is not None:
                 m[:, 0] += dev
             a = max(0, done - sp.g0)
@@ -270,7 +271,7 @@ class MotionStream:
         return x[k:k + n]
 
 
-class FootPlanter:
+class FootPlanter(Stage):
     """Causal foot contact for output pose frames (see the module docstring).
 
     Parameters
@@ -283,7 +284,7 @@ class FootPlanter:
     floor_radius: metres from the centre beyond which the root is pulled back (0 = never),
         with time constant ``tau`` s.
 
-    ``step(angles (n, n_dof), lift (n,))`` corrects a block (``lift``: metres to raise the
+    ``process_online(angles (n, n_dof), lift (n,))`` corrects a block (``lift``: metres to raise the
     root, e.g. :meth:`lift_of` per figure); ``process`` the whole signal; ``reset``.
     """
 
@@ -316,13 +317,10 @@ class FootPlanter:
         low = np.min(np.stack([pos[:, j, 1].min(axis=1) for j in feet.values()], 1), axis=1)
         return float(FOOT_CLEARANCE - np.percentile(low, 5))
 
-    def process(self, angles: np.ndarray, lift: np.ndarray) -> np.ndarray:
-        """Whole-signal form (equals :meth:`step` over any blocks)."""
-        self.reset()
-        return self.step(angles, lift)
-
-    def step(self, angles: np.ndarray, lift: np.ndarray) -> np.ndarray:
-        """Correct a block of frames ``(n, n_dof)``; returns a corrected copy."""
+    def process_online(self, angles: np.ndarray, lift: np.ndarray) -> np.ndarray:
+        """Correct the next block of frames ``angles (n, n_dof)`` with root lifts ``lift (n,)``
+        m; returns a corrected copy (``process`` on the whole signal gives the same frames,
+        to ~1e-12: the one-pole filter is evaluated in closed form on short blocks)."""
         a = np.array(angles, dtype=float, copy=True)
         n = len(a)
         if n == 0:
@@ -378,8 +376,6 @@ def _one_pole(x: np.ndarray, alpha: float, state: np.ndarray) -> tuple[np.ndarra
         pw = g ** np.maximum(k[:, None] - k[None, :], 0) * (k[:, None] >= k[None, :])
         y = alpha * (pw @ x) + (g ** (k + 1))[:, None] * state[None, :]
     else:
-        from scipy.signal import lfilter
-
         y, _ = lfilter([alpha], [1.0, alpha - 1.0], x, axis=0,
                        zi=((1.0 - alpha) * state)[None, :])
     return y, y[-1].copy()
@@ -396,9 +392,6 @@ def streamed_motion(generator: MotionGenerator, figures, beats: np.ndarray,
     what a live engine does frame by frame; ``bench/motion.py`` measures it against the joint
     generator.
     """
-    from livedance.data.corpus import beat_time
-    from livedance.motion.synthesize import Motion, _time_to_beat
-
     fps = float(generator.fps if fps is None else fps)
     beats = np.asarray(beats, dtype=float)
     ms = MotionStream(generator)
@@ -407,14 +400,14 @@ def streamed_motion(generator: MotionGenerator, figures, beats: np.ndarray,
     b1 = ms.ready_beat
     t_a, t_b = beat_time(beats, b0), beat_time(beats, b1)
     t = t_a + np.arange(max(1, int(np.floor((t_b - t_a) * fps + 1e-9)))) / fps
-    bidx = _time_to_beat(beats, t)
+    bidx = time_to_beat(beats, t)
     ang, lift, labels = ms.frames(bidx)
     if generator.foot_lock:
         fp = FootPlanter(generator.skeleton, fps,
                          floor_radius=2.0 * generator.floor_radius if generator.floor_radius
                          else 0.0)
         n = len(ang) if block <= 0 else block
-        ang = np.concatenate([fp.step(ang[i:i + n], lift[i:i + n])
+        ang = np.concatenate([fp.process_online(ang[i:i + n], lift[i:i + n])
                               for i in range(0, len(ang), n)])
     inner = [beat_time(beats, g / FRAMES_PER_BEAT) for _, g, _ in ms.spans_[1:]]
     return Motion(ang, fps, t_a, labels, bidx, np.array(inner),

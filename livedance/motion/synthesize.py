@@ -46,7 +46,8 @@ FRAMES_PER_BEAT = 24
 FOOT_CLEARANCE = 0.03
 #: Amplitude of the variation at ``variation=1``, as a fraction of each channel's spread.
 VARIATION_SCALE = 0.15
-_ROOT_XZ, _ROOT_Y, _YAW = (0, 2), 1, 3
+#: Channels of the root's floor position (x, z), height and heading (yaw) in a pose frame.
+ROOT_XZ, ROOT_Y, YAW = [0, 2], 1, 3
 
 
 # --------------------------------------------------------------------------------------------
@@ -62,9 +63,9 @@ def rot_y(theta: np.ndarray, xz: np.ndarray) -> np.ndarray:
 def relative_root(x: np.ndarray) -> np.ndarray:
     """Model frames ``(n, D)`` with the root made relative to frame 0 (position, heading)."""
     out = np.array(x, dtype=float, copy=True)
-    yaw0 = out[0, _YAW]
+    yaw0 = out[0, YAW]
     out[:, [0, 2]] = rot_y(-yaw0, out[:, [0, 2]] - out[0, [0, 2]])
-    out[:, _YAW] -= yaw0
+    out[:, YAW] -= yaw0
     return out
 
 
@@ -181,7 +182,7 @@ class Motion:
 # generation
 # --------------------------------------------------------------------------------------------
 @dataclass
-class _Span:
+class Span:
     label: str
     g0: int  # first grid frame
     n: int  # grid frames
@@ -220,7 +221,7 @@ class MotionGenerator:
         self.floor_radius, self.foot_lock, self.seed = floor_radius, foot_lock, seed
 
     # --- grid layout --------------------------------------------------------------------
-    def _spans(self, figures) -> list[_Span]:
+    def _spans(self, figures) -> list[Span]:
         spans, g = [], None
         for label, start_beat, n_beats in figures:
             g0 = int(start_beat) * FRAMES_PER_BEAT
@@ -230,30 +231,30 @@ class MotionGenerator:
             n = int(n_beats) * FRAMES_PER_BEAT
             if n <= 0:
                 raise ValueError(f"figure {label} has no beats")
-            spans.append(_Span(label, g0, n, self.models.get(label)))
+            spans.append(Span(label, g0, n, self.models.get(label)))
             g = g0 + n
         if not spans:
             raise ValueError("empty choreography")
         return spans
 
     # --- composition of figure-relative roots into one floor path ------------------------
-    def _compose(self, spans: list[_Span], rng) -> list[np.ndarray]:
+    def _compose(self, spans: list[Span], rng) -> list[np.ndarray]:
         """Each span's mean trajectory (resampled to its length) in floor coordinates."""
-        state = self._floor_state()
-        return [self._compose_one(sp, state) for sp in spans]
+        state = self.floor_state()
+        return [self.compose_one(sp, state) for sp in spans]
 
-    def _floor_state(self) -> dict:
-        """Where the dancer is on the floor between figures (updated by :meth:`_compose_one`)."""
+    def floor_state(self) -> dict:
+        """Where the dancer is on the floor between figures (updated by :meth:`compose_one`)."""
         return {"pos": np.zeros(2), "yaw": 0.0, "last": None, "rest": None}
 
-    def _compose_one(self, sp: _Span, state: dict) -> np.ndarray:
+    def compose_one(self, sp: Span, state: dict) -> np.ndarray:
         """One span's mean trajectory in floor coordinates, continuing from ``state``."""
         D = self.skeleton.n_dof
         pos, yaw = state["pos"], state["yaw"]
         if sp.model is None:  # HOLD or a figure without motion: stand still
             if state["last"] is None:
                 rest = np.zeros(D) if state["rest"] is None else state["rest"]
-                rest[_ROOT_Y] = self.skeleton.hip_height() + FOOT_CLEARANCE
+                rest[ROOT_Y] = self.skeleton.hip_height() + FOOT_CLEARANCE
                 state["rest"] = state["last"] = rest
             return np.repeat(state["last"][None], sp.n, axis=0)
         m = resample_rows(sp.model.mean_traj, sp.n)
@@ -269,13 +270,13 @@ class MotionGenerator:
         step = np.diff(m[:, [0, 2]], axis=0, prepend=m[:1, [0, 2]])
         g = m.copy()
         g[:, [0, 2]] = pos + np.cumsum(rot_y(ramp, step), axis=0)
-        g[:, _YAW] = m[:, _YAW] + ramp
-        state["pos"], state["yaw"] = g[-1, [0, 2]], float(g[-1, _YAW])
+        g[:, YAW] = m[:, YAW] + ramp
+        state["pos"], state["yaw"] = g[-1, [0, 2]], float(g[-1, YAW])
         state["last"] = g[-1].copy()
         return g
 
     # --- the two generators on the grid -------------------------------------------------
-    def _span_targets(self, sp: _Span, comp: np.ndarray, has_prev: bool, has_next: bool
+    def span_targets(self, sp: Span, comp: np.ndarray, has_prev: bool, has_next: bool
                       ) -> tuple[np.ndarray, np.ndarray]:
         """MLPG targets of one span: ``means, var (n, 3, D)`` (statics, Δ, Δ²); the static
         target is loosened near a boundary with a neighbour (``has_prev``/``has_next``)."""
@@ -306,7 +307,7 @@ class MotionGenerator:
                                expected_durations(mdl.transmat, sp.n))
             mu = mdl.means[states]  # (n, 2D) in the figure's own root frame
             v = np.einsum("pii->pi", mdl.covars)[states]
-            mu, v = self._rotate_dynamics(mu, v, comp[:, _YAW] - mdl_yaw(sp, comp))
+            mu, v = self._rotate_dynamics(mu, v, comp[:, YAW] - mdl_yaw(sp, comp))
             means[:, 1], means[:, 2] = mu[:, :D], mu[:, D:]
             var[:, 1], var[:, 2] = v[:, :D], v[:, D:]
         var[:, 1:] = np.maximum(var[:, 1:], 1e-10)
@@ -314,7 +315,7 @@ class MotionGenerator:
 
     def _grid_mlpg(self, spans, composed, rng) -> np.ndarray:
         last = len(spans) - 1
-        parts = [self._span_targets(sp, comp, k > 0, k < last)
+        parts = [self.span_targets(sp, comp, k > 0, k < last)
                  for k, (sp, comp) in enumerate(zip(spans, composed))]
         means = np.concatenate([p[0] for p in parts])
         var = np.concatenate([p[1] for p in parts])
@@ -330,10 +331,10 @@ class MotionGenerator:
         (channels that do not move in a figure do not vary), tapered to zero at the figure's
         ends so figures still join.
         """
-        return np.concatenate([self._span_deviation(sp, comp, rng)
+        return np.concatenate([self.span_deviation(sp, comp, rng)
                                for sp, comp in zip(spans, composed)])
 
-    def _span_deviation(self, sp: _Span, comp: np.ndarray, rng) -> np.ndarray:
+    def span_deviation(self, sp: Span, comp: np.ndarray, rng) -> np.ndarray:
         """:meth:`_smooth_deviation` of one span (draws from ``rng`` only for a moving one)."""
         if sp.model is None:
             return np.zeros_like(comp)
@@ -364,7 +365,7 @@ class MotionGenerator:
                 parts.append(comp)
             else:
                 mdl = sp.model
-                yaw = comp[:, _YAW] - mdl_yaw(sp, comp)
+                yaw = comp[:, YAW] - mdl_yaw(sp, comp)
                 mu, cov = mdl.means, mdl.covars
                 x = thesis_generate(mu, cov, mdl.transmat, sp.n, mdl.mean_traj,
                                     oversample=4, variation=self.variation, rng=rng)
@@ -404,7 +405,7 @@ class MotionGenerator:
         t_b = beat_time(beats, b1) if t_end is None else float(t_end)
         n_out = max(1, int(np.floor((t_b - t_a) * self.fps + 1e-9)))
         t = t_a + np.arange(n_out) / self.fps
-        bidx = _time_to_beat(beats, t)
+        bidx = time_to_beat(beats, t)
         gpos = np.clip((bidx - b0) * FRAMES_PER_BEAT, 0, G - 1)
         x = CubicSpline(np.arange(G), grid, axis=0)(gpos)
         angles = from_model(x, self.skeleton)
@@ -424,12 +425,12 @@ class MotionGenerator:
         return a
 
 
-def mdl_yaw(sp: _Span, comp: np.ndarray) -> np.ndarray:
+def mdl_yaw(sp: Span, comp: np.ndarray) -> np.ndarray:
     """Yaw of the figure's own (relative) mean trajectory, resampled to the span."""
-    return resample_rows(sp.model.mean_traj[:, [_YAW]], sp.n)[:, 0]
+    return resample_rows(sp.model.mean_traj[:, [YAW]], sp.n)[:, 0]
 
 
-def _time_to_beat(beats: np.ndarray, t: np.ndarray) -> np.ndarray:
+def time_to_beat(beats: np.ndarray, t: np.ndarray) -> np.ndarray:
     """Fractional beat index of times ``t`` (linear between beats, extrapolated at the ends)."""
     idx = np.interp(t, beats, np.arange(len(beats), dtype=float))
     p0 = beats[1] - beats[0]

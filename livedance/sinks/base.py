@@ -1,4 +1,4 @@
-"""What every streaming sink shares: one :class:`Frame` per output frame, the :class:`Sink` habit.
+"""What every streaming sink shares: the :class:`Sink` habit, UDP and quaternion helpers.
 
 A sink is opened once, receives frames one at a time at the output clock, and is closed::
 
@@ -7,58 +7,21 @@ A sink is opened once, receives frames one at a time at the output clock, and is
             osc.send(frame)
             rec.send(frame)
 
-The same :class:`Frame` goes to every sink, so the pose is computed once per frame (forward
-kinematics vectorised over a block of frames by :class:`~livedance.sinks.player.MotionSource`)
-and each sink only packs what it needs.  A sink that cannot go on (the user closed the window)
-raises :class:`StopPlayback`; :class:`~livedance.sinks.player.Player` then stops cleanly.
+The same :class:`~livedance.frames.Frame` goes to every sink — the pose, the beat and the
+events computed once, where the dance is made (:mod:`livedance.frames`) — and each sink only
+packs what it needs.  A sink that cannot go on (the user closed the window) raises
+:class:`~livedance.frames.StopPlayback`; :class:`~livedance.sinks.player.Player` then stops
+cleanly.
 """
 
 from __future__ import annotations
 
 import socket
-from dataclasses import dataclass
 
 import numpy as np
 
 from livedance.errors import LivedanceError
-
-
-@dataclass
-class Frame:
-    """One output frame of the dance.
-
-    ``index``: output frame number (``time_s = t0 + index / fps`` of its source);
-    ``time_s``: song time (s); ``angles (n_dof,)``: the pose (root translation m, then Euler
-    angles rad, :class:`~livedance.motion.skeleton.Skeleton` channel layout);
-    ``positions (J, 3)``: joint world positions (m; Y up, facing +Z, left = +X);
-    ``rotations (J, 3, 3)``: joint world rotations; ``local (J, 3, 3)``: parent-relative
-    rotations (identity for end sites); ``label``: the figure (model key, e.g. ``"C-3"``);
-    ``beat``: fractional beat index from the song's first beat (negative before it);
-    ``beat_in_bar``: 1-based position of the current beat in its bar (1 = downbeat);
-    ``bar_phase``: position in the bar in [0, 1); ``meter``: beats per bar; ``bpm``: local
-    tempo of the current beat interval; ``beat_time``: song time (s) of the current beat;
-    ``style``: style code (``"C"``, ``"R"``, ``"T"``…); ``fps``: the output frame rate.
-    """
-
-    index: int
-    time_s: float
-    angles: np.ndarray
-    positions: np.ndarray
-    rotations: np.ndarray
-    local: np.ndarray
-    label: str
-    beat: float
-    beat_in_bar: int
-    bar_phase: float
-    meter: int
-    bpm: float
-    beat_time: float
-    style: str
-    fps: float = 60.0
-
-
-class StopPlayback(Exception):  # noqa: N818 - a signal, not an error
-    """Raised by a sink's :meth:`Sink.send` when playback should end (e.g. window closed)."""
+from livedance.frames import Frame, StopPlayback
 
 
 class Sink:
@@ -95,38 +58,6 @@ class Sink:
             self.close()
         else:
             self.abort()
-
-
-class BeatEvents:
-    """Detects the frames on which a beat or a figure starts (shared by the OSC/VMC sinks).
-
-    A beat ``k >= 0`` fires on the first frame whose beat index reaches ``k`` (only the newest
-    one if frames were skipped); the very first frame fires only if the beat began less than a
-    frame period before it.  A figure fires on the first frame and whenever the label changes.
-    """
-
-    def __init__(self) -> None:
-        self.reset()
-
-    def reset(self) -> None:
-        self._beat: int | None = None
-        self._label: str | None = None
-
-    def beat(self, frame: Frame) -> int | None:
-        """The beat index starting at this frame, or ``None``."""
-        k = int(np.floor(frame.beat + 1e-6))
-        prev, self._beat = self._beat, k
-        if k < 0:
-            return None
-        if prev is None:
-            return k if -1e-6 <= frame.time_s - frame.beat_time < 1.0 / frame.fps else None
-        return k if k != prev else None  # the clock only runs back at a new piece
-
-    def figure(self, frame: Frame) -> bool:
-        """Whether a figure starts at this frame."""
-        changed = frame.label != self._label
-        self._label = frame.label
-        return changed
 
 
 def parse_host_port(text: str, what: str = "--osc") -> tuple[str, int]:

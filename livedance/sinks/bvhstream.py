@@ -18,7 +18,9 @@ from pathlib import Path
 import numpy as np
 
 from livedance.errors import LivedanceError, check_output_path
-from livedance.sinks.base import Frame, Sink
+from livedance.frames import Frame
+from livedance.motion.bvh import UNITS, bvh_text
+from livedance.sinks.base import Sink
 
 _COUNT_WIDTH = 12
 
@@ -36,15 +38,13 @@ class BvhRecorder(Sink):
 
     def __init__(self, path: str | os.PathLike, skeleton, fps: float, units: str = "m",
                  force: bool = False):
-        from livedance.motion.bvh import _UNITS, bvh_text
-
         self.path = check_output_path(path, force=force)
-        if units not in _UNITS:
-            raise ValueError(f"units must be one of {', '.join(_UNITS)}")
+        if units not in UNITS:
+            raise ValueError(f"units must be one of {', '.join(UNITS)}")
         if fps <= 0:
             raise ValueError("fps must be positive")
         self.skeleton, self.fps, self.units = skeleton, float(fps), units
-        self.scale = _UNITS[units]
+        self.scale = UNITS[units]
         text = bvh_text(skeleton, np.zeros((0, skeleton.n_dof)), fps, units)
         head, sep, tail = text.partition("Frames: 0\n")
         if not sep:

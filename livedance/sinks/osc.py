@@ -25,8 +25,11 @@ import struct
 
 import numpy as np
 
+from livedance.data.corpus import display_label
 from livedance.errors import LivedanceError
-from livedance.sinks.base import BeatEvents, Frame, Sink, quat_from_matrix, udp_socket
+from livedance.frames import Frame
+from livedance.motion.skeleton import canonical_skeleton
+from livedance.sinks.base import Sink, quat_from_matrix, udp_socket
 
 #: OSC bundle header with the time tag "immediately" (0x0000000000000001).
 BUNDLE_HEAD = b"#bundle\x00" + struct.pack(">II", 0, 1)
@@ -126,8 +129,6 @@ class OscSink(Sink):
 
     def __init__(self, host: str, port: int, prefix: str = "/livedance", skeleton=None,
                  joints: bool = True, pose: bool = True):
-        from livedance.motion.skeleton import canonical_skeleton
-
         self.host, self.port, self.prefix = host, port, check_prefix(prefix)
         self.skeleton = skeleton if skeleton is not None else canonical_skeleton()
         self.joints, self.pose = bool(joints), bool(pose)
@@ -139,16 +140,11 @@ class OscSink(Sink):
         if self.joints:
             msgs += [(f"{P}/joint/{nm}", "f" * 7) for nm in sk.names]
         self.template = BundleTemplate(msgs)
-        self.events = BeatEvents()
         self.sent = self.beats = self.figures = self.errors = 0
         self._last_time = 0.0
 
     def describe(self) -> str:
         return f"OSC {self.host}:{self.port} {self.prefix}"
-
-    def open(self) -> OscSink:
-        self.events.reset()
-        return self
 
     def pack(self, frame: Frame) -> bytes:
         """The bundle of one frame (frame, pose, joints, then any beat/figure events)."""
@@ -160,15 +156,13 @@ class OscSink(Sink):
             parts.append(np.concatenate([frame.positions, q], axis=1).ravel())
         data = self.template.pack(np.concatenate(parts), np.array([frame.index]))
         extra = b""
-        k = self.events.beat(frame)
+        k = frame.beat_start
         if k is not None:
             extra += message_element(f"{self.prefix}/beat", [
                 k, int(frame.beat_in_bar), int(frame.meter), float(frame.bpm),
                 float(frame.beat_time)])
             self.beats += 1
-        if self.events.figure(frame):
-            from livedance.data.corpus import display_label
-
+        if frame.figure_start:
             extra += message_element(f"{self.prefix}/figure",
                                      [display_label(str(frame.label)), str(frame.style)])
             self.figures += 1

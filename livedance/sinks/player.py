@@ -1,15 +1,14 @@
-"""Real-time playback: a :class:`FrameSource` feeds a :class:`Player` that owns the clock and
-the sinks.
+"""Real-time playback: a :class:`~livedance.frames.FrameSource` feeds a :class:`Player` that
+owns the clock and the sinks.
 
-The source gives the frame of any output index (:class:`MotionSource` wraps a whole offline
-:class:`~livedance.motion.synthesize.Motion`; :class:`StreamSource` takes frames pushed by a
-live producer thread — the live engine, with :class:`~livedance.sinks.frames.FrameBuilder` —
-through the same two members ``frame(i)`` and ``n_frames``).  The player asks
-its clock what song time it is — :class:`AudioClock` follows the sound card's playback
-position (the sample being heard now), :class:`WallClock` the monotonic wall clock — and sends
-the frame due at that time to every sink.  When the machine is late it skips to the due frame
-(counted in ``dropped``) rather than drifting behind the music; recording sinks
-(``every_frame``) still receive the skipped frames, so a BVH take has every frame.
+The source gives the frame of any output index (:class:`~livedance.frames.MotionSource` for a
+whole offline motion, :class:`~livedance.live.source.EngineSource` for the live engine).  The
+player asks its clock what song time it is — :class:`AudioClock` follows the sound card's
+playback position (the sample being heard now), :class:`WallClock` the monotonic wall clock —
+and sends the frame due at that time to every sink.  When the machine is late it skips to the
+due frame (counted in ``dropped``) rather than drifting behind the music, and that frame
+carries the skipped frames' events (a beat, a figure start), so no sink misses one; recording
+sinks (``every_frame``) still receive the skipped frames, so a BVH take has every frame.
 """
 
 from __future__ import annotations
@@ -18,157 +17,13 @@ import threading
 import time
 from contextlib import ExitStack
 from dataclasses import dataclass
-from typing import Protocol
 
 import numpy as np
 
+from livedance.audio.live import sounddevice
 from livedance.errors import LivedanceError
-from livedance.sinks.base import Frame, Sink, StopPlayback
-
-
-class FrameSource(Protocol):
-    """Frames at ``fps`` from song time ``t0``: ``frame(i)`` is the frame at
-    ``t0 + i / fps``; ``n_frames`` is ``None`` for an endless (live) source."""
-
-    fps: float
-    t0: float
-    n_frames: int | None
-    skeleton: object
-
-    def frame(self, i: int) -> Frame: ...
-
-
-# A source may return a frame with a smaller index than asked for when it has not produced
-# the one asked for yet (a live producer behind the clock, :class:`StreamSource`): the player
-# then sends the frames as they come instead of skipping ahead.
-
-
-class MotionSource:
-    """Frames of an offline :class:`~livedance.motion.synthesize.Motion`.
-
-    Forward kinematics runs vectorised over blocks of ``block`` frames, computed when first
-    asked for (one block is kept), so the per-frame cost is a slice.  ``beats (n,)`` s and
-    ``beat_in_bar (n,)`` are the song's; beat positions, bar phase, tempo and beat times before
-    the first or after the last beat are extrapolated with the first/last beat period.
-    """
-
-    def __init__(self, motion, skeleton, beats: np.ndarray, beat_in_bar: np.ndarray,
-                 style: str = "", meter: int | None = None, block: int = 64):
-        self.motion, self.skeleton = motion, skeleton
-        self.fps, self.t0 = float(motion.fps), float(motion.t0)
-        self.angles = np.asarray(motion.angles, dtype=float)
-        self.n_frames: int | None = len(self.angles)
-        if self.angles.ndim != 2 or self.angles.shape[1] != skeleton.n_dof:
-            raise ValueError(f"motion frames must be (T, {skeleton.n_dof})")
-        self.style, self.block = str(style), int(block)
-        beats = np.asarray(beats, dtype=float)
-        bib = np.asarray(beat_in_bar, dtype=int)
-        if len(beats) < 2 or len(bib) != len(beats):
-            raise ValueError("need at least two beats and one beat_in_bar per beat")
-        self.meter = int(meter or bib.max())
-        b = np.asarray(motion.beat, dtype=float)
-        k = np.floor(b + 1e-6).astype(int)
-        n = len(beats)
-        ref = np.clip(k, 0, n - 1)
-        self.beat_k = k
-        self.beat_in_bar = (bib[ref] - 1 + (k - ref)) % self.meter + 1
-        self.bar_phase = ((self.beat_in_bar - 1) + np.clip(b - k, 0.0, 1.0)) / self.meter
-        kk = np.clip(k, 0, n - 2)
-        ibi = beats[kk + 1] - beats[kk]
-        self.bpm = 60.0 / ibi
-        self.beat_time = beats[ref] + (k - ref) * ibi
-        self.labels = np.asarray(motion.labels).astype(str)
-        self._cache: tuple[int, tuple] | None = None
-
-    @classmethod
-    def from_song(cls, motion, song, model) -> MotionSource:
-        """The frames of ``motion`` danced to ``song`` (a SongAnalysis) with ``model``."""
-        meter = model.meters.get(song.style) or int(np.max(song.beat_in_bar))
-        return cls(motion, model.skeleton(), song.beats, song.beat_in_bar, song.style, meter)
-
-    def _block(self, b: int) -> tuple:
-        if self._cache is None or self._cache[0] != b:
-            from livedance.sinks.frames import fast_fk
-
-            self._cache = (b, fast_fk(self.skeleton, self.angles[b * self.block:
-                                                                 (b + 1) * self.block]))
-        return self._cache[1]
-
-    def frame(self, i: int) -> Frame:
-        i = int(i)
-        if not 0 <= i < len(self.angles):
-            raise IndexError(f"frame {i} outside 0..{len(self.angles) - 1}")
-        pos, world, local = self._block(i // self.block)
-        r = i % self.block
-        return Frame(i, self.t0 + i / self.fps, self.angles[i], pos[r], world[r], local[r],
-                     str(self.labels[i]), float(self.motion.beat[i]), int(self.beat_in_bar[i]),
-                     float(self.bar_phase[i]), self.meter, float(self.bpm[i]),
-                     float(self.beat_time[i]), self.style, self.fps)
-
-    def __len__(self) -> int:
-        return len(self.angles)
-
-    def __iter__(self):
-        return (self.frame(i) for i in range(len(self.angles)))
-
-
-class StreamSource:
-    """Frames pushed by a producer (the live engine, in its own thread) for a :class:`Player`.
-
-    The producer calls :meth:`put` with consecutive frames (index 0, 1, …; song time
-    ``t0 + index / fps``) and :meth:`close` at the end, which fixes :attr:`n_frames`.
-    :meth:`frame` waits up to ``wait`` s for a frame not produced yet; if it still is not there
-    the newest frame is returned instead (counted in :attr:`held`): the player then sends
-    frames as they come, late, rather than stalling on one.  The last ``keep`` frames are kept
-    for recorders catching up (older requests get the oldest kept).
-    """
-
-    def __init__(self, skeleton, fps: float, t0: float = 0.0, keep: int = 600,
-                 wait: float = 0.005):
-        from collections import deque
-
-        self.skeleton, self.fps, self.t0 = skeleton, float(fps), float(t0)
-        self.n_frames: int | None = None
-        self.wait, self.held = float(wait), 0
-        self._frames: deque = deque(maxlen=int(keep))
-        self._next = 0
-        self._cond = threading.Condition()
-
-    def put(self, frame: Frame) -> None:
-        with self._cond:
-            if self.n_frames is not None:
-                raise ValueError("put() after close()")
-            if frame.index != self._next:
-                raise ValueError(f"frames must be consecutive: expected {self._next}, "
-                                 f"got {frame.index}")
-            self._frames.append(frame)
-            self._next += 1
-            self._cond.notify_all()
-
-    def close(self) -> None:
-        with self._cond:
-            self.n_frames = self._next
-            self._cond.notify_all()
-
-    @property
-    def produced(self) -> int:
-        return self._next
-
-    def frame(self, i: int) -> Frame:
-        with self._cond:
-            deadline = time.perf_counter() + self.wait
-            while i >= self._next and self.n_frames is None:
-                left = deadline - time.perf_counter()
-                if left <= 0 and self._frames:
-                    break
-                self._cond.wait(left if left > 0 else self.wait)
-            if not self._frames:
-                raise IndexError("the stream ended without a frame")
-            if i >= self._next:
-                self.held += self.n_frames is None
-                return self._frames[-1]
-            first = self._frames[0].index
-            return self._frames[max(0, i - first)]
+from livedance.frames import FrameSource, StopPlayback
+from livedance.sinks.base import Sink
 
 
 # --------------------------------------------------------------------------------------------
@@ -252,8 +107,6 @@ class AudioClock:
             raise sd.CallbackStop
 
     def start(self) -> AudioClock:
-        from livedance.audio.live import sounddevice
-
         try:
             sd = sounddevice()
         except LivedanceError as exc:
@@ -367,15 +220,12 @@ class Player:
                     if n is not None:
                         due = min(due, n - 1)
                     f = src.frame(due)
-                    if f.index < due:  # a live source behind the clock: send what is new
-                        if f.index < nxt:
-                            continue  # nothing new yet (the source waited a little)
-                        due = f.index
-                    for j in range(nxt, due):  # late: recorders catch up, the rest skip
-                        if every:
-                            fj = src.frame(j)
-                            for s in every:
-                                s.send(fj)
+                    skipped = [src.frame(j) for j in range(nxt, due)]
+                    for fj in skipped:  # late: recorders catch up, the rest skip
+                        for s in every:
+                            s.send(fj)
+                    if st.first is not None:  # the first frame sent starts the stream
+                        f = f.carrying(skipped)
                     st.dropped += due - nxt
                     for s in self.sinks:
                         s.send(f)

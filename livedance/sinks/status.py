@@ -14,7 +14,8 @@ from typing import TextIO
 import numpy as np
 
 from livedance.data.corpus import STYLES as STYLE_NAMES
-from livedance.sinks.base import Frame, Sink
+from livedance.frames import Frame
+from livedance.sinks.base import Sink
 
 
 class StatusLine(Sink):

@@ -35,7 +35,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from livedance.sinks.base import Frame, Sink, quat_from_matrix, udp_socket
+from livedance.frames import Frame
+from livedance.motion.skeleton import canonical_skeleton
+from livedance.sinks.base import Sink, quat_from_matrix, udp_socket
 from livedance.sinks.osc import BundleTemplate
 
 #: livedance joint → Unity HumanBodyBones name.
@@ -91,8 +93,6 @@ class VmcSink(Sink):
     name = "vmc"
 
     def __init__(self, host: str, port: int = 39539, skeleton=None, root_on_floor: bool = True):
-        from livedance.motion.skeleton import canonical_skeleton
-
         sk = skeleton if skeleton is not None else canonical_skeleton()
         missing = [n for n in BONES if n not in sk.names]
         if missing:

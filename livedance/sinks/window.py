@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
-from livedance.sinks.base import Frame, Sink, StopPlayback
+from livedance.data.corpus import display_label
+from livedance.frames import Frame, StopPlayback
+from livedance.sinks.base import Sink
 
 
 class WindowSink(Sink):
@@ -32,8 +34,6 @@ class WindowSink(Sink):
         return self
 
     def send(self, frame: Frame) -> None:
-        from livedance.data.corpus import display_label
-
         if self.win is None:
             self.open()
         if not self.win.poll():

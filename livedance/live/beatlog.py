@@ -1,0 +1,62 @@
+"""The beats the online tracker has reported, as the live engine keeps them.
+
+Beats are indexed from the stream's start (beat 1234 is the 1235th beat heard) and never
+revised.  Decisions taken at stream time ``T`` use only the beats up to ``T - margin``
+(:meth:`BeatLog.usable`): by then every such beat has been reported, whatever the blocks.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from livedance.audio.beats import BeatEvent
+from livedance.history import History
+
+__all__ = ["BeatLog"]
+
+
+class BeatLog:
+    """Beat times, bar positions, tempi and meters of a stream.
+
+    Attributes
+    ----------
+    times : History of float
+        Beat times, s.
+    beat_in_bar, meters : History of int
+        1-based position in the bar (1 = downbeat) and the meter the tracker gave each beat.
+    bpm : History of float
+        The tracker's tempo at each beat.
+    """
+
+    def __init__(self) -> None:
+        self.times = History(dtype=np.float64, capacity=256)
+        self.beat_in_bar = History(dtype=np.int64, capacity=256)
+        self.bpm = History(dtype=np.float64, capacity=256)
+        self.meters = History(dtype=np.int64, capacity=256)
+
+    def clear(self) -> None:
+        for h in (self.times, self.beat_in_bar, self.bpm, self.meters):
+            h.clear()
+
+    def add(self, events: list[BeatEvent]) -> None:
+        """Record the tracker's new beats."""
+        for ev in events:
+            self.times.append(ev.time)
+            self.beat_in_bar.append(ev.beat_in_bar)
+            self.bpm.append(ev.bpm)
+            self.meters.append(ev.meter)
+
+    def __len__(self) -> int:
+        return self.times.end
+
+    @property
+    def t(self) -> np.ndarray:
+        """Beat times so far ``(n,)`` s (a view)."""
+        return self.times.view()
+
+    def usable(self, t: float | None, margin: float) -> int:
+        """Number of beats a decision at stream time ``t`` may use: those up to
+        ``t - margin`` (all of them for ``t`` ``None``, the end of the stream)."""
+        if t is None:
+            return len(self)
+        return int(np.searchsorted(self.t, t - margin, side="right"))

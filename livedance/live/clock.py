@@ -1,0 +1,189 @@
+"""The dance clock: the beat position of each output frame, locked to the tracked beats.
+
+The output frames of time ``t`` read the beats usable at ``t + read_ahead`` (those the analysis
+has passed by :attr:`DanceClock.BEAT_MARGIN`) of ``t``'s own section:
+
+* between two usable beats (the analysis reads ahead), the least-squares line through the two
+  beats either side of ``t`` (averaging the tracker's ±20 ms jitter; a beat it missed bends only
+  the beats around it);
+* past the last one, the line through the last ``fit_beats`` beats (2: the last beat interval),
+  extrapolated — a longer fit lags behind tempo changes (``bench/live_tempo.py``).
+
+The clock then runs at that line's rate and is eased onto it with time constant ``ease``, so it
+never jumps nor runs backwards within a section; a new section starts it afresh on its beats.
+Everything depends on the beats only, so :class:`DanceClock` can be driven with beat times
+alone.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+
+from livedance.history import History
+
+__all__ = ["DanceClock", "index_lines"]
+
+
+def index_lines(times: np.ndarray, win: np.ndarray, mask: np.ndarray
+                ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Least-squares lines of beat index against time, one per row of windows.
+
+    Parameters
+    ----------
+    times : ndarray, shape (n,)
+        Beat times, s.
+    win : ndarray of int, shape (k, W)
+        Beat indices into ``times`` (one window per row).
+    mask : ndarray of bool, shape (k, W)
+        Which of them count.
+
+    Returns
+    -------
+    intercept, slope : ndarray, shape (k,)
+        The line ``index = intercept + slope · t`` (slope in beats per s).
+    ok : ndarray of bool, shape (k,)
+        Whether the row had two distinct times (else slope 0).
+    """
+    w = mask.astype(float)
+    tb = times[np.clip(win, 0, len(times) - 1)] * w
+    ib = win * w
+    m, st, si = w.sum(1), tb.sum(1), ib.sum(1)
+    var = m * (tb * tb).sum(1) - st * st
+    ok = var > 1e-12
+    slope = np.where(ok, (m * (tb * ib).sum(1) - st * si) / np.where(ok, var, 1.0), 0.0)
+    return (si - slope * st) / np.maximum(m, 1.0), slope, ok
+
+
+class DanceClock:
+    """Beat positions of output frames from a stream's beats (see the module docstring).
+
+    Parameters
+    ----------
+    beats : History
+        The beat times (s) as they are reported (read, never written).
+    section_starts : callable
+        ``() -> ndarray (n_sections,)``: the start times (s) of the sections so far; a beat
+        belongs to the last section started at or before it.
+    fps : float
+        Output frame rate, Hz.
+    read_ahead : float
+        Seconds the analysis runs ahead of the output.
+    ease : float
+        Seconds over which the clock catches up with a new beat.
+    fit_beats : int
+        Beats in the line extrapolated past the last usable beat.
+
+    Attributes
+    ----------
+    beat : float
+        The clock's position at the last frame (``nan`` before a section's first two beats).
+    section : int
+        The section whose beats it follows (-1: none yet).
+    """
+
+    #: a beat is used by the clock of output time ``t`` once the analysis has passed its time
+    #: by this much at ``t + read_ahead`` (the tracker reports a beat a few ms after it)
+    BEAT_MARGIN = 0.25
+
+    def __init__(self, beats: History, section_starts: Callable[[], np.ndarray],
+                 fps: float = 60.0, read_ahead: float = 0.0, ease: float = 0.4,
+                 fit_beats: int = 2):
+        self.beats, self.section_starts = beats, section_starts
+        self.fps, self.read_ahead, self.ease = float(fps), float(read_ahead), float(ease)
+        self.fit_beats = int(fit_beats)
+        self.reset()
+
+    def reset(self) -> None:
+        self.beat = float("nan")
+        self.section = -1
+        # the line fit ending at each beat, computed once per new beat (see fits)
+        self._inter = History(dtype=np.float64)
+        self._slope = History(dtype=np.float64)
+        self._sec = History(dtype=np.int64)  # the section of each beat
+        self._floor = History(dtype=np.int64)  # the first beat of that section
+
+    def fits(self) -> tuple[np.ndarray, np.ndarray]:
+        """Per beat ``j``: intercept and slope (beats per s) of the least-squares line through
+        the beats ``max(first of its section, j - fit_beats + 1) .. j`` (index against time)."""
+        times = self.beats.view()
+        n, have = len(times), self._slope.end
+        if n > have:
+            W = self.fit_beats
+            jj = np.arange(have, n)
+            starts = self.section_starts()
+            sec = np.maximum(np.searchsorted(starts, times[have:n], side="right") - 1,
+                             0) if len(starts) else np.zeros(n - have, dtype=int)
+            first = np.searchsorted(times, starts, side="left") if len(starts) else \
+                np.zeros(1, dtype=int)
+            floor = first[sec] if len(starts) else np.zeros(n - have, dtype=int)
+            win = jj[:, None] + np.arange(1 - W, 1)[None, :]  # (k, W) beat indices
+            inter, slope, _ = index_lines(times, win, win >= floor[:, None])
+            self._inter.extend(inter)
+            self._slope.extend(slope)
+            self._sec.extend(sec)
+            self._floor.extend(floor)
+        return self._inter.view(), self._slope.view()
+
+    def position(self, j: int, t: float) -> float:
+        """Beat position at time ``t`` (s) on the line fit ending at beat ``j``, or ``j``
+        itself when beat ``j`` has no fit."""
+        inter, slope = self.fits()
+        return inter[j] + slope[j] * t if 0 <= j < len(slope) else j
+
+    def target(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Where the beats put output times ``t (n,)`` s: beat position ``(n,)`` (``nan``
+        before two beats of a section), tempo ``(n,)`` BPM and the section followed
+        ``(n,)`` (-1: none)."""
+        b = self.beats.view()
+        n = len(b)
+        nan = np.full(len(t), np.nan)
+        if n < 2:
+            return nan, nan, np.full(len(t), -1)
+        k = np.searchsorted(b, t + self.read_ahead - self.BEAT_MARGIN, side="right")
+        starts = self.section_starts()
+        if len(starts) > 1:  # not the next section's beats (read ahead past its start)
+            nxt = np.searchsorted(starts, t, side="right")
+            first = np.append(np.searchsorted(b, starts, side="left"), n)
+            k = np.minimum(k, first[np.minimum(nxt, len(starts))])
+        j = np.clip(k - 1, 0, n - 1)
+        inter, slope = self.fits()
+        floor = self._floor.view()[j]
+        pos, rate = inter[j] + slope[j] * t, slope[j]
+        # inside the heard beats: the local line through beats i-1 .. i+2 (i: at or before t)
+        i = np.searchsorted(b, t, side="right") - 1
+        inside = (i >= floor) & (i + 1 <= k - 1)
+        if inside.any():
+            win = i[inside, None] + np.arange(-1, 3)[None, :]
+            li, ls, good = index_lines(b, win, (win >= floor[inside, None])
+                                       & (win <= (k[inside] - 1)[:, None]))
+            ii = np.flatnonzero(inside)[good]
+            rate = rate.copy()
+            pos[ii] = li[good] + ls[good] * t[ii]
+            rate[ii] = ls[good]
+        ok = (k >= 1) & (j - floor >= 1) & (rate > 0)
+        sec = np.where(k >= 1, self._sec.view()[j], -1)
+        return np.where(ok, pos, np.nan), np.where(ok, 60.0 * rate, np.nan), sec
+
+    def advance(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The clock at the next output times ``t (n,)`` s: beat position ``(n,)`` (``nan``
+        where no beat is followed), tempo ``(n,)`` BPM and section ``(n,)``."""
+        target, tempo, sec = self.target(t)
+        dt = 1.0 / self.fps
+        g = 1.0 - np.exp(-dt / self.ease)
+        clock = np.empty(len(t))
+        cb, csec = self.beat, self.section
+        rates = (dt * tempo / 60.0).tolist()
+        for i, (tb, si) in enumerate(zip(target.tolist(), sec.tolist(), strict=True)):
+            if not np.isfinite(tb):  # a few flops per output frame (60/s)
+                clock[i] = np.nan
+                continue
+            if not np.isfinite(cb) or si != csec:
+                cb, csec = tb, si  # a new section: the clock starts on its beats
+            else:
+                pred = cb + rates[i]
+                cb = max(cb, pred + g * (tb - pred))
+            clock[i] = cb
+        self.beat, self.section = cb, csec
+        return clock, tempo, sec

@@ -1,0 +1,358 @@
+"""The dances of a live stream: one per section and style, figure by figure, on the beat.
+
+A dance starts on a bar line a few beats after its section's style is known.  Its figures are
+decided ``lead`` beats before they start (:class:`~livedance.learn.online.OnlineChoreographer`:
+the motion must bend into them), from the music heard up to then, and each figure's motion is
+made on the beat grid as soon as it is decided (:class:`~livedance.motion.stream.MotionStream`),
+continuing on the floor where the previous dance left off.  When the music stops, the dance
+finishes its bar and ends; when the style changes it ends with the figures already decided.
+
+Each decision is stamped with the stream time it became possible (its horizon beat +
+``decide_margin``): frames read the motion as it was then, so what a frame shows never depends
+on how the stream was cut into blocks.  With ``threaded`` the decisions and the motion are made
+in a worker thread (a 16-beat figure's MLPG takes ~0.1 s: on stage it must not hold up the
+frames); the frames only read motion that is final, and wait for the worker if it is late.
+"""
+
+from __future__ import annotations
+
+import math
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from livedance.learn.online import OnlineChoreographer
+from livedance.live.beatlog import BeatLog
+from livedance.live.clock import DanceClock
+from livedance.live.measure import CausalStandardiser
+from livedance.live.sections import Section
+from livedance.motion.stream import MotionStream
+from livedance.motion.synthesize import MotionGenerator
+
+__all__ = ["Dance", "Dances"]
+
+
+@dataclass
+class Dance:
+    """One style's dance within a section.
+
+    Attributes
+    ----------
+    style : str
+    meter : int
+    section : int
+        The section it belongs to.
+    start_beat : int
+        Its first beat: a bar line of ``meter``, placed from the bar position the tracker gave
+        at ``ref_beat``.
+    ref_beat : int
+    choreo : OnlineChoreographer
+    motion : MotionStream
+    end_beat : float or None
+        Where it ends (the end of its last figure, or where the music stopped), once ended at
+        stream time ``t_end``.
+    pushes : list of (float, float)
+        ``(stream time, beat readable from then on)`` of each decision.
+    seen : int
+        Usable beats the figures have been decided with.
+    fed_frames, fed_beats : int
+        Measure frames and beats given to ``choreo`` so far.
+    """
+
+    style: str
+    meter: int
+    section: int
+    start_beat: int
+    ref_beat: int
+    choreo: OnlineChoreographer
+    motion: MotionStream
+    end_beat: float | None = None
+    t_end: float = math.inf
+    pushes: list = field(default_factory=list)
+    seen: int = 0
+    fed_frames: int = 0
+    fed_beats: int = 0
+
+
+class Dances:
+    """The dance lifecycle: start, figure decisions (in a worker thread or not), end.
+
+    Parameters
+    ----------
+    model : DanceModel
+    generator : MotionGenerator
+    beats : BeatLog
+        The stream's beats (read).
+    measure : CausalStandardiser
+        The stream's measure features (read).
+    clock : DanceClock
+        Its line fits place the bar a stopping dance finishes.
+    fixed_style : str or None
+        Dance this style (else each section's decided style).
+    scenario, seed : str, int
+        The choreography scenario and its random seed.
+    read_ahead : float
+        Seconds the analysis runs ahead of the output.
+    lead : int
+        Beats before a figure's start at which it is decided (more at fast tempi).
+    decide_margin : float
+        Decisions at stream time ``T`` use the beats up to ``T - decide_margin``.
+    generate_s : float
+        Seconds allowed to decide a figure and generate its motion.
+    threaded : bool
+        Decide and generate in a worker thread.
+
+    Attributes
+    ----------
+    dances : list of Dance
+        Every dance so far.
+    current : Dance or None
+        The dance figures are being decided for.
+    pending_from : tuple of (float, float) or None
+        ``(stream time, earliest beat)`` a new dance waits for after a style decision.
+    figures : list of Segment
+        Every committed figure.
+    """
+
+    def __init__(self, model, generator: MotionGenerator, beats: BeatLog,
+                 measure: CausalStandardiser, clock: DanceClock, fixed_style: str | None,
+                 scenario: str, seed: int, read_ahead: float, lead: int, decide_margin: float,
+                 generate_s: float, threaded: bool):
+        self.model, self.generator = model, generator
+        self.beats, self.measure, self.clock = beats, measure, clock
+        self.fixed_style, self.scenario, self.seed = fixed_style, scenario, seed
+        self.read_ahead, self.lead = float(read_ahead), int(lead)
+        self.decide_margin, self.generate_s = float(decide_margin), float(generate_s)
+        self.threaded = bool(threaded)
+        self._pool: ThreadPoolExecutor | None = None
+        self.reset()
+
+    def reset(self) -> None:
+        self.wait()
+        self.dances: list[Dance] = []
+        self.current: Dance | None = None
+        self.pending_from: tuple[float, float] | None = None
+        self.figures: list = []
+        self._job = None
+        if self.threaded and self._pool is None:
+            self._pool = ThreadPoolExecutor(1, thread_name_prefix="livedance-choreo")
+
+    def close(self) -> None:
+        """Stop the worker thread."""
+        if self._pool is not None:
+            self.wait()
+            self._pool.shutdown(wait=True)
+            self._pool = None
+
+    def wait(self) -> None:
+        """Wait for the worker's decision in flight (re-raising its error here)."""
+        job = getattr(self, "_job", None)
+        if job is not None:
+            self._job = None
+            job.result()
+
+    def usable(self, t: float | None) -> int:
+        """Number of beats a decision at stream time ``t`` may use."""
+        return self.beats.usable(t, self.decide_margin)
+
+    # ------------------------------------------------------------------------------------
+    def maybe_start(self, t: float | None, sec: int, s: Section) -> None:
+        """Create section ``s``'s (index ``sec``) dance: it starts on the first bar line at
+        least ``lead + 1`` beats after the beat one bar past the style decision (so that the
+        tracker's bar position has settled a little), and after the previous dance's end."""
+        if self.current is not None:
+            return
+        style = self.fixed_style or s.style
+        if not style or (t is not None and t > s.end):
+            return
+        if not self.model.style_labels(style):
+            return  # music-only style: stand
+        t_ref, earliest = (s.start, 0.0) if self.fixed_style is not None else \
+            (self.pending_from or (s.start, 0.0))
+        if self.fixed_style is not None and self.dances and self.dances[-1].section == sec:
+            return  # a fixed style dances once per section
+        n = self.usable(t)
+        b = self.beats.t[:n]
+        j0 = int(np.searchsorted(b, s.start, side="left"))
+        meter = int(self.model.meters.get(style, 4))
+        i0 = max(j0 + 3, int(np.searchsorted(b, t_ref, side="right")) - 1) + meter
+        if n <= i0:
+            return
+        bib, meters, bpm = self.beats.beat_in_bar, self.beats.meters, self.beats.bpm
+        pos = (int(bib[i0]) - 1) % meter if int(meters[i0]) == meter else 0
+        period = 60.0 / float(bpm[i0]) if len(self.beats) and bpm[i0] > 0 else 0.5
+        # decided early enough at fast tempi too: the decision margin, the motion's one-beat
+        # tail and the time to generate a figure (~0.1 s) must fit before it starts
+        lead = max(self.lead, int(math.ceil((self.decide_margin + self.generate_s) / period))
+                   + 1)
+        start = max(i0 + lead + 1, int(math.ceil(earliest - 1e-9)))
+        start += (-(pos + start - i0)) % meter  # onto a bar line
+        la = int(np.floor(self.read_ahead / period)) - lead
+        k = len(self.dances)
+        choreo = OnlineChoreographer(self.model, style, max(la, -64), self.scenario,
+                                     self.seed + k)
+        choreo.reset(start)
+        motion = MotionStream(self.generator)
+        if self.dances:  # go on from where the last dance left the dancer on the floor
+            motion.continue_from(self.dances[-1].motion)
+        d = Dance(style, meter, sec, start, i0, choreo, motion)
+        self.dances.append(d)
+        self.current = d
+        self.pending_from = None
+
+    def decide(self, d: Dance, X: np.ndarray, beats: np.ndarray, t: float,
+               end: int | None = None) -> None:
+        """Commit the figures the data allow (at stream time ``t``) and generate their motion;
+        with ``end`` the music has stopped: the figures left tile the beats up to it.  Each
+        push is stamped with the time its decision became possible (its horizon beat +
+        ``decide_margin``, at most ``t``): frames read the motion as it was then."""
+        la = d.choreo.lookahead
+        d.seen = max(d.seen, len(beats))
+        nx, nb = max(len(X), d.fed_frames), max(len(beats), d.fed_beats)
+        segs = d.choreo.process_online(X[d.fed_frames:nx], beats[d.fed_beats:nb])
+        d.fed_frames, d.fed_beats = nx, nb
+        if end is not None:
+            segs += d.choreo.finish(end)
+        for seg in segs:
+            d.motion.push(seg.label, seg.start_beat, seg.n_beats)
+            h = max(0, seg.start_beat + la)
+            tau = min(float(beats[h]) + self.decide_margin, t) if h < len(beats) else t
+            d.pushes = d.pushes + [(tau, d.motion.readable_beat)]
+            self.figures.append(seg)
+
+    def finish(self, d: Dance, t: float) -> None:
+        """No more figures for ``d`` from stream time ``t``: all its motion is readable."""
+        d.motion.finish()
+        if d.pushes:
+            d.pushes = d.pushes + [(max(t, d.pushes[-1][0]), d.motion.readable_beat)]
+
+    def catch_up(self, t: float | None, now: float, sec: int, sections: list[Section]) -> None:
+        """Start a dance and commit figures as far as the data at stream time ``t`` allow
+        (``now``: the analysed time, used for ``t`` ``None``)."""
+        if sec < len(sections):
+            self.maybe_start(t, sec, sections[sec])
+        d = self.current
+        if d is not None:
+            self.wait()
+            self.decide(d, self.measure.X, self.beats.t[: self.usable(t)],
+                        now if t is None else t)
+
+    def step(self, now: float | None, analysed: float) -> None:
+        """Decide what the data at stream time ``now`` allow (``None``: the end of the
+        stream), in the worker when ``threaded``; ``analysed``: the stream time analysed."""
+        d = self.current
+        if d is None:
+            return
+        final = now is None
+        beats = self.beats.t[: self.usable(now)]
+        if not final and len(beats) <= d.seen:
+            pass  # no new beat: nothing new can be decided
+        elif self.threaded and not final:
+            if self._job is None or self._job.done():
+                self.wait()
+                self._job = self._pool.submit(self.decide, d, self.measure.X, beats, analysed)
+        else:
+            self.wait()
+            self.decide(d, self.measure.X, beats, analysed)
+        if final:
+            self.finish(d, analysed)
+
+    def end(self, t: float, stopped: Section | None = None) -> None:
+        """The current dance takes no more figures: it ends where its last figure ends, or,
+        when the music has ``stopped``, at the first bar line after its last beat."""
+        d = self.current
+        self.current = None
+        if d is None:
+            return
+        self.wait()
+        ms = d.motion
+        d.t_end = t
+        if stopped is not None:  # dance to the bar line after the beat the music stopped on
+            n = self.usable(t)
+            j = int(np.searchsorted(self.beats.t[:n], stopped.quiet_from, side="right")) - 1
+            at = max(float(self.clock.position(j, stopped.quiet_from)), float(j))
+            bars = max(1, int(math.ceil((at - d.start_beat) / d.meter - 1e-9)))
+            stop_at = d.start_beat + d.meter * bars
+            if len(d.choreo.segments_) or n > 0:  # the figures left, decided now
+                self.decide(d, self.measure.X, self.beats.t[:n], t, end=stop_at)
+        end = ms.pushed_beat if ms.pushed_beat is not None else float(d.start_beat)
+        if stopped is not None:
+            end = min(end, stop_at)
+        d.end_beat = float(end)
+        self.finish(d, t)
+
+    def ensure(self, clock: np.ndarray, analysed: float) -> None:
+        """Frames at dance-clock positions ``clock`` are about to be read: if one needs motion
+        the worker has not delivered, wait, and decide what the data allow now (what the
+        synchronous engine has done by this point)."""
+        d = self.current
+        if self._job is not None and d is not None and np.isfinite(clock).any() \
+                and np.nanmax(clock) > d.motion.readable_beat \
+                and np.nanmax(clock) >= d.start_beat:
+            self.wait()
+            self.decide(d, self.measure.X, self.beats.t[: self.usable(analysed)], analysed)
+
+    # ------------------------------------------------------------------------------------
+    def poses(self, clock: np.ndarray, sec: np.ndarray, ta: np.ndarray, n_dof: int,
+              default_meter: int) -> tuple[np.ndarray, ...]:
+        """What each frame of a block shows.
+
+        Parameters
+        ----------
+        clock, sec : ndarray, shape (n,)
+            The frames' dance-clock beat positions (``nan``: none) and sections.
+        ta : ndarray, shape (n,)
+            The analysis time each frame may use (its time + read-ahead), s.
+        n_dof : int
+        default_meter : int
+            The meter of frames outside a dance.
+
+        Returns
+        -------
+        pose : ndarray, shape (n, n_dof)
+            The dance's pose.
+        lift : ndarray, shape (n,)
+            Its root lift (m) for the foot planter.
+        dance : ndarray of int, shape (n,)
+            Which dance each frame shows (-1: none).
+        labels, style : ndarray of object, shape (n,)
+            Figure and style (``""``: none).
+        meter, beat_in_bar : ndarray of int, shape (n,)
+            The dance's meter (``default_meter`` else) and the beat's place in its bar (0
+            outside a dance).
+        """
+        n = len(clock)
+        dpose = np.zeros((n, n_dof))
+        dlift = np.zeros(n)
+        did = np.full(n, -1)
+        labels = np.full(n, "", dtype=object)
+        style = np.full(n, "", dtype=object)
+        meter = np.full(n, default_meter)
+        bib = np.zeros(n, dtype=int)
+        fin = np.isfinite(clock)
+        for k, dn in enumerate(self.dances):
+            on = fin & (sec == dn.section) & (clock >= dn.start_beat)
+            nxt = self.dances[k + 1] if k + 1 < len(self.dances) else None
+            holds = nxt is not None and nxt.section == dn.section  # a dance follows: hold
+            if holds:
+                on &= clock < nxt.start_beat
+            if not on.any() or not dn.pushes:
+                continue
+            taus = np.array([p[0] for p in dn.pushes])
+            tops = np.array([p[1] for p in dn.pushes])
+            idx = np.searchsorted(taus, ta[on], side="right") - 1
+            rows = np.flatnonzero(on)[idx >= 0]
+            if not len(rows):
+                continue
+            c, top = clock[rows], tops[idx[idx >= 0]]  # top: readable at that time
+            end = np.inf if dn.end_beat is None else dn.end_beat
+            past = (dn.t_end <= ta[rows]) & (c >= np.minimum(top, end))  # after its figures
+            a, li, lab = dn.motion.frames(np.minimum(c, top))
+            keep = ~past | holds
+            r = rows[keep]
+            dpose[r], dlift[r], did[r] = a[keep], li[keep], k
+            labels[r] = np.where(past[keep], "", lab[keep])
+            style[r], meter[r] = dn.style, dn.meter
+            bib[r] = (np.floor(c[keep]).astype(int) - dn.start_beat) % dn.meter + 1
+        return dpose, dlift, did, labels, style, meter, bib
