@@ -93,7 +93,12 @@ class Frame:
     figure_start : bool
         The figure changed at this frame (the first frame of a stream too).
     events : tuple of Event
-        What the engine decided since the previous frame.
+        What the engine decided since the previous frame (and, from the player, a
+        ``"dropped_frames"`` event when frames were skipped before this one).
+    wall_time : float
+        When the frame is due on the wall clock (``time.time()`` s), set by the player as it
+        sends the frame (``nan`` before): a sink that schedules ahead maps any song time
+        ``t`` to ``wall_time + (t - time_s)``.
     """
 
     index: int
@@ -114,6 +119,7 @@ class Frame:
     beat_start: int | None = None
     figure_start: bool = False
     events: tuple = ()
+    wall_time: float = float("nan")
 
     @property
     def has_beat(self) -> bool:

@@ -22,6 +22,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from livedance.frames import Event
 from livedance.learn.online import OnlineChoreographer
 from livedance.live.beatlog import BeatLog
 from livedance.live.clock import DanceClock
@@ -113,6 +114,8 @@ class Dances:
         ``(stream time, earliest beat)`` a new dance waits for after a style decision.
     figures : list of Segment
         Every committed figure.
+    events : list of Event
+        ``"figure"`` events of the decisions not yet handed on (:meth:`take_events`).
     """
 
     def __init__(self, model, generator: MotionGenerator, beats: BeatLog,
@@ -134,6 +137,7 @@ class Dances:
         self.current: Dance | None = None
         self.pending_from: tuple[float, float] | None = None
         self.figures: list = []
+        self.events: list[Event] = []
         self._job = None
         if self.threaded and self._pool is None:
             self._pool = ThreadPoolExecutor(1, thread_name_prefix="livedance-choreo")
@@ -151,6 +155,13 @@ class Dances:
         if job is not None:
             self._job = None
             job.result()
+
+    def take_events(self) -> list[Event]:
+        """The decisions' events since the last call (safe while the worker decides)."""
+        n = len(self.events)
+        out = self.events[:n]
+        del self.events[:n]
+        return out
 
     def usable(self, t: float | None) -> int:
         """Number of beats a decision at stream time ``t`` may use."""
@@ -220,6 +231,10 @@ class Dances:
             tau = min(float(beats[h]) + self.decide_margin, t) if h < len(beats) else t
             d.pushes = d.pushes + [(tau, d.motion.readable_beat)]
             self.figures.append(seg)
+            self.events.append(Event("figure", tau, {
+                "label": seg.label, "start_beat": int(seg.start_beat),
+                "n_beats": int(seg.n_beats), "decided_at": tau, "style": d.style,
+                "dance": self.dances.index(d)}))
 
     def finish(self, d: Dance, t: float) -> None:
         """No more figures for ``d`` from stream time ``t``: all its motion is readable."""

@@ -39,7 +39,7 @@ import numpy as np
 
 from livedance.audio.beats import OnlineBeatTracker
 from livedance.audio.features import CSCC, MFCC
-from livedance.frames import Frame, FrameBuilder
+from livedance.frames import Event, Frame, FrameBuilder
 from livedance.learn.features import SR
 from livedance.live.beatlog import BeatLog
 from livedance.live.clock import DanceClock
@@ -181,6 +181,7 @@ class LiveEngine(Stage):
         self.samples = 0
         self._sec = 0  # the section the decisions are at
         self._n_out = 0  # output frames emitted
+        self._events: list[Event] = []  # decided since the last frame built
 
     def close(self) -> None:
         """Stop the worker thread (``threaded``)."""
@@ -254,7 +255,8 @@ class LiveEngine(Stage):
     def process_online(self, block: np.ndarray) -> list[Frame]:
         """Feed a block of mono samples at :data:`SR`; return the frames now due."""
         block = np.ascontiguousarray(block, dtype=np.float32).ravel()
-        self.gate.process_online(block)  # before the beats: a beat's section is known at once
+        # the level first: a beat's section is known when the beat arrives
+        self._events += self.gate.process_online(block)
         self.samples += len(block)
         self.log.add(self.tracker.process_online(block))
         if self.fixed_style is None:  # MFCCs serve only the style windows
@@ -294,6 +296,11 @@ class LiveEngine(Stage):
         """The style window ending at ``w`` (judged at stream time ``t``): the first sets the
         section's style, a switch ends the dance and a new one waits."""
         verdict = self.watch.judge(s, w, self.beats, self.beat_in_bar)
+        if self.watch.judged == w:
+            self._events.append(Event("style", w, {
+                "section": self._sec, "style": self.watch.style,
+                "confidence": float(self.watch.confidence), "verdict": verdict or "",
+                "danced": s.style, "votes": s.votes}))
         ch = self.choreography
         if verdict == "first":
             ch.pending_from = (w, 0.0)
@@ -340,7 +347,11 @@ class LiveEngine(Stage):
         clock = np.where(standing, np.nan, clock)
         tempo = np.where(standing, np.nan, tempo)
         bib = np.where(standing, 0, bib)
+        events = [()] * len(t)
+        self._events += self.choreography.take_events()
+        if self._events and len(t):  # what was decided since the last frame, on the next
+            events[0], self._events = tuple(self._events), []
         return self.builder.build(
             t, angles, labels.astype(str), np.where(np.isfinite(clock), clock, -1.0),
             np.where(bib == 0, 1, bib), np.where(np.isfinite(tempo), tempo, 0.0),
-            style.astype(str), meter)
+            style.astype(str), meter, events=events)

@@ -46,6 +46,8 @@ class StyleWatch:
         The latest window's verdict.
     switches : list of (float, str)
         Every style decision: ``(window end, s; style)``.
+    judged : float
+        End (s) of the last window classified (``nan`` before the first).
     """
 
     def __init__(self, model, fps: float, style_seconds: float = 8.0,
@@ -62,6 +64,7 @@ class StyleWatch:
         self.mfcc = History((39,), dtype=np.float64, capacity=4096)
         self.style, self.confidence = "", 0.0
         self.switches: list[tuple[float, str]] = []
+        self.judged = float("nan")
 
     def add(self, frames: np.ndarray) -> None:
         """Keep new MFCC frames ``(k, 39)``."""
@@ -95,7 +98,7 @@ class StyleWatch:
         bb, bib = b[m], np.asarray(beat_in_bar[: len(b)])[m]
         st, conf = self.model.classify(M, bb if len(bb) >= 4 else None,
                                        bib if len(bb) >= 4 else None, self.rhythm_weight)
-        self.style, self.confidence = st, conf
+        self.style, self.confidence, self.judged = st, conf, w
         if not s.style:
             s.style, s.confidence = st, conf
             self.switches.append((w, st))

@@ -16,13 +16,13 @@ from __future__ import annotations
 import threading
 import time
 from contextlib import ExitStack
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
 from livedance.audio.live import sounddevice
 from livedance.errors import LivedanceError
-from livedance.frames import FrameSource, StopPlayback
+from livedance.frames import Event, FrameSource, StopPlayback
 from livedance.sinks.base import Sink
 
 
@@ -224,9 +224,13 @@ class Player:
                     for fj in skipped:  # late: recorders catch up, the rest skip
                         for s in every:
                             s.send(fj)
-                    if st.first is not None:  # the first frame sent starts the stream
+                    if skipped and st.first is not None:  # the first frame starts the stream
                         f = f.carrying(skipped)
+                        f.events += (Event("dropped_frames", f.time_s, {
+                            "count": len(skipped), "first": nxt,
+                            "total": st.dropped + len(skipped)}),)
                     st.dropped += due - nxt
+                    f = replace(f, wall_time=time.time() - (t - f.time_s))
                     for s in self.sinks:
                         s.send(f)
                     st.max_late = max(st.max_late, t - (t0 + due / fps))
