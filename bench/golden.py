@@ -151,11 +151,7 @@ def write(out: Path, corpus: Path, quick: bool, only: set[str] | None = None) ->
 
     print("play: the offline dance's frames")
     from livedance.cli import build_parser
-
-    try:
-        from livedance.learn.song import song_dance  # type: ignore
-    except ImportError:  # pragma: no cover - depends on the checkout
-        from livedance.cli.render import song_dance
+    from livedance.cli.render import song_dance
     try:
         from livedance.sinks.player import MotionSource
     except ImportError:  # pragma: no cover

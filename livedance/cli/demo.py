@@ -47,9 +47,10 @@ def run(args) -> int:
     from livedance.audio.io import write_audio
     from livedance.audio.synth import make_tune
     from livedance.cli.classify import load
-    from livedance.cli.render import dance_song, export_motion, parse_size
+    from livedance.cli.render import parse_size
     from livedance.errors import LivedanceError
-    from livedance.learn.song import analyse_song, choreograph_song, with_style
+    from livedance.learn.song import analyse_song, choreograph_song, dance_song, with_style
+    from livedance.sinks.video import export_motion
 
     if not 60 <= args.bpm <= 200:
         raise LivedanceError(f"--bpm {args.bpm:g}: choose a tempo between 60 and 200")
@@ -77,7 +78,8 @@ def run(args) -> int:
         start = figures[0]["start_s"]
         motion = dance_song(song, model, figures, "mlpg", 0.5, args.seed, 60.0, start,
                             args.seconds)
-        n_frames = export_motion(out, song, model, motion, wav, size, args.force)
+        n_frames = export_motion(out, motion, model.skeleton(), song.beats, song.beat_in_bar,
+                                 wav, size, args.force)
     tempo = 60.0 / np.median(np.diff(song.beats))
     print(f"demo: made a {args.bpm:g} BPM tune, tracked {len(song.beats)} beats "
           f"({tempo:.0f} BPM), {style_note}; {len(figures)} figures; "

@@ -55,7 +55,7 @@ def song_dance(args, model):
     ``scenario``, ``seed``, ``method``, ``variation``, ``fps``, ``start``, ``duration``):
     ``(SongAnalysis, figure rows, Motion)``."""
     from livedance.errors import LivedanceError
-    from livedance.learn.song import analyse_song, choreograph_song
+    from livedance.learn.song import analyse_song, choreograph_song, dance_song
 
     song = analyse_song(args.song, model, args.style)
     if args.start >= song.duration:
@@ -66,73 +66,6 @@ def song_dance(args, model):
     return song, figures, motion
 
 
-def dance_song(song, model, figures: list[dict], method: str = "mlpg", variation: float = 0.5,
-               seed: int = 0, fps: float = 60.0, start: float = 0.0,
-               duration: float | None = None):
-    """Motion for the choreography rows ``figures`` of ``song`` → :class:`Motion`.
-
-    Only the figures overlapping ``[start, start + duration)`` are generated; frames cover
-    exactly that window (clipped to the danced part of the song).
-    """
-    from livedance.data.corpus import label_key
-    from livedance.errors import LivedanceError
-    from livedance.motion.synthesize import MotionGenerator
-
-    if model.dance is None:
-        raise LivedanceError("the model has no dance-figure (motion) models; retrain it with "
-                             "motion capture")
-    motions = model.motions()
-    keys = [label_key(f["label"], song.style) for f in figures]
-    movable = [k for k in keys if not k.endswith("-HOLD")]
-    if not movable or sum(k in motions for k in movable) < 0.5 * len(movable):
-        have = sorted({k.split("-")[0] for k in motions if k.split("-")[1] not in ("0", "HOLD")})
-        raise LivedanceError(
-            f"{song.path}: the model has no motion capture of {song.style} figures (the "
-            f"training corpus has none); pass --style with one of {', '.join(have)}")
-    end = start + duration if duration is not None else figures[-1]["end_s"]
-    t_a = max(start, figures[0]["start_s"])
-    t_b = min(end, figures[-1]["end_s"])
-    if t_b <= t_a:
-        raise LivedanceError(f"{song.path}: nothing is danced between {start:g} s and {end:g} s "
-                             f"(the dance spans {figures[0]['start_s']:g}–"
-                             f"{figures[-1]['end_s']:g} s)")
-    sel = [(k, f["start_beat"], f["n_beats"]) for k, f in zip(keys, figures)
-           if f["end_s"] > t_a and f["start_s"] < t_b]
-    gen = MotionGenerator(model.skeleton(), motions, fps=fps, method=method,
-                          variation=variation, seed=seed)
-    return gen.generate(sel, song.beats, t_start=t_a, t_end=t_b)
-
-
-def export_motion(out, song, model, motion, audio, size: tuple[int, int], force: bool,
-                  caption: bool = True, progress: bool = False) -> int:
-    """Render ``motion`` of ``song`` as an MP4 with ``audio`` (from ``motion.t0``), with a
-    caption of the figure and the beat in the bar; returns the number of frames written."""
-    import numpy as np
-
-    from livedance.data.corpus import display_label
-    from livedance.sinks.video import export_dance
-
-    sk = model.skeleton()
-    poses = sk.fk(motion.angles)
-    bar, n_b = song.beat_in_bar, len(song.beats)
-
-    def caption_of(i: int) -> str:
-        k = int(np.floor(motion.beat[i] + 1e-6))
-        pos = int(bar[k]) if 0 <= k < n_b else (k % max(1, int(bar.max()))) + 1
-        return f"{display_label(str(motion.labels[i]))}   beat {pos}"
-
-    kw = dict(fps=motion.fps, names=sk.names, audio=audio, audio_start=motion.t0,
-              captions=caption_of if caption else None, size=size, force=force)
-    if not progress:
-        export_dance(out, sk.parents, poses, **kw)
-        return len(poses)
-    from tqdm import tqdm
-
-    with tqdm(total=len(poses), desc="rendering", unit="frame", leave=False) as pbar:
-        export_dance(out, sk.parents, poses, progress=lambda n: pbar.update(n - pbar.n), **kw)
-    return len(poses)
-
-
 def run(args) -> int:
     import numpy as np
 
@@ -140,6 +73,7 @@ def run(args) -> int:
     from livedance.cli.common import check_motion_args, output_path
     from livedance.errors import LivedanceError, atomic_write_bytes
     from livedance.learn.song import choreography_document
+    from livedance.sinks.video import export_motion
 
     out = output_path(args.output, args.force)
     if out.suffix.lower() != ".mp4":
@@ -154,8 +88,8 @@ def run(args) -> int:
           f"{60.0 / np.median(np.diff(song.beats)):.0f} BPM, {len(figures)} figures; "
           f"rendering {len(motion.angles)} frames ({len(motion.angles) / args.fps:.1f} s "
           f"from {motion.t0:.1f} s)")
-    n = export_motion(out, song, model, motion, args.song, size, args.force,
-                      caption=not args.no_caption, progress=True)
+    n = export_motion(out, motion, model.skeleton(), song.beats, song.beat_in_bar, args.song,
+                      size, args.force, caption=not args.no_caption, progress=True)
     print(f"{out}: {n} frames, {n / args.fps:.1f} s, H.264 with the song's audio")
     if bvh:
         from livedance.motion.bvh import write_bvh

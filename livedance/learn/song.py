@@ -13,7 +13,9 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from livedance.data.corpus import label_key
 from livedance.errors import LivedanceError
+from livedance.motion.synthesize import MotionGenerator
 
 
 @dataclass
@@ -97,3 +99,36 @@ def choreography_document(song: SongAnalysis, figures: list[dict], scenario: str
             "tempo_bpm": round(60.0 / float(np.median(np.diff(song.beats))), 1)
             if len(song.beats) > 1 else None,
             "figures": figures}
+
+
+def dance_song(song, model, figures: list[dict], method: str = "mlpg", variation: float = 0.5,
+               seed: int = 0, fps: float = 60.0, start: float = 0.0,
+               duration: float | None = None):
+    """Motion for the choreography rows ``figures`` of ``song`` → :class:`Motion`.
+
+    Only the figures overlapping ``[start, start + duration)`` are generated; frames cover
+    exactly that window (clipped to the danced part of the song).
+    """
+    if model.dance is None:
+        raise LivedanceError("the model has no dance-figure (motion) models; retrain it with "
+                             "motion capture")
+    motions = model.motions()
+    keys = [label_key(f["label"], song.style) for f in figures]
+    movable = [k for k in keys if not k.endswith("-HOLD")]
+    if not movable or sum(k in motions for k in movable) < 0.5 * len(movable):
+        have = sorted({k.split("-")[0] for k in motions if k.split("-")[1] not in ("0", "HOLD")})
+        raise LivedanceError(
+            f"{song.path}: the model has no motion capture of {song.style} figures (the "
+            f"training corpus has none); pass --style with one of {', '.join(have)}")
+    end = start + duration if duration is not None else figures[-1]["end_s"]
+    t_a = max(start, figures[0]["start_s"])
+    t_b = min(end, figures[-1]["end_s"])
+    if t_b <= t_a:
+        raise LivedanceError(f"{song.path}: nothing is danced between {start:g} s and {end:g} s "
+                             f"(the dance spans {figures[0]['start_s']:g}–"
+                             f"{figures[-1]['end_s']:g} s)")
+    sel = [(k, f["start_beat"], f["n_beats"]) for k, f in zip(keys, figures)
+           if f["end_s"] > t_a and f["start_s"] < t_b]
+    gen = MotionGenerator(model.skeleton(), motions, fps=fps, method=method,
+                          variation=variation, seed=seed)
+    return gen.generate(sel, song.beats, t_start=t_a, t_end=t_b)

@@ -20,7 +20,9 @@ from fractions import Fraction
 from pathlib import Path
 
 import numpy as np
+from tqdm import tqdm
 
+from livedance.data.corpus import display_label
 from livedance.errors import LivedanceError, atomic_output, check_output_path, check_readable_file
 
 __all__ = ["VideoInfo", "write_video", "probe_video", "export_dance", "VIDEO_EXTENSIONS"]
@@ -392,3 +394,54 @@ def export_dance(
                            force=force, progress=progress, **video_kw)
     finally:
         r.release()
+
+
+def export_motion(out: str | os.PathLike, motion, skeleton, beats: np.ndarray,
+                  beat_in_bar: np.ndarray, audio, size: tuple[int, int], force: bool,
+                  caption: bool = True, progress: bool = False) -> int:
+    """Render a song's dance as an MP4 with its audio, captioned with the figure and the beat.
+
+    Parameters
+    ----------
+    out : path
+        The ``.mp4`` to write.
+    motion : Motion
+        The dance (pose frames at ``motion.fps`` from song time ``motion.t0``).
+    skeleton : Skeleton
+    beats : ndarray, shape (n,)
+        The song's beat times, s.
+    beat_in_bar : ndarray of int, shape (n,)
+        Their bar positions (1 = downbeat).
+    audio : path or ndarray
+        The song (from ``motion.t0``).
+    size : (int, int)
+        Video width and height.
+    force : bool
+        Overwrite ``out``.
+    caption : bool
+        Caption each frame with the figure and the beat in the bar.
+    progress : bool
+        A tqdm bar on stderr.
+
+    Returns
+    -------
+    int
+        Frames written.
+    """
+    poses = skeleton.fk(motion.angles)
+    bar, n_b = np.asarray(beat_in_bar), len(beats)
+
+    def caption_of(i: int) -> str:
+        k = int(np.floor(motion.beat[i] + 1e-6))
+        pos = int(bar[k]) if 0 <= k < n_b else (k % max(1, int(bar.max()))) + 1
+        return f"{display_label(str(motion.labels[i]))}   beat {pos}"
+
+    kw = dict(fps=motion.fps, names=skeleton.names, audio=audio, audio_start=motion.t0,
+              captions=caption_of if caption else None, size=size, force=force)
+    if not progress:
+        export_dance(out, skeleton.parents, poses, **kw)
+        return len(poses)
+    with tqdm(total=len(poses), desc="rendering", unit="frame", leave=False) as pbar:
+        export_dance(out, skeleton.parents, poses, progress=lambda n: pbar.update(n - pbar.n),
+                     **kw)
+    return len(poses)
