@@ -91,17 +91,20 @@ class Layout:
 
 
 def bar_windows(downbeats, lo: float, hi: float, seconds: float) -> list[tuple[float, float]]:
-    """Candidate windows ``(start, end)``: from a downbeat in ``[lo, hi]`` to the downbeat
-    nearest ``start + seconds`` (at least half of ``seconds`` later), ending by ``hi``."""
-    d = np.asarray(downbeats, dtype=float)
-    d = d[(d >= lo - 1e-9) & (d <= hi + 1e-9)]
+    """Candidate windows ``(start, end)``: from a downbeat at or after ``lo`` to the downbeat
+    nearest ``start + seconds`` (at least half of ``seconds`` later), when that is by ``hi``."""
+    d = np.sort(np.asarray(downbeats, dtype=float))
     out = []
     for i, s in enumerate(d):
+        if s < lo - 1e-9:
+            continue
         later = d[i + 1:]
         later = later[later - s >= 0.5 * seconds]
         if not len(later):
             break
         e = float(later[np.argmin(np.abs(later - s - seconds))])
+        if e > hi + 1e-9:  # the bar line nearest the length is past the span
+            break
         out.append((float(s), e))
     return out
 
