@@ -164,8 +164,7 @@ def make_layout(songs: list[SongSpan], cell_sizes: list[int], seconds: float,
         first_ab[: k // 2 + (int(rng.integers(2)) if k % 2 else 0)] = True
         rng.shuffle(first_ab)
         ordered += [(p[0].id, p[1].id) if f else (p[1].id, p[0].id) for p, f in zip(mine, first_ab)]
-    by_seg = {t.id: t.segment for t in trials}
-    ordered.sort(key=lambda p: by_seg[p[0]])
+    ordered.sort()  # by trial id: the order carries no meaning
     trials.sort(key=lambda t: t.id)
     return Layout(int(seed), float(seconds), segments, trials, ordered)
 

@@ -53,15 +53,16 @@ class RequestError(Exception):
         self.status = status
 
 
-def read_answers(path: str | os.PathLike) -> tuple[list[dict], bool]:
-    """The records of an answers file, and whether its last line was cut (a crash while
-    writing; that line is ignored, earlier ones are all whole and fsync'd)."""
+def read_answers(path: str | os.PathLike) -> tuple[list[dict], int]:
+    """The records of an answers file, and the length in bytes of a cut last line (a crash
+    while writing it: that record was never acknowledged; 0 if none).  Every earlier line is
+    whole, since each was fsync'd before the next was written."""
     p = Path(path)
     if not p.exists():
-        return [], False
+        return [], 0
     data = p.read_bytes()
     lines = data.split(b"\n")
-    cut = bool(lines[-1])  # no newline at the end: the last record is incomplete
+    tail = lines[-1]  # after the last newline: empty, or an unfinished record
     recs = []
     for i, ln in enumerate(lines[:-1], 1):
         if not ln.strip():
@@ -73,13 +74,7 @@ def read_answers(path: str | os.PathLike) -> tuple[list[dict], bool]:
         if not isinstance(rec, dict) or rec.get("type") not in ("start", "answer"):
             raise LivedanceError(f"{p}: line {i} is not an answer record")
         recs.append(rec)
-    if cut:
-        try:
-            recs.append(json.loads(lines[-1]))  # whole but unterminated: keep it
-            cut = False
-        except (json.JSONDecodeError, UnicodeDecodeError):
-            pass
-    return recs, cut
+    return recs, len(tail)
 
 
 class Study:
@@ -96,7 +91,13 @@ class Study:
         self.path = self.kit / ANSWERS
         self.lock = threading.Lock()
         self.participants: dict[str, dict] = {}
-        recs, self.recovered_cut = read_answers(self.path)
+        recs, cut = read_answers(self.path)
+        self.recovered_cut = cut > 0
+        if cut:  # drop the unfinished record (never acknowledged) so appends stay whole
+            with open(self.path, "r+b") as fh:
+                fh.truncate(self.path.stat().st_size - cut)
+                fh.flush()
+                os.fsync(fh.fileno())
         for i, rec in enumerate(recs, 1):
             try:
                 self._apply(rec)
@@ -130,9 +131,6 @@ class Study:
         line = (json.dumps(rec, separators=(",", ":")) + "\n").encode()
         new = not self.path.exists()
         with open(self.path, "ab") as fh:
-            if self.recovered_cut:  # end the cut line so this record starts on its own
-                fh.write(b"\n")
-                self.recovered_cut = False
             fh.write(line)
             fh.flush()
             os.fsync(fh.fileno())
@@ -288,7 +286,7 @@ class Handler(BaseHTTPRequestHandler):
             if path in ("/", "/index.html"):
                 return self._send(200, self.page, "text/html; charset=utf-8", head=head)
             if path == "/api/state":
-                code = query.get("participant", [None])
+                code = query.get("participant", [])
                 if len(code) != 1:
                     raise RequestError(400, "one participant code, please")
                 return self._json(200, self.study.state(code[0].strip().upper()))
@@ -297,6 +295,8 @@ class Handler(BaseHTTPRequestHandler):
             raise RequestError(404, "no such page")
         except RequestError as exc:
             self._error(exc)
+        except Exception as exc:  # noqa: BLE001 - a bug must not kill the connection silently
+            self._error(RequestError(500, f"internal error: {type(exc).__name__}"))
 
     def do_HEAD(self):  # noqa: N802
         self.do_GET(head=True)
@@ -320,6 +320,8 @@ class Handler(BaseHTTPRequestHandler):
                                                      doc.get("plays", 0)))
         except RequestError as exc:
             self._error(exc)
+        except Exception as exc:  # noqa: BLE001 - a bug must not kill the connection silently
+            self._error(RequestError(500, f"internal error: {type(exc).__name__}"))
 
     def _refuse(self):
         self._error(RequestError(405, f"method {self.command} not allowed"))
