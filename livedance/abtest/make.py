@@ -101,8 +101,9 @@ def _render_job(seg: dict, song, sides: list[dict], fps: float, size: tuple[int,
     return seg["index"], done
 
 
-def _sources(inputs: list[str], style: str | None):
-    """``(sources, corpus)``: ``sources`` = ``[(id, audio path, performance or None, style)]``."""
+def _sources(inputs: list[str], style: str | None, pieces: list[str] | None = None):
+    """``(sources, corpus)``: ``sources`` = ``[(id, audio path, performance or None, style)]``;
+    ``pieces``: only these corpus piece ids."""
     if len(inputs) == 1 and Path(inputs[0]).is_dir():
         corpus = render.read_corpus(inputs[0])
         styles = render.motion_styles(render.load_model_file(None))
@@ -112,7 +113,15 @@ def _sources(inputs: list[str], style: str | None):
                 continue
             if not p.fit.get("ok", True) or (style and p.style != style):
                 continue
+            if pieces and p.id not in pieces:
+                continue
             out.append((p.id, str(p.audio), p, p.style))
+        if pieces:
+            have = {o[0] for o in out}
+            miss = [x for x in pieces if x not in have]
+            if miss:
+                raise LivedanceError(f"{inputs[0]}: no usable piece {', '.join(miss)} (pieces "
+                                     f"need music, a clean fit and a style with capture)")
         if not out:
             raise LivedanceError(f"{inputs[0]}: no piece with music, a clean fit of its "
                                  f"figures and a style the model can dance "
@@ -151,7 +160,8 @@ def check_out_dir(out: str | os.PathLike, force: bool) -> Path:
 def make_kit(inputs: list[str], out: str | os.PathLike, table: Table | None = None,
              seconds: float = 15.0, seed: int = 0, size: tuple[int, int] = (640, 360),
              fps: float = 30.0, style: str | None = None, jobs: int | None = None,
-             force: bool = False, progress: bool = True, title: str = "") -> dict:
+             force: bool = False, progress: bool = True, title: str = "",
+             pieces: list[str] | None = None) -> dict:
     """Build the kit in ``out`` (see the module docstring); returns a summary with timings.
 
     Parameters
@@ -163,13 +173,16 @@ def make_kit(inputs: list[str], out: str | os.PathLike, table: Table | None = No
     size, fps : clip size (W, H) in pixels and frame rate (Hz), the same for every clip.
     style : force a style code for songs (or keep only that style's corpus pieces).
     jobs : worker processes (default: the machine's cores).
+    pieces : only these corpus pieces (ids such as ``"R-3"``).
     """
     t_all = time.perf_counter()
     o = check_out_dir(out, force)
     if not 10 <= fps <= 120:
         raise LivedanceError(f"--fps {fps:g}: must be between 10 and 120")
     render.load_model_file(None)  # the default model: one clear error if it is missing
-    sources, corpus = _sources([str(i) for i in inputs], style)
+    sources, corpus = _sources([str(i) for i in inputs], style, pieces)
+    if pieces and corpus is None:
+        raise LivedanceError("--pieces picks pieces of a corpus folder; songs were given")
     table = table or table_6_3(with_original=corpus is not None)
     if table.needs_original and corpus is None:
         raise LivedanceError("the table has the original choreography, which only corpus "

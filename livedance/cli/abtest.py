@@ -36,6 +36,7 @@ def register(sub):
     m.add_argument("--fps", type=float, default=30.0, help="clip frame rate (30)")
     m.add_argument("--style", help="style code for songs (C, R, T), or only that style's "
                                    "corpus pieces")
+    m.add_argument("--pieces", help="only these corpus pieces, e.g. C-2,R-3")
     m.add_argument("--jobs", type=int, help="worker processes (default: all cores)")
     m.add_argument("--title", default="", help="title shown to participants")
     m.add_argument("--force", action="store_true", help="replace an existing kit")
@@ -72,7 +73,9 @@ def run_make(args) -> int:
     table = load_table(args.pairs) if args.pairs else None
     res = make_kit(args.inputs, args.out, table, seconds=args.seconds, seed=args.seed,
                    size=parse_size(args.size), fps=args.fps, style=args.style, jobs=args.jobs,
-                   force=args.force, title=args.title)
+                   force=args.force, title=args.title,
+                   pieces=[x.strip() for x in args.pieces.split(",") if x.strip()]
+                   if args.pieces else None)
     t = res["timing"]
     print(f"{res['out']}: {res['segments']} segments from {res['songs']} songs, "
           f"{res['clips']} clips, {res['trials']} trials; {t['total_s']:.0f} s with "
