@@ -63,8 +63,12 @@ def original_span(perf) -> tuple[float, float] | None:
 
 
 def _analyse_job(sid: str, path: str, style: str | None):
+    """``(id, SongAnalysis or None, error message or None)``."""
     model = render.load_model_file(None)
-    return sid, render.analyse(path, model, style)
+    try:
+        return sid, render.analyse(path, model, style), None
+    except LivedanceError as exc:
+        return sid, None, str(exc)
 
 
 def _choreograph_job(sid: str, song, needs: list[tuple[str | None, str, int]]):
@@ -196,14 +200,25 @@ def make_kit(inputs: list[str], out: str | os.PathLike, table: Table | None = No
 
     # 1. analysis
     t = time.perf_counter()
-    songs = {}
+    songs, skipped = {}, {}
     with tqdm(total=len(sources), desc="analysing songs", unit="song", **bar) as pb:
         par = Parallel(n_jobs=min(jobs, len(sources)), return_as="generator_unordered")
-        for sid, song in par(delayed(_analyse_job)(sid, path, st)
-                             for sid, path, _, st in sources):
-            songs[sid] = song
+        for sid, song, err in par(delayed(_analyse_job)(sid, path, st)
+                                  for sid, path, _, st in sources):
+            if err is not None:
+                if corpus is None:  # a song the user named: its error is the answer
+                    raise LivedanceError(err)
+                skipped[sid] = err
+                if progress:
+                    tqdm.write(f"skipping piece {sid}: {err}", file=sys.stderr)
+            else:
+                songs[sid] = song
             pb.update()
     timing["analyse_s"] = time.perf_counter() - t
+    sources = [src for src in sources if src[0] in songs]
+    if not sources:
+        raise LivedanceError(f"{inputs[0]}: no piece could be analysed "
+                             f"({'; '.join(skipped.values())})")
 
     # 2. layout
     spans, info = [], {}
@@ -295,6 +310,7 @@ def make_kit(inputs: list[str], out: str | os.PathLike, table: Table | None = No
         key = key_document(layout, table, clips, info)
         key["clips"] = {"fps": fps, "width": size[0], "height": size[1],
                         "frames": {str(k): v for k, v in sorted(frames.items())}}
+        key["skipped"] = skipped
         key["made"] = {"jobs": jobs, **{k: round(v, 2) for k, v in timing.items()}}
         write_json(tmp / KEY, key)
         write_json(tmp / MANIFEST, manifest_document(layout, clips, title or "A/B dance test"))
@@ -310,4 +326,4 @@ def make_kit(inputs: list[str], out: str | os.PathLike, table: Table | None = No
             shutil.rmtree(tmp, ignore_errors=True)
     return {"out": str(o), "segments": len(layout.segments), "trials": len(layout.trials),
             "clips": 2 * len(layout.segments), "songs": len({s.song for s in layout.segments}),
-            "timing": timing, "jobs": jobs}
+            "timing": timing, "jobs": jobs, "skipped": skipped}

@@ -81,6 +81,8 @@ def run_make(args) -> int:
           f"{res['clips']} clips, {res['trials']} trials; {t['total_s']:.0f} s with "
           f"{res['jobs']} jobs (analysis {t['analyse_s']:.0f} s, choreography "
           f"{t['choreograph_s']:.0f} s, rendering {t['render_s']:.0f} s)")
+    for sid, why in res["skipped"].items():
+        print(f"  skipped piece {sid}: {why}")
     return 0
 
 
