@@ -3,6 +3,8 @@ takes against a synthesis, on the piece's annotated bar lines (skipped without t
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 import pytest
 
@@ -20,15 +22,16 @@ def test_make_on_the_corpus_renders_the_original_and_a_scenario_on_bar_lines(
 
     table = table_from_data({"conditions": {"original": {"choreography": "original"},
                                             "best": {"choreography": "best"}},
-                             "pairs": [{"a": "original", "b": "best", "segments": 1},
-                                       {"a": "original", "b": "original", "segments": 1}]})
+                             "pairs": [{"a": "original", "b": "best", "segments": 1}]})
     res = make_kit([str(shared_data / "choreonet")], tmp_path / "kit", table, seconds=4.0,
                    seed=2, size=(160, 96), fps=15, jobs=2, progress=False, pieces=["R-3"])
-    assert res["segments"] == 2 and res["clips"] == 4
+    assert res["segments"] == 1 and res["clips"] == 2
     key = read_key(tmp_path / "kit")
     read_manifest(tmp_path / "kit")
-    perf = next(p for p in load_corpus(shared_data / "choreonet", progress=False).performances
-                if p.id == "R-3")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        corpus = load_corpus(shared_data / "choreonet", progress=False)
+    perf = next(p for p in corpus.performances if p.id == "R-3")
     down = perf.beats[perf.beat_in_bar == 1]
     for seg in key["segments"]:
         assert seg["song"] == "R-3"
@@ -38,9 +41,6 @@ def test_make_on_the_corpus_renders_the_original_and_a_scenario_on_bar_lines(
                          decode_audio=False).n_frames for s in "ab"}
         assert len(n) == 1 and n.pop() == int(np.floor((seg["end_s"] - seg["start_s"]) * 15
                                                         + 1e-9))
-    diag = next(s for s in key["segments"] if key["table"]["cells"][s["cell"]]["a"] ==
-                key["table"]["cells"][s["cell"]]["b"])
-    assert (diag["a"]["variant"], diag["b"]["variant"]) == (0, 1)  # first vs next take
 
 
 @pytest.mark.shared

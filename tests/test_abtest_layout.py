@@ -15,7 +15,7 @@ from livedance.abtest.layout import (
     make_layout,
     participant_sequence,
 )
-from livedance.abtest.manifest import clip_names, manifest_document
+from livedance.abtest.manifest import clip_names, key_document, manifest_document
 from livedance.errors import LivedanceError
 
 
@@ -114,6 +114,12 @@ def test_the_manifest_names_no_condition_and_its_clip_names_are_random():
         assert word not in text
     assert len(set(clips.values())) == 70
     assert set(doc["trials"]) == {t.id for t in lay.trials}
+    # the key knows: a diagonal cell shows variant 0 against variant 1 of its condition
+    key = key_document(lay, t, clips, {})
+    for seg in key["segments"]:
+        cell = t.cells[seg["cell"]]
+        assert (seg["a"]["condition"], seg["b"]["condition"]) == (cell.a, cell.b)
+        assert (seg["a"]["variant"], seg["b"]["variant"]) == ((0, 1) if cell.diagonal else (0, 0))
 
 
 def test_bar_windows_end_on_the_downbeat_nearest_the_length():

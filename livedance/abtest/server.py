@@ -27,6 +27,7 @@ import json
 import os
 import re
 import secrets
+import sys
 import threading
 import time
 from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
@@ -362,8 +363,21 @@ class Handler(BaseHTTPRequestHandler):
             self.close_connection = True
 
 
+class KitServer(ThreadingHTTPServer):
+    """A threaded HTTP server that takes a browser dropping a connection in its stride."""
+
+    daemon_threads = True
+
+    def handle_error(self, request, client_address):
+        exc = sys.exc_info()[1]
+        if isinstance(exc, (ConnectionError, TimeoutError)):
+            return  # a closed tab, a seek that abandoned a range request
+        print(f"livedance abtest: error serving {client_address[0]}: "
+              f"{type(exc).__name__}: {exc}", file=sys.stderr)
+
+
 def make_server(kit: str | os.PathLike, host: str = "127.0.0.1", port: int = 8080
-                ) -> ThreadingHTTPServer:
+                ) -> KitServer:
     """A server for the kit at ``kit`` (not yet serving; call ``serve_forever``)."""
     study = Study(kit)
     consent_file = Path(kit) / "consent.txt"
@@ -375,10 +389,9 @@ def make_server(kit: str | os.PathLike, host: str = "127.0.0.1", port: int = 808
     page = _page(study.manifest.get("title") or "A/B dance test", consent)
     handler = type("KitHandler", (Handler,), {"study": study, "page": page})
     try:
-        srv = ThreadingHTTPServer((host, port), handler)
+        srv = KitServer((host, port), handler)
     except OSError as exc:
         raise LivedanceError(f"{host}:{port}: cannot listen ({exc.strerror or exc})") from None
-    srv.daemon_threads = True
     srv.study = study
     return srv
 
