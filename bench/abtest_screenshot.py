@@ -42,6 +42,7 @@ def main() -> int:
     o = webdriver.ChromeOptions()
     for f in ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
               "--disable-background-networking", "--disable-component-update", "--disable-sync",
+              "--disable-dev-shm-usage",
               f"--user-data-dir={prof}", "--window-size=1360,860", "--mute-audio",
               "--autoplay-policy=no-user-gesture-required"]:
         o.add_argument(f)

@@ -91,6 +91,7 @@ def _driver(tmp):
     o = webdriver.ChromeOptions()
     for f in ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
               "--disable-background-networking", "--disable-component-update", "--disable-sync",
+              "--disable-dev-shm-usage",
               f"--user-data-dir={tmp}", "--window-size=1400,900",
               "--autoplay-policy=no-user-gesture-required", "--mute-audio"]:
         o.add_argument(f)

@@ -30,6 +30,13 @@ def songs(n=6, seconds=200.0, seed=0):
     return out
 
 
+def test_the_scenarios_are_the_decoders():
+    from livedance.abtest.conditions import SCENARIOS
+    from livedance.learn.decode import SCENARIOS as DECODER
+
+    assert SCENARIOS == tuple(DECODER)
+
+
 def test_table_6_3_has_35_segments_with_one_per_diagonal_and_three_per_other_cell():
     t = table_6_3()
     assert list(t.conditions) == ["original", "best", "likely", "exchangeable", "transition"]
