@@ -8,7 +8,7 @@ segment per diagonal cell and ``K`` = 3 per other cell, 35 segments, 70 clips) o
 and prints the time of each step (analysis, choreography, rendering) with the video made per
 second of wall time: the clips' total duration over the rendering time is the ratio to real
 time (the baseline: playing the clips once).  With ``--segments-per-cell 1`` (15 segments)
-the figure for 35 is extrapolated from the per-segment rendering time and the per-song
+a lower bound for 35 is extrapolated from the per-segment rendering time and the measured
 analysis and choreography times, and the output says so.
 """
 
@@ -72,8 +72,9 @@ def main() -> int:
     print(f"  total        {t['total_s']:7.1f} s  (wall {wall:.1f} s)")
     if n != 35:
         est = t["analyse_s"] + t["choreograph_s"] + t["render_s"] / n * 35
-        print(f"  extrapolated to 35 segments (rendering scaled by 35/{n}; analysis and "
-              f"choreography are per piece and already cover the pieces used): {est:.0f} s")
+        print(f"  extrapolated to 35 segments: at least {est:.0f} s (rendering scaled by 35/{n}; "
+              f"analysis is per piece; choreography kept as measured, a lower bound since "
+              f"more segments per piece need more of its scenario/seed decodes)")
     print(json.dumps({"segments": n, "jobs": res["jobs"], "video_s": round(video_s, 1),
                       **{k2: round(v, 1) for k2, v in t.items()}}))
     return 0

@@ -133,6 +133,8 @@ def _sources(inputs: list[str], style: str | None, pieces: list[str] | None = No
         return out, corpus
     out, seen = [], set()
     for s in inputs:
+        if not Path(s).exists():
+            raise LivedanceError(f"{s}: no such corpus folder or song")
         p = check_readable_file(s)
         if p.suffix.lower() not in AUDIO_EXTENSIONS:
             raise LivedanceError(f"{p}: not a song (expected {', '.join(AUDIO_EXTENSIONS)}) "
