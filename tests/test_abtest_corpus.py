@@ -17,7 +17,7 @@ from livedance.cli import main
 @pytest.mark.shared
 def test_make_on_the_corpus_renders_the_original_and_a_scenario_on_bar_lines(
         shared_data, tmp_path):
-    from livedance.data.loader import load_corpus
+    from livedance.corpus import load_corpus
     from livedance.sinks.video import probe_video
 
     table = table_from_data({"conditions": {"original": {"choreography": "original"},

@@ -18,13 +18,13 @@ from pathlib import Path
 
 # ``dance_song`` and ``export_motion`` live in the CLI for now; the redesign moves them out
 # (re-point this one line).
-from livedance.cli.render import dance_song, export_motion
-from livedance.data.loader import load_corpus
+from livedance.corpus import load_corpus
+from livedance.data.corpus import label_key
 from livedance.errors import LivedanceError
-from livedance.learn.model import label_key
 from livedance.learn.modelfile import default_model_path, load_model
-from livedance.learn.song import analyse_song, choreograph_song, with_style
+from livedance.learn.song import analyse_song, choreograph_song, dance_song, with_style
 from livedance.motion.synthesize import FigureMotion, MotionGenerator, figure_frames
+from livedance.sinks.video import export_motion
 
 __all__ = ["load_model_file", "read_corpus", "analyse", "restyle", "choreograph",
            "capture_motions", "original_motion", "synthesised_motion", "write_clip",
@@ -60,7 +60,7 @@ def motion_styles(model) -> set[str]:
 
 
 def read_corpus(root: str | os.PathLike):
-    """The corpus at ``root`` (:func:`livedance.data.loader.load_corpus`, captures solved
+    """The corpus at ``root`` (:func:`livedance.corpus.load_corpus`, captures solved
     once and cached), quietly."""
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
@@ -126,5 +126,6 @@ def synthesised_motion(song, model, figures: list[dict], method: str, variation:
 
 def write_clip(path: str | os.PathLike, song, model, motion, size: tuple[int, int]) -> int:
     """``motion`` rendered as an H.264/AAC MP4 with the song, without caption; frames."""
-    return export_motion(path, song, model, motion, song.path, size, force=False,
+    return export_motion(path, motion, model.skeleton(), song.beats, song.beat_in_bar, song.path,
+                         size, force=False,
                          caption=False, progress=False)
