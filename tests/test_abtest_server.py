@@ -147,8 +147,12 @@ def test_bad_requests_get_a_4xx_and_write_nothing(served):
     assert c.getresponse().status == 411
     c.close()
     c = http.client.HTTPConnection(*srv.server_address[:2], timeout=10)
-    c.request("POST", "/api/answer", body=iter([ok]), encode_chunked=True,
-              headers={"Content-Type": "application/json", "Transfer-Encoding": "chunked"})
+    # the headers of a chunked body only: the server refuses before any chunk (sending the
+    # body too would race with its reply and close)
+    c.putrequest("POST", "/api/answer")
+    c.putheader("Content-Type", "application/json")
+    c.putheader("Transfer-Encoding", "chunked")
+    c.endheaders()
     assert c.getresponse().status == 411
     c.close()
     for m in ("PUT", "DELETE", "PATCH"):
