@@ -302,7 +302,8 @@ def build_lattice(X: np.ndarray, fps: float, beats: np.ndarray, meter: int,
                   start: int, end: int, offsets: set[int], labels: list[str],
                   measure, choreo, acoustic_weight: float,
                   segments: np.ndarray | None = None, origin: int | None = None,
-                  known_frames: int | None = None) -> Lattice:
+                  known_frames: int | None = None, frame_offset: int = 0,
+                  beat_offset: int = 0) -> Lattice:
     """Lattice for beats ``start..end`` (end exclusive) of a song with features ``X (T, d)``.
 
     Nodes are :func:`boundaries` with in-bar ``offsets`` counted from beat ``origin`` (default
@@ -313,7 +314,9 @@ def build_lattice(X: np.ndarray, fps: float, beats: np.ndarray, meter: int,
     :class:`~livedance.learn.choreo.ChoreographyModel`; ``labels``: the style's figures.
     ``segments``: given boundary beats (the thesis' setting, where the measure segmentation
     is common to analysis and synthesis): then the only segments join consecutive boundaries
-    and the length term is dropped (it is not a choice).
+    and the length term is dropped (it is not a choice).  ``frame_offset``/``beat_offset``:
+    the song index of ``X[0]`` and ``beats[0]`` (a stream keeps only a recent window; every
+    node and its frames lie at or after them).
     """
     ci = choreo.index(labels)
     log_dur = choreo.log_dur_[ci]
@@ -329,8 +332,8 @@ def build_lattice(X: np.ndarray, fps: float, beats: np.ndarray, meter: int,
         nodes = boundaries(meter, start, end, offsets, origin)
         durations = choreo.durations_
         pa, pe, pd = _segments(nodes, durations, np.isfinite(log_dur).any(axis=0))
-    frames = beat_frames(beats, nodes, fps)
-    frames = np.clip(frames, 0, max(len(X), 1))
+    frames = beat_frames(beats, nodes - beat_offset, fps)
+    frames = np.clip(frames, 0, max(frame_offset + len(X), 1))
     N = len(labels)
     ac = np.full((len(pa), N), -np.inf)
     if len(pa):
@@ -341,11 +344,13 @@ def build_lattice(X: np.ndarray, fps: float, beats: np.ndarray, meter: int,
         ok = lens >= 1
         k = np.clip(lens - 1, 0, max_len - 1)
         if known_frames is None:
-            sp = measure.span_scores(X, labels, frames[starts_nodes], max_len)  # (S, N, len)
+            sp = measure.span_scores(X, labels, frames[starts_nodes] - frame_offset,
+                                     max_len)  # (S, N, len)
             raw = np.where(ok[:, None], sp[row, :, k], -np.inf)
         else:
-            sp, sp_any = measure.span_scores(X[:known_frames], labels, frames[starts_nodes],
-                                             max_len, any_state=True)
+            sp, sp_any = measure.span_scores(X[:max(known_frames - frame_offset, 0)], labels,
+                                             frames[starts_nodes] - frame_offset, max_len,
+                                             any_state=True)
             heard = np.clip(known_frames - frames[pa], 0, lens)
             whole = ok & (heard == lens)
             kh = np.clip(heard - 1, 0, max_len - 1)

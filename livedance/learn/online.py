@@ -28,7 +28,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from livedance.history import History
+from livedance.history import History, Record
 from livedance.learn.decode import SCENARIOS, Segment, build_lattice
 from livedance.stream import Stage
 
@@ -72,29 +72,42 @@ class OnlineChoreographer(Stage):
         self.max_beats = int(model.choreo.durations_.max())
         self.reset()
 
-    def reset(self, start: int | None = None) -> None:
+    def reset(self, start: int | None = None, frame_offset: int = 0, beat_offset: int = 0
+              ) -> None:
         """Forget the stream; the first figure will start at beat ``start`` (default: the first
-        beat given with ``beat_in_bar == 1``, else beat 0)."""
+        beat given with ``beat_in_bar == 1``, else beat 0).  ``frame_offset``/``beat_offset``:
+        the index in the song of the first measure frame and beat that will be fed (a
+        choreographer joining a stream late is fed only from there)."""
         self.origin = start
         self.cursor = start
         self.prev: int | None = None
-        self.segments_: list[Segment] = []
+        self.segments_: Record = Record(1024)  # the committed figures (the last 1024+)
         self.rng = np.random.default_rng(self.seed)
         self._groups = (self.model.groups(self.labels) if self.scenario == "exchangeable"
                         else None)
+        # what has been heard, indexed from the song's start; with a bounded lookahead what no
+        # later decision reads is forgotten (see _forget)
+        self._frame_offset = int(frame_offset)
         self._X: History | None = None  # the measure frames heard (rows made on first use)
         self._beats = History(dtype=np.float64)
+        self._beats.clear(int(beat_offset))
         self._bib = History(dtype=np.int64)
+        self._bib.clear(int(beat_offset))
         self._bib_given = False
 
     @property
     def X(self) -> np.ndarray:
-        """The measure frames heard so far ``(T, d)`` (a view)."""
+        """The measure frames kept ``(T, d)`` (a view; the first is frame :attr:`frame0`)."""
         return self._X.view() if self._X is not None else np.zeros((0, 0))
 
     @property
+    def frame0(self) -> int:
+        """Index in the song of the first measure frame kept."""
+        return self._X.start if self._X is not None else self._frame_offset
+
+    @property
     def beats(self) -> np.ndarray:
-        """The beat times heard so far ``(n,)`` s (a view)."""
+        """The beat times kept ``(n,)`` s (a view; the first is beat ``_beats.start``)."""
         return self._beats.view()
 
     # ----------------------------------------------------------------------------------
@@ -106,6 +119,7 @@ class OnlineChoreographer(Stage):
         X = np.asarray(X, dtype=float)
         if self._X is None and X.ndim == 2:
             self._X = History(X.shape[1:], dtype=np.float64, capacity=1024)
+            self._X.clear(self._frame_offset)
         if len(X):
             self._X.extend(X)
         self._beats.extend(np.asarray(beats, dtype=float))
@@ -115,7 +129,8 @@ class OnlineChoreographer(Stage):
         if not self._start(final=False):
             return []
         new = self._run(self.X, self.beats, None)
-        self.segments_ += new
+        for g in new:
+            self.segments_.append(g)
         return new
 
     def finish(self, end: int | None = None) -> list[Segment]:
@@ -125,8 +140,9 @@ class OnlineChoreographer(Stage):
             return []
         beats = self.beats
         new = self._run(self.X, beats, None)  # what the stream could decide before the end
-        new += self._run(self.X, beats, len(beats) if end is None else int(end))
-        self.segments_ += new
+        new += self._run(self.X, beats, self._beats.end if end is None else int(end))
+        for g in new:
+            self.segments_.append(g)
         return new
 
     def process(self, X: np.ndarray, beats: np.ndarray, beat_in_bar: np.ndarray | None = None,
@@ -149,7 +165,7 @@ class OnlineChoreographer(Stage):
               else np.zeros(1 if n else 0, dtype=int))
         if len(db) == 0 and not (final and n):
             return False
-        self.origin = self.cursor = int(db[0]) if len(db) else 0
+        self.origin = self.cursor = self._beats.start + (int(db[0]) if len(db) else 0)
         return True
 
     # ----------------------------------------------------------------------------------
@@ -169,41 +185,62 @@ class OnlineChoreographer(Stage):
                 horizon = max(0, c + self.lookahead)
                 if stop is not None:
                     horizon = min(horizon, stop)
-                elif horizon > len(beats) - 1:
+                elif horizon > self._beats.start + len(beats) - 1:
                     break
             seg = self._decide(X, beats, c, horizon, stop)
             if seg is None:
                 break
             out.append(seg)
             self.cursor = seg.end_beat
+            self._forget()
+            X, beats = self.X, self.beats  # what is kept now
         return out
+
+    def _forget(self) -> None:
+        """With a bounded lookahead, forget the beats and frames no later decision reads:
+        the next decision's window starts at the cursor and its horizon (and the 9 beats of
+        its tempo estimate) no earlier than ``lookahead`` beats from it."""
+        if self.lookahead is None:
+            return
+        b = self.cursor + min(self.lookahead, 0) - 16
+        if b <= self._beats.start:
+            return
+        beats = self.beats
+        f = int(np.floor(beats[b - self._beats.start] * self.model.fps)) - 2
+        self._beats.drop_before(b)
+        self._bib.drop_before(b)
+        if self._X is not None:
+            self._X.drop_before(f)
 
     def _decide(self, X: np.ndarray, beats: np.ndarray, c: int, horizon: int,
                 stop: int | None) -> Segment | None:
         """The first figure of the scenario's path over the window from beat ``c``, heard up
         to beat ``horizon`` (``None`` when the stream must wait for more frames)."""
         m = self.model
-        heard = beats[: horizon + 1]
+        b0, f0 = self._beats.start, self.frame0  # the first beat and frame kept
+        heard = beats[: horizon + 1 - b0]
         if stop is not None and horizon >= stop:
             known = None  # the song has ended: every frame is heard
         else:
             known = int(round(heard[-1] * m.fps))
-            if known > len(X):
+            if known > f0 + len(X):
                 if stop is None:
                     return None  # the features lag the beats: wait
-                known = len(X)
+                known = f0 + len(X)
         win_end = c + max(self.lookahead or 0, 0) + self.max_beats
         if stop is not None:
             win_end = stop if self.lookahead is None else min(win_end, stop)
-        if win_end > len(heard) - 1:  # beats past the horizon: predicted at the recent period
+        last = b0 + len(heard) - 1  # the last beat heard
+        if win_end > last:  # beats past the horizon: predicted at the recent period
             period = float(np.median(np.diff(heard[-9:]))) if len(heard) > 1 else 0.5
-            extra = heard[-1] + period * np.arange(1, win_end - (len(heard) - 1) + 1)
+            extra = heard[-1] + period * np.arange(1, win_end - last + 1)
             bt = np.concatenate([heard, extra])
         else:
-            bt = beats[: win_end + 1]
-        lat = build_lattice(X if known is None else X[:known], m.fps, bt, self.meter, c,
-                            win_end, self.offsets, self.labels, m.measure, m.choreo,
-                            m.config["acoustic_weight"], origin=self.origin, known_frames=known)
+            bt = beats[: win_end + 1 - b0]
+        lat = build_lattice(X if known is None else X[:max(known - f0, 0)], m.fps, bt,
+                            self.meter, c, win_end, self.offsets, self.labels, m.measure,
+                            m.choreo, m.config["acoustic_weight"], origin=self.origin,
+                            known_frames=known, frame_offset=f0, beat_offset=b0)
         path = self._path(lat)
         if not path:
             return None

@@ -1,8 +1,9 @@
 """The beats the online tracker has reported, as the live engine keeps them.
 
 Beats are indexed from the stream's start (beat 1234 is the 1235th beat heard) and never
-revised.  Decisions taken at stream time ``T`` use only the beats up to ``T - margin``
-(:meth:`BeatLog.usable`): by then every such beat has been reported, whatever the blocks.
+revised; the last ``keep`` of them are kept (older ones are read by nothing).  Decisions taken
+at stream time ``T`` use only the beats up to ``T - margin`` (:meth:`BeatLog.usable`): by then
+every such beat has been reported, whatever the blocks.
 """
 
 from __future__ import annotations
@@ -18,6 +19,11 @@ __all__ = ["BeatLog"]
 class BeatLog:
     """Beat times, bar positions, tempi and meters of a stream.
 
+    Parameters
+    ----------
+    keep : int
+        Beats kept at least.
+
     Attributes
     ----------
     times : History of float
@@ -28,11 +34,11 @@ class BeatLog:
         The tracker's tempo at each beat.
     """
 
-    def __init__(self) -> None:
-        self.times = History(dtype=np.float64, capacity=256)
-        self.beat_in_bar = History(dtype=np.int64, capacity=256)
-        self.bpm = History(dtype=np.float64, capacity=256)
-        self.meters = History(dtype=np.int64, capacity=256)
+    def __init__(self, keep: int = 1024) -> None:
+        self.times = History(dtype=np.float64, capacity=256, keep=keep)
+        self.beat_in_bar = History(dtype=np.int64, capacity=256, keep=keep)
+        self.bpm = History(dtype=np.float64, capacity=256, keep=keep)
+        self.meters = History(dtype=np.int64, capacity=256, keep=keep)
 
     def clear(self) -> None:
         for h in (self.times, self.beat_in_bar, self.bpm, self.meters):
@@ -47,16 +53,29 @@ class BeatLog:
             self.meters.append(ev.meter)
 
     def __len__(self) -> int:
-        return self.times.end
+        """Beats reported since the stream's start."""
+        rows, start = self.times.snapshot()
+        return start + len(rows)
 
     @property
     def t(self) -> np.ndarray:
-        """Beat times so far ``(n,)`` s (a view)."""
+        """The beat times kept ``(n,)`` s (a view; the first is beat :attr:`first`)."""
         return self.times.view()
 
+    @property
+    def first(self) -> int:
+        """Index of the first beat kept."""
+        return self.times.start
+
+    def upto(self, n: int) -> tuple[np.ndarray, int]:
+        """The kept beat times before beat ``n`` (a view) and the index of the first."""
+        rows, start = self.times.snapshot()
+        return rows[: max(n - start, 0)], start
+
     def usable(self, t: float | None, margin: float) -> int:
-        """Number of beats a decision at stream time ``t`` may use: those up to
-        ``t - margin`` (all of them for ``t`` ``None``, the end of the stream)."""
+        """Number of beats (from the stream's start) a decision at stream time ``t`` may use:
+        those up to ``t - margin`` (all of them for ``t`` ``None``, the end of the stream)."""
+        rows, start = self.times.snapshot()
         if t is None:
-            return len(self)
-        return int(np.searchsorted(self.t, t - margin, side="right"))
+            return start + len(rows)
+        return start + int(np.searchsorted(rows, t - margin, side="right"))

@@ -26,18 +26,20 @@ from livedance.history import History
 __all__ = ["DanceClock", "index_lines"]
 
 
-def index_lines(times: np.ndarray, win: np.ndarray, mask: np.ndarray
+def index_lines(times: np.ndarray, win: np.ndarray, mask: np.ndarray, offset: int = 0
                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Least-squares lines of beat index against time, one per row of windows.
 
     Parameters
     ----------
     times : ndarray, shape (n,)
-        Beat times, s.
+        Beat times, s, of beats ``offset .. offset + n - 1``.
     win : ndarray of int, shape (k, W)
-        Beat indices into ``times`` (one window per row).
+        Beat indices (one window per row).
     mask : ndarray of bool, shape (k, W)
         Which of them count.
+    offset : int
+        Index of ``times[0]``.
 
     Returns
     -------
@@ -47,7 +49,7 @@ def index_lines(times: np.ndarray, win: np.ndarray, mask: np.ndarray
         Whether the row had two distinct times (else slope 0).
     """
     w = mask.astype(float)
-    tb = times[np.clip(win, 0, len(times) - 1)] * w
+    tb = times[np.clip(win - offset, 0, len(times) - 1)] * w
     ib = win * w
     m, st, si = w.sum(1), tb.sum(1), ib.sum(1)
     var = m * (tb * tb).sum(1) - st * st
@@ -62,10 +64,13 @@ class DanceClock:
     Parameters
     ----------
     beats : History
-        The beat times (s) as they are reported (read, never written).
+        The beat times (s) as they are reported (read, never written), indexed from the
+        stream's first beat; old ones may be dropped.
     section_starts : callable
-        ``() -> ndarray (n_sections,)``: the start times (s) of the sections so far; a beat
-        belongs to the last section started at or before it.
+        ``() -> (ndarray (m,), int)``: the start times (s) of the sections kept and the index
+        of the first of them; a beat belongs to the last section started at or before it.
+    keep : int
+        Beats' fits kept.
     fps : float
         Output frame rate, Hz.
     read_ahead : float
@@ -87,83 +92,89 @@ class DanceClock:
     #: by this much at ``t + read_ahead`` (the tracker reports a beat a few ms after it)
     BEAT_MARGIN = 0.25
 
-    def __init__(self, beats: History, section_starts: Callable[[], np.ndarray],
+    def __init__(self, beats: History, section_starts: Callable[[], tuple[np.ndarray, int]],
                  fps: float = 60.0, read_ahead: float = 0.0, ease: float = 0.4,
-                 fit_beats: int = 2):
+                 fit_beats: int = 2, keep: int = 1024):
         self.beats, self.section_starts = beats, section_starts
         self.fps, self.read_ahead, self.ease = float(fps), float(read_ahead), float(ease)
-        self.fit_beats = int(fit_beats)
+        self.fit_beats, self.keep = int(fit_beats), int(keep)
         self.reset()
 
     def reset(self) -> None:
         self.beat = float("nan")
         self.section = -1
         # the line fit ending at each beat, computed once per new beat (see fits)
-        self._inter = History(dtype=np.float64)
-        self._slope = History(dtype=np.float64)
-        self._sec = History(dtype=np.int64)  # the section of each beat
-        self._floor = History(dtype=np.int64)  # the first beat of that section
+        k = self.keep
+        self._inter = History(dtype=np.float64, keep=k)
+        self._slope = History(dtype=np.float64, keep=k)
+        self._sec = History(dtype=np.int64, keep=k)  # the section of each beat
+        self._floor = History(dtype=np.int64, keep=k)  # the first beat of that section
 
-    def fits(self) -> tuple[np.ndarray, np.ndarray]:
+    def fits(self) -> tuple[np.ndarray, np.ndarray, int]:
         """Per beat ``j``: intercept and slope (beats per s) of the least-squares line through
-        the beats ``max(first of its section, j - fit_beats + 1) .. j`` (index against time)."""
-        times = self.beats.view()
-        n, have = len(times), self._slope.end
+        the beats ``max(first of its section, j - fit_beats + 1) .. j`` (index against time),
+        computed once per new beat; returns the kept ``(intercepts, slopes, index of the
+        first)``."""
+        times, b0 = self.beats.snapshot()
+        n, have = b0 + len(times), self._slope.end
         if n > have:
             W = self.fit_beats
             jj = np.arange(have, n)
-            starts = self.section_starts()
-            sec = np.maximum(np.searchsorted(starts, times[have:n], side="right") - 1,
-                             0) if len(starts) else np.zeros(n - have, dtype=int)
-            first = np.searchsorted(times, starts, side="left") if len(starts) else \
+            starts, s0 = self.section_starts()
+            new = times[have - b0:]
+            sec = np.maximum(np.searchsorted(starts, new, side="right") - 1, 0) + s0 \
+                if len(starts) else np.zeros(n - have, dtype=int)
+            first = b0 + np.searchsorted(times, starts, side="left") if len(starts) else \
                 np.zeros(1, dtype=int)
-            floor = first[sec] if len(starts) else np.zeros(n - have, dtype=int)
+            floor = np.maximum(first[sec - s0], b0) if len(starts) else \
+                np.full(n - have, b0, dtype=int)
             win = jj[:, None] + np.arange(1 - W, 1)[None, :]  # (k, W) beat indices
-            inter, slope, _ = index_lines(times, win, win >= floor[:, None])
+            inter, slope, _ = index_lines(times, win, win >= floor[:, None], b0)
             self._inter.extend(inter)
             self._slope.extend(slope)
             self._sec.extend(sec)
             self._floor.extend(floor)
-        return self._inter.view(), self._slope.view()
+        return self._inter.view(), self._slope.view(), self._slope.start
 
     def position(self, j: int, t: float) -> float:
         """Beat position at time ``t`` (s) on the line fit ending at beat ``j``, or ``j``
         itself when beat ``j`` has no fit."""
-        inter, slope = self.fits()
-        return inter[j] + slope[j] * t if 0 <= j < len(slope) else j
+        inter, slope, f0 = self.fits()
+        return inter[j - f0] + slope[j - f0] * t if f0 <= j < f0 + len(slope) else j
 
     def target(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Where the beats put output times ``t (n,)`` s: beat position ``(n,)`` (``nan``
         before two beats of a section), tempo ``(n,)`` BPM and the section followed
         ``(n,)`` (-1: none)."""
-        b = self.beats.view()
-        n = len(b)
+        b, b0 = self.beats.snapshot()
+        n = b0 + len(b)  # beats reported (the first b0 forgotten)
         nan = np.full(len(t), np.nan)
-        if n < 2:
+        if len(b) < 2:
             return nan, nan, np.full(len(t), -1)
-        k = np.searchsorted(b, t + self.read_ahead - self.BEAT_MARGIN, side="right")
-        starts = self.section_starts()
+        k = b0 + np.searchsorted(b, t + self.read_ahead - self.BEAT_MARGIN, side="right")
+        starts, _ = self.section_starts()
         if len(starts) > 1:  # not the next section's beats (read ahead past its start)
             nxt = np.searchsorted(starts, t, side="right")
-            first = np.append(np.searchsorted(b, starts, side="left"), n)
+            first = np.append(b0 + np.searchsorted(b, starts, side="left"), n)
             k = np.minimum(k, first[np.minimum(nxt, len(starts))])
-        j = np.clip(k - 1, 0, n - 1)
-        inter, slope = self.fits()
-        floor = self._floor.view()[j]
-        pos, rate = inter[j] + slope[j] * t, slope[j]
+        j = np.clip(k - 1, b0, n - 1)
+        inter, slope, f0 = self.fits()
+        jf = j - f0
+        floor = self._floor.view()[jf]
+        pos, rate = inter[jf] + slope[jf] * t, slope[jf]
         # inside the heard beats: the local line through beats i-1 .. i+2 (i: at or before t)
-        i = np.searchsorted(b, t, side="right") - 1
+        i = b0 + np.searchsorted(b, t, side="right") - 1
         inside = (i >= floor) & (i + 1 <= k - 1)
         if inside.any():
             win = i[inside, None] + np.arange(-1, 3)[None, :]
             li, ls, good = index_lines(b, win, (win >= floor[inside, None])
-                                       & (win <= (k[inside] - 1)[:, None]))
+                                       & (win <= (k[inside] - 1)[:, None]), b0)
             ii = np.flatnonzero(inside)[good]
             rate = rate.copy()
             pos[ii] = li[good] + ls[good] * t[ii]
             rate[ii] = ls[good]
         ok = (k >= 1) & (j - floor >= 1) & (rate > 0)
-        sec = np.where(k >= 1, self._sec.view()[j], -1)
+        sec = np.where(k >= 1, self._sec.view()[jf], -1)
         return np.where(ok, pos, np.nan), np.where(ok, 60.0 * rate, np.nan), sec
 
     def advance(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

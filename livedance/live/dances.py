@@ -23,6 +23,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from livedance.frames import Event
+from livedance.history import Record
 from livedance.learn.online import OnlineChoreographer
 from livedance.live.beatlog import BeatLog
 from livedance.live.clock import DanceClock
@@ -59,6 +60,10 @@ class Dance:
         Usable beats the figures have been decided with.
     fed_frames, fed_beats : int
         Measure frames and beats given to ``choreo`` so far.
+    id : int
+        Its number among the stream's dances.
+    keep_tau : float
+        Decisions stamped before it are no longer read (but the last of them).
     """
 
     style: str
@@ -74,6 +79,8 @@ class Dance:
     seen: int = 0
     fed_frames: int = 0
     fed_beats: int = 0
+    id: int = 0
+    keep_tau: float = -math.inf
 
 
 class Dances:
@@ -106,14 +113,14 @@ class Dances:
 
     Attributes
     ----------
-    dances : list of Dance
-        Every dance so far.
+    dances : Record of Dance
+        The dances, indexed from the stream's first (the last 16+ kept).
     current : Dance or None
         The dance figures are being decided for.
     pending_from : tuple of (float, float) or None
         ``(stream time, earliest beat)`` a new dance waits for after a style decision.
-    figures : list of Segment
-        Every committed figure.
+    figures : Record of Segment
+        The committed figures (the last 4096+ kept).
     events : list of Event
         ``"figure"`` events of the decisions not yet handed on (:meth:`take_events`).
     """
@@ -133,10 +140,11 @@ class Dances:
 
     def reset(self) -> None:
         self.wait()
-        self.dances: list[Dance] = []
+        self.dances: Record = Record(16)
         self.current: Dance | None = None
         self.pending_from: tuple[float, float] | None = None
-        self.figures: list = []
+        self.figures: Record = Record(4096)
+        self._live = 0  # the first dance that can still be shown
         self.events: list[Event] = []
         self._job = None
         if self.threaded and self._pool is None:
@@ -184,10 +192,10 @@ class Dances:
         if self.fixed_style is not None and self.dances and self.dances[-1].section == sec:
             return  # a fixed style dances once per section
         n = self.usable(t)
-        b = self.beats.t[:n]
-        j0 = int(np.searchsorted(b, s.start, side="left"))
+        b, b0 = self.beats.upto(n)
+        j0 = b0 + int(np.searchsorted(b, s.start, side="left"))
         meter = int(self.model.meters.get(style, 4))
-        i0 = max(j0 + 3, int(np.searchsorted(b, t_ref, side="right")) - 1) + meter
+        i0 = max(j0 + 3, b0 + int(np.searchsorted(b, t_ref, side="right")) - 1) + meter
         if n <= i0:
             return
         bib, meters, bpm = self.beats.beat_in_bar, self.beats.meters, self.beats.bpm
@@ -201,40 +209,50 @@ class Dances:
         start += (-(pos + start - i0)) % meter  # onto a bar line
         la = int(np.floor(self.read_ahead / period)) - lead
         k = len(self.dances)
-        choreo = OnlineChoreographer(self.model, style, max(la, -64), self.scenario,
-                                     self.seed + k)
-        choreo.reset(start)
+        la = max(la, -64)
+        choreo = OnlineChoreographer(self.model, style, la, self.scenario, self.seed + k)
+        # it reads the stream from a few beats before its first decision's horizon on
+        fb = max(b0, start + min(la, 0) - 16)
+        frames, f_start = self.measure.frames.snapshot()
+        ff = max(f_start, int(np.floor(float(b[fb - b0]) * self.model.fps)) - 2)
+        choreo.reset(start, frame_offset=ff, beat_offset=fb)
         motion = MotionStream(self.generator)
         if self.dances:  # go on from where the last dance left the dancer on the floor
             motion.continue_from(self.dances[-1].motion)
-        d = Dance(style, meter, sec, start, i0, choreo, motion)
+        d = Dance(style, meter, sec, start, i0, choreo, motion, fed_frames=ff, fed_beats=fb,
+                  id=k)
         self.dances.append(d)
         self.current = d
         self.pending_from = None
 
-    def decide(self, d: Dance, X: np.ndarray, beats: np.ndarray, t: float,
-               end: int | None = None) -> None:
-        """Commit the figures the data allow (at stream time ``t``) and generate their motion;
-        with ``end`` the music has stopped: the figures left tile the beats up to it.  Each
-        push is stamped with the time its decision became possible (its horizon beat +
-        ``decide_margin``, at most ``t``): frames read the motion as it was then."""
+    def decide(self, d: Dance, n: int, t: float, end: int | None = None) -> None:
+        """Commit the figures the data allow (at stream time ``t``, the first ``n`` beats
+        usable) and generate their motion; with ``end`` the music has stopped: the figures
+        left tile the beats up to it.  Each push is stamped with the time its decision became
+        possible (its horizon beat + ``decide_margin``, at most ``t``): frames read the motion
+        as it was then."""
         la = d.choreo.lookahead
-        d.seen = max(d.seen, len(beats))
-        nx, nb = max(len(X), d.fed_frames), max(len(beats), d.fed_beats)
-        segs = d.choreo.process_online(X[d.fed_frames:nx], beats[d.fed_beats:nb])
+        d.seen = max(d.seen, n)
+        X, f0 = self.measure.frames.snapshot()
+        beats, b0 = self.beats.upto(n)
+        nx, nb = max(f0 + len(X), d.fed_frames), max(n, d.fed_beats)
+        segs = d.choreo.process_online(X[d.fed_frames - f0: nx - f0],
+                                       beats[d.fed_beats - b0: nb - b0])
         d.fed_frames, d.fed_beats = nx, nb
         if end is not None:
             segs += d.choreo.finish(end)
         for seg in segs:
             d.motion.push(seg.label, seg.start_beat, seg.n_beats)
             h = max(0, seg.start_beat + la)
-            tau = min(float(beats[h]) + self.decide_margin, t) if h < len(beats) else t
-            d.pushes = d.pushes + [(tau, d.motion.readable_beat)]
+            tau = min(float(beats[h - b0]) + self.decide_margin, t) if h < n else t
+            pushes = d.pushes + [(tau, d.motion.readable_beat)]
+            j = int(np.searchsorted([p[0] for p in pushes], d.keep_tau, side="right")) - 1
+            d.pushes = pushes[j:] if j > 0 else pushes  # those frames will still read
             self.figures.append(seg)
             self.events.append(Event("figure", tau, {
                 "label": seg.label, "start_beat": int(seg.start_beat),
                 "n_beats": int(seg.n_beats), "decided_at": tau, "style": d.style,
-                "dance": self.dances.index(d)}))
+                "dance": d.id}))
 
     def finish(self, d: Dance, t: float) -> None:
         """No more figures for ``d`` from stream time ``t``: all its motion is readable."""
@@ -250,8 +268,7 @@ class Dances:
         d = self.current
         if d is not None:
             self.wait()
-            self.decide(d, self.measure.X, self.beats.t[: self.usable(t)],
-                        now if t is None else t)
+            self.decide(d, self.usable(t), now if t is None else t)
 
     def step(self, now: float | None, analysed: float) -> None:
         """Decide what the data at stream time ``now`` allow (``None``: the end of the
@@ -260,16 +277,16 @@ class Dances:
         if d is None:
             return
         final = now is None
-        beats = self.beats.t[: self.usable(now)]
-        if not final and len(beats) <= d.seen:
+        n = self.usable(now)
+        if not final and n <= d.seen:
             pass  # no new beat: nothing new can be decided
         elif self.threaded and not final:
             if self._job is None or self._job.done():
                 self.wait()
-                self._job = self._pool.submit(self.decide, d, self.measure.X, beats, analysed)
+                self._job = self._pool.submit(self.decide, d, n, analysed)
         else:
             self.wait()
-            self.decide(d, self.measure.X, beats, analysed)
+            self.decide(d, n, analysed)
         if final:
             self.finish(d, analysed)
 
@@ -285,12 +302,13 @@ class Dances:
         d.t_end = t
         if stopped is not None:  # dance to the bar line after the beat the music stopped on
             n = self.usable(t)
-            j = int(np.searchsorted(self.beats.t[:n], stopped.quiet_from, side="right")) - 1
+            b, b0 = self.beats.upto(n)
+            j = b0 + int(np.searchsorted(b, stopped.quiet_from, side="right")) - 1
             at = max(float(self.clock.position(j, stopped.quiet_from)), float(j))
             bars = max(1, int(math.ceil((at - d.start_beat) / d.meter - 1e-9)))
             stop_at = d.start_beat + d.meter * bars
             if len(d.choreo.segments_) or n > 0:  # the figures left, decided now
-                self.decide(d, self.measure.X, self.beats.t[:n], t, end=stop_at)
+                self.decide(d, n, t, end=stop_at)
         end = ms.pushed_beat if ms.pushed_beat is not None else float(d.start_beat)
         if stopped is not None:
             end = min(end, stop_at)
@@ -306,7 +324,7 @@ class Dances:
                 and np.nanmax(clock) > d.motion.readable_beat \
                 and np.nanmax(clock) >= d.start_beat:
             self.wait()
-            self.decide(d, self.measure.X, self.beats.t[: self.usable(analysed)], analysed)
+            self.decide(d, self.usable(analysed), analysed)
 
     # ------------------------------------------------------------------------------------
     def poses(self, clock: np.ndarray, sec: np.ndarray, ta: np.ndarray, n_dof: int,
@@ -346,7 +364,8 @@ class Dances:
         meter = np.full(n, default_meter)
         bib = np.zeros(n, dtype=int)
         fin = np.isfinite(clock)
-        for k, dn in enumerate(self.dances):
+        for k in range(max(self._live, self.dances.start), len(self.dances)):
+            dn = self.dances[k]
             on = fin & (sec == dn.section) & (clock >= dn.start_beat)
             nxt = self.dances[k + 1] if k + 1 < len(self.dances) else None
             holds = nxt is not None and nxt.section == dn.section  # a dance follows: hold
@@ -363,11 +382,35 @@ class Dances:
             c, top = clock[rows], tops[idx[idx >= 0]]  # top: readable at that time
             end = np.inf if dn.end_beat is None else dn.end_beat
             past = (dn.t_end <= ta[rows]) & (c >= np.minimum(top, end))  # after its figures
-            a, li, lab = dn.motion.frames(np.minimum(c, top))
+            read = np.minimum(c, top)
+            a, li, lab = dn.motion.frames(read)
+            # later frames read no earlier (the clock and what is readable only go forward)
+            dn.motion.keep_from = max(dn.motion.keep_from or -np.inf, float(read.min()) - 1.0)
+            dn.keep_tau = max(dn.keep_tau, float(ta[rows].min()))
             keep = ~past | holds
             r = rows[keep]
             dpose[r], dlift[r], did[r] = a[keep], li[keep], k
             labels[r] = np.where(past[keep], "", lab[keep])
             style[r], meter[r] = dn.style, dn.meter
             bib[r] = (np.floor(c[keep]).astype(int) - dn.start_beat) % dn.meter + 1
+        if fin.any():
+            self._retire(int(sec[fin].min()), clock[fin & (sec == sec[fin].min())].min())
         return dpose, dlift, did, labels, style, meter, bib
+
+    def _retire(self, sec: int, clock: float) -> None:
+        """Frames from now on are in section ``sec`` or later, at dance-clock positions
+        ``clock`` or later in it: forget the motion of the dances that cannot show again."""
+        self._live = max(self._live, self.dances.start)
+        while self._live < len(self.dances) - 1:
+            dn, nxt = self.dances[self._live], self.dances[self._live + 1]
+            over = dn.section < sec or (dn.section == sec == nxt.section
+                                        and clock >= nxt.start_beat)
+            if not over or dn is self.current:
+                return
+            dn.motion.release()
+            self._live += 1
+
+    @property
+    def first_live(self) -> int:
+        """The first dance that can still be shown (earlier ones are retired)."""
+        return self._live

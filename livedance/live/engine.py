@@ -181,7 +181,7 @@ class LiveEngine(Stage):
         self.samples = 0
         self._sec = 0  # the section the decisions are at
         self._n_out = 0  # output frames emitted
-        self._events: list[Event] = []  # decided since the last frame built
+        self._pending: list[Event] = []  # decided since the last frame built
 
     def close(self) -> None:
         """Stop the worker thread (``threaded``)."""
@@ -256,7 +256,7 @@ class LiveEngine(Stage):
         """Feed a block of mono samples at :data:`SR`; return the frames now due."""
         block = np.ascontiguousarray(block, dtype=np.float32).ravel()
         # the level first: a beat's section is known when the beat arrives
-        self._events += self.gate.process_online(block)
+        self._pending += self.gate.process_online(block)
         self.samples += len(block)
         self.log.add(self.tracker.process_online(block))
         if self.fixed_style is None:  # MFCCs serve only the style windows
@@ -297,7 +297,7 @@ class LiveEngine(Stage):
         section's style, a switch ends the dance and a new one waits."""
         verdict = self.watch.judge(s, w, self.beats, self.beat_in_bar)
         if self.watch.judged == w:
-            self._events.append(Event("style", w, {
+            self._pending.append(Event("style", w, {
                 "section": self._sec, "style": self.watch.style,
                 "confidence": float(self.watch.confidence), "verdict": verdict or "",
                 "danced": s.style, "votes": s.votes}))
@@ -336,21 +336,24 @@ class LiveEngine(Stage):
             clock, sec, ta, self.skeleton.n_dof, self.meter)
         fin = np.isfinite(clock)
         standing = np.zeros(len(t), dtype=bool)
-        for i, s in enumerate(self.sections):  # after the music: no beats while standing
+        first = int(sec[fin].min()) if fin.any() else len(self.sections)
+        for i in range(max(first, self.sections.start), len(self.sections)):
+            s = self.sections[i]  # after the music: no beats while standing
             if math.isfinite(s.end):
                 standing |= fin & (sec == i) & (ta >= s.end) & (did < 0)
         for i in np.flatnonzero(fin & ~standing & (style == "")):
             if 0 <= sec[i] < len(self.sections):
                 style[i] = self.fixed_style or self.sections[sec[i]].style
+        self.pose.forget_before(self.choreography.first_live)
         angles, lift = self.pose.blend(t, did, dpose, dlift)
         angles = self.planter.process_online(angles, lift)
         clock = np.where(standing, np.nan, clock)
         tempo = np.where(standing, np.nan, tempo)
         bib = np.where(standing, 0, bib)
         events = [()] * len(t)
-        self._events += self.choreography.take_events()
-        if self._events and len(t):  # what was decided since the last frame, on the next
-            events[0], self._events = tuple(self._events), []
+        self._pending += self.choreography.take_events()
+        if self._pending and len(t):  # what was decided since the last frame, on the next
+            events[0], self._pending = tuple(self._pending), []
         return self.builder.build(
             t, angles, labels.astype(str), np.where(np.isfinite(clock), clock, -1.0),
             np.where(bib == 0, 1, bib), np.where(np.isfinite(tempo), tempo, 0.0),

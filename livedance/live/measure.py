@@ -25,19 +25,22 @@ class CausalStandardiser(Stage):
         CSCC frames averaged per model frame (the model's ``config["pool"]``).
     n_features : int
         Values per frame (36 for CSCC).
+    keep : int
+        Measure frames kept at least (60 s at 20 fps: a new dance reads the last seconds).
 
     :meth:`process_online` takes CSCC frames ``(k, n_features)`` at 100 fps and returns the
-    new measure frames ``(m, n_features)`` at ``100 / pool`` fps; :attr:`X` holds every one.
+    new measure frames ``(m, n_features)`` at ``100 / pool`` fps; :attr:`frames` keeps the
+    last ``keep`` of them (indexed from the stream's first).
     """
 
-    def __init__(self, pool: int, n_features: int = 36):
-        self.pool, self.n_features = int(pool), int(n_features)
+    def __init__(self, pool: int, n_features: int = 36, keep: int = 1200):
+        self.pool, self.n_features, self.keep = int(pool), int(n_features), int(keep)
         self.reset()
 
     def reset(self) -> None:
         d = self.n_features
         self._rest = np.zeros((0, d))  # CSCC frames not yet pooled
-        self.frames = History((d,), dtype=np.float64, capacity=1024)
+        self.frames = History((d,), dtype=np.float64, capacity=1024, keep=self.keep)
         self._sum = np.zeros(d)
         self._sq = np.zeros(d)
         self._n = 0

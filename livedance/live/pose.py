@@ -85,6 +85,11 @@ class PoseBlender:
             self._pose, self._lift = angles[i], float(lift[i])
         return angles, lift
 
+    def forget_before(self, k: int) -> None:
+        """Dances before number ``k`` will not show again: forget their floor anchors."""
+        for j in [j for j in self._anchors if j < k and j != self._id]:
+            del self._anchors[j]
+
     def anchored(self, k: int, pose: np.ndarray) -> np.ndarray:
         """Dance ``k``'s poses ``(n, n_dof)`` moved by its floor anchor."""
         dyaw, p0, q0 = self._anchors[k]

@@ -14,6 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from livedance.frames import Event
+from livedance.history import History, Record
 from livedance.stream import Stage
 
 __all__ = ["LevelGate", "Section"]
@@ -63,7 +64,7 @@ class LevelGate(Stage):
     :meth:`process_online` takes a block of samples and returns the section events it
     brought (:class:`~livedance.frames.Event` ``"section"`` with ``data`` ``{"index": i,
     "state": "start" | "end"}``, at the section's start or end time); :attr:`sections` holds
-    every section so far.
+    the sections, indexed from the stream's first (the last ``keep`` of them kept).
     """
 
     #: samples per hop (11.6 ms at 22.05 kHz): a section's first hop is known before any beat
@@ -71,10 +72,12 @@ class LevelGate(Stage):
     #: never depends on how the stream was cut into blocks
     HOP = 256
 
-    def __init__(self, sr: int, silence_db: float = -50.0, gap_seconds: float = 2.0):
+    def __init__(self, sr: int, silence_db: float = -50.0, gap_seconds: float = 2.0,
+                 keep: int = 64):
         if gap_seconds < 1.0:
             raise ValueError("gap_seconds must be >= 1 s")
         self.sr, self.silence_db, self.gap_seconds = int(sr), float(silence_db), float(gap_seconds)
+        self.keep = int(keep)
         self.reset()
 
     def reset(self) -> None:
@@ -82,7 +85,8 @@ class LevelGate(Stage):
         self._hops = 0
         self._quiet = 0  # quiet hops in a row
         self.music = False
-        self.sections: list[Section] = []
+        self.sections: Record = Record(self.keep)  # indexed from the stream's first
+        self._starts = History(dtype=np.float64, keep=self.keep)
 
     def process_online(self, block: np.ndarray) -> list[Event]:
         """Feed a block of samples ``(n,)``; returns the sections started and ended in it."""
@@ -110,6 +114,7 @@ class LevelGate(Stage):
                 if not self.music:
                     self.music = True
                     self.sections.append(Section(start=(n0 + i) * H / sr))
+                    self._starts.append(self.sections[-1].start)
                     events.append(Event("section", self.sections[-1].start,
                                         {"index": len(self.sections) - 1, "state": "start"}))
                 continue
@@ -122,6 +127,7 @@ class LevelGate(Stage):
                                     {"index": len(self.sections) - 1, "state": "end"}))
         return events
 
-    def starts(self) -> np.ndarray:
-        """Start times of the sections so far ``(n_sections,)``, s."""
-        return np.array([s.start for s in self.sections])
+    def starts(self) -> tuple[np.ndarray, int]:
+        """Start times (s) of the sections kept ``(m,)``, and the index of the first."""
+        rows, first = self._starts.snapshot()
+        return rows, first

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from livedance.history import History
+from livedance.history import History, Record
 from livedance.live.sections import Section
 
 __all__ = ["StyleWatch"]
@@ -63,7 +63,7 @@ class StyleWatch:
     def reset(self) -> None:
         self.mfcc = History((39,), dtype=np.float64, capacity=4096)
         self.style, self.confidence = "", 0.0
-        self.switches: list[tuple[float, str]] = []
+        self.switches: Record = Record(256)  # (window end s, style), the last 256+ kept
         self.judged = float("nan")
 
     def add(self, frames: np.ndarray) -> None:

@@ -33,6 +33,7 @@ import numpy as np
 from scipy.signal import lfilter
 
 from livedance.data.corpus import beat_time
+from livedance.history import History
 from livedance.motion.features import from_model
 from livedance.motion.generate import mlpg, smooth_boundaries, thesis_generate
 from livedance.motion.synthesize import (
@@ -65,10 +66,14 @@ class MotionStream(Stage):
 
     ``push(label, start_beat, n_beats)`` adds a figure (contiguous with the previous one) and
     returns the grid frames that became final ``(n, D)``; ``finish()`` finalises the rest.
-    ``grid_ (G, D)`` holds every final frame, from beat ``start_beat_`` (grid frame
+    ``grid_ (G, D)`` holds the final frames kept, from beat ``start_beat_`` (grid frame
     ``g0_ = start_beat_ · FRAMES_PER_BEAT``); ``spans_`` the figures ``(label, first grid
     frame, n)``; ``ready_beat`` the beat up to which the grid is final.  A live engine must
     push each figure at least ``tail_beats`` before the previous one ends.
+
+    Bounded: a reader that will not look back sets :attr:`keep_from` (a beat); the frames
+    and figures before it are forgotten as new ones are made (at least the MLPG history and
+    the spline's support are kept), so a stream of any length keeps bounded memory.
     """
 
     def __init__(self, generator: MotionGenerator, tail_beats: float = 1.0,
@@ -88,13 +93,29 @@ class MotionStream(Stage):
         D = self.gen.skeleton.n_dof
         self._hist_m = np.zeros((0, 3, D))  # mlpg: targets of the last final frames
         self._hist_v = np.zeros((0, 3, D))
-        self.grid_ = np.zeros((0, D))
-        self.euler_ = np.zeros((0, D))  # grid_ as continuous Euler pose frames
+        # final grid frames (model representation) and the same as continuous Euler pose
+        # frames, indexed from grid frame g0_
+        self._grid = History((D,), dtype=np.float64, capacity=4 * FRAMES_PER_BEAT)
+        self._euler = History((D,), dtype=np.float64, capacity=4 * FRAMES_PER_BEAT)
         self.spans_: list[tuple[str, int, int]] = []
         self.lifts_: list[float] = []  # FootPlanter.lift_of of each figure's mean trajectory
         self.start_beat_: int | None = None
         self._next_g: int | None = None
         self._finished = False
+        self.keep_from: float | None = None
+        # what readers in other threads see, replaced whole (never changed in place):
+        # (Euler frames kept, index of the first, figures, their lifts)
+        self._pub = (self._euler.view(), 0, self.spans_, self.lifts_)
+
+    @property
+    def grid_(self) -> np.ndarray:
+        """The final grid frames kept ``(G, D)`` (model representation)."""
+        return self._grid.view()
+
+    @property
+    def euler_(self) -> np.ndarray:
+        """:attr:`grid_` as continuous Euler pose frames ``(G, n_dof)``."""
+        return self._pub[0]
 
     def continue_from(self, other: MotionStream) -> None:
         """Start this (empty) stream's first figure where ``other``'s last one left the dancer
@@ -111,13 +132,15 @@ class MotionStream(Stage):
     @property
     def ready_beat(self) -> float:
         """Beat index up to which the grid is final (and readable by :meth:`frames`)."""
-        return (self.g0_ + len(self.euler_)) / FRAMES_PER_BEAT
+        E, e0 = self._pub[:2]
+        return (self.g0_ + e0 + len(E)) / FRAMES_PER_BEAT
 
     @property
     def readable_beat(self) -> float:
         """Beat index up to which :meth:`frames` reads final frames only (the spline needs two
         grid frames beyond the one it reads, except at the end of a finished stream)."""
-        n = len(self.euler_)
+        E, e0 = self._pub[:2]
+        n = e0 + len(E)
         return (self.g0_ + (n if self._finished else max(n - 2, 0))) / FRAMES_PER_BEAT
 
     @property
@@ -151,21 +174,25 @@ class MotionStream(Stage):
         self.spans_ = self.spans_ + [(label, g0, n)]
         self.lifts_ = self.lifts_ + [FootPlanter.lift_of(self.gen.skeleton,
                                                          from_model(comp, self.gen.skeleton))]
-        return self._emit(self._next_g - self.tail)
+        out = self._emit(self._next_g - self.tail)
+        self._publish()
+        return out
 
     def finish(self) -> np.ndarray:
         """No more figures: every pushed frame becomes final."""
         if self._next_g is None or self._finished:
-            return self.grid_[:0]
+            return np.zeros((0, self.gen.skeleton.n_dof))
         self._finished = True
-        return self._emit(self._next_g)
+        out = self._emit(self._next_g)
+        self._publish()
+        return out
 
     def process_online(self, figures) -> np.ndarray:
         """Push the next figures ``[(label, start_beat, n_beats), …]``; returns the grid
         frames made final by them ``(n, D)`` (``process`` on the whole choreography is the
         grid of the whole-choreography solve)."""
         out = [self.push(*f) for f in figures]
-        return np.concatenate(out) if out else self.grid_[:0]
+        return np.concatenate(out) if out else np.zeros((0, self.gen.skeleton.n_dof))
 
     def frames(self, beat: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Poses at fractional beat indices ``beat (n,)`` (clipped to the final grid):
@@ -175,18 +202,17 @@ class MotionStream(Stage):
         Euler angles, converted once per final chunk).
 
         Safe to call from another thread than :meth:`push`: it reads one consistent state
-        (arrays and lists are replaced, never changed in place, by the writer)."""
-        E, spans, lifts = self.euler_, self.spans_, self.lifts_  # read once
-        G = len(E)
-        if G == 0:
+        (published whole by the writer).  Beats before :attr:`keep_from` may be forgotten."""
+        E, e0, spans, lifts = self._pub  # read once
+        G = e0 + len(E)  # grid frames made final (the first e0 forgotten)
+        if len(E) == 0:
             raise ValueError("no final grid frames yet")
-        nfig = min(len(spans), len(lifts))
-        spans, lifts = spans[:nfig], np.asarray(lifts[:nfig])
+        spans, lifts = spans, np.asarray(lifts)
         gpos = np.clip(np.asarray(beat, dtype=float) * FRAMES_PER_BEAT - self.g0_, 0, G - 1)
         i = np.minimum(np.floor(gpos).astype(int), G - 1)
         t = (gpos - i)[:, None]
-        p0, p1 = E[np.maximum(i - 1, 0)], E[i]
-        p2, p3 = E[np.minimum(i + 1, G - 1)], E[np.minimum(i + 2, G - 1)]
+        p0, p1 = E[np.maximum(i - 1 - e0, 0)], E[np.maximum(i - e0, 0)]
+        p2, p3 = E[np.minimum(i + 1, G - 1) - e0], E[np.minimum(i + 2, G - 1) - e0]
         # uniform cubic B-spline through the grid's control points: C2 (continuous
         # acceleration, so no jerk spikes at grid frames), smoothing a grid frame by
         # (1, 4, 1) / 6 — 0.2° on a knee bending once per beat at 24 frames per beat
@@ -215,22 +241,44 @@ class MotionStream(Stage):
 
     def _emit(self, upto: int) -> np.ndarray:
         """Make the grid final up to global grid frame ``upto`` (exclusive)."""
-        done = self.g0_ + len(self.grid_)
+        done = self.g0_ + self._grid.end
         if upto <= done:
-            return self.grid_[:0]
+            return np.zeros((0, self.gen.skeleton.n_dof))
         if self.gen.method == "thesis":
             out = self._solve_thesis(done, upto)
         else:
             out = self._solve_mlpg(done, upto)
-        self.grid_ = np.concatenate([self.grid_, out])
-        ref = self.euler_[-1] if len(self.euler_) else None
-        # published last: readers (frames, ready_beat) go by euler_
-        self.euler_ = np.concatenate([self.euler_, from_model(out, self.gen.skeleton, ref)])
+        self._grid.extend(out)
+        E = self._euler.view()
+        self._euler.extend(from_model(out, self.gen.skeleton, E[-1] if len(E) else None))
         # keep the figures still needed: the last finished one (context) and the unfinished
         finished = [i for i, (sp, _, _) in enumerate(self._figs) if sp.g0 + sp.n <= upto]
         if finished:
             self._figs = self._figs[finished[-1]:]
         return out
+
+    def _publish(self) -> None:
+        """Forget what lies before :attr:`keep_from`, then publish the state readers see."""
+        if self.keep_from is not None and self.start_beat_ is not None:
+            g = self._grid.end if not np.isfinite(self.keep_from) else \
+                int(np.floor(self.keep_from * FRAMES_PER_BEAT)) - self.g0_ - 2
+            g = min(g, self._grid.end - self.history)  # MLPG pins the last frames
+            if g > self._grid.start:
+                self._grid.drop_before(g)
+                self._euler.drop_before(g)
+                # the figures still read: from the one before the first kept frame's on
+                first = [j for j, (_, s0, n) in enumerate(self.spans_)
+                         if s0 + n > self.g0_ + g]
+                cut = max(0, (first[0] if first else len(self.spans_)) - 1)
+                if cut:
+                    self.spans_, self.lifts_ = self.spans_[cut:], self.lifts_[cut:]
+        self._pub = (self._euler.view(), self._euler.start, self.spans_, self.lifts_)
+
+    def release(self) -> None:
+        """No frame will be read again: forget all but what another stream's
+        :meth:`continue_from` needs (call only when no figure is being pushed)."""
+        self.keep_from = np.inf
+        self._publish()
 
     def _solve_thesis(self, done: int, upto: int) -> np.ndarray:
         figs = self._figs
@@ -254,7 +302,7 @@ class MotionStream(Stage):
             a = max(0, done - sp.g0)
             ms.append(m[a:])
             vs.append(v[a:])
-        k = min(self.history, len(self.grid_))
+        k = min(self.history, self._grid.end)
         if k:
             # the final frames, pinned (the stream never revises what it emitted), with their
             # own Δ/Δ² targets, which still pull on the frames that follow
