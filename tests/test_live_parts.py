@@ -1,0 +1,147 @@
+"""The live engine's parts on their own, without a model: the level gate, the measure
+features' causal standardiser, the beat log and the dance clock driven by beat times alone."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from livedance.audio.beats import BeatEvent
+from livedance.history import History
+from livedance.live.beatlog import BeatLog
+from livedance.live.clock import DanceClock, index_lines
+from livedance.live.measure import CausalStandardiser
+from livedance.live.pose import PoseBlender
+from livedance.live.sections import LevelGate
+from livedance.motion.skeleton import canonical_skeleton
+from livedance.stream import check_streaming
+
+SR = 22050
+
+
+def _bursts(seconds, on):
+    """Noise at -20 dBFS where ``on(t)``, digital silence elsewhere."""
+    t = np.arange(int(seconds * SR)) / SR
+    y = np.random.default_rng(0).standard_normal(len(t)).astype(np.float32) * 0.1
+    return np.where(on(t), y, 0.0).astype(np.float32)
+
+
+def test_the_level_gate_cuts_sections_at_pauses_whatever_the_blocks():
+    y = _bursts(12.5, lambda t: (t < 4.0) | ((t >= 7.0) & (t < 10.0)))
+    ev = LevelGate(SR, -50.0, 2.0).process(y)
+    assert [(e.data["index"], e.data["state"]) for e in ev] == \
+        [(0, "start"), (0, "end"), (1, "start"), (1, "end")]
+    g = LevelGate(SR, -50.0, 2.0)
+    g.process(y)
+    s0, s1 = g.sections[0], g.sections[1]
+    assert s0.start == 0.0 and s0.quiet_from == pytest.approx(4.0, abs=0.012)
+    assert s0.end == pytest.approx(6.0, abs=0.012) and s1.start == pytest.approx(7.0, abs=0.012)
+    assert all(check_streaming(lambda: LevelGate(SR, -50.0, 2.0), y,
+                               (1, 255, 256, 1000, 4096)).values())
+
+
+def test_a_pause_shorter_than_the_gap_does_not_end_the_section():
+    y = _bursts(8.0, lambda t: (t < 3.0) | (t >= 4.5))
+    g = LevelGate(SR, -50.0, 2.0)
+    g.process(y)
+    assert len(g.sections) == 1 and g.sections[0].end == np.inf
+
+
+def test_the_gate_keeps_only_its_last_sections_over_a_long_night():
+    g = LevelGate(SR, -50.0, 1.0, keep=4)
+    one = _bursts(3.0, lambda t: t < 1.0)
+    for _ in range(30):
+        g.process_online(one)
+    assert len(g.sections) == 30 and g.sections.start > 0 and len(g.sections.kept()) <= 8
+    starts, first = g.starts()
+    assert first == g._starts.start and np.allclose(np.diff(starts), 3.0, atol=256 / SR)
+
+
+def test_measure_frames_are_pooled_and_standardised_with_what_was_heard_before():
+    X = np.random.default_rng(1).standard_normal((403, 36)) * 3.0 + 5.0
+    Z = CausalStandardiser(5).process(X)
+    assert Z.shape == (80, 36)
+    P = X[:400].reshape(80, 5, 36).mean(axis=1)
+    k = 30  # frame k is z-scored with the mean and spread of frames 0..k
+    mu, sd = P[: k + 1].mean(axis=0), P[: k + 1].std(axis=0)
+    np.testing.assert_allclose(Z[k], (P[k] - mu) / sd, atol=1e-9)
+    # pooled frames do not depend on the blocks; the running sums are accumulated per block
+    res = check_streaming(lambda: CausalStandardiser(5), X, (1, 5, 7, 403),
+                          equal=lambda a, b: np.allclose(a, b, atol=1e-9))
+    assert all(res.values()), res
+
+
+def test_the_beat_log_counts_usable_beats_from_the_stream_start_after_old_ones_go():
+    log = BeatLog(keep=8)
+    log.add([BeatEvent(0.5 * i, i % 4 + 1, 120.0, 4) for i in range(100)])
+    assert len(log) == 100 and log.first > 0 and log.first + len(log.t) == 100
+    assert log.usable(49.0, 0.5) == 98  # beats at 0, 0.5, …, 48.0 s: up to 48.5 s
+    assert log.usable(1.0, 0.5) == log.first  # nothing kept that early
+    assert log.usable(None, 0.5) == 100
+    b, b0 = log.upto(98)
+    assert b0 == log.first and b0 + len(b) == 98 and b[-1] == 48.5
+
+
+def _clock(times, fps=100.0, read_ahead=0.0, **kw):
+    beats = History()
+    beats.extend(times)
+    starts = History()
+    starts.append(0.0)
+    return DanceClock(beats, starts.snapshot, fps=fps, read_ahead=read_ahead, **kw)
+
+
+def test_the_dance_clock_on_steady_beats_reads_whole_beats_on_them():
+    beats = np.arange(40) * 0.5 + 0.25  # 120 BPM
+    c = _clock(beats)
+    t = np.arange(0, 22.0, 0.01)
+    pos, tempo, sec = c.advance(t)
+    on = np.isfinite(pos)
+    assert on[t > 1.0].all() and (sec[on] == 0).all()
+    np.testing.assert_allclose(tempo[t > 2.0], 120.0, rtol=1e-9)
+    at = np.interp(beats[4:], t, pos)
+    np.testing.assert_allclose(at, np.arange(4, 40), atol=0.03)
+    assert np.all(np.diff(pos[on]) >= 0)  # never runs backwards
+
+
+def test_the_dance_clock_eases_onto_a_beat_that_comes_early_without_jumping():
+    beats = np.r_[np.arange(10) * 0.5, 4.9 + np.arange(10) * 0.5]  # one beat 100 ms early
+    c = _clock(beats, fps=60.0, read_ahead=0.0)
+    t = np.arange(0, 9.0, 1 / 60)
+    out = []
+    for i in range(0, len(t), 7):  # output frames come a few at a time, as per audio block
+        out.append(c.advance(t[i:i + 7])[0])
+    pos = np.concatenate(out)
+    on = np.isfinite(pos)
+    step = np.diff(pos[on])
+    assert step.max() < 3 * (2.0 / 60.0)  # at most a few frames' worth of beats per frame
+    assert np.all(step >= 0)
+    # a second after the early beat the clock is back on the (shifted) beat grid
+    k = int(np.searchsorted(t, 4.9 + 2.0))
+    assert abs(pos[k] - (10 + (t[k] - 4.9) / 0.5)) < 0.05
+
+
+def test_least_squares_lines_of_beat_index_against_time():
+    times = np.array([0.0, 0.5, 1.0, 1.5, 2.0])
+    win = np.array([[0, 1], [1, 2], [2, 4]])
+    inter, slope, ok = index_lines(times, win, np.ones_like(win, dtype=bool))
+    np.testing.assert_allclose(slope, 2.0) and np.testing.assert_allclose(inter, 0.0, atol=1e-12)
+    # the same windows on a kept tail of the times, indexed from the stream start
+    inter2, slope2, _ = index_lines(times[1:], win[1:], np.ones((2, 2), bool), offset=1)
+    np.testing.assert_allclose(slope2, slope[1:]) and np.testing.assert_allclose(inter2, inter[1:])
+    assert ok.all()
+
+
+def test_the_pose_blends_from_rest_into_a_dance_and_anchors_it_where_the_dancer_stood():
+    sk = canonical_skeleton()
+    pb = PoseBlender(sk, blend_s=0.5)
+    n = 60
+    t = np.arange(n) / 60.0
+    dance = np.tile(sk.zero_pose(1), (n, 1))
+    dance[:, 0], dance[:, 2] = 3.0, -2.0  # the dance's own root is elsewhere
+    did = np.r_[np.full(10, -1), np.zeros(n - 10, dtype=int)]
+    angles, lift = pb.blend(t, did, dance, np.zeros(n))
+    assert np.allclose(angles[:10], pb.rest)
+    # anchored where the dancer stood (the rest pose at the centre): no slide
+    assert np.allclose(angles[-1, [0, 2]], pb.rest[[0, 2]], atol=1e-12)
+    w = np.clip((t - t[10]) / 0.5, 0, 1)
+    assert np.allclose(angles[10:, 1], pb.rest[1] + w[10:] * (dance[10:, 1] - pb.rest[1]))
