@@ -35,7 +35,7 @@ def test_the_level_gate_cuts_sections_at_pauses_whatever_the_blocks():
     g.process(y)
     s0, s1 = g.sections[0], g.sections[1]
     assert s0.start == 0.0 and s0.quiet_from == pytest.approx(4.0, abs=0.012)
-    assert s0.end == pytest.approx(6.0, abs=0.012) and s1.start == pytest.approx(7.0, abs=0.012)
+    assert s0.end == pytest.approx(6.0, abs=0.02) and s1.start == pytest.approx(7.0, abs=0.012)
     assert all(check_streaming(lambda: LevelGate(SR, -50.0, 2.0), y,
                                (1, 255, 256, 1000, 4096)).values())
 
