@@ -651,11 +651,13 @@ class OnlineBeatTracker(_BarPointer):
         super().__init__(sr, **kwargs)
         if self.act_ is not None and not self.act_.causal:
             raise ValueError("the online tracker needs a causal activation (no negative lags)")
+        self._T_base = self.T_
         self.reset()
 
     def reset(self) -> None:
         """Start a new stream."""
         self._reset_observations()
+        self.T_, self._hint_end = self._T_base, None
         self._a = self.init_.copy()
         self._spare = np.empty_like(self._a)  # the next posterior is written here
         self._frame = 0
@@ -671,6 +673,27 @@ class OnlineBeatTracker(_BarPointer):
         self._started = False  # a frame has been filtered
         self._active = False
 
+    def hint_tempo(self, bpm: float, seconds: float = 8.0, width: float = 0.06,
+                   strength: float = 1e-3) -> None:
+        """A tempo hint (a tap tempo): pull the tracker towards tempo ``bpm``.
+
+        Every state's probability is multiplied by a weight of its tempo, ``1`` at ``bpm``
+        falling off as a Gaussian of ``width`` octaves in log-tempo to ``strength`` far from
+        it; for the next ``seconds`` the same weight multiplies the tempo transitions at every
+        beat boundary (a tempo prior, as the offline tracker's around 120 BPM), so that the
+        music cannot pull the tracker straight back.  The phase and the bar position are
+        left alone: the hint decides between tempo hypotheses (a half- or double-tempo
+        lock), it does not say where the beats are.  Measured in ``bench/show.py``.
+        """
+        if not (np.isfinite(bpm) and bpm > 0):
+            raise ValueError("bpm must be a positive number")
+        sp = self.space_
+        tb = sp.bpm(np.arange(len(sp.intervals)))
+        w = strength + (1.0 - strength) * np.exp(-0.5 * (np.log2(tb / bpm) / width) ** 2)
+        self._a *= w[sp.tempo]
+        self.T_ = self._T_base * w[None, :]
+        self._hint_end = self._frame + int(round(seconds * self.fps_))
+
     def process_online(self, block: np.ndarray, last: bool = False) -> list[BeatEvent]:
         """Feed a block of samples (mono, at ``sr``); return the beats found in it."""
         return self.process_frames(self.onset.process_online(block, last=last))
@@ -681,6 +704,8 @@ class OnlineBeatTracker(_BarPointer):
         events: list[BeatEvent] = []
         if len(F) == 0:
             return events
+        if self._hint_end is not None and self._frame >= self._hint_end:
+            self.T_, self._hint_end = self._T_base, None  # the tempo hint has run out
         learned = self.act_ is not None
         if learned:
             lk = self._likelihood_rows(F)

@@ -28,6 +28,7 @@ COMMAND_MODULES = [
     "render",
     "play",
     "live",
+    "events",
     "train",
     "evaluate",
     "discover",

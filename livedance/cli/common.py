@@ -37,17 +37,120 @@ def plots_dir(arg: str | None) -> Path | None:
     return d
 
 
-def add_sink_arguments(p, bvh_help: str = "record the motion as BVH") -> None:
+OSC_HINT = ("{p}/frame i:index f:time f:beat f:bar_phase | {p}/pose {n}f | "
+            "{p}/joint/<Name> f:x y z qw qx qy qz | {p}/beat i:beat i:beat_in_bar i:meter "
+            "f:bpm f:time | {p}/figure s:figure s:style  (docs/sinks.md)")
+
+
+def add_sink_arguments(p, bvh_help: str = "record the motion as BVH", live: bool = False) -> None:
     """The streaming sinks' options shared by ``play`` and ``live``: ``--osc`` (repeatable),
-    ``--osc-prefix``, ``--vmc`` (repeatable), ``--bvh``, ``--force``, ``--window``."""
+    ``--osc-prefix``, ``--osc-ahead``, ``--vmc`` (repeatable), ``--resolume`` (repeatable),
+    ``--midi``, ``--link``, ``--events``, ``--bvh``, ``--force``, ``--window``; with ``live``
+    also ``--link-follow`` and ``--control``."""
     p.add_argument("--osc", action="append", metavar="HOST:PORT", default=[],
                    help="send OSC bundles to HOST:PORT (repeatable)")
     p.add_argument("--osc-prefix", default="/livedance", help="OSC address prefix (/livedance)")
+    p.add_argument("--osc-ahead", type=float, default=0.0, metavar="MS",
+                   help="send each OSC beat this many ms early in its own bundle, time-tagged "
+                        "with the beat's wall-clock time, with P/beat/next (0: off)")
     p.add_argument("--vmc", action="append", metavar="HOST[:PORT]", default=[],
                    help="send the VMC protocol to HOST:PORT (port 39539 if omitted; repeatable)")
+    p.add_argument("--resolume", action="append", metavar="HOST:PORT", default=[],
+                   help="drive Resolume's tempo controller over OSC (its OSC input, usually "
+                        "port 7000): tempo on the beats, resync on the downbeats")
+    p.add_argument("--midi", metavar="NAME",
+                   help="MIDI clock (24 per beat, start/stop, song position) on a new virtual "
+                        "MIDI output port NAME (ALSA sequencer)")
+    p.add_argument("--link", action="store_true",
+                   help="join the Ableton Link session and lead it with the tracked tempo and "
+                        "bar phase (quantum = the meter)")
+    if live:
+        p.add_argument("--link-follow", action="store_true",
+                       help="join the Ableton Link session and dance on its tempo and bar "
+                            "lines instead of the tracked beats (when DJ software leads)")
+        p.add_argument("--control", metavar="[HOST:]PORT",
+                       help="listen for show-control OSC (style, freeze, rest, variation, "
+                            "scenario, tap, ping) on UDP PORT of 127.0.0.1, or of HOST if "
+                            "given (0.0.0.0: every interface, see docs/sinks.md)")
+    p.add_argument("--events", metavar="FILE.jsonl",
+                   help="log every event (beats, figures, styles, sections, drops) as JSON "
+                        "lines, flushed as they happen ('livedance events summary FILE')")
     p.add_argument("--bvh", help=bvh_help)
-    p.add_argument("--force", action="store_true", help="overwrite the BVH file")
+    p.add_argument("--force", action="store_true", help="overwrite the BVH file / event log")
     p.add_argument("--window", action="store_true", help="show the mannequin in a window")
+
+
+def parse_sinks(args) -> tuple[list[tuple[str, int]], list[tuple[str, int]]]:
+    """Validated ``--osc`` and ``--vmc`` destinations (one-line errors)."""
+    from livedance.sinks.base import parse_host_port
+
+    osc = [parse_host_port(v, "--osc") for v in args.osc]
+    vmc = [parse_host_port(v if ":" in v.lstrip("[").split("]")[-1] else f"{v}:39539", "--vmc")
+           for v in args.vmc]
+    return osc, vmc
+
+
+def make_sinks(args, skeleton, fps: float, source: str = "", motions=None,
+               position: str = "song", read_ahead: float = 0.0) -> list:
+    """The sinks the options ask for, every destination checked first (one-line errors,
+    before anything is computed).
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        With the options of :func:`add_sink_arguments`.
+    skeleton : Skeleton
+    fps : float
+        The output frame rate (the BVH take's).
+    source : str
+        What is danced (the event log's first line).
+    motions : collection of str, optional
+        The figures with capture-trained motion (the event log's ``source_capture``).
+    position : {"song", "section"}
+        What the MIDI song position counts from.
+    read_ahead : float
+        Seconds the analysis runs ahead of what is heard (``--link-follow``).
+    """
+    from livedance.errors import LivedanceError
+    from livedance.sinks.base import parse_host_port
+    from livedance.sinks.bvhstream import BvhRecorder
+    from livedance.sinks.eventlog import EventLog
+    from livedance.sinks.osc import OscSink, check_prefix
+    from livedance.sinks.resolume import ResolumeSink
+    from livedance.sinks.vmc import VmcSink
+
+    osc, vmc = parse_sinks(args)
+    prefix = check_prefix(args.osc_prefix)
+    ahead = float(args.osc_ahead)
+    if not 0.0 <= ahead <= 2000.0:
+        raise LivedanceError(f"--osc-ahead {ahead:g}: must be between 0 and 2000 ms")
+    if ahead and not osc:
+        raise LivedanceError("--osc-ahead needs --osc HOST:PORT")
+    follow = bool(getattr(args, "link_follow", False))
+    if follow and args.link:
+        raise LivedanceError("--link and --link-follow: choose one (lead or follow the session)")
+    resolume = [parse_host_port(v, "--resolume") for v in args.resolume]
+    sinks: list = [OscSink(h, p, prefix, skeleton=skeleton, ahead=ahead / 1000.0)
+                   for h, p in osc]
+    sinks += [VmcSink(h, p, skeleton=skeleton) for h, p in vmc]
+    sinks += [ResolumeSink(h, p) for h, p in resolume]
+    if args.events:
+        sinks.append(EventLog(args.events, force=args.force, source=source, motions=motions))
+    if args.bvh:
+        sinks.append(BvhRecorder(args.bvh, skeleton, fps, force=args.force))
+    if args.midi is not None:
+        from livedance.sinks.midiclock import MidiClockSink
+
+        sinks.append(MidiClockSink(args.midi, position=position))
+    if args.link or follow:
+        from livedance.sinks.link import LinkFollow, LinkSink
+
+        sinks.append(LinkFollow(read_ahead) if follow else LinkSink())
+    if args.window:
+        from livedance.sinks.window import WindowSink
+
+        sinks.append(WindowSink(skeleton))
+    return sinks
 
 
 def check_motion_args(args, max_fps: float) -> None:

@@ -20,7 +20,9 @@ def register(sub):
             "re-checked every --recheck s; or --style); a pause of --gap s ends the dance; each "
             "figure is decided a few beats before it starts, its motion generated on the "
             "beat grid and read on the dance clock, and every output frame goes to the sinks "
-            "(--osc, --vmc, --bvh, --window, as 'livedance play').  With SONG the song is "
+            "(--osc, --vmc, --bvh, --window, --resolume, --midi, --link, --events, as "
+            "'livedance play'); --link-follow dances on an Ableton Link session's beats "
+            "instead, and --control takes show-control OSC (docs/sinks.md).  With SONG the song is "
             "heard through the sound card (unless --no-audio) and the analysis reads "
             "--read-ahead seconds ahead of it; several SONGs make a set, played one after the "
             "other with --pause s of silence between.  Ctrl-C stops cleanly."
@@ -36,7 +38,7 @@ def register(sub):
     add_dance_arguments(p)
     p.add_argument("--read-ahead", type=float,
                    help="seconds the analysis runs ahead of the output (SONG only; 4)")
-    add_sink_arguments(p)
+    add_sink_arguments(p, live=True)
     p.add_argument("--no-audio", action="store_true", help="SONG: do not play it (wall clock)")
     p.add_argument("--duration", type=float, help="stop after this many seconds")
     p.add_argument("--fps", type=float, default=60.0, help="output frame rate (60)")
@@ -64,11 +66,10 @@ def run(args) -> int:
     import numpy as np
 
     from livedance.cli.classify import load
-    from livedance.cli.play import OSC_HINT, _make_sinks, parse_sinks
+    from livedance.cli.common import OSC_HINT, make_sinks
     from livedance.errors import LivedanceError
     from livedance.live.engine import SR, LiveEngine
     from livedance.live.source import EngineSource
-    from livedance.sinks.osc import check_prefix
     from livedance.sinks.player import AudioClock, Player, WallClock
 
     if args.duration is not None and args.duration <= 0:
@@ -94,8 +95,12 @@ def run(args) -> int:
     if args.read_ahead is not None and (args.read_ahead < 0 or not args.song):
         raise LivedanceError("--read-ahead must be >= 0 and needs SONG (a room cannot be "
                              "heard ahead)")
-    osc, vmc = parse_sinks(args)
-    prefix = check_prefix(args.osc_prefix)
+    control = None
+    if args.control is not None:
+        from livedance.live.control import parse_control_address
+
+        control = parse_control_address(args.control)
+    prefix = args.osc_prefix
     model = load(args.model)
     if model.dance is None:
         raise LivedanceError(f"{args.model or 'the model'}: has no motion models (H^d)")
@@ -109,7 +114,25 @@ def run(args) -> int:
                         recheck_seconds=args.recheck, silence_db=args.silence_db,
                         style_seconds=args.style_seconds,
                         gap_seconds=args.gap)
-    sinks = _make_sinks(args, osc, vmc, prefix, engine.skeleton)
+    src_name = ", ".join(args.song) if args.song else f"live input {args.device or '(default)'}"
+    sinks = make_sinks(args, engine.skeleton, args.fps, source=src_name,
+                       motions=set(model.motions()), position="section",
+                       read_ahead=read_ahead)
+    from livedance.sinks.link import LinkFollow
+
+    follow = next((s for s in sinks if isinstance(s, LinkFollow)), None)
+    server = None
+    if control is not None:
+        from livedance.live.control import ControlInbox, ControlServer, ShowStatus
+
+        status = ShowStatus(engine)
+        sinks.append(status)
+        inbox = ControlInbox()
+        server = ControlServer(*control, inbox, styles=model.style.styles_,
+                               state=status.snapshot)
+        engine.attach_control(inbox, follow)
+    elif follow is not None:
+        engine.attach_control(None, follow)
     if not args.quiet:
         from livedance.sinks.status import StatusLine
 
@@ -142,7 +165,7 @@ def run(args) -> int:
     print(f"livedance live: {what} → {', '.join(s.describe() for s in sinks) or 'no sink'}; "
           f"style {args.style or f'from the first {args.style_seconds:g} s'}, "
           f"{args.fps:g} fps", flush=True)
-    if osc:
+    if args.osc:
         print("OSC: " + OSC_HINT.format(p=prefix, n=engine.skeleton.n_dof), flush=True)
     moving = model.motions()
     still = [st for st in model.style.styles_
@@ -154,10 +177,19 @@ def run(args) -> int:
         names = ", ".join(f"{st} ({STYLES.get(st, '?')})" for st in still)
         print(f"note: the model has no motion capture for most {names} figures: "
               "the dancer stands still to that music", flush=True)
+    if server is not None:
+        host, port = server.address[:2]
+        print(f"control: OSC on {host}:{port} (/livedance/style, freeze, rest, variation, "
+              "scenario, tap, ping)" + ("; listening beyond this machine: anyone who can "
+                                       "reach it on that port can steer the dancer"
+                                       if server.exposed else ""), flush=True)
+        server.start()
     try:
         source.frame(0)  # prime: the first analysis burst (read-ahead) before the clock runs
         st = Player(source, sinks, clock).run()
     finally:
+        if server is not None:
+            server.stop()
         src.stop()
         engine.close()
     figs = engine.state.figures
@@ -175,4 +207,10 @@ def run(args) -> int:
     for s in sinks:
         if getattr(s, "every_frame", False):
             print(f"{s.path}: {s.frames} frames at {args.fps:g} fps")
+        elif getattr(s, "name", "") == "events":
+            print(f"{s.path}: {s.lines} events")
+    if server is not None:
+        c = server.counts
+        print(f"control: {c.accepted} commands applied, {c.bad} bad, {c.unknown} unknown "
+              f"address, {c.malformed} not OSC, {c.flood} over the rate limit, {c.pings} pings")
     return 0

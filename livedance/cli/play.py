@@ -4,10 +4,6 @@ from __future__ import annotations
 
 from livedance.cli import add_command
 
-OSC_HINT = ("{p}/frame i:index f:time f:beat f:bar_phase | {p}/pose {n}f | "
-            "{p}/joint/<Name> f:x y z qw qx qy qz | {p}/beat i:beat i:beat_in_bar i:meter "
-            "f:bpm f:time | {p}/figure s:figure s:style  (docs/sinks.md)")
-
 
 def register(sub):
     from livedance.cli.common import add_dance_arguments, add_sink_arguments
@@ -22,8 +18,10 @@ def register(sub):
             "then play it: the song through the sound card (PortAudio) and, at every output "
             "frame, the pose to each sink given — OSC bundles (--osc), the VMC protocol for "
             "VSeeFace/Warudo/VNyan (--vmc), a BVH take (--bvh), the mannequin window "
-            "(--window).  The clock follows the audio playback, so the dance stays on the "
-            "beat; when the machine is late, frames are dropped rather than drifting.  "
+            "(--window), Resolume's tempo (--resolume), MIDI clock (--midi), Ableton Link "
+            "(--link), an event log (--events).  The clock follows the audio playback, so "
+            "the dance stays on the beat; when the machine is late, frames are dropped "
+            "rather than drifting.  "
             "Ctrl-C stops cleanly (a BVH take keeps what was played)."
         ),
     )
@@ -40,37 +38,36 @@ def register(sub):
     return p
 
 
-def parse_sinks(args) -> tuple[list[tuple[str, int]], list[tuple[str, int]]]:
-    """Validated ``--osc`` and ``--vmc`` destinations (one-line errors)."""
-    from livedance.sinks.base import parse_host_port
-
-    osc = [parse_host_port(v, "--osc") for v in args.osc]
-    vmc = [parse_host_port(v if ":" in v.lstrip("[").split("]")[-1] else f"{v}:39539", "--vmc")
-           for v in args.vmc]
-    return osc, vmc
-
-
 def run(args) -> int:
     import numpy as np
 
     from livedance.cli.classify import load
-    from livedance.cli.common import check_motion_args
+    from livedance.cli.common import OSC_HINT, check_motion_args, make_sinks
     from livedance.cli.render import song_dance
-    from livedance.frames import MotionSource
+    from livedance.data.corpus import label_key
+    from livedance.frames import Event, MotionSource
     from livedance.sinks.player import AudioClock, Player, WallClock
 
     check_motion_args(args, 240)
-    osc, vmc = parse_sinks(args)
-    if not (osc or vmc or args.bvh or args.window):
-        print("livedance play: no sink given (--osc, --vmc, --bvh, --window): playing the "
-              "clock only")
-    from livedance.sinks.osc import check_prefix
+    from livedance.sinks.eventlog import EventLog
 
-    prefix = check_prefix(args.osc_prefix)
     model = load(args.model)
     sk = model.skeleton()
-    sinks = _make_sinks(args, osc, vmc, prefix, sk)
+    sinks = make_sinks(args, sk, args.fps, source=args.song, motions=set(model.motions()))
+    if not sinks:
+        print("livedance play: no sink given (--osc, --vmc, --bvh, --window, --resolume, "
+              "--midi, --link, --events): playing the clock only")
+    prefix = args.osc_prefix
     song, figures, motion = song_dance(args, model)
+    for s in sinks:  # the song's style and figures were decided before playing
+        if isinstance(s, EventLog):
+            s.decided = [Event("style", float(args.start), {
+                "section": 0, "style": song.style, "confidence": float(song.confidence),
+                "verdict": "first", "danced": song.style, "votes": 0})]
+            s.decided += [Event("figure", float(g["start_s"]), {
+                "label": label_key(g["label"], song.style), "start_beat": int(g["start_beat"]),
+                "n_beats": int(g["n_beats"]), "decided_at": None, "style": song.style,
+                "dance": 0}) for g in figures]
     source = MotionSource.from_song(motion, song, model)
     t_end = motion.t0 + len(motion.angles) / motion.fps
     if args.no_audio:
@@ -87,7 +84,7 @@ def run(args) -> int:
           f"{n} frames ({n / motion.fps:.1f} s from {motion.t0:.1f} s) at {args.fps:g} fps"
           f"{'' if args.no_audio else ' with the audio'} → "
           f"{', '.join(s.describe() for s in sinks) or 'no sink'}", flush=True)
-    if osc:
+    if args.osc:
         print("OSC: " + OSC_HINT.format(p=prefix, n=sk.n_dof), flush=True)
     player = Player(source, sinks, clock)
     st = player.run()
@@ -98,20 +95,6 @@ def run(args) -> int:
     for s in sinks:
         if getattr(s, "every_frame", False):
             print(f"{s.path}: {s.frames} frames at {args.fps:g} fps")
+        elif isinstance(s, EventLog):
+            print(f"{s.path}: {s.lines} events")
     return 0
-
-
-def _make_sinks(args, osc, vmc, prefix, sk) -> list:
-    from livedance.sinks.bvhstream import BvhRecorder
-    from livedance.sinks.osc import OscSink
-    from livedance.sinks.vmc import VmcSink
-
-    sinks: list = [OscSink(h, p, prefix, skeleton=sk) for h, p in osc]
-    sinks += [VmcSink(h, p, skeleton=sk) for h, p in vmc]
-    if args.bvh:
-        sinks.append(BvhRecorder(args.bvh, sk, args.fps, force=args.force))
-    if args.window:
-        from livedance.sinks.window import WindowSink
-
-        sinks.append(WindowSink(sk))
-    return sinks

@@ -33,6 +33,7 @@ the fixed style windows), so :meth:`LiveEngine.process` on a whole signal and
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -43,6 +44,7 @@ from livedance.frames import Event, Frame, FrameBuilder
 from livedance.learn.features import SR
 from livedance.live.beatlog import BeatLog
 from livedance.live.clock import DanceClock
+from livedance.live.control import PoseOverride, ShowState
 from livedance.live.dances import Dance, Dances
 from livedance.live.measure import CausalStandardiser
 from livedance.live.pose import PoseBlender
@@ -168,6 +170,9 @@ class LiveEngine(Stage):
         self.planter = FootPlanter(self.skeleton, self.fps,
                                    floor_radius=2.0 * self.generator.floor_radius)
         self.builder = FrameBuilder(self.skeleton, self.fps)
+        self.inbox = self.follow = None  # show control (attach_control)
+        self._given_style = style
+        self._override = PoseOverride(self.BLEND_S, self.pose.rest_at)
         self.reset()
 
     # ------------------------------------------------------------------------------------
@@ -182,6 +187,8 @@ class LiveEngine(Stage):
         self._sec = 0  # the section the decisions are at
         self._n_out = 0  # output frames emitted
         self._events: list[Event] = []  # decided since the last frame built
+        self.show = ShowState()
+        self._override.reset()
 
     def close(self) -> None:
         """Stop the worker thread (``threaded``)."""
@@ -255,10 +262,15 @@ class LiveEngine(Stage):
     def process_online(self, block: np.ndarray) -> list[Frame]:
         """Feed a block of mono samples at :data:`SR`; return the frames now due."""
         block = np.ascontiguousarray(block, dtype=np.float32).ravel()
+        if self.inbox is not None or self.show.forced is not None:
+            self.apply_control(self.inbox.take() if self.inbox is not None else [])
         # the level first: a beat's section is known when the beat arrives
         self._events += self.gate.process_online(block)
         self.samples += len(block)
-        self.log.add(self.tracker.process_online(block))
+        beats = self.tracker.process_online(block)
+        if self.follow is not None:  # the Link session's beats instead (--link-follow)
+            beats = self.follow.beats(self.time, self.gate.music, self.meter)
+        self.log.add(beats)
         if self.fixed_style is None:  # MFCCs serve only the style windows
             m = self.mfcc_ext.process_online(block)
             if len(m):
@@ -295,6 +307,9 @@ class LiveEngine(Stage):
     def _style_window(self, s: Section, w: float, t: float) -> None:
         """The style window ending at ``w`` (judged at stream time ``t``): the first sets the
         section's style, a switch ends the dance and a new one waits."""
+        if self.show.forced is not None:  # a forced style: the windows are not judged
+            s.checks += 1
+            return
         verdict = self.watch.judge(s, w, self.beats, self.beat_in_bar)
         if self.watch.judged == w:
             self._events.append(Event("style", w, {
@@ -344,6 +359,8 @@ class LiveEngine(Stage):
                 style[i] = self.fixed_style or self.sections[sec[i]].style
         angles, lift = self.pose.blend(t, did, dpose, dlift)
         angles = self.planter.process_online(angles, lift)
+        angles, labels = self._override.apply(t, angles, labels, self.show.frozen,
+                                              self.show.resting)
         clock = np.where(standing, np.nan, clock)
         tempo = np.where(standing, np.nan, tempo)
         bib = np.where(standing, 0, bib)
@@ -355,3 +372,65 @@ class LiveEngine(Stage):
             t, angles, labels.astype(str), np.where(np.isfinite(clock), clock, -1.0),
             np.where(bib == 0, 1, bib), np.where(np.isfinite(tempo), tempo, 0.0),
             style.astype(str), meter, events=events)
+
+    # ==== show control (livedance/live/control.py): applied at block boundaries ==========
+    def attach_control(self, inbox=None, follow=None) -> None:
+        """Steer the engine from outside: ``inbox`` (a
+        :class:`~livedance.live.control.ControlInbox`) is emptied at every block boundary and
+        its commands applied (:meth:`apply_control`); with ``follow`` (a
+        :class:`~livedance.sinks.link.LinkFollow`) its beats replace the tracker's."""
+        self.inbox, self.follow = inbox, follow
+
+    def apply_control(self, commands) -> None:
+        """Apply show-control commands at analysed time :attr:`time` (see
+        :mod:`livedance.live.control`): ``style`` (a code: the current dance ends with the
+        figures it has decided and one of that style starts on the next bar line, and the
+        style windows are no longer judged; ``auto``: the classifier's votes decide again, or
+        the style the engine was given), ``freeze``/``rest`` (the pose shown), ``variation``
+        (figures made from now on), ``scenario`` (from the next dance, which starts as for a
+        style change), ``tap`` (a tempo hint to the tracker once 3 taps give a tempo)."""
+        sh, ch = self.show, self.choreography
+        for c in commands:
+            if c.kind == "style":
+                self._force_style(None if c.value == "auto" else str(c.value))
+            elif c.kind == "freeze":
+                sh.frozen = bool(c.value)
+            elif c.kind == "rest":
+                sh.resting = bool(c.value)
+            elif c.kind == "variation":
+                self.generator.variation = float(c.value)
+            elif c.kind == "scenario" and c.value != ch.scenario:
+                ch.scenario = str(c.value)
+                d = ch.current
+                if d is not None:
+                    self._force_style(d.style, restart=True)
+            elif c.kind == "tap":
+                bpm = sh.tap(c.received)
+                if bpm is not None:
+                    self.tracker.hint_tempo(bpm)
+            sh.applied += 1
+            sh.latency.append(time.perf_counter() - c.received)
+        if sh.forced is not None:  # pieces that begin later dance the forced style too
+            for s in self.sections[self._sec:]:
+                s.style, s.votes, s.candidate = sh.forced, 0, ""
+
+    def _force_style(self, style: str | None, restart: bool = False) -> None:
+        """Dance ``style`` from the next bar line after the decided figures (``None``: give
+        the choice back); ``restart``: start a new dance even in the same style."""
+        sh, ch = self.show, self.choreography
+        if style is None:
+            sh.resting = False
+            if self._given_style is None:
+                sh.forced = None
+                return
+            style = self._given_style  # an engine given a style goes back to it
+        sh.forced, sh.resting = style, False
+        self.fixed_style = ch.fixed_style = None  # the sections' styles rule from now on
+        for s in self.sections[self._sec:]:
+            s.style, s.votes, s.candidate = style, 0, ""
+        d = ch.current
+        if d is not None and (d.style != style or restart):
+            ch.end(self.time)
+        if d is None or d.style != style or restart:
+            prev = [x.end_beat or 0.0 for x in self.dances if x.section == self._sec]
+            ch.pending_from = (self.time, max(prev) if prev else 0.0)

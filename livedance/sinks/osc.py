@@ -13,6 +13,14 @@ the time tag "immediately":
 * ``P/figure  s s`` — on the first frame and whenever the figure changes: figure, style code
 * ``P/stop  f`` — when the stream ends: the last frame's song time
 
+With ``ahead`` (s, ``--osc-ahead MS``) each beat travels in its own bundle instead, sent up to
+``ahead`` before the beat is heard and time-tagged with the wall-clock time it is heard (for
+receivers that schedule by time tag): ``P/beat`` as above and ``P/beat/next  i f d i f d`` —
+the next beat's index, song time (s) and wall-clock time (Unix s, float64), then the same for
+the next downbeat.  A beat that could not be announced ahead (the first of a run, or one that
+came sooner than predicted) goes out on its frame, tagged with its (just passed) time.  With
+``ahead = 0`` (the default) the bundles are byte for byte those without the option.
+
 The per-frame part is packed into a byte template once; each frame then writes its floats into
 the template with one vectorised assignment (big-endian float32, as OSC wants), so the cost per
 frame does not grow with Python work per joint.  Events are built with python-osc.  A bundle
@@ -30,6 +38,7 @@ from livedance.errors import LivedanceError
 from livedance.frames import Frame
 from livedance.motion.skeleton import canonical_skeleton
 from livedance.sinks.base import Sink, quat_from_matrix, udp_socket
+from livedance.sinks.timing import ntp_timetag, predict, wall_of
 
 #: OSC bundle header with the time tag "immediately" (0x0000000000000001).
 BUNDLE_HEAD = b"#bundle\x00" + struct.pack(">II", 0, 1)
@@ -95,10 +104,16 @@ def message_element(address: str, args: list) -> bytes:
             b.add_arg(a, "s")
         elif isinstance(a, (int, np.integer)) and not isinstance(a, bool):
             b.add_arg(int(a), "i")
+        elif isinstance(a, Double):
+            b.add_arg(float(a), "d")
         else:
             b.add_arg(float(a), "f")
     dgram = b.build().dgram
     return struct.pack(">i", len(dgram)) + dgram
+
+
+class Double(float):
+    """A float sent as OSC ``d`` (float64) by :func:`message_element`."""
 
 
 def check_prefix(prefix: str) -> str:
@@ -119,6 +134,8 @@ class OscSink(Sink):
     prefix: address prefix of every message.
     skeleton: the skeleton the frames pose (joint names, channel count); default canonical.
     joints, pose: whether to send ``/joint/<Name>`` and ``/pose`` (both on by default).
+    ahead: seconds (0..2) by which beat bundles are sent before the beat, time-tagged (0: the
+    beats go in the frame bundles, as without the option).
 
     Raises :class:`LivedanceError` (one line) for a bad host, port or prefix.  Counts
     ``sent`` bundles, ``beats`` and ``figures``; a send that fails (no route, buffer full) is
@@ -128,8 +145,13 @@ class OscSink(Sink):
     name = "osc"
 
     def __init__(self, host: str, port: int, prefix: str = "/livedance", skeleton=None,
-                 joints: bool = True, pose: bool = True):
+                 joints: bool = True, pose: bool = True, ahead: float = 0.0):
         self.host, self.port, self.prefix = host, port, check_prefix(prefix)
+        if not (isinstance(ahead, (int, float)) and 0.0 <= ahead <= 2.0):
+            raise LivedanceError(f"--osc-ahead {ahead * 1000:g} ms: must be between 0 and 2000")
+        self.ahead = float(ahead)
+        self.early = 0  # beats announced ahead of time
+        self._announced: int | None = None  # the last beat sent in its own bundle
         self.skeleton = skeleton if skeleton is not None else canonical_skeleton()
         self.joints, self.pose = bool(joints), bool(pose)
         self.sock, self.addr = udp_socket(host, port, f"OSC {host}:{port}")
@@ -157,7 +179,7 @@ class OscSink(Sink):
         data = self.template.pack(np.concatenate(parts), np.array([frame.index]))
         extra = b""
         k = frame.beat_start
-        if k is not None:
+        if k is not None and not self.ahead:
             extra += message_element(f"{self.prefix}/beat", [
                 k, int(frame.beat_in_bar), int(frame.meter), float(frame.bpm),
                 float(frame.beat_time)])
@@ -170,7 +192,50 @@ class OscSink(Sink):
 
     def send(self, frame: Frame) -> None:
         self._send(self.pack(frame))
+        if self.ahead:
+            for b in self.beat_bundles(frame):
+                self._send(b)
         self._last_time = float(frame.time_s)
+
+    def beat_bundles(self, frame: Frame) -> list[bytes]:
+        """With ``ahead``: the time-tagged beat bundles to send with ``frame`` — its own beat
+        if it starts here and was not announced, and the next beat once it is due within
+        ``ahead`` of the frame's wall-clock time."""
+        out: list[bytes] = []
+        if not frame.has_beat:
+            self._announced = None
+            return out
+        k = int(np.floor(frame.beat + 1e-6))
+        if self._announced is not None and k < self._announced - 1:
+            self._announced = None  # the beats are counted afresh (a new piece)
+        s = frame.beat_start
+        if s is not None and (self._announced is None or s > self._announced):
+            out.append(self._beat_bundle(s, frame.beat_in_bar, frame, frame.beat_time))
+            self.beats += 1
+            self._announced = s
+        p = predict(frame)
+        last = self._announced if self._announced is not None else k
+        if p is not None and p.beat > last and p.wall_beat - frame.wall_time <= self.ahead:
+            out.append(self._beat_bundle(p.beat, p.beat_in_bar, frame, p.t_beat))
+            self.beats += 1
+            self.early += 1
+            self._announced = p.beat
+        return out
+
+    def _beat_bundle(self, k: int, bib: int, frame: Frame, t: float) -> bytes:
+        """Beat ``k`` (place ``bib`` in its bar, song time ``t``) at ``frame``'s tempo and
+        meter: ``P/beat`` and ``P/beat/next`` in a bundle tagged with its wall-clock time."""
+        meter = max(1, int(frame.meter))
+        period = 60.0 / frame.bpm
+        bib = min(max(1, int(bib)), meter)
+        to_down = meter - bib + 1
+        t1, td = t + period, t + to_down * period
+        return (b"#bundle\x00" + ntp_timetag(wall_of(frame, t))
+                + message_element(f"{self.prefix}/beat", [
+                    int(k), bib, meter, float(frame.bpm), float(t)])
+                + message_element(f"{self.prefix}/beat/next", [
+                    int(k) + 1, float(t1), Double(wall_of(frame, t1)),
+                    int(k) + to_down, float(td), Double(wall_of(frame, td))]))
 
     def _send(self, data: bytes) -> None:
         try:
