@@ -70,6 +70,17 @@ def test_ntp_time_tags_count_from_1900_with_a_32_bit_fraction():
     assert ntp_timetag(float("nan")) == b"\x00" * 7 + b"\x01"
 
 
+def test_the_next_beat_and_downbeat_are_predicted_from_the_frames_beat_and_tempo():
+    src = GridSource(_steady(3.0), 3.0)
+    f = src.frames[int(round((0.1 + 0.5 * 5.25) * 60))]  # beat 5.25: beat 2 of its bar
+    f.wall_time = 1000.0
+    p = predict(f)
+    assert (p.beat, p.downbeat, p.beat_in_bar) == (6, 8, 3)
+    assert p.t_beat == pytest.approx(0.1 + 3.0) and p.t_downbeat == pytest.approx(0.1 + 4.0)
+    assert p.wall_beat - 1000.0 == pytest.approx(p.t_beat - f.time_s)
+    assert predict(GridSource(_steady(3.0), 3.0, pause_at=0.0).frames[5]) is None
+
+
 def test_osc_ahead_sends_each_beat_once_early_time_tagged_with_when_it_is_heard():
     beats = _steady(3.0)
     src = GridSource(beats, 3.0)
