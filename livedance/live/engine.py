@@ -363,6 +363,14 @@ class LiveEngine(Stage):
                                               self.show.resting)
         clock = np.where(standing, np.nan, clock)
         tempo = np.where(standing, np.nan, tempo)
+        # outside a dance a beat's place in its bar is the tracker's (it was 1 for every beat)
+        k = np.floor(np.where(np.isfinite(clock), clock, -1.0) + 1e-6).astype(np.int64)
+        free = (bib == 0) & (k >= 0) & (len(self.log) > 0)
+        if free.any():
+            last = np.minimum(k[free], len(self.log) - 1)
+            m = np.maximum(self.log.meters.view()[last], 1)
+            bib[free] = (self.log.beat_in_bar.view()[last] - 1 + (k[free] - last)) % m + 1
+            meter[free] = m
         bib = np.where(standing, 0, bib)
         events = [()] * len(t)
         self._events += self.choreography.take_events()

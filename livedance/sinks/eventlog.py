@@ -6,7 +6,9 @@ happens and flushed, so a crash keeps every line up to it (at most the last line
 and :func:`read_events` says so).  Kinds:
 
 * ``start`` / ``end`` — the run (``source``, ``fps``; at the end ``frames``, ``dropped``);
-* ``beat`` — ``index``, ``t`` the beat's time, ``beat_in_bar``, ``meter``, ``bpm``;
+* ``beat`` — ``index``, ``t`` the beat's time, ``beat_in_bar``, ``meter``, ``bpm``,
+  ``heard_at`` (the wall-clock time it is heard; ``emitted_at`` is when it reached the sinks,
+  on the first frame at or after it);
 * ``figure`` — ``label``, ``n_beats``, ``start_beat``, ``decided_at`` (stream time of the
   decision; ``null`` for a song choreographed before playing), ``style``, ``source_capture``
   (the figure whose capture-trained motion model H^d dances it, ``null`` when the model has no
@@ -141,7 +143,8 @@ class EventLog(Sink):
         if k is not None and music:
             self.write("beat", frame.beat_time, {
                 "index": int(k), "beat_in_bar": int(frame.beat_in_bar),
-                "meter": int(frame.meter), "bpm": float(frame.bpm)}, now)
+                "meter": int(frame.meter), "bpm": float(frame.bpm),
+                "heard_at": frame.wall_time - (frame.time_s - frame.beat_time)}, now)
 
     def close(self) -> None:
         if self._fh is not None:
@@ -242,17 +245,12 @@ def summarize(events: list[dict], cut: bool = False) -> str:
     beats = by.get("beat", [])
     if beats:
         bpm = _num(b.get("bpm") for b in beats)
-        late = []
-        wall0 = start.get("emitted_at")
-        for b in beats:  # how late the beat reached the sinks, against the first beat's pace
-            if isinstance(b.get("emitted_at"), (int, float)) and isinstance(b.get("t"),
-                                                                            (int, float)):
-                late.append(b["emitted_at"] - b["t"])
-        late_txt = ""
-        if len(late) > 2 and wall0 is not None:
-            d = np.asarray(late) - np.median(late)
-            late_txt = (f"; emission spread around the stream clock: "
-                        f"p95 |Δ| {np.percentile(np.abs(d), 95) * 1000:.0f} ms")
+        late = _num(b["emitted_at"] - b["heard_at"] for b in beats
+                    if isinstance(b.get("emitted_at"), (int, float))
+                    and isinstance(b.get("heard_at"), (int, float)))
+        late_txt = (f"; reached the sinks {np.median(late) * 1000:.0f} ms after they were "
+                    f"heard (median; p95 {np.percentile(late, 95) * 1000:.0f} ms)"
+                    if len(late) else "")
         down = sum(1 for b in beats if b.get("beat_in_bar") == 1)
         lines.append(f"beats: {len(beats)} ({down} downbeats), tempo median "
                      f"{np.median(bpm):.1f} BPM (range {bpm.min():.1f}–{bpm.max():.1f})"

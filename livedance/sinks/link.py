@@ -176,8 +176,9 @@ class LinkFollow(Sink):
     Parameters
     ----------
     read_ahead : float
-        Seconds the engine's analysis runs ahead of what is heard (for the mapping before the
-        first frame is played).
+        Seconds the engine's analysis runs ahead of what is heard: with read-ahead the
+        session's beats are handed on from the first frame played (which maps stream time onto
+        the wall clock); without (a live input) the stream time analysed is now.
     quantum : float, optional
         Beats per bar read from the session (default: the engine's meter at each call).
     session : link.Link, optional
@@ -219,8 +220,10 @@ class LinkFollow(Sink):
         music plays (``music``); ``meter``: beats per bar when no quantum is set."""
         if not self.session.enabled:
             self.session.enabled = True
-        if self._wall0 is None:  # before the first frame: what is analysed now is heard later
-            self._wall0 = time.time() + self.read_ahead - now
+        if self._wall0 is None:
+            if self.read_ahead > 0:  # read ahead before playing: unknown until a frame is sent
+                return []
+            self._wall0 = time.time() - now  # a live input: what is analysed now is heard now
         q = self.quantum or float(max(1, meter))
         st = self.session.captureAppSessionState()
         at = self.clock.micros(self._wall0 + now)
@@ -229,13 +232,17 @@ class LinkFollow(Sink):
         if not music:
             self._last = math.floor(b_now)
             return out
-        first = math.floor(b_now) if self._last is None else self._last + 1
-        first = max(first, math.floor(b_now) - 8)  # never a flood of stale beats
+        # the beats since the last call; at most those of the read-ahead and 8 more (when the
+        # mapping became known, or after a pause)
+        back = math.floor(b_now) - 8 - int(self.read_ahead * st.tempo() / 60.0)
+        first = back if self._last is None else max(self._last + 1, back)
         bpm = float(st.tempo())
         for n in range(int(first), int(math.floor(b_now)) + 1):
             t = self.clock.wall(st.timeAtBeat(float(n), q)) - self._wall0
             if t > now + 1e-6:
                 break
+            if t < 0:
+                continue
             self._last = n
             if t <= self._last_t + 0.1 * 60.0 / bpm:
                 continue  # the mapping moved: never a beat out of order
