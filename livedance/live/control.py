@@ -41,7 +41,6 @@ from collections import deque
 from dataclasses import dataclass, field
 
 import numpy as np
-from pythonosc.osc_bundle import OscBundle
 from pythonosc.osc_message import OscMessage
 from pythonosc.osc_message_builder import OscMessageBuilder
 
@@ -279,23 +278,25 @@ class ControlServer:
     def handle(self, data: bytes, peer, received: float | None = None) -> None:
         """Validate one datagram (a message or a bundle of them) and act on it."""
         received = time.perf_counter() if received is None else received
-        try:
-            if OscBundle.dgram_is_bundle(data):
-                msgs = list(_walk(OscBundle(data)))
-            else:
-                msgs = [OscMessage(data)]
-        except Exception:  # noqa: BLE001 - python-osc raises several kinds on garbage
+        elements = _elements(data)
+        if elements is None:
             self.counts.malformed += 1
             self._bad("<malformed>", f"{len(data)} bytes that are not OSC", count=False)
             return
-        for m in msgs:
-            addr = m.address
+        for addr, tags, dgram in elements:
             h = self._handlers.get(addr)
             if h is None:
                 self.counts.unknown += 1
                 self._tally(addr, 1)
                 continue
-            params = list(m.params)
+            if tags is None or set(tags) - _KNOWN_TAGS:
+                self._bad(addr, f"unknown OSC type tags {tags!r}")
+                continue
+            try:
+                params = list(OscMessage(dgram).params)
+            except Exception:  # noqa: BLE001 - python-osc raises several kinds on garbage
+                self._bad(addr, "arguments that do not match their type tags")
+                continue
             why = h(params, peer, received)
             if why:
                 self._bad(addr, f"{why}, got ',{_tags(params)}' {params[:3]!r}")
@@ -423,12 +424,54 @@ def _finite(v) -> float:
     return v if math.isfinite(v) else 0.0
 
 
-def _walk(bundle: OscBundle):
-    for x in bundle:
-        if isinstance(x, OscBundle):
-            yield from _walk(x)
-        else:
-            yield x
+#: the OSC type tags python-osc parses (others are refused before it sees them)
+_KNOWN_TAGS = set("ifdsbhtTFNrm")
+
+
+def _osc_string(data: bytes, at: int) -> tuple[str, int] | None:
+    """The NUL-terminated, 4-byte padded ASCII string at ``at`` and the offset after it."""
+    end = data.find(b"\x00", at)
+    if end < 0:
+        return None
+    try:
+        text = data[at:end].decode("ascii")
+    except UnicodeDecodeError:
+        return None
+    return text, (end + 4) & ~3
+
+
+def _elements(data: bytes, depth: int = 0) -> list[tuple[str, str | None, bytes]] | None:
+    """``[(address, type tags, message bytes)]`` of a datagram (a message or a bundle of
+    them, nested up to 4 deep), split by hand so that nothing malformed reaches python-osc
+    (whose parser logs a warning per unknown type tag); ``None`` if it is not OSC."""
+    if data.startswith(b"#bundle\x00"):
+        if depth > 4 or len(data) < 16:
+            return None
+        out, i = [], 16
+        while i < len(data):
+            if i + 4 > len(data):
+                return None
+            n = int.from_bytes(data[i:i + 4], "big")
+            if n <= 0 or n % 4 or i + 4 + n > len(data):
+                return None
+            sub = _elements(data[i + 4:i + 4 + n], depth + 1)
+            if sub is None:
+                return None
+            out += sub
+            i += 4 + n
+        return out
+    if not data.startswith(b"/") or len(data) % 4:
+        return None
+    a = _osc_string(data, 0)
+    if a is None:
+        return None
+    addr, j = a
+    if j >= len(data):
+        return [(addr, "", data)]  # no type tag string: no arguments
+    t = _osc_string(data, j)
+    if t is None or not t[0].startswith(","):
+        return [(addr, None, data)]
+    return [(addr, t[0][1:], data)]
 
 
 
