@@ -10,7 +10,10 @@ single frame, measured in the same run — and the fraction of one core the stag
 pose at a time (what a live source does: :func:`~livedance.frames.fast_fk`), OSC packing
 (template) and packing + UDP send to 127.0.0.1, the same bundle built with python-osc's
 builders (what the template replaces; same quaternion code), VMC packing and sending, BVH
-recording to a temp file.
+recording to a temp file; and the show's sinks: OSC with time-tagged beat bundles
+(``--osc-ahead``), Resolume, the MIDI clock (its per-frame re-plan and its ticking thread),
+Ableton Link (a session object never enabled, so no multicast leaves the benchmark) and the
+event log.
 """
 
 from __future__ import annotations
@@ -83,6 +86,62 @@ def python_osc_bundle(prefix: str, names, f) -> bytes:
     return b.build().dgram
 
 
+def show_rows(frames, n: int, repeat: int) -> list[tuple[str, float]]:
+    """The show's sinks (issue 13): OSC with time-tagged beats, Resolume, MIDI clock, Link
+    (a session not enabled: no network traffic), the event log, the control's status."""
+    import dataclasses
+
+    import link
+
+    from livedance.sinks.eventlog import EventLog
+    from livedance.sinks.link import LinkSink
+    from livedance.sinks.midiclock import MidiClockSink
+    from livedance.sinks.osc import OscSink
+    from livedance.sinks.resolume import ResolumeSink
+
+    w0 = time.time()
+    frames = [dataclasses.replace(f, wall_time=w0 + i / 60.0) for i, f in enumerate(frames)]
+    port = 9
+    rows = []
+    osc = OscSink("127.0.0.1", port, ahead=0.1)  # the canonical skeleton, as the frames
+    rows.append(("OSC pack + send, --osc-ahead 100", per_frame(lambda i: osc.send(frames[i]),
+                                                              n, repeat)))
+    res = ResolumeSink("127.0.0.1", port)
+    rows.append(("Resolume (tempo, resync)", per_frame(lambda i: res.send(frames[i]), n,
+                                                       repeat)))
+
+    class Null:
+        def send(self, msg):
+            pass
+
+    midi = MidiClockSink(port=Null())
+    rows.append(("MIDI clock: per frame (re-plan)", per_frame(lambda i: midi.send(frames[i]), n,
+                                                             repeat)))
+    midi.open()  # its thread ticking on the frames' plan for 2 s: CPU per frame-time
+    midi.send(dataclasses.replace(frames[0], wall_time=time.time()))
+    c0, t0 = time.process_time(), time.perf_counter()
+    while time.perf_counter() - t0 < 2.0:
+        time.sleep(0.01)
+    cpu = time.process_time() - c0
+    midi.close()
+    rows.append((f"MIDI clock: its thread ({midi.ticks / 2:.0f} clocks/s)", cpu / 120.0))
+    ls = LinkSink(session=link.Link(120.0))  # never enabled: no multicast from a benchmark
+    rows.append(("Link (capture, tempo, phase, commit)", per_frame(lambda i: ls.send(frames[i]),
+                                                                   n, repeat)))
+    with tempfile.TemporaryDirectory() as d:
+        k = iter(range(10 ** 6))
+
+        def ev(i, state={}):  # noqa: B006 - one log per repeat
+            if i == 0:
+                if "log" in state:
+                    state["log"].close()
+                state["log"] = EventLog(Path(d) / f"e{next(k)}.jsonl").open()
+            state["log"].send(frames[i])
+
+        rows.append(("event log (a flushed line per beat)", per_frame(ev, n, repeat)))
+    return rows
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--frames", type=int, default=1200)
@@ -137,6 +196,7 @@ def main() -> None:
             state["rec"].send(frames[i])
 
         rows.append(("BVH record (append a row)", per_frame(bvh, n, args.repeat)))
+    rows += show_rows(frames, n, args.repeat)
     print(f"{n} frames, canonical skeleton ({sk.n_joints} joints, {sk.n_dof} channels); "
           f"OSC bundle {len(osc.pack(frames[1]))} B, VMC bundle {len(vmc.pack(frames[1]))} B")
     print(f"baseline: Skeleton.fk of one frame = {base * 1e6:.1f} µs")

@@ -334,6 +334,9 @@ def test_a_flood_of_10000_messages_a_second_leaves_frame_rate_and_beat_timing_un
     flood = _play_live(model, y, 10.0, flood_rate=10000)
     st0, rec0, late0, beat0, _, _, _ = base
     st1, rec1, late1, beat1, counts, n_sent, inbox = flood
+    if st0.dropped > 0.1 * (st0.sent + st0.dropped):
+        pytest.skip(f"the machine is too busy for a timing comparison: without the flood the "
+                    f"player already dropped {st0.dropped} of {st0.sent + st0.dropped} frames")
     # the flood reached the server: ~100,000 datagrams sent, each read (or dropped by the
     # kernel when the socket's buffer was full) and none of them changed anything
     assert n_sent > 90000
