@@ -117,7 +117,8 @@ def show_rows(frames, n: int, repeat: int) -> list[tuple[str, float]]:
     midi = MidiClockSink(port=Null())
     rows.append(("MIDI clock: per frame (re-plan)", per_frame(lambda i: midi.send(frames[i]), n,
                                                              repeat)))
-    midi.open()  # its thread ticking on the frames' plan for 2 s: CPU per frame-time
+    midi = MidiClockSink(port=Null())  # its thread ticking for 2 s: CPU per frame-time
+    midi.open()
     midi.send(dataclasses.replace(frames[0], wall_time=time.time()))
     c0, t0 = time.process_time(), time.perf_counter()
     while time.perf_counter() - t0 < 2.0:
