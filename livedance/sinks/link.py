@@ -11,10 +11,11 @@ time could not be placed exactly.
 
 * :class:`LinkSink` (``--link``) leads: every frame sets the session tempo to the tracked
   tempo at the frame's due time and pulls the session's bar phase onto the dance clock's
-  (``frame.bar_phase``).  The pull is eased: it never moves the timeline by more than the dance
-  clock's own correction at that frame (how far the clock moved past its own prediction, which
-  is eased onto the tracked beats) — so the session moves exactly as the dancer does, and a
-  second peer sees no jump the dancer does not make.  The first frame of a run of beats (after
+  (``frame.bar_phase``).  The pull is eased: it never moves the timeline by more than the
+  dancer's own correction at that frame (how far its place in the bar moved past its own
+  prediction: the dance clock's easing onto the tracked beats, or whole beats when the tracker
+  moves its bar line) — so the session moves exactly as the dancer does, and a second peer
+  sees no jump the dancer does not make.  The first frame of a run of beats (after
   a pause) places the timeline at once.  With start/stop sync the session plays while beats
   are followed.
 * :class:`LinkFollow` (``--link-follow``, ``livedance live``) follows: the session's beats
@@ -119,14 +120,18 @@ class LinkSink(Sink):
         self.session.enabled = True
         return self
 
-    def own_correction(self, frame: Frame) -> float:
-        """How far the dance clock moved past its own prediction since the last frame
-        (beats): the largest pull the timeline may take now."""
+    def own_correction(self, frame: Frame, q: float) -> float:
+        """How far the dancer's place in the bar moved past its own prediction since the last
+        frame (beats): the largest pull the timeline may take now.  That is the dance clock's
+        easing onto the tracked beats, and a whole number of beats when the tracker moves its
+        bar line (before a dance starts its bar positions can still change)."""
         p = self._prev
         if p is None or not p.has_beat:
             return math.inf
         dt = frame.time_s - p.time_s
-        return abs(frame.beat - (p.beat + p.bpm / 60.0 * dt))
+        now = frame.bar_phase * frame.meter
+        then = p.bar_phase * p.meter + p.bpm / 60.0 * dt
+        return abs(wrap(now - then, q))
 
     def send(self, frame: Frame) -> None:
         s = self.session
@@ -152,7 +157,7 @@ class LinkSink(Sink):
                 st.setIsPlaying(True, at)
             self._locked = True
         else:
-            lim = max(self.own_correction(frame), self.min_step)
+            lim = max(self.own_correction(frame, q), self.min_step)
             c = min(max(err, -lim), lim)
         if abs(c) > 1e-9:
             st.forceBeatAtTime(lb + c, at, q)
