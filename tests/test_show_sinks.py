@@ -389,3 +389,37 @@ def test_events_summary_command_prints_what_a_play_run_did(tmp_path, capsys):
     assert main(["events", "summary", str(log)]) == 0
     out = capsys.readouterr().out
     assert out.startswith(f"{log}: ") and "beats: 6" in out and "decided before playing" in out
+
+
+@pytest.mark.parametrize("args, needle", [
+    (["--osc", "127.0.0.1:9000", "--osc-ahead", "5000"], "--osc-ahead 5000"),
+    (["--osc-ahead", "50"], "--osc-ahead needs --osc"),
+    (["--resolume", "127.0.0.1:0"], "1..65535"),
+    (["--events", "/nonexistent/dir/e.jsonl"], "does not exist"),
+])
+def test_bad_show_options_are_one_line_errors(tmp_path, capsys, args, needle):
+    from livedance.audio.io import write_audio
+    from livedance.learn.modelfile import default_model_path
+
+    if not default_model_path().exists():
+        pytest.skip("no shipped model")
+    write_audio(tmp_path / "t.wav", np.zeros(22050, np.float32), 22050)
+    rc = main(["play", str(tmp_path / "t.wav"), "--no-audio", *args])
+    err = capsys.readouterr().err
+    assert rc == 2 and needle in err and err.count("\n") == 1, err
+
+
+@pytest.mark.parametrize("args, needle", [
+    (["--control", "abc"], "--control 'abc'"),
+    (["--link", "--link-follow"], "choose one"),
+])
+def test_bad_live_show_options_are_one_line_errors(tmp_path, capsys, args, needle):
+    from livedance.audio.io import write_audio
+    from livedance.learn.modelfile import default_model_path
+
+    if not default_model_path().exists():
+        pytest.skip("no shipped model")
+    write_audio(tmp_path / "t.wav", np.zeros(22050, np.float32), 22050)
+    rc = main(["live", str(tmp_path / "t.wav"), "--no-audio", *args])
+    err = capsys.readouterr().err
+    assert rc == 2 and needle in err and err.count("\n") == 1, err
