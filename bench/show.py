@@ -293,11 +293,13 @@ def bench_link(song: Path, seconds: float) -> None:
     jit = (clocks - due)[np.isfinite(due)] * 1000
     floor = np.array(a["floor"]) * 1000
     print(f"  MIDI: {a['ticks']} clocks ({a['late']} more than 2 ms late)")
-    print(f"  {'':44s} {'median |Δ| ms':>16s} {'p99 ms':>8s} {'std ms':>7s}")
+    print(f"  {'':44s} {'median |Δ| ms':>16s} {'p99 ms':>8s} {'> 10 ms':>8s}")
     for name, e in (("timer thread at 48 Hz (baseline floor)", floor),
                     ("MIDI clock against its due time", jit)):
         print(f"  {name:44s} {np.median(np.abs(e)):16.2f} {pct(np.abs(e), 99):8.2f} "
-              f"{np.std(e):7.2f}")
+              f"{int(np.sum(np.abs(e) > 10)):8d}")
+    print("  (a clock's due time is where the dance clock finally put its position; a clock sent "
+          "while the clock later held back is early by the hold)")
     kk = np.round(tb * 0 + np.interp(tb, t, np.where(ok, clock, np.nan)))
     n = (24 * kk - k0).astype(int)
     okn = good & (n >= 0) & (n < len(clocks))

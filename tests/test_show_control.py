@@ -337,11 +337,12 @@ def test_a_flood_of_10000_messages_a_second_leaves_frame_rate_and_beat_timing_un
     if st0.dropped > 0.1 * (st0.sent + st0.dropped):
         pytest.skip(f"the machine is too busy for a timing comparison: without the flood the "
                     f"player already dropped {st0.dropped} of {st0.sent + st0.dropped} frames")
-    # the flood reached the server: ~100,000 datagrams sent, each read (or dropped by the
-    # kernel when the socket's buffer was full) and none of them changed anything
+    # the flood reached the server: ~100,000 datagrams sent; at most 1000/s were parsed, the
+    # rest dropped (by the server, or unread by the kernel), and none changed anything
     assert n_sent > 90000
-    assert counts.received > 0.5 * n_sent
-    assert counts.accepted <= counts.received // 5 + 10  # the idempotent variation and ping
+    parsed = counts.received - counts.flood
+    assert 1000 < parsed <= 1000 * 11 + 250 and counts.flood > 0
+    assert counts.accepted <= parsed // 5 + 10  # the idempotent variation and ping
     assert counts.pings > 0 and inbox.overflow == 0
     # frame rate: as many frames sent, no more dropped
     assert st1.sent >= st0.sent - 6 and st1.dropped <= st0.dropped + 6, (st0, st1)

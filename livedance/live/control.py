@@ -26,8 +26,9 @@ commands go into a bounded :class:`ControlInbox` (a ``collections.deque``: appen
 are atomic, no lock is shared with the audio path), which the engine empties at its next
 block boundary (:meth:`livedance.live.engine.LiveEngine.apply_control`).  The inbox keeps the
 newest ``capacity`` commands.  Parsing is rate-limited (``max_rate`` messages per second, a
-token bucket): past it, datagrams are read and dropped unparsed (counted in ``flood``), so a
-flood costs the process little more than the reads.
+token bucket): past it, a datagram is dropped unparsed (counted in ``flood``) and the server
+stops reading for 5 ms, so the kernel drops the rest of a flood unread (the socket's buffer
+is full) and a flood costs the process almost nothing.
 """
 
 from __future__ import annotations
@@ -179,7 +180,8 @@ class ControlServer:
     log : callable, optional
         Where the one line per bad address goes (default: stderr).
     max_rate : float
-        Messages parsed per second at most (token bucket, bursts of ``max_rate / 4``).
+        Messages parsed per second at most (token bucket, bursts of ``max_rate / 4``); past
+        it the server pauses reading for 5 ms per datagram it drops.
 
     ``counts`` has ``received``, ``accepted``, ``bad``, ``unknown``, ``malformed`` (not OSC),
     ``flood`` (dropped unparsed over the rate), ``pings``, and ``by_address``:
@@ -187,7 +189,7 @@ class ControlServer:
     """
 
     def __init__(self, host: str, port: int, inbox: ControlInbox, styles=(), state=None,
-                 log=None, max_rate: float = 2000.0):
+                 log=None, max_rate: float = 1000.0):
         self.inbox, self.styles = inbox, {str(s) for s in styles}
         self.state = state
         self.log = log if log is not None else (lambda line: print(line, file=sys.stderr,
@@ -265,8 +267,9 @@ class ControlServer:
             c.received += 1
             tokens = min(burst, tokens + (now - last) * self.max_rate)
             last = now
-            if tokens < 1.0:
-                c.flood += 1
+            if tokens < 1.0:  # a flood: drop this one and stop reading for a while, so the
+                c.flood += 1  # kernel drops the rest unread and the flood costs us nothing
+                self._stop.wait(0.005)
                 continue
             tokens -= 1.0
             try:
