@@ -23,7 +23,8 @@
 * **control** — ``/livedance/variation`` every 50 ms to the control server of an engine
   playing in real time (512-sample blocks, no read-ahead): arrival → applied at the engine's
   block boundary, send → arrival, ping → pong round trip, against a plain UDP echo round trip
-  on loopback; then the same with 10,000 junk messages a second (frame lateness too).
+  on loopback; then with 10,000 junk messages a second aimed at a socket nobody reads (what
+  flooding costs the machine) and at the control port (frame lateness and drops too).
 
 Numbers from one run on a shared 2-core machine: they move with its load.
 """
@@ -355,12 +356,13 @@ def bench_control(seconds: float) -> None:
     print(f"  {'':44s} {'median ms':>10s} {'p95 ms':>8s} {'p99 ms':>8s}")
     print(f"  {'plain UDP echo round trip (baseline)':44s} {np.median(rtt) * 1e3:10.2f} "
           f"{pct(rtt, 95) * 1e3:8.2f} {pct(rtt, 99) * 1e3:8.2f}")
-    for flood in (0, 10000):
-        st, lat, pg, lf, counts, n_flood = _control_run(model, y, seconds, flood)
-        tag = "with a flood of 10,000/s" if flood else "quiet"
+    for flood, at_us in ((0, True), (10000, False), (10000, True)):
+        st, lat, pg, lf, counts, n_flood = _control_run(model, y, seconds, flood, at_us)
+        tag = ("a flood of 10,000/s at the control port" if at_us else
+               "the same flood at a socket nobody reads") if flood else "no flood"
         print(f"  [{tag}] frames sent {st.sent}, dropped {st.dropped}"
               + (f"; flood: {n_flood} sent, {counts.received} read, "
-                 f"{counts.flood} over the rate limit" if flood else ""))
+                 f"{counts.flood} over the rate limit" if flood and at_us else ""))
         for name, e in (("arrival → applied at a block boundary", lat),
                         ("ping → pong round trip", pg), ("frame lateness", lf)):
             print(f"  {name:44s} {np.median(e) * 1e3:10.2f} {pct(e, 95) * 1e3:8.2f} "
@@ -412,7 +414,7 @@ def _client(addr, stop, pongs):
         time.sleep(0.05)
 
 
-def _control_run(model, y, seconds, flood):
+def _control_run(model, y, seconds, flood, at_us=True):
     from test_show_control import FLOOD
 
     from livedance.live.control import ControlInbox, ControlServer, ShowStatus
@@ -434,8 +436,11 @@ def _control_run(model, y, seconds, flood):
     th = threading.Thread(target=_client, args=(srv.address, stop, pongs), daemon=True)
     th.start()
     proc = None
+    aside = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    aside.bind(("127.0.0.1", 0))
     if flood:
-        proc = subprocess.Popen([sys.executable, "-c", FLOOD, str(srv.address[1]), str(flood),
+        port = srv.address[1] if at_us else aside.getsockname()[1]
+        proc = subprocess.Popen([sys.executable, "-c", FLOOD, str(port), str(flood),
                                  str(seconds)], stdout=subprocess.PIPE, text=True, cwd=ROOT)
     st = Player(src, [status, late], WallClock(0.0)).run(max_frames=int(seconds * 60))
     stop.set()
@@ -443,6 +448,7 @@ def _control_run(model, y, seconds, flood):
     n_flood = int(proc.communicate(30)[0].split()[0]) if proc else 0
     srv.stop()
     eng.close()
+    aside.close()
     return (st, np.array(eng.show.latency), np.array(pongs), np.array(late.late), srv.counts,
             n_flood)
 
