@@ -305,7 +305,8 @@ def _play_live(model, y, seconds, flood_rate=0, at_us=True):
                         state=status.snapshot, log=lambda line: None)
     eng.attach_control(inbox)
     blocks = (y[i:i + 512] for i in range(0, len(y), 512))
-    rec = Record()
+    rec, every = Record(), Record()
+    every.every_frame = True  # a recorder: every frame, also those the player skipped
     src = EngineSource(eng, blocks)
     src.frame(0)
     proc = None
@@ -317,7 +318,8 @@ def _play_live(model, y, seconds, flood_rate=0, at_us=True):
             port = srv.address[1] if at_us else elsewhere.getsockname()[1]
             proc = subprocess.Popen([sys.executable, "-c", FLOOD, str(port), str(flood_rate),
                                      str(seconds)], stdout=subprocess.PIPE, text=True)
-        st = Player(src, [status, rec], WallClock(0.0)).run(max_frames=int(seconds * 60))
+        st = Player(src, [status, rec, every], WallClock(0.0)).run(
+            max_frames=int(seconds * 60))
     finally:
         sent = proc.communicate(30)[0].split() if proc is not None else ["0", "0"]
         srv.stop()
@@ -325,6 +327,7 @@ def _play_live(model, y, seconds, flood_rate=0, at_us=True):
         elsewhere.close()
     late = np.array([w - f.wall_time for f, w in rec.got])
     beat_late = np.array([w - f.wall_time for f, w in rec.got if f.beat_start is not None])
+    rec.every = every.got
     return st, rec, late, beat_late, srv.counts, int(sent[0]), inbox
 
 
@@ -359,10 +362,10 @@ def test_a_flood_of_10000_messages_a_second_leaves_frame_rate_and_beat_timing_un
     assert counts.accepted <= parsed // 5 + 10  # the idempotent variation and ping
     assert counts.pings > 0 and inbox.overflow == 0
     # the dance itself is the same: the same frames, the same beats
-    a = {f.index: f for f, _ in base[1].got}
+    a = {f.index: f for f, _ in base[1].every}
     same = [np.array_equal(f.angles, a[f.index].angles) and f.beat == a[f.index].beat
-            for f, _ in rec1.got if f.index in a]
-    assert len(same) > 20 and all(same)
+            for f, _ in rec1.every if f.index in a]
+    assert len(same) > 500 and all(same)
     # timing: only where the player keeps up without the flood and with the same flood aimed
     # at a socket nobody reads (the flooding process and the kernel cost the machine as much)
     busy = [(name, r[0]) for name, r in (("no flood", base), ("the flood aimed elsewhere", aside))

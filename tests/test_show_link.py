@@ -81,7 +81,9 @@ DRIVER = textwrap.dedent("""
     rec, ls = Record(), LinkSink()
     Player(src, [ls, rec], WallClock(0.0)).run()
     rows = [[f.wall_time, f.beat, f.bar_phase, f.bpm, f.meter] for f, _ in rec.got if f.has_beat]
-    json.dump({"frames": rows, "peers": ls.peers, "corr": ls.corrections}, open(sys.argv[1], "w"))
+    json.dump({"frames": rows, "peers": ls.peers, "corr": ls.corrections,
+               "lim": [x if x < 1e9 else None for x in ls.limits], "relocks": ls.relocks},
+              open(sys.argv[1], "w"))
 """)
 
 
@@ -111,10 +113,15 @@ def test_a_second_link_peer_sees_livedance_tempo_and_bar_phase(tmp_path):
         np.percentile(np.abs(err_ms), [50, 95, 100])
     assert np.percentile(np.abs(tempo - want_bpm), 95) < 0.5
     assert tempo.min() < 121 and tempo.max() > 131  # it followed the speed-up
-    # the pull on the timeline never exceeded the dance clock's own correction + 0.001 beat
+    # the pull on the timeline never exceeded the dance clock's own correction + 0.001 beat,
+    # but where it was placed at once: the first frame, and when the peers met (the
+    # session's timeline, older, replaced livedance's)
     corr = np.abs(np.array(a["corr"][1:]))
+    lim = np.array([np.inf if x is None else x for x in a["lim"][1:]])
     own = np.abs(np.diff(beat) - bpm[:-1] / 60.0 * (1 / 60.0))
-    assert np.all(corr <= np.maximum(own[: len(corr)], 1e-3) + 1e-9)
+    held = np.isfinite(lim)
+    assert a["relocks"] <= 2 and np.sum(~held) == a["relocks"]
+    assert np.all(corr[held] <= np.maximum(own[: len(corr)][held], 1e-3) + 1e-9)
 
 
 def test_link_follow_dances_on_the_session_leaders_tempo_and_beats(tmp_path):

@@ -16,7 +16,9 @@ time could not be placed exactly.
   prediction: the dance clock's easing onto the tracked beats, or whole beats when the tracker
   moves its bar line) — so the session moves exactly as the dancer does, and a second peer
   sees no jump the dancer does not make.  The first frame of a run of beats (after
-  a pause) places the timeline at once.  With start/stop sync the session plays while beats
+  a pause) places the timeline at once, and so does the first frame after the session moved
+  under livedance (a peer joined and the session's timeline won, or a peer forced the beat):
+  ``relocks`` counts those.  With start/stop sync the session plays while beats
   are followed.
 * :class:`LinkFollow` (``--link-follow``, ``livedance live``) follows: the session's beats
   replace the tracker's in the engine (:meth:`LinkFollow.beats`, called at every block), so the
@@ -95,8 +97,9 @@ class LinkSink(Sink):
     session : link.Link, optional
         An existing session object (enabled on :meth:`open`).
 
-    Records ``corrections`` (the pull applied per frame, beats) and ``peers`` (the last peer
-    count seen).
+    Records ``corrections`` (the pull applied per frame, beats), ``limits`` (the largest pull
+    allowed then: ``inf`` where the timeline was placed at once), ``relocks`` and ``peers``
+    (the last peer count seen).
     """
 
     name = "link"
@@ -108,9 +111,12 @@ class LinkSink(Sink):
         self.session = session if session is not None else link.Link(120.0)
         self.clock = LinkClock(self.session)
         self.corrections: list[float] = []
+        self.limits: list[float] = []  # the largest pull allowed at each (inf: placed at once)
         self.peers = 0
         self._prev: Frame | None = None
         self._locked = False
+        self._expect: tuple[int, float, float] | None = None  # (at µs, beat, bpm) committed
+        self.relocks = 0
 
     def describe(self) -> str:
         return "Ableton Link (leading)"
@@ -142,15 +148,22 @@ class LinkSink(Sink):
                 st = s.captureAppSessionState()
                 st.setIsPlaying(False, at)
                 s.commitAppSessionState(st)
-            self._locked, self._prev = False, None
+            self._locked, self._prev, self._expect = False, None, None
             return
         q = self.quantum or float(max(1, frame.meter))
         target = (frame.bar_phase * frame.meter) % q  # the dance clock's place in the quantum
         st = s.captureAppSessionState()
+        if self._locked and self._expect is not None:
+            at0, b0, bpm0 = self._expect
+            moved = st.beatAtTime(at, q) - (b0 + bpm0 / 60.0 * (at - at0) / 1e6)
+            if abs(moved) > 0.02:  # the session moved under us (a peer joined, or forced it)
+                self._locked = False
+                self.relocks += 1
         if abs(st.tempo() - frame.bpm) > 1e-6:
             st.setTempo(float(frame.bpm), at)  # keeps the beat at `at`
         lb = st.beatAtTime(at, q)
         err = wrap(target - lb % q, q)
+        lim = math.inf
         if not self._locked:
             c = err
             if self.start_stop:
@@ -162,7 +175,9 @@ class LinkSink(Sink):
         if abs(c) > 1e-9:
             st.forceBeatAtTime(lb + c, at, q)
         s.commitAppSessionState(st)
+        self._expect = (at, lb + c, float(frame.bpm))
         self.corrections.append(c)
+        self.limits.append(lim)
         self.peers = s.numPeers()
         self._prev = frame
 
