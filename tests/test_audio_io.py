@@ -97,9 +97,6 @@ def test_bad_inputs(tmp_path):
     cases["missing"] = tmp_path / "nope.mp3"
     (tmp_path / "text.mp3").write_text("this is not audio\n" * 20)
     cases["text"] = tmp_path / "text.mp3"
-    _, good = _mp3_bytes(tmp_path)
-    (tmp_path / "trunc.mp3").write_bytes(good[: len(good) // 2 + 7])
-    cases["truncated"] = tmp_path / "trunc.mp3"
     sf.write(tmp_path / "zero.wav", np.zeros(0, dtype=np.float32), SR)
     cases["zero"] = tmp_path / "zero.wav"
     (tmp_path / "x.xyz").write_bytes(b"\0" * 100)
@@ -107,8 +104,7 @@ def test_bad_inputs(tmp_path):
     (tmp_path / "empty.flac").write_bytes(b"")
     cases["empty"] = tmp_path / "empty.flac"
     cases["dir"] = tmp_path
-    expect = {"missing": "no such file", "text": "not a readable mp3", "truncated": "truncated",
-              "zero": "no audio", "unsupported": "unsupported audio format", "empty": "empty",
+    expect = {"missing": "no such file", "text": "not a readable mp3", "zero": "no audio", "unsupported": "unsupported audio format", "empty": "empty",
               "dir": "directory"}
     for name, path in cases.items():
         with pytest.raises(LivedanceError) as ei:
@@ -126,22 +122,26 @@ def test_truncated_mp3_allowed_with_warning(tmp_path):
     p.write_bytes(good[: len(good) // 2 + 7])
     assert mp3_is_truncated(p)
     assert not mp3_is_truncated(tmp_path / "ok.mp3")
-    with pytest.warns(UserWarning, match="truncated"):
+    with pytest.warns(UserWarning, match="cut short"):
         y, sr = load_audio(p, allow_truncated=True)
     assert 1.0 < len(y) / sr < 2.0
+    with pytest.raises(LivedanceError, match="cut short"):
+        load_audio(p, allow_truncated=False)
 
 
 def test_corpus_features_accept_truncated_mp3(tmp_path, monkeypatch):
-    """Training features of a corpus piece whose mp3 is cut short (ChoreoNet's T/7) decode up
-    to the cut; a song given by a user is still refused."""
+    """Features of a song whose mp3 is cut short (ChoreoNet's T/7) decode up to the cut, with
+    a warning; in strict mode it is refused."""
     from livedance.learn.features import many_song_features, song_features
 
     monkeypatch.setenv("LIVEDANCE_CACHE", str(tmp_path / "cache"))
     _, good = _mp3_bytes(tmp_path)
     p = tmp_path / "cut.mp3"
     p.write_bytes(good[: len(good) // 2 + 7])
-    with pytest.raises(LivedanceError, match="truncated"):
+    monkeypatch.setenv("LIVEDANCE_STRICT", "1")
+    with pytest.raises(LivedanceError, match="cut short.*--strict"):
         song_features(p, ("mfcc",))
-    with pytest.warns(UserWarning, match="truncated"):
-        (f,) = many_song_features([p], ("mfcc",), n_jobs=1, allow_truncated=True)
+    monkeypatch.delenv("LIVEDANCE_STRICT")
+    with pytest.warns(UserWarning, match="cut short"):
+        (f,) = many_song_features([p], ("mfcc",), n_jobs=1)
     assert f["mfcc"].shape[1] == 39 and 100 < len(f["mfcc"]) < 200

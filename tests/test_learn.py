@@ -165,7 +165,7 @@ def test_model_file_roundtrip_and_validation(trained, tmp_path):
     with zipfile.ZipFile(path) as z:
         assert all(n.endswith(".npy") for n in z.namelist())
         meta = json.loads(np.load(z.open("__meta__.npy"), allow_pickle=False).tobytes())
-    assert meta["format"] == "livedance-model" and meta["version"] == 1
+    assert meta["format"] == "livedance-model" and meta["version"] == 2
     again = load_model(path)
     p = test[0].perf
     for sc in ("best", "exchangeable"):

@@ -12,11 +12,13 @@ from __future__ import annotations
 import os
 import queue
 import time
+import warnings
 from collections.abc import Iterator
 
 import numpy as np
 
-from livedance.errors import LivedanceError
+from livedance.audio.io import audio_info, load_audio, stream_audio, strict_input
+from livedance.errors import LivedanceError, LivedanceWarning
 
 PORTAUDIO_HINT = (
     "PortAudio is not installed: install it (Debian/Ubuntu: 'sudo apt-get install "
@@ -134,13 +136,14 @@ class ReplayAsLive:
     ``path``: one file, or a list played one after the other with ``pause`` seconds of
     silence between them (a set).  ``realtime=False`` yields as fast as the consumer takes them
     (for tests and offline runs); the blocks are identical either way.  Decoding is streamed
-    (constant memory).
+    (constant memory).  A cut file plays as far as it decodes (``allow_truncated`` as
+    :func:`~livedance.audio.io.load_audio`); in a set, a song that fails part-way is warned
+    about and the next one plays.
     """
 
     def __init__(self, path: str | os.PathLike | list, sr: int = 44100, block_size: int = 512,
-                 realtime: bool = True, allow_truncated: bool = False, pause: float = 0.0):
-        from livedance.audio.io import audio_info
-
+                 realtime: bool = True, allow_truncated: bool | None = None,
+                 pause: float = 0.0):
         self.paths = list(path) if isinstance(path, (list, tuple)) else [path]
         if not self.paths:
             raise LivedanceError("no audio file to play")
@@ -165,14 +168,18 @@ class ReplayAsLive:
         pass
 
     def _all_blocks(self) -> Iterator[np.ndarray]:
-        from livedance.audio.io import stream_audio
-
         gap = int(round(self.pause * self.sr))
         for i, p in enumerate(self.paths):
             if i and gap:
                 for a in range(0, gap, self.block_size):
                     yield np.zeros(min(self.block_size, gap - a), dtype=np.float32)
-            yield from stream_audio(p, self.sr, self.block_size, self.allow_truncated)
+            try:
+                yield from stream_audio(p, self.sr, self.block_size, self.allow_truncated)
+            except LivedanceError as exc:
+                if len(self.paths) == 1 or strict_input():
+                    raise
+                warnings.warn(f"{exc}; the set goes on with the next song", LivedanceWarning,
+                              stacklevel=2)
 
     def blocks(self, duration: float | None = None) -> Iterator[np.ndarray]:
         t0 = time.perf_counter()
@@ -192,8 +199,6 @@ class ReplayAsLive:
               ) -> tuple[np.ndarray, int]:
         """The whole programme as one signal (to play it): the files at ``sr`` (default the
         first file's rate) with the pauses, cut at ``duration`` s."""
-        from livedance.audio.io import load_audio
-
         parts, rate = [], sr
         for i, p in enumerate(self.paths):
             y, rate = load_audio(p, sr=rate, allow_truncated=self.allow_truncated)

@@ -1,8 +1,19 @@
-"""A content-keyed cache of derived arrays (``.npz`` without pickle).
+"""livedance's one on-disk cache: derived arrays as ``.npz`` entries (no pickle).
 
-Entries live in :func:`cache_dir` (``$LIVEDANCE_CACHE``, else ``~/.cache/livedance``) and are
-named by the SHA-1 of the source file's bytes plus a version tag, so an edited file or a new
-solver never reads a stale entry.  A corrupt or unreadable entry is ignored and recomputed.
+The solved captures of a corpus (:mod:`livedance.corpus.solve`) and the audio features of
+training songs (:mod:`livedance.learn.features`) are cached here.  One setting decides where
+(docs/faults.md, "The cache"):
+
+* ``LIVEDANCE_CACHE`` unset or empty: ``$HOME/.cache/livedance``;
+* ``LIVEDANCE_CACHE=DIR``: that directory;
+* ``LIVEDANCE_CACHE=off`` (or ``0``, ``no``, ``none``, ``false``): nothing is cached;
+* no usable home (``HOME`` unset or not a directory, as for a service account): nothing is
+  cached, and a note says so once.
+
+Entries are named by a key of their source (the SHA-1 of a capture's bytes plus a version tag;
+a song's path, size and time stamp) so an edited file or a new solver never reads a stale
+entry.  Each member of an entry carries the zip CRC-32: a truncated, bit-flipped or empty entry
+fails to load, is reported in one warning naming it, removed, and recomputed by the caller.
 """
 
 from __future__ import annotations
@@ -10,18 +21,41 @@ from __future__ import annotations
 import hashlib
 import io
 import os
+import warnings
 from pathlib import Path
 
 import numpy as np
 
-from livedance.errors import atomic_write_bytes
+from livedance.errors import LivedanceError, LivedanceWarning, atomic_write_bytes, display_path
+
+#: Values of ``LIVEDANCE_CACHE`` that turn the cache off.
+OFF = ("off", "0", "no", "none", "false")
+
+_noted: set[str] = set()
 
 
-def cache_dir(path: str | os.PathLike | None = None) -> Path:
-    """The cache directory (created on demand)."""
-    d = Path(path) if path else Path(os.environ.get("LIVEDANCE_CACHE",
-                                                     Path.home() / ".cache" / "livedance"))
-    return d
+def _note_once(text: str) -> None:
+    if text not in _noted:
+        _noted.add(text)
+        warnings.warn(text, LivedanceWarning, stacklevel=3)
+
+
+def cache_root() -> Path | None:
+    """The cache directory the setting names (not created), or ``None`` when caching is off."""
+    env = os.environ.get("LIVEDANCE_CACHE", "").strip()
+    if env:
+        return None if env.lower() in OFF else Path(env).expanduser()
+    home = os.environ.get("HOME", "")
+    if not home or not Path(home).is_dir():
+        _note_once(f"no home directory (HOME={home or 'unset'}): nothing is cached; set "
+                   "LIVEDANCE_CACHE=DIR to cache solved captures and features")
+        return None
+    return Path(home) / ".cache" / "livedance"
+
+
+def cache_dir(path: str | os.PathLike | None = None) -> Path | None:
+    """``path`` if given, else :func:`cache_root` (``None``: no cache)."""
+    return Path(path) if path else cache_root()
 
 
 def file_key(path: str | os.PathLike, tag: str) -> str:
@@ -33,27 +67,54 @@ def file_key(path: str | os.PathLike, tag: str) -> str:
     return h.hexdigest()
 
 
-def load(directory: Path, key: str, kind: str) -> dict[str, np.ndarray] | None:
-    """The arrays of entry ``kind-key.npz``, or ``None`` if absent or unreadable."""
-    p = directory / f"{kind}-{key}.npz"
+def entry_path(directory: Path, key: str, kind: str) -> Path:
+    return Path(directory) / f"{kind}-{key}.npz"
+
+
+def load(directory: Path | None, key: str, kind: str) -> dict[str, np.ndarray] | None:
+    """The arrays of entry ``kind-key.npz``, or ``None`` if there is no cache or no entry.
+
+    A damaged entry (truncated, a flipped bit, zero bytes, not a zip) is removed with one
+    :class:`~livedance.errors.LivedanceWarning` naming it, and ``None`` returned: the caller
+    recomputes it."""
+    if directory is None:
+        return None
+    p = entry_path(directory, key, kind)
     if not p.is_file():
         return None
     try:
         with np.load(p, allow_pickle=False) as z:
             return {k: z[k] for k in z.files}
-    except (OSError, ValueError, EOFError, KeyError):
+    except Exception as exc:  # noqa: BLE001 - BadZipFile, zlib.error, OSError, ValueError...
+        damaged(p, exc)
         return None
 
 
-def save(directory: Path, key: str, kind: str, arrays: dict[str, np.ndarray]) -> Path | None:
-    """Store arrays as ``kind-key.npz`` atomically; returns the path, ``None`` if the cache is
-    not writable (caching is an optimisation, never an error)."""
+def damaged(path: Path, exc: BaseException | str) -> None:
+    """Report a damaged entry once, and remove it so that it is written afresh."""
+    reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+    if isinstance(exc, BaseException) and type(exc).__name__ not in reason:
+        reason = f"{type(exc).__name__}: {reason}"
+    warnings.warn(f"{display_path(path)}: damaged cache entry ({reason}); recomputing it",
+                  LivedanceWarning, stacklevel=3)
+    try:
+        Path(path).unlink()
+    except OSError:
+        pass
+
+
+def save(directory: Path | None, key: str, kind: str, arrays: dict[str, np.ndarray]
+         ) -> Path | None:
+    """Store arrays as ``kind-key.npz`` atomically; returns the path, ``None`` if there is no
+    cache or it is not writable (caching is an optimisation, never an error)."""
+    if directory is None:
+        return None
     try:
         directory.mkdir(parents=True, exist_ok=True)
         buf = io.BytesIO()
         np.savez(buf, **arrays)
-        p = directory / f"{kind}-{key}.npz"
+        p = entry_path(directory, key, kind)
         atomic_write_bytes(p, buf.getvalue())
         return p
-    except OSError:
+    except (OSError, LivedanceError):
         return None

@@ -36,7 +36,8 @@ def solve_capture(path: str | os.PathLike, use_cache: bool = True,
     (``targets`` is ``None`` when it came from the cache).  Repairs are warned about either way.
     """
     p = Path(path)
-    d = cache.cache_dir(cache_path)
+    d = cache.cache_dir(cache_path) if use_cache else None
+    use_cache = d is not None  # LIVEDANCE_CACHE=off, or no home: nothing is cached
     key = cache.file_key(p, solver_tag()) if use_cache else ""
     if use_cache:
         z = cache.load(d, key, "solved")

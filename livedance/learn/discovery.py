@@ -946,7 +946,7 @@ def corpus_pieces(corpus, styles=None, fps: float = 25.0, progress=None
     for p in corpus.performances:
         if p.audio is None or not p.figures or (styles and p.style not in styles):
             continue
-        mf = song_features(p.audio, ("mfcc",), SR, allow_truncated=True)["mfcc"]
+        mf = song_features(p.audio, ("mfcc",), SR)["mfcc"]
         ps = piece_streams(corpus, p, mf, mfcc_fps, fps, cache)
         if ps is not None:
             out.setdefault(p.style, []).append(ps)

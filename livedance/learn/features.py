@@ -1,36 +1,34 @@
 """Song-level feature extraction for the learning code, with an on-disk cache.
 
 Decoding an mp3 and computing its CSCC/MFCC frames costs about 1.5 s per 3-minute song; training
-and cross-validation reuse the same songs many times, so the frames are cached as ``.npy`` files
-(no pickle) under ``$LIVEDANCE_CACHE/features`` (default ``~/.cache/livedance/features``),
-keyed by the file's absolute path, size, modification time and the extraction parameters.
+and cross-validation reuse the same songs many times, so the frames are cached in livedance's
+cache (:mod:`livedance.corpus.cache`: ``$LIVEDANCE_CACHE``, default ``~/.cache/livedance``;
+``off`` disables it) under ``features/``, one ``.npz`` entry per song and kind, keyed by the
+file's absolute path, size, modification time and the extraction parameters.  A damaged entry
+is recomputed with one warning naming it.
 """
 
 from __future__ import annotations
 
 import hashlib
 import os
-from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import numpy as np
 
+from livedance.corpus import cache
+from livedance.pool import imap as pool_imap
+
 #: Analysis sample rate of every learned model (Hz).
 SR = 22050
-_VERSION = 1
+_VERSION = 2  # 2: .npz entries of the shared cache (were bare .npy files)
 
 
 def cache_dir() -> Path | None:
-    """The feature cache directory, or ``None`` when ``LIVEDANCE_CACHE=off``."""
-    env = os.environ.get("LIVEDANCE_CACHE")
-    if env and env.lower() in ("off", "0", "none"):
-        return None
-    d = (Path(env) if env else Path.home() / ".cache" / "livedance") / "features"
-    try:
-        d.mkdir(parents=True, exist_ok=True)
-    except OSError:
-        return None
-    return d if os.access(d, os.W_OK) else None
+    """The feature cache directory (``features/`` of :func:`livedance.corpus.cache.cache_root`),
+    or ``None`` when there is no cache (``LIVEDANCE_CACHE=off``, no home directory)."""
+    root = cache.cache_root()
+    return None if root is None else root / "features"
 
 
 def _key(path: Path, kind: str, sr: int) -> str:
@@ -53,12 +51,13 @@ def compute_features(y: np.ndarray, sr: int, kinds: tuple[str, ...] = ("cscc", "
 
 def song_features(path: str | os.PathLike, kinds: tuple[str, ...] = ("cscc", "mfcc"),
                   sr: int = SR, y: np.ndarray | None = None,
-                  allow_truncated: bool = False) -> dict[str, np.ndarray]:
+                  allow_truncated: bool | None = None) -> dict[str, np.ndarray]:
     """Frames of an audio file per kind (``"cscc"``, ``"mfcc"``), from the cache when present.
 
     ``y``: the file already decoded at ``sr`` (mono), so a cache miss does not decode it again.
-    ``allow_truncated``: decode a cut-short mp3 up to its last whole frame (with a warning)
-    instead of refusing it (corpus audio, whose reader already checked the piece).
+    ``allow_truncated``: a cut file is decoded as far as it goes with a warning (``None``, the
+    default, unless strict mode; ``True``) or refused (``False``), as
+    :func:`~livedance.audio.io.load_audio`.
     """
     from livedance.audio.io import load_audio
     from livedance.errors import check_readable_file
@@ -68,13 +67,13 @@ def song_features(path: str | os.PathLike, kinds: tuple[str, ...] = ("cscc", "mf
     out: dict[str, np.ndarray] = {}
     missing = []
     for k in kinds:
-        f = cdir / f"{_key(p, k, sr)}.{k}.npy" if cdir else None
-        if f is not None and f.exists():
-            try:
-                out[k] = np.load(f, allow_pickle=False)
+        z = cache.load(cdir, _key(p, k, sr), k) if cdir is not None else None
+        if z is not None:
+            X = z.get("frames")
+            if X is not None and X.ndim == 2 and X.dtype == np.float32:
+                out[k] = X
                 continue
-            except (OSError, ValueError):
-                pass  # a damaged cache entry is simply recomputed
+            cache.damaged(cache.entry_path(cdir, _key(p, k, sr), k), "unexpected contents")
         missing.append(k)
     if missing:
         if y is None:
@@ -83,14 +82,7 @@ def song_features(path: str | os.PathLike, kinds: tuple[str, ...] = ("cscc", "mf
         for k, X in new.items():
             out[k] = X
             if cdir is not None:
-                f = cdir / f"{_key(p, k, sr)}.{k}.npy"
-                tmp = f.with_name(f".{f.name}.{os.getpid()}.tmp")
-                try:
-                    with open(tmp, "wb") as fh:
-                        np.save(fh, X)
-                    os.replace(tmp, f)
-                except OSError:
-                    tmp.unlink(missing_ok=True)
+                cache.save(cdir, _key(p, k, sr), k, {"frames": X})
     return out
 
 
@@ -101,23 +93,17 @@ def _worker(args):
 
 def many_song_features(paths: list[Path], kinds: tuple[str, ...] = ("cscc", "mfcc"),
                        sr: int = SR, n_jobs: int = 2, progress=None,
-                       allow_truncated: bool = False) -> list[dict[str, np.ndarray]]:
+                       allow_truncated: bool | None = None) -> list[dict[str, np.ndarray]]:
     """:func:`song_features` of many files, ``n_jobs`` processes; ``progress(i)`` per file done."""
     jobs = [(str(p), kinds, sr, allow_truncated) for p in paths]
-    if n_jobs <= 1 or len(jobs) <= 1:
-        res = []
-        for j in jobs:
-            res.append(_worker(j))
-            if progress:
-                progress(1)
-        return res
-    with ProcessPoolExecutor(max_workers=n_jobs) as ex:
-        res = []
-        for r in ex.map(_worker, jobs):
-            res.append(r)
-            if progress:
-                progress(1)
-        return res
+    results = map(_worker, jobs) if n_jobs <= 1 or len(jobs) <= 1 else \
+        pool_imap(_worker, jobs, n_jobs)  # Ctrl-C stops the workers quietly
+    res = []
+    for r in results:
+        res.append(r)
+        if progress:
+            progress(1)
+    return res
 
 
 def pool_frames(X: np.ndarray, k: int) -> np.ndarray:

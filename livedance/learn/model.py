@@ -20,6 +20,7 @@ from livedance.learn.exchange import ExchangeableFigures
 from livedance.learn.features import pool_frames, standardise
 from livedance.learn.measure import MeasureModels
 from livedance.learn.style import StyleClassifier
+from livedance.pool import imap as pool_imap
 
 #: Default hyper-parameters (saved in every model file).
 DEFAULT_CONFIG = {
@@ -103,8 +104,7 @@ def prepare_songs(performances: list[Performance], pool: int = DEFAULT_CONFIG["p
     from livedance.learn.features import many_song_features
 
     perfs = [p for p in performances if p.audio is not None]
-    feats = many_song_features([p.audio for p in perfs], n_jobs=n_jobs, progress=progress,
-                               allow_truncated=True)  # the corpus reader checked them
+    feats = many_song_features([p.audio for p in perfs], n_jobs=n_jobs, progress=progress)
     return [SongData(p, song_matrix(f["cscc"], pool), f["mfcc"], 100.0 / pool)
             for p, f in zip(perfs, feats, strict=False)]
 
@@ -316,6 +316,10 @@ def _run_part(name: str):
     return m, round(time.perf_counter() - t, 2)
 
 
+def _run_named_part(name: str):
+    return name, _run_part(name)
+
+
 def train_model(songs: list[SongData], config: dict | None = None, dance_features=None,
                 dance_trajectories=None, progress=None, n_jobs: int = 1) -> DanceModel:
     """Fit the style classifier, H^m, C and X on ``songs`` (and H^d on ``dance_features``,
@@ -324,7 +328,6 @@ def train_model(songs: list[SongData], config: dict | None = None, dance_feature
     ``n_jobs = 2`` fits the parts in two forked processes (results are identical).
     """
     import multiprocessing as mp
-    from concurrent.futures import ProcessPoolExecutor, as_completed
 
     cfg = dict(DEFAULT_CONFIG)
     cfg.update(config or {})
@@ -343,11 +346,10 @@ def train_model(songs: list[SongData], config: dict | None = None, dance_feature
     seconds: dict = {}
     try:
         if n_jobs > 1 and "fork" in mp.get_all_start_methods():
-            with ProcessPoolExecutor(n_jobs, mp_context=mp.get_context("fork")) as ex:
-                futs = {ex.submit(_run_part, name): name for name in parts}
-                for f in as_completed(futs):
-                    fitted[futs[f]], seconds[futs[f]] = f.result()
-                    tick(futs[f])
+            # forked workers that leave Ctrl-C to this process (livedance.pool)
+            for name, (m, secs) in pool_imap(_run_named_part, parts, n_jobs, ordered=False):
+                fitted[name], seconds[name] = m, secs
+                tick(name)
         else:
             for name in parts:
                 fitted[name], seconds[name] = _run_part(name)
