@@ -272,7 +272,7 @@ class LiveEngine(Stage):
         return self._advance(final=True)
 
     # ------------------------------------------------------------------------------------
-    def _events(self, final: bool) -> None:
+    def _decisions(self, final: bool) -> None:
         """Style windows and section ends, in stream-time order, up to the analysed time."""
         T = self.time
         while self._sec < len(self.sections):
@@ -314,7 +314,7 @@ class LiveEngine(Stage):
         self.choreography.catch_up(t, self.time, self._sec, self.sections)
 
     def _advance(self, final: bool) -> list[Frame]:
-        self._events(final)
+        self._decisions(final)
         t_dec = None if final else self.time
         if self._sec < len(self.sections):
             self.choreography.maybe_start(t_dec, self._sec, self.sections[self._sec])
