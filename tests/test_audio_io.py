@@ -104,7 +104,8 @@ def test_bad_inputs(tmp_path):
     (tmp_path / "empty.flac").write_bytes(b"")
     cases["empty"] = tmp_path / "empty.flac"
     cases["dir"] = tmp_path
-    expect = {"missing": "no such file", "text": "not a readable mp3", "zero": "no audio", "unsupported": "unsupported audio format", "empty": "empty",
+    expect = {"missing": "no such file", "text": "not a readable mp3", "zero": "no audio",
+              "unsupported": "unsupported audio format", "empty": "empty",
               "dir": "directory"}
     for name, path in cases.items():
         with pytest.raises(LivedanceError) as ei:

@@ -164,8 +164,8 @@ def test_play_with_the_audio_on_a_real_output_device(tune, model, tmp_path, caps
 
 
 def test_ctrl_c_stops_play_cleanly_and_keeps_the_take(tune, model, tmp_path):
-    """SIGINT to a running ``livedance play``: exit 0, "interrupted", a complete BVH of the
-    frames played and no temporary file left."""
+    """SIGINT to a running ``livedance play``: exit 130 (128 + SIGINT), "interrupted", a
+    complete BVH of the frames played and no temporary file left."""
     import os
     import signal
     import subprocess
@@ -194,7 +194,7 @@ def test_ctrl_c_stops_play_cleanly_and_keeps_the_take(tune, model, tmp_path):
             if p.poll() is None:
                 p.kill()
         got = rx.stop()
-    assert p.returncode == 0, err
+    assert p.returncode == 130, err
     assert "(interrupted)" in out and "Traceback" not in err
     n = read_bvh(take).angles.shape[0]
     sent = [dict(decode(g)) for _, g in got]

@@ -2,19 +2,30 @@
 
 from __future__ import annotations
 
+import sys
+
 import numpy as np
 
+from livedance.audio.beats import OfflineBeatTracker, OnlineBeatTracker
+from livedance.audio.io import audio_info, load_audio, stream_audio
 from livedance.cli import add_command
+from livedance.cli.checks import check_distinct
 from livedance.cli.common import output_path
-from livedance.errors import atomic_write_bytes
+from livedance.errors import LivedanceError, atomic_write_bytes
 from livedance.plots import pyplot, save_figure
+
+#: Beat salience (median onset strength at the beats over the median onset strength) below
+#: which the beats do not sit on the music's onsets: white and pink noise measure 1.65-1.93,
+#: the 30 GTZAN clips of the shared data 2.84-41.5 (classical lowest), a 30 BPM click track 0.
+MIN_SALIENCE = 2.3
+#: The tracker's fastest beat (BPM, :class:`~livedance.audio.beats.OfflineBeatTracker`).
+MAX_BPM = 215.0
 
 
 def register(sub):
     p = add_command(
         sub,
         "beats",
-        help="find beats, tempo and bar lines (downbeats, meter 3 or 4) of an audio file",
         example="livedance beats song.mp3 -o song.beats --plot song_beats.png",
         description=(
             "Track beats and bar lines with a bar-pointer model over tempo, meter (3 or 4) and "
@@ -62,22 +73,57 @@ def plot_beats(y: np.ndarray, sr: int, result, title: str, path) -> None:
                        alpha=0.9 if k == 1 else 0.6)
     axes[1].set_yticks([])
     axes[1].set_xlabel("time (s)")
-    axes[1].legend(loc="upper right", fontsize=8)
+    if len(on):
+        axes[1].legend(loc="upper right", fontsize=8)
     axes[0].set_title(title)
     save_figure(fig, path)
 
 
+def pulse_note(result) -> str | None:
+    """A one-line note when the tempo found is not a steady pulse of the music, else ``None``.
+
+    Two checks on the tracker's onset strength ``result.onset[:, 0]`` (at ``result.fps``):
+
+    * beat salience — the median over beats of the strongest onset within ±2 frames of the
+      beat, over the median onset strength — below :data:`MIN_SALIENCE`: the beats do not sit
+      on onsets (noise; clicks slower than the tracker's slowest beat);
+    * the onset autocorrelation at a lag shorter than the fastest beat period (60/215 s)
+      reaching 90 % of its value at the beat period, where that is strong (>= 0.5): an even
+      pulse faster than the tracker's range, of which the tempo counts every 2nd or 3rd.
+    """
+    on = np.asarray(result.onset[:, 0], dtype=float) if len(result.onset) else np.zeros(0)
+    fps = float(result.fps)
+    if len(result.beats) < 4 or len(on) < 8:
+        return None
+    fr = np.clip(np.round(result.beats * fps).astype(int), 0, len(on) - 1)
+    peak = np.array([on[max(0, f - 2):f + 3].max() for f in fr])
+    salience = float(np.median(peak) / (np.median(on) + 1e-9))
+    if salience < MIN_SALIENCE:
+        return (f"no clear pulse (the beats found do not fall on the music's onsets: salience "
+                f"{salience:.1f} < {MIN_SALIENCE:g}): the tempo is a guess")
+    x = on - on.mean()
+    n = len(x)
+    spec = np.fft.rfft(x, 2 * n)
+    ac = np.fft.irfft(spec * np.conj(spec), 2 * n)[:n] / np.arange(n, 0, -1)
+    ac = ac / (ac[0] + 1e-12)
+    lag_t = int(round(np.median(np.diff(result.beats)) * fps))
+    a_beat = float(ac[max(1, lag_t - 1):lag_t + 2].max()) if lag_t + 2 <= n else 0.0
+    lo, hi = max(1, int(np.ceil(fps * 60 / 600))), int(np.floor(fps * 60 / MAX_BPM))
+    if hi > lo and a_beat >= 0.5:
+        k = lo + int(np.argmax(ac[lo:hi]))
+        if ac[k] >= 0.9 * a_beat:
+            return (f"an even pulse at about {60 * fps / k:.0f} BPM, faster than the tracker's "
+                    f"range (up to {MAX_BPM:g} BPM): the tempo counts one pulse in "
+                    f"{max(2, round(lag_t / k))}")
+    return None
+
+
 def run(args) -> int:
-    import sys
-
-    from livedance.audio.beats import OfflineBeatTracker, OnlineBeatTracker
-    from livedance.audio.io import audio_info, load_audio, stream_audio
-    from livedance.errors import LivedanceError
-
-    out = output_path(args.output, args.force) if args.output else None
-    plot = output_path(args.plot, args.force) if args.plot else None
     if args.block <= 0:
         raise LivedanceError(f"--block must be a positive number of samples, got {args.block}")
+    check_distinct([("-o", args.output), ("--plot", args.plot)], [("FILE", args.file)])
+    out = output_path(args.output, args.force) if args.output else None
+    plot = output_path(args.plot, args.force) if args.plot else None
     info = audio_info(args.file)
     sr = info.samplerate
     y = None
@@ -104,6 +150,9 @@ def run(args) -> int:
     where = f"{out}: " if out else ""
     print(f"{where}{len(result.beats)} beats, {len(result.downbeats)} bars, {tempo}, "
           f"meter {result.meter} ({'online' if args.online else 'offline'})", file=sys.stderr)
+    note = pulse_note(result)
+    if note:
+        print(f"note: {note}", file=sys.stderr)
     if plot:
         plot_beats(y, sr, result, f"beats of {args.file}", plot)
         print(f"{plot}: plot written", file=sys.stderr)

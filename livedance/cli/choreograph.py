@@ -5,16 +5,18 @@ from __future__ import annotations
 import json
 
 from livedance.cli import add_command
+from livedance.cli.checks import check_distinct
+from livedance.cli.classify import load
 from livedance.cli.common import output_path
+from livedance.errors import atomic_write_bytes, check_readable_file
+from livedance.learn.decode import SCENARIOS
+from livedance.learn.song import analyse_song, choreograph_song, choreography_document
 
 
 def register(sub):
-    from livedance.learn.decode import SCENARIOS
-
     p = add_command(
         sub,
         "choreograph",
-        help="choose dance figures for a song, on its beats and bars",
         example="livedance choreograph song.mp3 --scenario exchangeable --seed 3 -o dance.json",
         description=(
             "Track the song's beats, classify its style, then decode a figure sequence on the "
@@ -38,11 +40,9 @@ def register(sub):
 
 
 def run(args) -> int:
-    from livedance.cli.classify import load
-    from livedance.errors import atomic_write_bytes
-    from livedance.learn.song import analyse_song, choreograph_song, choreography_document
-
+    check_distinct([("-o", args.output)], [("SONG", args.song), ("--model", args.model)])
     out = output_path(args.output, args.force) if args.output else None
+    check_readable_file(args.song)
     model = load(args.model)
     song = analyse_song(args.song, model, args.style)
     figures = choreograph_song(song, model, args.scenario, args.seed)

@@ -2,14 +2,21 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
+from livedance.audio.io import load_audio
 from livedance.cli import add_command
+from livedance.data.corpus import STYLES
+from livedance.errors import LivedanceError, check_readable_file, display_path
+from livedance.learn.beatsource import track_beats
+from livedance.learn.features import SR, compute_features
+from livedance.learn.modelfile import default_model_path, load_model
 
 
 def register(sub):
     p = add_command(
         sub,
         "classify",
-        help="tell the dance style of a song (cha-cha, rumba, tango, waltz)",
         example="livedance classify song.mp3 --start 30 --duration 30",
         description=(
             "Classify a window of audio with one MFCC HMM per dance style, plus the tracked "
@@ -30,27 +37,25 @@ def register(sub):
 
 
 def load(model_arg):
-    from livedance.errors import LivedanceError
-    from livedance.learn.modelfile import default_model_path, load_model
-
+    """The model of ``--model``, or the default one (one-line error if there is none)."""
     path = model_arg or default_model_path()
-    from pathlib import Path
-
     if model_arg is None and not Path(path).exists():
-        raise LivedanceError(f"{path}: no default model; train one with 'livedance train CORPUS "
-                             f"-o {path}' or pass --model")
+        raise LivedanceError(f"{display_path(path)}: no default model; train one with "
+                             f"'livedance train CORPUS -o {path}' or pass --model")
     return load_model(path)
 
 
 def run(args) -> int:
-    from livedance.audio.io import load_audio
-    from livedance.data.corpus import STYLES
-    from livedance.errors import LivedanceError
-    from livedance.learn.features import SR, compute_features
-
-    model = load(args.model)
     if args.start < 0 or (args.duration is not None and args.duration <= 0):
         raise LivedanceError("--start must be >= 0 and --duration > 0")
+    if args.windows is not None and args.windows <= 0:
+        raise LivedanceError(f"--windows {args.windows:g}: must be a positive number of "
+                             "seconds")
+    check_readable_file(args.song)
+    model = load(args.model)
+    if args.windows is not None and args.windows < model.style.segment_s:
+        raise LivedanceError(f"--windows {args.windows:g}: a window must be at least the "
+                             f"model's {model.style.segment_s:g}-s segment")
     y, sr = load_audio(args.song, sr=SR, offset=args.start, duration=args.duration)
     mfcc = compute_features(y, sr, ("mfcc",))["mfcc"]
     if len(mfcc) < model.style.seg_frames * model.style.pool:
@@ -59,8 +64,6 @@ def run(args) -> int:
     beats = bib = None
     no_pulse = False
     if model.style.rhythm_weight > 0 and not args.no_rhythm:
-        from livedance.learn.beatsource import track_beats
-
         try:
             beats, bib = track_beats(y, sr)
         except LivedanceError:  # no steady pulse: the timbre alone decides

@@ -5,7 +5,8 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-from livedance.errors import check_output_path
+from livedance.errors import LivedanceError, check_output_path
+from livedance.learn.decode import SCENARIOS
 
 
 def output_path(path: str | os.PathLike, force: bool) -> Path:
@@ -26,8 +27,6 @@ def fresh_path(stem: str, suffix: str, directory: str | os.PathLike = ".") -> Pa
 
 def plots_dir(arg: str | None) -> Path | None:
     """``--plots DIR``: the directory (created), or ``None``; refuses a path that is a file."""
-    from livedance.errors import LivedanceError
-
     if not arg:
         return None
     d = Path(arg)
@@ -52,8 +51,6 @@ def add_sink_arguments(p, bvh_help: str = "record the motion as BVH") -> None:
 
 def check_motion_args(args, max_fps: float) -> None:
     """The span, frame rate and variation options of ``render``/``play``: one-line errors."""
-    from livedance.errors import LivedanceError
-
     if args.start < 0 or (args.duration is not None and args.duration <= 0):
         raise LivedanceError("--start must be >= 0 and --duration > 0")
     if not 10 <= args.fps <= max_fps:
@@ -65,8 +62,6 @@ def check_motion_args(args, max_fps: float) -> None:
 def add_dance_arguments(p) -> None:
     """The dance options shared by ``render``, ``play`` and ``live``: ``--model``, ``--style``,
     ``--scenario``, ``--seed``, ``--method``, ``--variation``."""
-    from livedance.learn.decode import SCENARIOS
-
     p.add_argument("--model", help="model file (default: models/default.ldm)")
     p.add_argument("--style", help="force a style code (C, R, T) instead of classifying")
     p.add_argument("--scenario", choices=SCENARIOS, default="best", help="synthesis scenario")

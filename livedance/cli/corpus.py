@@ -3,21 +3,24 @@
 from __future__ import annotations
 
 import json
+import sys
 import warnings
 
 import numpy as np
 
 from livedance.cli import add_command
+from livedance.cli.checks import check_distinct
 from livedance.cli.common import output_path
+from livedance.corpus import load_corpus
 from livedance.data.corpus import HOLD, STYLES, Corpus
 from livedance.errors import LivedanceError
+from livedance.motion.bvh import write_bvh
 
 
 def register(sub):
     p = add_command(
         sub,
         "corpus",
-        help="inspect a dance corpus (ChoreoNet or manifest) and export figure takes as BVH",
         example="livedance corpus info ../shared/data/choreonet",
         description=(
             "Sub-commands:\n"
@@ -26,7 +29,8 @@ def register(sub):
             "  export-bvh DIR LABEL -o take.bvh  one take of a figure (label 'C-3' or take "
             "'C-3-2') as BVH\n"
             "DIR is a ChoreoNet folder, a corpus.json/corpus.toml manifest or a folder holding "
-            "one.  Solved captures are cached in ~/.cache/livedance ($LIVEDANCE_CACHE)."
+            "one.  Solved captures are cached in ~/.cache/livedance ($LIVEDANCE_CACHE; 'off' "
+            "for none: docs/faults.md)."
         ),
     )
     csub = p.add_subparsers(dest="corpus_command", metavar="SUBCOMMAND")
@@ -55,10 +59,6 @@ def register(sub):
 
 
 def _load(args) -> Corpus:
-    import sys
-
-    from livedance.corpus import load_corpus
-
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         return load_corpus(args.dir, progress=sys.stderr.isatty(), use_cache=not args.no_cache)
@@ -194,8 +194,7 @@ def _json_default(o):
 
 
 def run_export(args) -> int:
-    from livedance.motion.bvh import write_bvh
-
+    check_distinct([("-o", args.output)], [("DIR", args.dir)])
     out = output_path(args.output, args.force)
     c = _load(args)
     try:

@@ -7,17 +7,28 @@ dancing to the tune.
 
 from __future__ import annotations
 
+import tempfile
+import time
 from pathlib import Path
 
+import numpy as np
+
+from livedance.audio.io import write_audio
+from livedance.audio.synth import make_tune
 from livedance.cli import add_command
+from livedance.cli.checks import check_distinct
+from livedance.cli.classify import load
 from livedance.cli.common import fresh_path, output_path
+from livedance.cli.render import parse_size
+from livedance.errors import LivedanceError
+from livedance.learn.song import analyse_song, choreograph_song, dance_song, with_style
+from livedance.sinks.video import export_motion
 
 
 def register(sub):
     p = add_command(
         sub,
         "demo",
-        help="make a tune and render the avatar dancing to it (no downloads needed)",
         example="livedance demo            # writes ./livedance-demo.mp4",
         description=(
             "Synthesise a short dance tune with the package itself, track its beats, choose "
@@ -39,19 +50,7 @@ def register(sub):
 
 
 def run(args) -> int:
-    import tempfile
-    import time
-
-    import numpy as np
-
-    from livedance.audio.io import write_audio
-    from livedance.audio.synth import make_tune
-    from livedance.cli.classify import load
-    from livedance.cli.render import parse_size
-    from livedance.errors import LivedanceError
-    from livedance.learn.song import analyse_song, choreograph_song, dance_song, with_style
-    from livedance.sinks.video import export_motion
-
+    check_distinct([("-o", args.output)], [("--model", args.model)])
     if not 60 <= args.bpm <= 200:
         raise LivedanceError(f"--bpm {args.bpm:g}: choose a tempo between 60 and 200")
     if not 2 <= args.seconds <= 120:

@@ -2,11 +2,12 @@
 
 from __future__ import annotations
 
+from livedance.audio.live import list_input_devices
 from livedance.cli import add_command
 
 
 def register(sub):
-    p = add_command(sub, "devices", help="list audio input devices (PortAudio)",
+    p = add_command(sub, "devices",
                     example="livedance devices",
                     description="List the sound-card inputs livedance can listen to; pass the "
                                 "index or name to the live commands with --device.")
@@ -15,8 +16,6 @@ def register(sub):
 
 
 def run(args) -> int:
-    from livedance.audio.live import list_input_devices
-
     devs = list_input_devices()
     if not devs:
         print("no audio input devices found")

@@ -4,17 +4,26 @@
 from __future__ import annotations
 
 import json
+import warnings
 from pathlib import Path
 
+import numpy as np
+from tqdm import tqdm
+
 from livedance.cli import add_command
+from livedance.cli.checks import check_distinct
 from livedance.cli.common import output_path, plots_dir
+from livedance.corpus import load_corpus
+from livedance.errors import LivedanceError, atomic_write_bytes
+from livedance.learn import discovery as dsc
+from livedance.learn.discovery import PAIRS, pattern_names
+from livedance.plots import pyplot, save_figure
 
 
 def register(sub):
     p = add_command(
         sub,
         "discover",
-        help="find recurrent music and dance patterns without labels and how they co-occur",
         example="livedance discover ../shared/data/choreonet --style C --parts --json c.json "
                 "--plots c_plots",
         description=(
@@ -50,8 +59,6 @@ def register(sub):
 
 
 def parse_branches(text: str) -> range:
-    from livedance.errors import LivedanceError
-
     try:
         if "-" in text:
             lo, hi = (int(v) for v in text.split("-", 1))
@@ -65,14 +72,6 @@ def parse_branches(text: str) -> range:
 
 
 def run(args) -> int:
-    import warnings
-
-    from tqdm import tqdm
-
-    from livedance.corpus import load_corpus
-    from livedance.errors import LivedanceError, atomic_write_bytes
-    from livedance.learn import discovery as dsc
-
     cand = parse_branches(args.branches)
     if not 5.0 <= args.fps <= 100.0:
         raise LivedanceError("--fps must be between 5 and 100")
@@ -100,7 +99,9 @@ def run(args) -> int:
         raise LivedanceError(f"{root}: no danced piece has both music and capture takes")
     streams = ["motion", "music"] + (list(dsc.BODY_PARTS) if args.parts else [])
     if plots:  # refuse to overwrite before minutes of fitting, not after
-        for n in plot_names(sorted(pieces), streams, plots):
+        names = plot_names(sorted(pieces), streams, plots)
+        check_distinct([("--json", args.json)] + [("--plots", n) for n in names])
+        for n in names:
             output_path(n, args.force)
     results = {}
     total = len(pieces) * len(streams) * len(cand)
@@ -122,8 +123,6 @@ def run(args) -> int:
 
 def plot_names(styles: list[str], streams: list[str], out: Path) -> list[Path]:
     """The PNGs :func:`write_plots` writes for these styles and streams."""
-    from livedance.learn.discovery import PAIRS
-
     names = [out / f"{st}_fitness.png" for st in styles]
     names += [out / f"{st}_{a}_x_{b}.png" for st in styles for a, b in PAIRS
               if a in streams and b in streams]
@@ -132,11 +131,6 @@ def plot_names(styles: list[str], streams: list[str], out: Path) -> list[Path]:
 
 def write_plots(results: dict, out: Path, force: bool) -> list[Path]:
     """Fig. 4.1-style alpha/beta curves per style and stream, and co-occurrence heat maps."""
-    import numpy as np
-
-    from livedance.learn.discovery import _normalise, pattern_names
-    from livedance.plots import pyplot, save_figure
-
     plt = pyplot()
     names = plot_names(list(results), list(next(iter(results.values()))["streams"]), out)
     for n in names:
@@ -145,8 +139,8 @@ def write_plots(results: dict, out: Path, force: bool) -> list[Path]:
         k = len(r["streams"])
         fig, axes = plt.subplots(1, k, figsize=(3.6 * k, 3.0), squeeze=False)
         for ax, (name, s) in zip(axes[0], r["streams"].items(), strict=True):
-            ax.plot(s["candidates"], _normalise(np.array(s["alpha"])), "o-", label="alpha")
-            ax.plot(s["candidates"], _normalise(np.array(s["beta"])), "s-", label="beta")
+            ax.plot(s["candidates"], dsc._normalise(np.array(s["alpha"])), "o-", label="alpha")
+            ax.plot(s["candidates"], dsc._normalise(np.array(s["beta"])), "s-", label="beta")
             ax.axvline(s["branches"], color="0.6", ls="--")
             ax.set_title(f"{st} {name}: M = {s['branches']}")
             ax.set_xlabel("M (patterns)")

@@ -4,15 +4,20 @@ from __future__ import annotations
 
 import json
 
+from tqdm import tqdm
+
 from livedance.cli import add_command
+from livedance.cli.checks import check_distinct
 from livedance.cli.common import output_path, plots_dir
+from livedance.cli.train import load_training_songs
+from livedance.errors import LivedanceError, atomic_write_bytes
+from livedance.learn import evaluation as ev
 
 
 def register(sub):
     p = add_command(
         sub,
         "evaluate",
-        help="cross-validate choreography synthesis and style classification by piece",
         example="livedance evaluate ../shared/data/choreonet --folds 5 --json cv.json "
                 "--plots cv_plots",
         description=(
@@ -44,26 +49,26 @@ def register(sub):
 
 
 def run(args) -> int:
-    from tqdm import tqdm
-
-    from livedance.cli.train import load_training_songs
-    from livedance.errors import LivedanceError, atomic_write_bytes
-    from livedance.learn import evaluation as ev
-
     if args.folds < 2:
         raise LivedanceError("--folds must be at least 2")
+    if args.jobs < 1:
+        raise LivedanceError(f"--jobs {args.jobs}: needs at least 1 process")
     if args.lookahead is not None and args.lookahead < -64:
         raise LivedanceError("--lookahead must be >= -64 beats")
     if args.lookahead is not None and args.segmentation == "reference":
         raise LivedanceError("--lookahead decodes the figure boundaries too; it cannot be "
                              "combined with --segmentation reference")
+    names = [f"confusion_{s}.png" for s in ("best", "exchangeable")]
+    names += ["levels.png", "style_confusion.png"]
+    if args.plots:
+        check_distinct([("--json", args.json)] + [("--plots", f"{args.plots}/{n}")
+                                                  for n in names], [("CORPUS", args.corpus)])
+    check_distinct([("--json", args.json)], [("CORPUS", args.corpus)])
     js = output_path(args.json, args.force) if args.json else None
     plots = plots_dir(args.plots)
     if plots:
-        names = [plots / f"confusion_{s}.png" for s in ("best", "exchangeable")]
-        names += [plots / "levels.png", plots / "style_confusion.png"]
         for n in names:
-            output_path(n, args.force)
+            output_path(plots / n, args.force)
     with tqdm(total=args.folds, desc="evaluating", unit="fold", leave=False) as bar:
         songs = load_training_songs(args.corpus, args.jobs, bar)
         res = ev.cross_validate(songs, args.folds, args.seed, progress=lambda k: bar.update(1),

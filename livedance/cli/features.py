@@ -6,9 +6,12 @@ import io
 
 import numpy as np
 
+from livedance.audio.features import CSCC, MFCC
+from livedance.audio.io import load_audio
 from livedance.cli import add_command
+from livedance.cli.checks import check_distinct, check_range
 from livedance.cli.common import output_path
-from livedance.errors import atomic_write_bytes
+from livedance.errors import LivedanceError, atomic_write_bytes, check_readable_file, display_path
 from livedance.plots import pyplot, save_figure
 
 
@@ -16,7 +19,6 @@ def register(sub):
     p = add_command(
         sub,
         "features",
-        help="extract MFCC (39/frame) or CSCC (36/frame) features of an audio file",
         example="livedance features song.mp3 --kind cscc -o song_cscc.npy --plot song_cscc.png",
         description=(
             "Extract the thesis' frame features (10 ms hop): MFCC = 12 cepstra + log energy with "
@@ -57,14 +59,21 @@ def plot_features(X: np.ndarray, fps: float, kind: str, title: str, path) -> Non
 
 
 def run(args) -> int:
-    from livedance.audio.features import CSCC, MFCC
-    from livedance.audio.io import load_audio
-
+    check_range("--sr", args.sr, 8000, 192000, "Hz")
+    try:
+        ext = MFCC(args.sr) if args.kind == "mfcc" else CSCC(args.sr)
+    except ValueError as exc:
+        raise LivedanceError(f"--sr {args.sr}: {exc}") from None
+    check_distinct([("-o", args.output), ("--plot", args.plot)], [("FILE", args.file)])
     out = output_path(args.output, args.force)
     plot = output_path(args.plot, args.force) if args.plot else None
+    check_readable_file(args.file)
     y, sr = load_audio(args.file, sr=args.sr)
-    ext = MFCC(sr) if args.kind == "mfcc" else CSCC(sr)
     X = ext.process(y)
+    if len(X) == 0:
+        raise LivedanceError(f"{display_path(args.file)}: {len(y)} samples "
+                             f"({len(y) / sr * 1000:.2f} ms) are shorter than one analysis "
+                             f"frame ({ext.win / sr * 1000:.0f} ms): no features")
     buf = io.BytesIO()
     np.save(buf, X)
     atomic_write_bytes(out, buf.getvalue())

@@ -2,16 +2,27 @@
 
 from __future__ import annotations
 
+import numpy as np
+
+from livedance.audio.live import LiveInput, ReplayAsLive
 from livedance.cli import add_command
+from livedance.cli.checks import check_distinct
+from livedance.cli.classify import load
+from livedance.cli.common import add_dance_arguments, add_sink_arguments
+from livedance.cli.play import OSC_HINT, _make_sinks, parse_sinks, report_sinks
+from livedance.data.corpus import STYLES
+from livedance.errors import LivedanceError, check_readable_file
+from livedance.live.engine import SR, LiveEngine
+from livedance.live.source import EngineSource
+from livedance.sinks.osc import check_prefix
+from livedance.sinks.player import AudioClock, Player, WallClock
+from livedance.sinks.status import StatusLine
 
 
 def register(sub):
-    from livedance.cli.common import add_dance_arguments, add_sink_arguments
-
     p = add_command(
         sub,
         "live",
-        help="dance live to a sound card input (or a file played as live), streaming the pose",
         example="livedance live --device pulse --osc 127.0.0.1:9000 --window",
         description=(
             "The streaming engine: audio blocks from the sound card (PortAudio; --device, see "
@@ -61,16 +72,6 @@ def register(sub):
 
 
 def run(args) -> int:
-    import numpy as np
-
-    from livedance.cli.classify import load
-    from livedance.cli.play import OSC_HINT, _make_sinks, parse_sinks
-    from livedance.errors import LivedanceError
-    from livedance.live.engine import SR, LiveEngine
-    from livedance.live.source import EngineSource
-    from livedance.sinks.osc import check_prefix
-    from livedance.sinks.player import AudioClock, Player, WallClock
-
     if args.duration is not None and args.duration <= 0:
         raise LivedanceError("--duration must be > 0")
     if not 10 <= args.fps <= 240:
@@ -96,6 +97,10 @@ def run(args) -> int:
                              "heard ahead)")
     osc, vmc = parse_sinks(args)
     prefix = check_prefix(args.osc_prefix)
+    check_distinct([("--bvh", args.bvh)], [("SONG", s) for s in args.song]
+                   + [("--model", args.model)])
+    for song in args.song:
+        check_readable_file(song)
     model = load(args.model)
     if model.dance is None:
         raise LivedanceError(f"{args.model or 'the model'}: has no motion models (H^d)")
@@ -111,12 +116,8 @@ def run(args) -> int:
                         gap_seconds=args.gap)
     sinks = _make_sinks(args, osc, vmc, prefix, engine.skeleton)
     if not args.quiet:
-        from livedance.sinks.status import StatusLine
-
         sinks.append(StatusLine())
     if args.song:
-        from livedance.audio.live import ReplayAsLive
-
         src = ReplayAsLive(args.song, SR, args.block, realtime=False, pause=args.pause)
         blocks = src.blocks(duration=args.duration)
         names = args.song[0] if len(args.song) == 1 else \
@@ -130,8 +131,6 @@ def run(args) -> int:
             y, sr = src.audio(duration=args.duration)
             clock = AudioClock(y, sr, 0.0, device=dev)
     else:
-        from livedance.audio.live import LiveInput
-
         dev = int(args.device) if args.device and args.device.isdigit() else args.device
         src = LiveInput(dev, SR, args.block)
         src.start()
@@ -149,8 +148,6 @@ def run(args) -> int:
              if 2 * sum(lab in moving for lab in model.style_labels(st))
              < len(model.style_labels(st))]
     if still:
-        from livedance.data.corpus import STYLES
-
         names = ", ".join(f"{st} ({STYLES.get(st, '?')})" for st in still)
         print(f"note: the model has no motion capture for most {names} figures: "
               "the dancer stands still to that music", flush=True)
@@ -165,14 +162,11 @@ def run(args) -> int:
     how = {"end": "", "interrupted": " (interrupted)", "sink": "", "audio": " (audio ended)",
            "stop": " (stopped)"}[st.stopped]
     tempo = f"{bpm:.0f} BPM" if np.isfinite(bpm) else "no steady beat"
-    print(f"danced {engine.time:.1f} s{how}: style {engine.style or '-'}, {tempo}, "
+    print(f"danced {st.span_frames / args.fps:.1f} s{how}: style {engine.style or '-'}, {tempo}, "
           f"{len(engine.beats)} beats, {len(figs)} figures ("
           + " ".join(g.label for g in figs[:12]) + (" …" if len(figs) > 12 else "")
           + f"); {st.sent} frames sent, {st.dropped} dropped")
     if len(engine.sections) > 1 or len(engine.state.switches) > 1:
         print(f"{len(engine.sections)} pieces (pauses of {args.gap:g} s or more), styles: "
               + ", ".join(f"{st_} from {t:.0f} s" for t, st_ in engine.state.switches))
-    for s in sinks:
-        if getattr(s, "every_frame", False):
-            print(f"{s.path}: {s.frames} frames at {args.fps:g} fps")
-    return 0
+    return report_sinks(sinks, st, args.fps)

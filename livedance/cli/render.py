@@ -2,16 +2,24 @@
 
 from __future__ import annotations
 
+import json
+
+import numpy as np
+
 from livedance.cli import add_command
+from livedance.cli.checks import check_distinct
+from livedance.cli.classify import load
+from livedance.cli.common import add_dance_arguments, check_motion_args, output_path
+from livedance.errors import LivedanceError, atomic_write_bytes, check_readable_file
+from livedance.learn.song import analyse_song, choreograph_song, choreography_document, dance_song
+from livedance.motion.bvh import write_bvh
+from livedance.sinks.video import export_motion
 
 
 def register(sub):
-    from livedance.cli.common import add_dance_arguments
-
     p = add_command(
         sub,
         "render",
-        help="render the avatar dancing to a song as an H.264 MP4 with the song's audio",
         example="livedance render song.mp3 -o dance.mp4 --scenario likely --seed 2 "
                 "--start 30 --duration 20",
         description=(
@@ -39,8 +47,6 @@ def register(sub):
 
 
 def parse_size(text: str) -> tuple[int, int]:
-    from livedance.errors import LivedanceError
-
     try:
         w, h = (int(v) for v in text.lower().split("x"))
     except ValueError:
@@ -54,9 +60,6 @@ def song_dance(args, model):
     """``args.song`` analysed, choreographed and danced as the options say (``style``,
     ``scenario``, ``seed``, ``method``, ``variation``, ``fps``, ``start``, ``duration``):
     ``(SongAnalysis, figure rows, Motion)``."""
-    from livedance.errors import LivedanceError
-    from livedance.learn.song import analyse_song, choreograph_song, dance_song
-
     song = analyse_song(args.song, model, args.style)
     if args.start >= song.duration:
         raise LivedanceError(f"--start {args.start:g}: the song is {song.duration:.1f} s long")
@@ -67,21 +70,16 @@ def song_dance(args, model):
 
 
 def run(args) -> int:
-    import numpy as np
-
-    from livedance.cli.classify import load
-    from livedance.cli.common import check_motion_args, output_path
-    from livedance.errors import LivedanceError, atomic_write_bytes
-    from livedance.learn.song import choreography_document
-    from livedance.sinks.video import export_motion
-
+    size = parse_size(args.size)
+    check_motion_args(args, 120)
+    check_distinct([("-o", args.output), ("--bvh", args.bvh), ("--json", args.json_out)],
+                   [("SONG", args.song), ("--model", args.model)])
     out = output_path(args.output, args.force)
     if out.suffix.lower() != ".mp4":
         raise LivedanceError(f"{out}: the video is written as MP4; name it .mp4")
     bvh = output_path(args.bvh, args.force) if args.bvh else None
     js = output_path(args.json_out, args.force) if args.json_out else None
-    size = parse_size(args.size)
-    check_motion_args(args, 120)
+    check_readable_file(args.song)
     model = load(args.model)
     song, figures, motion = song_dance(args, model)
     print(f"{args.song}: style {song.style} ({song.confidence:.0%}), "
@@ -92,13 +90,9 @@ def run(args) -> int:
                       size, args.force, caption=not args.no_caption, progress=True)
     print(f"{out}: {n} frames, {n / args.fps:.1f} s, H.264 with the song's audio")
     if bvh:
-        from livedance.motion.bvh import write_bvh
-
         write_bvh(bvh, model.skeleton(), motion.angles, args.fps)
         print(f"{bvh}: motion as BVH ({len(motion.angles)} frames at {args.fps:g} fps)")
     if js:
-        import json
-
         doc = choreography_document(song, figures, args.scenario, args.seed)
         atomic_write_bytes(js, (json.dumps(doc, indent=1) + "\n").encode())
         print(f"{js}: choreography")

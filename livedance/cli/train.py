@@ -3,22 +3,32 @@
 from __future__ import annotations
 
 import time
+import warnings
+from pathlib import Path
+
+from tqdm import tqdm
 
 from livedance.cli import add_command
+from livedance.cli.checks import check_distinct
 from livedance.cli.common import output_path
+from livedance.corpus import load_corpus
+from livedance.data.choreonet import ChoreoNetWarning, load_performances
+from livedance.errors import LivedanceError, display_path
+from livedance.learn.model import dance_training_data, prepare_songs, train_model
+from livedance.learn.modelfile import save_model
 
 
 def register(sub):
     p = add_command(
         sub,
         "train",
-        help="train the style classifier, figure, choreography and exchangeable-figure models",
         example="livedance train ../shared/data/choreonet -o models/mine.ldm",
         description=(
             "Train on a ChoreoNet-layout corpus directory: the MFCC style classifier (§5.2.1), "
             "the musical-measure HMMs H^m, the figure bigram C and the exchangeable figures X "
-            "(thesis ch. 6).\nAudio features are cached (LIVEDANCE_CACHE, default "
-            "~/.cache/livedance/features).  Writes a versioned, checksummed model archive."
+            "(thesis ch. 6).\nAudio features and solved captures are cached (LIVEDANCE_CACHE, "
+            "default ~/.cache/livedance; 'off' for none: docs/faults.md).  Writes a versioned, "
+            "checksummed model archive."
         ),
     )
     p.add_argument("corpus", help="corpus directory (ChoreoNet layout: choreography/, music/, "
@@ -35,23 +45,14 @@ def register(sub):
 def load_training_songs(corpus: str, jobs: int, bar=None):
     """Performances of a corpus directory with their (cached) features, including music of a
     known style whose choreography does not fit it (no figures: style training only)."""
-    import warnings
-    from pathlib import Path
-
-    from livedance.data.choreonet import ChoreoNetWarning, load_performances
-    from livedance.errors import LivedanceError
-    from livedance.learn.model import prepare_songs
-
     root = Path(corpus)
     if not root.exists():
-        raise LivedanceError(f"{root}: no such file or directory")
+        raise LivedanceError(f"{display_path(root)}: no such file or directory")
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", ChoreoNetWarning)
         if root.is_dir() and (root / "choreography").is_dir():
             perfs = load_performances(root, music_only=True)
         else:  # a corpus manifest (livedance.data.manifest), or a folder holding one
-            from livedance.corpus import load_corpus
-
             perfs = load_corpus(root, progress=False).performances
     perfs = [p for p in perfs if p.audio is not None]
     danced = sum(1 for p in perfs if p.figures)
@@ -67,10 +68,6 @@ def load_training_songs(corpus: str, jobs: int, bar=None):
 def load_takes(corpus: str):
     """Figure takes and skeleton of a corpus (solved captures are cached by the corpus reader);
     and per-performer skeletons; ``({}, None, {})`` when the corpus has no motion capture."""
-    import warnings
-
-    from livedance.corpus import load_corpus
-
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         c = load_corpus(corpus, progress=False)
@@ -78,11 +75,9 @@ def load_takes(corpus: str):
 
 
 def run(args) -> int:
-    from tqdm import tqdm
-
-    from livedance.learn.model import dance_training_data, train_model
-    from livedance.learn.modelfile import save_model
-
+    if args.jobs < 1:
+        raise LivedanceError(f"--jobs {args.jobs}: needs at least 1 process")
+    check_distinct([("-o", args.output)], [("CORPUS", args.corpus)])
     out = output_path(args.output, args.force)
     t0 = time.time()
     with tqdm(total=7, desc="training", unit="step", leave=False) as bar:

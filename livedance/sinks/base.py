@@ -65,6 +65,9 @@ def parse_host_port(text: str, what: str = "--osc") -> tuple[str, int]:
     t = str(text).strip()
     if t.startswith("["):
         host, sep, port = t[1:].partition("]:")
+    elif t.count(":") > 1:  # "::1" is not host ':' port 1
+        raise LivedanceError(f"{what} {text!r}: an IPv6 address needs brackets and a port, "
+                             "e.g. [::1]:9000")
     else:
         host, sep, port = t.rpartition(":")
     if not sep or not host or not port:

@@ -7,17 +7,23 @@ the count and moves the take onto the target through a second temporary file and
 rename, so the result is byte for byte what :func:`~livedance.motion.bvh.write_bvh` writes for
 the same frames, and the user's file is never half-written: an error (or :meth:`abort`)
 removes the temporary files and leaves any existing file untouched.
+
+The count written is that of the complete rows in the file, so a take stopped anywhere — Ctrl-C,
+SIGTERM between a row and its count — says exactly how many frames it holds.  When a write
+fails (a full disk), recording stops with one :class:`~livedance.errors.LivedanceWarning` naming
+the file and :attr:`BvhRecorder.failed` set; :meth:`close` then keeps the rows recorded before
+the failure if they can still be written, else raises one line naming the file.
 """
 
 from __future__ import annotations
 
 import os
-import shutil
+import warnings
 from pathlib import Path
 
 import numpy as np
 
-from livedance.errors import LivedanceError, check_output_path
+from livedance.errors import LivedanceError, LivedanceWarning, check_output_path, display_path
 from livedance.frames import Frame
 from livedance.motion.bvh import UNITS, bvh_text
 from livedance.sinks.base import Sink
@@ -56,6 +62,7 @@ class BvhRecorder(Sink):
         self._rows_at = 0
         self.frames = 0
         self.done = False
+        self.failed: OSError | None = None
 
     def describe(self) -> str:
         return f"BVH {self.path}"
@@ -63,16 +70,26 @@ class BvhRecorder(Sink):
     def open(self) -> BvhRecorder:
         if self._fh is not None:
             return self
-        self._fh = open(self._rec, "w", encoding="ascii", newline="\n")
-        self._fh.write(self._head)
-        self._count_at = self._fh.tell() + len("Frames: ")
-        self._fh.write(f"Frames: {0:>{_COUNT_WIDTH}}\n{self._time_line}")
-        self._rows_at = self._fh.tell()
+        try:
+            self._fh = open(self._rec, "w", encoding="ascii", newline="\n")
+            self._fh.write(self._head)
+            self._fh.write(f"Frames: {0:>{_COUNT_WIDTH}}\n{self._time_line}")
+            self._fh.flush()
+            self._rows_at = self._fh.tell()
+        except OSError as exc:
+            if self._fh is not None:
+                self._fh.close()
+                self._fh = None
+            self._rec.unlink(missing_ok=True)
+            raise LivedanceError(f"{display_path(self.path)}: cannot record the BVH take "
+                                 f"({exc.strerror or exc})") from exc
         self.frames = 0
         return self
 
     def add(self, angles: np.ndarray) -> None:
-        """Append one pose ``(n_dof,)`` (m, rad)."""
+        """Append one pose ``(n_dof,)`` (m, rad); nothing once recording has failed."""
+        if self.failed is not None:
+            return
         if self._fh is None:
             self.open()
         a = np.asarray(angles, dtype=float)
@@ -83,8 +100,18 @@ class BvhRecorder(Sink):
         v = np.empty_like(a)
         v[:3] = a[:3] * self.scale
         v[3:] = np.degrees(a[3:])
-        self._fh.write(self._fmt % tuple(v))
+        try:
+            self._fh.write(self._fmt % tuple(v))
+        except OSError as exc:
+            self._fail(exc)
+            return
         self.frames += 1
+
+    def _fail(self, exc: OSError) -> None:
+        self.failed = exc
+        warnings.warn(f"{display_path(self.path)}: recording stopped after {self.frames} "
+                      f"frames ({exc.strerror or exc}); the show goes on", LivedanceWarning,
+                      stacklevel=3)
 
     def send(self, frame: Frame) -> None:
         self.add(frame.angles)
@@ -99,21 +126,34 @@ class BvhRecorder(Sink):
         fh, self._fh = self._fh, None
         final = self.path.with_name(f".{self.path.name}.tmp-{os.getpid()}")
         try:
-            fh.seek(self._count_at)
-            fh.write(f"{self.frames:>{_COUNT_WIDTH}}")
-            fh.close()
+            try:
+                fh.close()
+            except OSError as exc:  # the last rows did not reach the disk
+                self.failed = self.failed or exc
+            n, end = _complete_rows(self._rec, self._rows_at)
             with open(self._rec, "rb") as src, open(final, "wb") as dst:
-                dst.write(f"{self._head}Frames: {self.frames}\n{self._time_line}".encode("ascii"))
+                dst.write(f"{self._head}Frames: {n}\n{self._time_line}".encode("ascii"))
                 src.seek(self._rows_at)
-                shutil.copyfileobj(src, dst, 1 << 20)
+                left = end - self._rows_at
+                while left > 0:
+                    chunk = src.read(min(left, 1 << 20))
+                    if not chunk:
+                        break
+                    dst.write(chunk)
+                    left -= len(chunk)
                 dst.flush()
                 os.fsync(dst.fileno())
             os.replace(final, self.path)
+            self.frames = n
         except OSError as exc:
-            raise LivedanceError(f"{self.path}: cannot write the BVH take "
-                                 f"({exc.strerror or exc})") from exc
+            raise LivedanceError(f"{display_path(self.path)}: cannot write the BVH take "
+                                 f"({exc.strerror or exc}); nothing was saved") from exc
         finally:
-            fh.close()
+            if not fh.closed:
+                try:
+                    fh.close()
+                except OSError:
+                    pass
             for p in (final, self._rec):
                 Path(p).unlink(missing_ok=True)
             self.done = True
@@ -121,7 +161,25 @@ class BvhRecorder(Sink):
     def abort(self) -> None:
         """Discard the take: remove the temporary file, leave :attr:`path` untouched."""
         if self._fh is not None:
-            self._fh.close()
+            try:
+                self._fh.close()
+            except OSError:
+                pass
             self._fh = None
         self._rec.unlink(missing_ok=True)
         self.done = True
+
+
+def _complete_rows(path: Path, rows_at: int) -> tuple[int, int]:
+    """``(complete rows, offset just past the last one)`` of the frame rows from ``rows_at``:
+    a row cut short by a stop or a full disk is not counted."""
+    n, end, pos = 0, rows_at, rows_at
+    with open(path, "rb") as fh:
+        fh.seek(rows_at)
+        for chunk in iter(lambda: fh.read(1 << 20), b""):
+            k = chunk.count(b"\n")
+            if k:
+                n += k
+                end = pos + chunk.rfind(b"\n") + 1
+            pos += len(chunk)
+    return n, end

@@ -122,7 +122,7 @@ class OscSink(Sink):
 
     Raises :class:`LivedanceError` (one line) for a bad host, port or prefix.  Counts
     ``sent`` bundles, ``beats`` and ``figures``; a send that fails (no route, buffer full) is
-    counted in ``errors`` instead of stopping the show.
+    counted in ``errors`` (the last one kept in ``last_error``) instead of stopping the show.
     """
 
     name = "osc"
@@ -141,6 +141,7 @@ class OscSink(Sink):
             msgs += [(f"{P}/joint/{nm}", "f" * 7) for nm in sk.names]
         self.template = BundleTemplate(msgs)
         self.sent = self.beats = self.figures = self.errors = 0
+        self.last_error: OSError | None = None
         self._last_time = 0.0
 
     def describe(self) -> str:
@@ -176,8 +177,9 @@ class OscSink(Sink):
         try:
             self.sock.sendto(data, self.addr)
             self.sent += 1
-        except OSError:
+        except OSError as exc:
             self.errors += 1
+            self.last_error = exc
 
     def close(self) -> None:
         if self.sock.fileno() >= 0:

@@ -9,19 +9,27 @@ and sends the frame due at that time to every sink.  When the machine is late it
 due frame (counted in ``dropped``) rather than drifting behind the music, and that frame
 carries the skipped frames' events (a beat, a figure start), so no sink misses one; recording
 sinks (``every_frame``) still receive the skipped frames, so a BVH take has every frame.
+
+A sink whose sends fail (an unreachable OSC host, a full disk under a BVH take) is named once,
+with the error, in a :class:`~livedance.errors.LivedanceWarning`, and the show goes on with the
+others; when no sink can deliver anything for a second of frames, the player stops with a
+one-line :class:`~livedance.errors.LivedanceError`.  A sink that fails to close (a take that
+cannot be written) does not keep the others from closing: its error is in
+:attr:`PlayStats.failures`.
 """
 
 from __future__ import annotations
 
 import threading
 import time
+import warnings
 from contextlib import ExitStack
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
 from livedance.audio.live import sounddevice
-from livedance.errors import LivedanceError
+from livedance.errors import LivedanceError, LivedanceWarning, one_line
 from livedance.frames import Event, FrameSource, StopPlayback
 from livedance.sinks.base import Sink
 
@@ -162,7 +170,8 @@ class PlayStats:
     """``sent``: frames sent to the real-time sinks; ``dropped``: frames skipped because the
     player was late; ``max_late``: the largest lateness (s) of a sent frame; ``seconds``: wall
     time of the playback; ``stopped``: why it ended (``"end"``, ``"interrupted"``, a sink's
-    stop request ``"sink"``, ``"stop"`` from the caller's event, ``"audio"`` ran out)."""
+    stop request ``"sink"``, ``"stop"`` from the caller's event, ``"audio"`` ran out);
+    ``failures``: one line per sink that could not close (its output is lost)."""
 
     sent: int = 0
     dropped: int = 0
@@ -171,6 +180,61 @@ class PlayStats:
     first: int | None = None
     last: int | None = None
     stopped: str = "end"
+    failures: list = field(default_factory=list)
+
+    @property
+    def span_frames(self) -> int:
+        """Frames of the dance from the first to the last one played (0 if none)."""
+        return 0 if self.first is None else int(self.last - self.first + 1)
+
+
+def send_failures(sink) -> tuple[int, int, BaseException | str | None]:
+    """``(delivered, failed, last error)`` of a sink that counts its sends (OSC and VMC count
+    ``sent``/``errors``, a recorder has ``failed``); ``(0, 0, None)`` for one that does not."""
+    failed = getattr(sink, "failed", None)
+    if failed is not None:
+        return getattr(sink, "frames", 0), 1, failed
+    errors = int(getattr(sink, "errors", 0) or 0)
+    return int(getattr(sink, "sent", 0) or 0), errors, getattr(sink, "last_error", None)
+
+
+def _drain(src, start: int, every: list) -> None:
+    """Give the recorders every frame the source still has from ``start`` (the end of a take
+    is kept even when the clock ran past the end of a live source)."""
+    j = start
+    while every:
+        try:
+            f = src.frame(j)
+        except (StopPlayback, IndexError):
+            return
+        for s in every:
+            s.send(f)
+        j += 1
+
+
+def _describe(sink) -> str:
+    d = getattr(sink, "describe", None)
+    return d() if callable(d) else type(sink).__name__
+
+
+class _Guarded:
+    """Opens a sink and closes it like its own ``__exit__``, but a failed close is recorded in
+    ``failures`` instead of aborting the sinks still to be closed."""
+
+    def __init__(self, sink: Sink, failures: list):
+        self.sink, self.failures = sink, failures
+
+    def __enter__(self):
+        return self.sink.__enter__()
+
+    def __exit__(self, exc_type, exc, tb) -> None:
+        try:
+            self.sink.__exit__(exc_type, exc, tb)
+        except (LivedanceError, OSError) as err:
+            if exc_type is not None and not issubclass(exc_type, (KeyboardInterrupt,
+                                                                   StopPlayback)):
+                raise
+            self.failures.append(one_line(str(err)))
 
 
 class Player:
@@ -184,6 +248,24 @@ class Player:
         self.source, self.sinks = source, list(sinks)
         self.clock = clock if clock is not None else WallClock(source.t0)
         self.stats = PlayStats()
+        self._warned: set[int] = set()
+
+    def _check_delivery(self, st: PlayStats, fps: float) -> None:
+        """Warn once per sink whose sends fail; raise when no sink can deliver anything."""
+        counted = []
+        for s in self.sinks:
+            ok, bad, err = send_failures(s)
+            if bad and id(s) not in self._warned:
+                self._warned.add(id(s))
+                warnings.warn(f"{_describe(s)}: sends fail ({err}); the show goes on"
+                              + (" with the other sinks" if len(self.sinks) > 1 else ""),
+                              LivedanceWarning, stacklevel=3)
+            if getattr(s, "name", "") != "status":
+                counted.append((s, ok, bad, err))
+        if counted and st.sent >= max(1, int(fps)) and all(ok == 0 and bad for _, ok, bad, _
+                                                            in counted):
+            what = "; ".join(f"{_describe(s)}: {err}" for s, _, _, err in counted)
+            raise LivedanceError(f"nothing can be delivered ({what})")
 
     def run(self, max_frames: int | None = None, stop: threading.Event | None = None
             ) -> PlayStats:
@@ -194,7 +276,7 @@ class Player:
         w0 = time.perf_counter()
         with ExitStack() as stack:
             for s in self.sinks:
-                stack.enter_context(s)
+                stack.enter_context(_Guarded(s, st.failures))
             self.clock.start()
             stack.callback(self.clock.stop)
             nxt = 0
@@ -219,7 +301,11 @@ class Player:
                         continue
                     if n is not None:
                         due = min(due, n - 1)
-                    f = src.frame(due)
+                    try:
+                        f = src.frame(due)
+                    except StopPlayback:  # a live source ended before the clock's frame
+                        _drain(src, nxt, every)
+                        raise
                     skipped = [src.frame(j) for j in range(nxt, due)]
                     for fj in skipped:  # late: recorders catch up, the rest skip
                         for s in every:
@@ -238,6 +324,7 @@ class Player:
                     st.first = due if st.first is None else st.first
                     st.last = due
                     nxt = due + 1
+                    self._check_delivery(st, fps)
             except KeyboardInterrupt:
                 st.stopped = "interrupted"
             except StopPlayback:

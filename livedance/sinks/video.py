@@ -131,7 +131,12 @@ class _AudioSource:
                 try:
                     d = self._file.read(n_ok, dtype="float32", always_2d=True)
                 except (sf.LibsndfileError, RuntimeError) as exc:
-                    raise LivedanceError(f"{self.name}: audio data is corrupt ({exc})") from exc
+                    if self._pos == 0:
+                        raise LivedanceError(f"{self.name}: audio data is corrupt "
+                                             f"({exc})") from exc
+                    # a cut file (already warned about by its decoding): silence from here
+                    d = np.zeros((0, self.channels), np.float32)
+                    self._limit = self._pos
                 got = np.ascontiguousarray(d[:, : self.channels].T)
             else:
                 got = self._data[:, self._pos : self._pos + n_ok]

@@ -118,6 +118,7 @@ class VmcSink(Sink):
         self.template = BundleTemplate(msgs)
         self._ints = np.array([1, 3, 0, 1])
         self.sent = self.errors = 0
+        self.last_error: OSError | None = None
 
     def describe(self) -> str:
         return f"VMC {self.host}:{self.port}"
@@ -153,8 +154,9 @@ class VmcSink(Sink):
         try:
             self.sock.sendto(self.pack(frame), self.addr)
             self.sent += 1
-        except OSError:
+        except OSError as exc:
             self.errors += 1
+            self.last_error = exc
 
     def close(self) -> None:
         self.sock.close()
