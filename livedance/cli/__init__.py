@@ -62,11 +62,18 @@ class _Formatter(argparse.RawDescriptionHelpFormatter):
     pass
 
 
+class _Parser(argparse.ArgumentParser):
+    """An argument error in one line, like every other error (no usage block)."""
+
+    def error(self, message: str):
+        self.exit(2, f"{self.prog}: error: {one_line(message)} (see '{self.prog} --help')\n")
+
+
 def build_parser(only: str | None | bool = None) -> argparse.ArgumentParser:
     """The argument parser.  ``only=None`` registers every command fully (imports every
     command module); ``only="beats"`` registers that one and lists the others by name and help
     line; ``only=False`` lists them all without importing any."""
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="livedance",
         description="Listen to music and make a 3D avatar dance to it, on the beat.",
         epilog="Run 'livedance COMMAND --help' for a command's options and an example.",
@@ -77,7 +84,7 @@ def build_parser(only: str | None | bool = None) -> argparse.ArgumentParser:
         "--debug", action="store_true", help="show full tracebacks on errors (for bug reports)"
     )
     parser.add_argument("--strict", action="store_true", help=STRICT_HELP)
-    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     for name in COMMAND_MODULES:
         if only is None or only == name:
             mod = importlib.import_module(f"livedance.cli.{name}")
@@ -161,7 +168,10 @@ def _run(argv: list[str], debug: bool) -> int:
     try:
         name = _command_of(argv)
         parser = build_parser(name if name else False)
-        args = parser.parse_args(argv)
+        try:
+            args = parser.parse_args(argv)
+        except SystemExit as exc:  # --help, --version, an argument error (already printed)
+            return exc.code if isinstance(exc.code, int) else 2
         if args.command is None:
             parser.print_help()
             return 0

@@ -57,3 +57,24 @@ def check_range(option: str, value, lo=None, hi=None, unit: str = "") -> None:
         else:
             want = f"<= {hi:g}"
         raise LivedanceError(f"{option} {value:g}: must be {want}{' ' + unit if unit else ''}")
+
+
+class removed_if_unused:  # noqa: N801 - a context manager, used like open()
+    """``with removed_if_unused(path):`` — a directory the command creates (``--plots DIR``)
+    is removed again when the command fails before writing into it, so a refused or
+    interrupted run leaves nothing behind."""
+
+    def __init__(self, path: str | os.PathLike | None):
+        self.path = Path(path) if path else None
+        self.existed = self.path is None or self.path.exists()
+
+    def __enter__(self) -> removed_if_unused:
+        return self
+
+    def __exit__(self, exc_type, exc, tb) -> None:
+        if exc_type is None or self.existed or not self.path.is_dir():
+            return
+        try:
+            self.path.rmdir()  # only if still empty
+        except OSError:
+            pass

@@ -13,7 +13,7 @@ from livedance.cli.checks import check_distinct
 from livedance.cli.common import output_path
 from livedance.corpus import load_corpus
 from livedance.data.corpus import HOLD, STYLES, Corpus
-from livedance.errors import LivedanceError
+from livedance.errors import LivedanceError, LivedanceWarning
 from livedance.motion.bvh import write_bvh
 
 
@@ -60,7 +60,8 @@ def register(sub):
 
 def _load(args) -> Corpus:
     with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
+        warnings.simplefilter("ignore")  # the capture notes: the corpus reports them
+        warnings.simplefilter("default", LivedanceWarning)  # cut files, damaged cache
         return load_corpus(args.dir, progress=sys.stderr.isatty(), use_cache=not args.no_cache)
 
 

@@ -11,10 +11,10 @@ import numpy as np
 from tqdm import tqdm
 
 from livedance.cli import add_command
-from livedance.cli.checks import check_distinct
+from livedance.cli.checks import check_distinct, removed_if_unused
 from livedance.cli.common import output_path, plots_dir
 from livedance.corpus import load_corpus
-from livedance.errors import LivedanceError, atomic_write_bytes
+from livedance.errors import LivedanceError, LivedanceWarning, atomic_write_bytes
 from livedance.learn import discovery as dsc
 from livedance.learn.discovery import PAIRS, pattern_names
 from livedance.plots import pyplot, save_figure
@@ -72,18 +72,25 @@ def parse_branches(text: str) -> range:
 
 
 def run(args) -> int:
+    with removed_if_unused(args.plots):
+        return _run(args)
+
+
+def _run(args) -> int:
     cand = parse_branches(args.branches)
     if not 5.0 <= args.fps <= 100.0:
         raise LivedanceError("--fps must be between 5 and 100")
     if args.shifts < 1:
         raise LivedanceError("--shifts must be at least 1")
+    check_distinct([("--json", args.json)], [("CORPUS", args.corpus)])
     js = output_path(args.json, args.force) if args.json else None
     plots = plots_dir(args.plots)
     root = Path(args.corpus)
     if not root.is_dir():
         raise LivedanceError(f"{root}: not a directory")
     with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
+        warnings.simplefilter("ignore")  # the capture notes: the corpus reports them
+        warnings.simplefilter("default", LivedanceWarning)  # cut files, damaged cache
         corpus = load_corpus(root, progress=False)
         with tqdm(desc="streams", unit="piece", leave=False, disable=None) as bar:
             pieces = dsc.corpus_pieces(corpus, args.style, args.fps, progress=bar.update)
@@ -91,7 +98,8 @@ def run(args) -> int:
         unknown = sorted(set(args.style) - set(pieces))
         if unknown:
             with warnings.catch_warnings():
-                warnings.simplefilter("ignore")
+                warnings.simplefilter("ignore")  # the capture notes: the corpus reports them
+                warnings.simplefilter("default", LivedanceWarning)  # cut files, damaged cache
                 have = sorted(dsc.corpus_pieces(corpus, None, args.fps))
             raise LivedanceError(f"--style {', '.join(unknown)}: no danced piece with music and "
                                  f"capture of that style (have: {', '.join(have) or 'none'})")

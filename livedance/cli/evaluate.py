@@ -7,7 +7,7 @@ import json
 from tqdm import tqdm
 
 from livedance.cli import add_command
-from livedance.cli.checks import check_distinct
+from livedance.cli.checks import check_distinct, removed_if_unused
 from livedance.cli.common import output_path, plots_dir
 from livedance.cli.train import load_training_songs
 from livedance.errors import LivedanceError, atomic_write_bytes
@@ -49,6 +49,11 @@ def register(sub):
 
 
 def run(args) -> int:
+    with removed_if_unused(args.plots):
+        return _run(args)
+
+
+def _run(args) -> int:
     if args.folds < 2:
         raise LivedanceError("--folds must be at least 2")
     if args.jobs < 1:

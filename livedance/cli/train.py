@@ -13,7 +13,7 @@ from livedance.cli.checks import check_distinct
 from livedance.cli.common import output_path
 from livedance.corpus import load_corpus
 from livedance.data.choreonet import ChoreoNetWarning, load_performances
-from livedance.errors import LivedanceError, display_path
+from livedance.errors import LivedanceError, LivedanceWarning, display_path
 from livedance.learn.model import dance_training_data, prepare_songs, train_model
 from livedance.learn.modelfile import save_model
 
@@ -69,7 +69,8 @@ def load_takes(corpus: str):
     """Figure takes and skeleton of a corpus (solved captures are cached by the corpus reader);
     and per-performer skeletons; ``({}, None, {})`` when the corpus has no motion capture."""
     with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
+        warnings.simplefilter("ignore")  # the capture notes: the corpus reports them
+        warnings.simplefilter("default", LivedanceWarning)  # cut files, damaged cache
         c = load_corpus(corpus, progress=False)
     return c.takes, c.skeleton, c.subjects
 

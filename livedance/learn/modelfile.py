@@ -39,7 +39,7 @@ VERSION = 2  # 2: the checksum covers the metadata too
 READS = (1, 2)
 
 
-def _checksum(arrays: dict[str, np.ndarray], meta: dict | None = None) -> str:
+def archive_checksum(arrays: dict[str, np.ndarray], meta: dict | None = None) -> str:
     """SHA-256 over every array (name, dtype, shape, bytes) and, given ``meta``, its canonical
     JSON without the ``checksum`` field."""
     h = hashlib.sha256()
@@ -256,7 +256,7 @@ def save_model(model, path: str | os.PathLike) -> int:
     """Write ``model`` to ``path`` atomically; returns the file size in bytes."""
     arrays, meta = model_to_arrays(model)
     meta = json.loads(json.dumps(meta))  # as it will be read back (tuples → lists…)
-    meta["checksum"] = _checksum(arrays, meta)
+    meta["checksum"] = archive_checksum(arrays, meta)
     buf = io.BytesIO()
     blob = np.frombuffer(json.dumps(meta, sort_keys=True).encode(), dtype=np.uint8)
     np.savez_compressed(buf, __meta__=blob, **arrays)
@@ -292,7 +292,7 @@ def read_archive(path: str | os.PathLike) -> tuple[dict[str, np.ndarray], dict]:
         raise LivedanceError(f"{q}: model file version {version} is not supported "
                              f"(this livedance reads versions "
                              f"{', '.join(map(str, READS))}; retrain the model)")
-    if meta.get("checksum") != _checksum(arrays, meta if version >= 2 else None):
+    if meta.get("checksum") != archive_checksum(arrays, meta if version >= 2 else None):
         raise LivedanceError(f"{q}: model file is corrupt or was modified (checksum mismatch)")
     try:
         validate_meta(meta)
