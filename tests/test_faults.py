@@ -418,7 +418,7 @@ def test_failed_sends_are_reported_once_and_counted_per_sink(kit, tmp_path):
     (w,) = messages(r.stderr)
     assert "OSC 127.0.0.1:9000" in w and "sends fail" in w and "unreachable" in w, w
     line = [ln for ln in r.stdout.splitlines() if "sends failed" in ln]
-    assert line and line[0].startswith("OSC 127.0.0.1:9000:"), r.stdout
+    assert line and line[0].startswith("OSC 127.0.0.1:9000 /livedance:"), r.stdout
     n = int(line[0].split(": ")[1].split(" of ")[0])
     assert n >= 110  # every bundle of 2 s at 60 fps failed, and is counted
     assert _bvh_rows(take)[0] >= 110  # the show went on for the recorder
@@ -560,7 +560,7 @@ def test_a_fifo_and_a_device_are_not_called_empty(tmp_path, capsys, what):
 def test_a_reader_that_closes_the_pipe_ends_the_command_quietly(kit, argv):
     args = [a.format(song=kit.song, corpus=kit.corpus) for a in argv]
     p = subprocess.Popen(f"'{sys.executable}' -m livedance " + " ".join(f"'{a}'" for a in args)
-                         + " | head -c 1 > /dev/null; echo ${PIPESTATUS[0]} >&2", shell=True,
+                         + " | true; echo ${PIPESTATUS[0]} >&2", shell=True,
                          executable="/bin/bash", env=env(LIVEDANCE_CACHE=kit.cache),
                          stderr=subprocess.PIPE, stdout=subprocess.DEVNULL, text=True)
     _, err = p.communicate(timeout=300)

@@ -83,7 +83,7 @@ def load(directory: Path | None, key: str, kind: str) -> dict[str, np.ndarray] |
     if not p.is_file():
         return None
     try:
-        with np.load(p, allow_pickle=False) as z:
+        with open(p, "rb") as fh, np.load(fh, allow_pickle=False) as z:
             return {k: z[k] for k in z.files}
     except Exception as exc:  # noqa: BLE001 - BadZipFile, zlib.error, OSError, ValueError...
         damaged(p, exc)
