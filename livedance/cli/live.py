@@ -23,6 +23,7 @@ def register(sub):
     p = add_command(
         sub,
         "live",
+        help="dance live to a sound card input (or a file played as live), streaming the pose",
         example="livedance live --device pulse --osc 127.0.0.1:9000 --window",
         description=(
             "The streaming engine: audio blocks from the sound card (PortAudio; --device, see "

@@ -30,6 +30,7 @@ def register(sub):
     p = add_command(
         sub,
         "play",
+        help="dance a song in real time: stream the pose over OSC/VMC, record BVH, show it",
         example="livedance play song.mp3 --osc 127.0.0.1:9000 --vmc 127.0.0.1:39539 --window",
         description=(
             "Choreograph the song like 'render' (beats, style, figures, motion on the beat), "
