@@ -97,7 +97,8 @@ def _stop_when(p: subprocess.Popen, ready, sig: int, timeout: float = 240.0) -> 
     time it was sent."""
     t0 = time.time()
     while time.time() - t0 < timeout and p.poll() is None:
-        if _handlers_ready(p.pid, sig) and ready():
+        caught = signal.SIGTERM if sig == signal.SIGKILL else sig  # SIGKILL is never caught
+        if _handlers_ready(p.pid, caught) and ready():
             break
         time.sleep(0.05)
     assert p.poll() is None, f"finished before the signal: {p.communicate()}"
@@ -206,15 +207,28 @@ def test_train_stops_its_workers_at_once_with_one_line(kit, tmp_path, group):
 
 
 def test_a_partial_file_left_by_kill_9_is_named_on_the_next_run(kit, tmp_path, capsys):
-    pid = dead_pid()
-    stale = tmp_path / f".f.npy.tmp-{pid}"
-    stale.write_bytes(b"half a file")
-    song = copy_into(kit, tmp_path, "song")["song"]
-    assert main(["features", str(song), "-o", str(tmp_path / "f.npy")]) == 0
+    take = tmp_path / "take.bvh"
+    p = _popen(["play", kit.song, "--no-audio", "--style", "C", "--bvh", take])
+    try:
+        _stop_when(p, lambda: any(tmp_path.glob(".take.bvh.rec-*")), signal.SIGKILL)
+        p.communicate(timeout=60)
+    finally:
+        if p.poll() is None:
+            p.kill()
+    (stale,) = tmp_path.glob(".take.bvh.rec-*")
+    kept = stale.read_bytes()
+    rc = main(["play", str(kit.song), "--no-audio", "--style", "C", "--duration", "0.5",
+               "--bvh", str(take)])
     err = capsys.readouterr().err
+    assert rc == 0
     (line,) = messages(err)
-    assert stale.name in line and f"process {pid} is gone" in line and "warning" in line
-    assert stale.read_bytes() == b"half a file"  # named, not silently deleted nor kept
+    assert stale.name in line and f"process {p.pid} is gone" in line and "warning" in line
+    assert stale.read_bytes() == kept  # named, neither deleted nor silently kept
+    pid = dead_pid()  # the same for an atomic write's temporary file
+    (tmp_path / f".f.npy.tmp-{pid}").write_bytes(b"half")
+    assert main(["features", str(kit.song), "-o", str(tmp_path / "f.npy")]) == 0
+    (line,) = messages(capsys.readouterr().err)
+    assert f".f.npy.tmp-{pid}" in line
 
 
 # ============================================================================================
