@@ -2,10 +2,13 @@
 
 from __future__ import annotations
 
+import ipaddress
 import os
 from pathlib import Path
 
-from livedance.errors import check_output_path
+from livedance.errors import LivedanceError, check_output_path
+from livedance.learn.decode import SCENARIOS
+from livedance.sinks.base import parse_host_port
 
 
 def output_path(path: str | os.PathLike, force: bool) -> Path:
@@ -26,8 +29,6 @@ def fresh_path(stem: str, suffix: str, directory: str | os.PathLike = ".") -> Pa
 
 def plots_dir(arg: str | None) -> Path | None:
     """``--plots DIR``: the directory (created), or ``None``; refuses a path that is a file."""
-    from livedance.errors import LivedanceError
-
     if not arg:
         return None
     d = Path(arg)
@@ -80,13 +81,19 @@ def add_sink_arguments(p, bvh_help: str = "record the motion as BVH", live: bool
     p.add_argument("--window", action="store_true", help="show the mannequin in a window")
 
 
+def _vmc_destination(v: str) -> str:
+    """``--vmc HOST[:PORT]`` with the default port added (a bare IPv6 address in brackets)."""
+    try:
+        ip = ipaddress.ip_address(v.strip())
+    except ValueError:
+        return v if ":" in v.lstrip("[").split("]")[-1] else f"{v}:39539"
+    return f"[{ip}]:39539" if ip.version == 6 else f"{ip}:39539"
+
+
 def parse_sinks(args) -> tuple[list[tuple[str, int]], list[tuple[str, int]]]:
     """Validated ``--osc`` and ``--vmc`` destinations (one-line errors)."""
-    from livedance.sinks.base import parse_host_port
-
     osc = [parse_host_port(v, "--osc") for v in args.osc]
-    vmc = [parse_host_port(v if ":" in v.lstrip("[").split("]")[-1] else f"{v}:39539", "--vmc")
-           for v in args.vmc]
+    vmc = [parse_host_port(_vmc_destination(v), "--vmc") for v in args.vmc]
     return osc, vmc
 
 
@@ -155,8 +162,6 @@ def make_sinks(args, skeleton, fps: float, source: str = "", motions=None,
 
 def check_motion_args(args, max_fps: float) -> None:
     """The span, frame rate and variation options of ``render``/``play``: one-line errors."""
-    from livedance.errors import LivedanceError
-
     if args.start < 0 or (args.duration is not None and args.duration <= 0):
         raise LivedanceError("--start must be >= 0 and --duration > 0")
     if not 10 <= args.fps <= max_fps:
@@ -168,8 +173,6 @@ def check_motion_args(args, max_fps: float) -> None:
 def add_dance_arguments(p) -> None:
     """The dance options shared by ``render``, ``play`` and ``live``: ``--model``, ``--style``,
     ``--scenario``, ``--seed``, ``--method``, ``--variation``."""
-    from livedance.learn.decode import SCENARIOS
-
     p.add_argument("--model", help="model file (default: models/default.ldm)")
     p.add_argument("--style", help="force a style code (C, R, T) instead of classifying")
     p.add_argument("--scenario", choices=SCENARIOS, default="best", help="synthesis scenario")

@@ -2,12 +2,30 @@
 
 from __future__ import annotations
 
+import numpy as np
+
+from livedance.audio.live import LiveInput, ReplayAsLive
 from livedance.cli import add_command
+from livedance.cli.checks import check_distinct
+from livedance.cli.classify import load
+from livedance.cli.common import OSC_HINT, add_dance_arguments, add_sink_arguments, make_sinks
+from livedance.cli.play import report_sinks
+from livedance.data.corpus import STYLES
+from livedance.errors import LivedanceError, check_readable_file
+from livedance.live.control import (
+    ControlInbox,
+    ControlServer,
+    ShowStatus,
+    parse_control_address,
+)
+from livedance.live.engine import SR, LiveEngine
+from livedance.live.source import EngineSource
+from livedance.sinks.link import LinkFollow
+from livedance.sinks.player import AudioClock, Player, WallClock
+from livedance.sinks.status import StatusLine
 
 
 def register(sub):
-    from livedance.cli.common import add_dance_arguments, add_sink_arguments
-
     p = add_command(
         sub,
         "live",
@@ -63,15 +81,6 @@ def register(sub):
 
 
 def run(args) -> int:
-    import numpy as np
-
-    from livedance.cli.classify import load
-    from livedance.cli.common import OSC_HINT, make_sinks
-    from livedance.errors import LivedanceError
-    from livedance.live.engine import SR, LiveEngine
-    from livedance.live.source import EngineSource
-    from livedance.sinks.player import AudioClock, Player, WallClock
-
     if args.duration is not None and args.duration <= 0:
         raise LivedanceError("--duration must be > 0")
     if not 10 <= args.fps <= 240:
@@ -95,12 +104,12 @@ def run(args) -> int:
     if args.read_ahead is not None and (args.read_ahead < 0 or not args.song):
         raise LivedanceError("--read-ahead must be >= 0 and needs SONG (a room cannot be "
                              "heard ahead)")
-    control = None
-    if args.control is not None:
-        from livedance.live.control import parse_control_address
-
-        control = parse_control_address(args.control)
+    control = parse_control_address(args.control) if args.control is not None else None
     prefix = args.osc_prefix
+    check_distinct([("--bvh", args.bvh), ("--events", args.events)],
+                   [("SONG", s) for s in args.song] + [("--model", args.model)])
+    for song in args.song:
+        check_readable_file(song)
     model = load(args.model)
     if model.dance is None:
         raise LivedanceError(f"{args.model or 'the model'}: has no motion models (H^d)")
@@ -118,13 +127,9 @@ def run(args) -> int:
     sinks = make_sinks(args, engine.skeleton, args.fps, source=src_name,
                        motions=set(model.motions()), position="section",
                        read_ahead=read_ahead)
-    from livedance.sinks.link import LinkFollow
-
     follow = next((s for s in sinks if isinstance(s, LinkFollow)), None)
     server = None
     if control is not None:
-        from livedance.live.control import ControlInbox, ControlServer, ShowStatus
-
         status = ShowStatus(engine)
         sinks.append(status)
         inbox = ControlInbox()
@@ -134,12 +139,8 @@ def run(args) -> int:
     elif follow is not None:
         engine.attach_control(None, follow)
     if not args.quiet:
-        from livedance.sinks.status import StatusLine
-
         sinks.append(StatusLine())
     if args.song:
-        from livedance.audio.live import ReplayAsLive
-
         src = ReplayAsLive(args.song, SR, args.block, realtime=False, pause=args.pause)
         blocks = src.blocks(duration=args.duration)
         names = args.song[0] if len(args.song) == 1 else \
@@ -153,8 +154,6 @@ def run(args) -> int:
             y, sr = src.audio(duration=args.duration)
             clock = AudioClock(y, sr, 0.0, device=dev)
     else:
-        from livedance.audio.live import LiveInput
-
         dev = int(args.device) if args.device and args.device.isdigit() else args.device
         src = LiveInput(dev, SR, args.block)
         src.start()
@@ -172,8 +171,6 @@ def run(args) -> int:
              if 2 * sum(lab in moving for lab in model.style_labels(st))
              < len(model.style_labels(st))]
     if still:
-        from livedance.data.corpus import STYLES
-
         names = ", ".join(f"{st} ({STYLES.get(st, '?')})" for st in still)
         print(f"note: the model has no motion capture for most {names} figures: "
               "the dancer stands still to that music", flush=True)
@@ -197,20 +194,15 @@ def run(args) -> int:
     how = {"end": "", "interrupted": " (interrupted)", "sink": "", "audio": " (audio ended)",
            "stop": " (stopped)"}[st.stopped]
     tempo = f"{bpm:.0f} BPM" if np.isfinite(bpm) else "no steady beat"
-    print(f"danced {engine.time:.1f} s{how}: style {engine.style or '-'}, {tempo}, "
+    print(f"danced {st.span_frames / args.fps:.1f} s{how}: style {engine.style or '-'}, {tempo}, "
           f"{len(engine.beats)} beats, {len(figs)} figures ("
           + " ".join(g.label for g in figs[:12]) + (" …" if len(figs) > 12 else "")
           + f"); {st.sent} frames sent, {st.dropped} dropped")
     if len(engine.sections) > 1 or len(engine.state.switches) > 1:
         print(f"{len(engine.sections)} pieces (pauses of {args.gap:g} s or more), styles: "
               + ", ".join(f"{st_} from {t:.0f} s" for t, st_ in engine.state.switches))
-    for s in sinks:
-        if getattr(s, "every_frame", False):
-            print(f"{s.path}: {s.frames} frames at {args.fps:g} fps")
-        elif getattr(s, "name", "") == "events":
-            print(f"{s.path}: {s.lines} events")
     if server is not None:
         c = server.counts
         print(f"control: {c.accepted} commands applied, {c.bad} bad, {c.unknown} unknown "
               f"address, {c.malformed} not OSC, {c.flood} over the rate limit, {c.pings} pings")
-    return 0
+    return report_sinks(sinks, st, args.fps)

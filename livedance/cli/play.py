@@ -2,12 +2,30 @@
 
 from __future__ import annotations
 
+import sys
+
+import numpy as np
+
+from livedance.audio.io import load_audio
 from livedance.cli import add_command
+from livedance.cli.checks import check_distinct
+from livedance.cli.classify import load
+from livedance.cli.common import (
+    OSC_HINT,
+    add_dance_arguments,
+    add_sink_arguments,
+    check_motion_args,
+    make_sinks,
+)
+from livedance.cli.render import song_dance
+from livedance.data.corpus import label_key
+from livedance.errors import check_readable_file
+from livedance.frames import Event, MotionSource
+from livedance.sinks.eventlog import EventLog
+from livedance.sinks.player import AudioClock, Player, WallClock, send_failures
 
 
 def register(sub):
-    from livedance.cli.common import add_dance_arguments, add_sink_arguments
-
     p = add_command(
         sub,
         "play",
@@ -18,10 +36,8 @@ def register(sub):
             "then play it: the song through the sound card (PortAudio) and, at every output "
             "frame, the pose to each sink given — OSC bundles (--osc), the VMC protocol for "
             "VSeeFace/Warudo/VNyan (--vmc), a BVH take (--bvh), the mannequin window "
-            "(--window), Resolume's tempo (--resolume), MIDI clock (--midi), Ableton Link "
-            "(--link), an event log (--events).  The clock follows the audio playback, so "
-            "the dance stays on the beat; when the machine is late, frames are dropped "
-            "rather than drifting.  "
+            "(--window).  The clock follows the audio playback, so the dance stays on the "
+            "beat; when the machine is late, frames are dropped rather than drifting.  "
             "Ctrl-C stops cleanly (a BVH take keeps what was played)."
         ),
     )
@@ -38,19 +54,29 @@ def register(sub):
     return p
 
 
+def report_sinks(sinks, st, fps: float) -> int:
+    """After a show: failed sends per sink, the recordings written, the sinks that could not
+    close.  Returns the exit code (2 when an output was lost)."""
+    for s in sinks:
+        ok, bad, err = send_failures(s)
+        if bad and not getattr(s, "every_frame", False):
+            print(f"{s.describe()}: {bad} of {ok + bad} sends failed ({err})")
+    for s in sinks:
+        if getattr(s, "every_frame", False) and getattr(s, "done", True) and \
+                s.path.exists() and not any(str(s.path) in f for f in st.failures):
+            print(f"{s.path}: {s.frames} frames at {fps:g} fps")
+        elif isinstance(s, EventLog):
+            print(f"{s.path}: {s.lines} events")
+    for f in st.failures:
+        print(f"livedance: error: {f}", file=sys.stderr)
+    return 2 if st.failures else 0
+
+
 def run(args) -> int:
-    import numpy as np
-
-    from livedance.cli.classify import load
-    from livedance.cli.common import OSC_HINT, check_motion_args, make_sinks
-    from livedance.cli.render import song_dance
-    from livedance.data.corpus import label_key
-    from livedance.frames import Event, MotionSource
-    from livedance.sinks.player import AudioClock, Player, WallClock
-
     check_motion_args(args, 240)
-    from livedance.sinks.eventlog import EventLog
-
+    check_distinct([("--bvh", args.bvh), ("--events", args.events)],
+                   [("SONG", args.song), ("--model", args.model)])
+    check_readable_file(args.song)
     model = load(args.model)
     sk = model.skeleton()
     sinks = make_sinks(args, sk, args.fps, source=args.song, motions=set(model.motions()))
@@ -73,8 +99,6 @@ def run(args) -> int:
     if args.no_audio:
         clock = WallClock(args.start)
     else:
-        from livedance.audio.io import load_audio
-
         device = int(args.device) if args.device and args.device.isdigit() else args.device
         y, sr = load_audio(args.song, sr=None, offset=args.start, duration=t_end - args.start)
         clock = AudioClock(y, sr, args.start, device=device)
@@ -92,9 +116,4 @@ def run(args) -> int:
            "audio": " (audio ended)", "stop": " (stopped)"}[st.stopped]
     print(f"played {st.sent} frames in {st.seconds:.1f} s, {st.dropped} dropped, "
           f"at most {st.max_late * 1000:.0f} ms late{how}")
-    for s in sinks:
-        if getattr(s, "every_frame", False):
-            print(f"{s.path}: {s.frames} frames at {args.fps:g} fps")
-        elif isinstance(s, EventLog):
-            print(f"{s.path}: {s.lines} events")
-    return 0
+    return report_sinks(sinks, st, args.fps)
