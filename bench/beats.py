@@ -76,7 +76,8 @@ def run_livedance_online(y, sr, activation="default", bar="auto"):
     tr = OnlineBeatTracker(sr, activation=activation, bar_activation=bar)
     t0 = _clock()
     for i in range(0, len(y), BLOCK):
-        tr.process_online(y[i:i + BLOCK], last=i + BLOCK >= len(y))
+        tr.process_online(y[i:i + BLOCK])
+    tr.finish()
     el = _clock() - t0
     r = tr.result()
     return r.beats, r.downbeats, r.meter, el

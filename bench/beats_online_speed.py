@@ -49,7 +49,8 @@ def online(y: np.ndarray, sr: int, block: int, activation="default") -> np.ndarr
     tr = OnlineBeatTracker(sr, activation=activation)
     beats = []
     for i in range(0, len(y), block):
-        beats += [e.time for e in tr.process_online(y[i:i + block], last=i + block >= len(y))]
+        beats += [e.time for e in tr.process_online(y[i:i + block])]
+    beats += [e.time for e in tr.finish()]
     return np.asarray(beats)
 
 

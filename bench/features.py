@@ -80,7 +80,7 @@ def main() -> int:
         ext.reset()
         for i in range(0, len(y), 512):
             ext.process_online(y[i : i + 512])
-        ext.flush()
+        ext.finish()
 
     rows["livedance MFCC online, 512-sample blocks"] = best_time(lambda: online(mf), 2)
     rows["livedance CSCC online, 512-sample blocks"] = best_time(lambda: online(cs), 2)

@@ -53,7 +53,7 @@ def online_beats(data: Path, song) -> tuple[np.ndarray, np.ndarray]:
         warnings.simplefilter("ignore")
         y, _ = load_audio(data / "choreonet" / "music" / st / f"{num}.mp3", sr=22050,
                           allow_truncated=True)
-    r = OnlineBeatTracker(22050).process(y)
+    r = OnlineBeatTracker(22050).track(y)
     return np.asarray(r.beats), np.asarray(r.beat_in_bar)
 
 

@@ -8,6 +8,7 @@ import pytest
 from livedance.audio.beats import BeatReport, OfflineBeatTracker, OnlineBeatTracker
 from livedance.audio.onset import OnsetFeatures
 from livedance.audio.synth import SynthTrack, _add_at, _tone, click_track, make_tune
+from livedance.stream import check_streaming
 
 TOL = 0.07  # s, the usual beat-evaluation window
 
@@ -28,11 +29,12 @@ def test_onset_block_invariance_and_rate():
     t = make_tune(120, 4, bars=4, sr=44100, seed=1)
     of = OnsetFeatures(44100)
     whole = of.process(t.y)
-    for bs in (64, 441, 1000, 4096):
-        of.reset()
-        parts = [of.process_online(t.y[i:i + bs], last=i + bs >= len(t.y))
-                 for i in range(0, len(t.y), bs)]
-        np.testing.assert_allclose(np.concatenate(parts), whole, atol=1e-4)
+
+    def close(a, b):  # the FFT batches follow the blocks: equal to float32 rounding
+        return a.shape == b.shape and np.allclose(a, b, rtol=0.0, atol=1e-4)
+
+    same = check_streaming(lambda: OnsetFeatures(44100), t.y, (64, 441, 1000, 4096), close)
+    assert all(same.values()), same
     assert whole.shape[1] == 3 and np.all(np.isfinite(whole))
     # flux peaks sit on the beats (within one frame)
     flux = whole[:, 0]
@@ -47,7 +49,7 @@ def test_onset_block_invariance_and_rate():
 def test_click_tracks_online_and_offline(bpm, meter):
     t = click_track(bpm, meter, duration=16.0, sr=22050)
     for cls in (OnlineBeatTracker, OfflineBeatTracker):
-        r = cls(t.sr).process(t.y)
+        r = cls(t.sr).track(t.y)
         after = 6.0 if cls is OnlineBeatTracker else 0.0  # online: allowed time to lock
         p, rec = hit_rate(r.beats, t.beats, after)
         assert p > 0.9 and rec > 0.9, (cls.__name__, bpm, meter, p, rec)
@@ -83,7 +85,7 @@ def test_meter_and_downbeats(bpm, meter):
     t = bar_rhythm(bpm, meter, bars=max(10, int(bpm / 8)), seed=bpm)
     end = t.beats[-1] + 0.1
     for cls in (OfflineBeatTracker, OnlineBeatTracker):
-        r = cls(t.sr).process(t.y)
+        r = cls(t.sr).track(t.y)
         assert r.meter == meter, cls.__name__
         after = 0.0 if cls is OfflineBeatTracker else 4 * meter * 60.0 / bpm  # 4 bars to lock
         inside = r.beats < end
@@ -103,7 +105,7 @@ def test_synthetic_tunes_beats_and_tempo(bpm, meter):
     # only beats and tempo are asserted here (bar lines: test_meter_and_downbeats)
     t = make_tune(bpm, meter, bars=int(bpm / 8), sr=22050, seed=bpm)
     for cls in (OfflineBeatTracker, OnlineBeatTracker):
-        r = cls(t.sr).process(t.y)
+        r = cls(t.sr).track(t.y)
         after = 0.5 if cls is OfflineBeatTracker else 4.0
         p, rec = hit_rate(r.beats[r.beats < t.beats[-1] + 0.1], t.beats, after)
         assert p > 0.9 and rec > 0.9, (cls.__name__, p, rec)
@@ -115,7 +117,7 @@ def test_tempo_step_relocks_within_two_bars():
     bpm = np.where(np.arange(bars * meter) < 12 * meter, 100.0, 130.0)
     t = make_tune(bpm, meter, bars=bars, sr=22050, seed=3)
     step_time = t.beats[12 * meter]
-    r = OnlineBeatTracker(t.sr).process(t.y)
+    r = OnlineBeatTracker(t.sr).track(t.y)
     relock = step_time + 2 * meter * 60.0 / 130.0
     p, rec = hit_rate(r.beats, t.beats, relock)
     assert p > 0.9 and rec > 0.9, (p, rec)
@@ -126,7 +128,7 @@ def test_tempo_step_relocks_within_two_bars():
 def test_silence_before_the_music():
     t = make_tune(120, 4, bars=12, sr=22050, start=5.0, seed=4)
     for cls in (OnlineBeatTracker, OfflineBeatTracker):
-        r = cls(t.sr).process(t.y)
+        r = cls(t.sr).track(t.y)
         assert len(r.beats) and r.beats[0] > 4.8, cls.__name__
         p, rec = hit_rate(r.beats, t.beats, 5.0 + 4 * 0.5)
         assert p > 0.9 and rec > 0.9
@@ -135,7 +137,7 @@ def test_silence_before_the_music():
 def test_silence_throughout():
     y = np.zeros(22050 * 8, dtype=np.float32)
     for cls in (OnlineBeatTracker, OfflineBeatTracker):
-        r = cls(22050).process(y)
+        r = cls(22050).track(y)
         assert len(r.beats) == 0
         assert np.all(np.isfinite(r.onset))
     tr = OnlineBeatTracker(22050)
@@ -165,27 +167,26 @@ def test_white_noise_does_not_crash_and_is_not_confident():
 @pytest.mark.parametrize("sr", [22050, 44100, 16000])
 def test_block_size_invariance(sr):
     t = make_tune(128, 4, bars=10, sr=sr, seed=5)
+    same = check_streaming(lambda: OnlineBeatTracker(sr), t.y, (128, 512, 1500, 8192))
+    assert all(same.values()), same
     tr = OnlineBeatTracker(sr)
-    ref = tr.process(t.y)
-    for bs in (128, 512, 1500, 8192):
-        tr.reset()
-        got = []
-        for i in range(0, len(t.y), bs):
-            got += tr.process_online(t.y[i:i + bs], last=i + bs >= len(t.y))
-        np.testing.assert_allclose([e.time for e in got], ref.beats, atol=1e-9)
-        assert [e.beat_in_bar for e in got] == list(ref.beat_in_bar)
+    events = tr.process(t.y)  # the whole signal's events are the result's beats
+    ref = tr.result()
+    assert len(ref.beats) > 20
+    assert [e.time for e in events] == list(ref.beats)
+    assert [e.beat_in_bar for e in events] == list(ref.beat_in_bar)
 
 
 def test_fast_paths_match_their_definitions():
     """The forward step's shift and the cached chroma windows are the plain formulas."""
     tr = OnlineBeatTracker(22050)
-    sp = tr.space_
+    sp, tm = tr.space_, tr.transition_
     rng = np.random.default_rng(3)
     a = rng.random(sp.n_states)
     ref = np.empty_like(a)
     ref[sp.nonfirst] = a[sp.nonfirst - 1]  # every position advances by one frame
-    ref[tr.first_all_] = tr.M_ @ a[tr.last_all_] @ tr.T_
-    np.testing.assert_array_equal(tr._forward_step(a, out=np.empty_like(a)), ref)
+    ref[tm.first_all] = tm.M @ a[tm.last_all] @ tm.T
+    np.testing.assert_array_equal(tm.forward_step(a, out=np.empty_like(a)), ref)
     of = OnsetFeatures(22050, harm_window=5)
     w, hist, got, want = 5, np.zeros((10, 12)), [], []
     for n in (1, 3, 1, 2, 7, 1):  # uneven batches through the reused window buffer
@@ -282,4 +283,4 @@ def test_choreonet_waltz_is_in_three(shared_data):
 
     f = sorted((shared_data / "choreonet" / "music" / "W").glob("*.mp3"))[0]
     y, sr = load_audio(f, sr=22050, duration=40.0)
-    assert OnlineBeatTracker(sr).process(y).meter == 3
+    assert OnlineBeatTracker(sr).track(y).meter == 3

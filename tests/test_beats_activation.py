@@ -12,6 +12,7 @@ from livedance.audio.beats import OfflineBeatTracker, OnlineBeatTracker
 from livedance.audio.onset import OnsetFeatures
 from livedance.audio.synth import click_track, make_tune
 from livedance.errors import LivedanceError
+from livedance.stream import check_streaming
 
 
 @pytest.fixture(scope="module")
@@ -59,16 +60,26 @@ def test_activation_peaks_on_tune_beats(shipped):
 @pytest.mark.parametrize("sr", [22050, 44100])
 def test_online_equals_offline_for_block_sizes(shipped, sr):
     t = make_tune(128, 3, bars=8, sr=sr, seed=5)
-    whole = shipped.predict(onsets(t.y, sr))
+    F = onsets(t.y, sr)
+    whole = shipped.predict(F)
     for bs in (100, 512, 2048, 10000):
         of = OnsetFeatures(sr, harm_window=20, bands=True)
         shipped.reset()
-        got = [shipped.process_online(of.process_online(t.y[i:i + bs], last=i + bs >= len(t.y)))
+        got = [shipped.process_online(of.process_online(t.y[i:i + bs]))
                for i in range(0, len(t.y), bs)]
+        got.append(shipped.process_online(of.finish()))
         np.testing.assert_allclose(np.concatenate(got), whole, atol=1e-5)
     assert whole.shape == (len(whole), 2) and np.all((whole >= 0) & (whole <= 1))
+
+    def close(a, b):  # batches of another size: equal to float32 rounding
+        return a.shape == b.shape and np.allclose(a, b, rtol=0.0, atol=1e-5)
+
+    # the activation is a stage: frames streamed in blocks give the whole stream's output,
+    # which is predict()'s
+    same = check_streaming(BeatActivation.load, F, (1, 7, 64, 512), close)
+    assert all(same.values()), same
+    assert close(BeatActivation.load().process(F), whole)
     shipped.reset()  # the tracker's per-row path gives the same probabilities
-    F = onsets(t.y, sr)
     rows = [r for i in range(0, len(F), 3) for r in shipped.process_rows(F[i:i + 3])]
     np.testing.assert_allclose(np.array(rows), whole, atol=1e-5)
 
@@ -93,7 +104,7 @@ def test_trackers_use_the_learned_activation_by_default():
     with pytest.raises(ValueError, match="looks ahead"):
         off.act_.features(onsets(t.y, t.sr)[:10])
     cues = OnlineBeatTracker(t.sr, activation=None)
-    assert cues.act_ is None and cues.process(t.y).beats.size > 10
+    assert cues.act_ is None and cues.track(t.y).beats.size > 10
     r = off.process(t.y)
     assert r.onset.shape[1] == 3  # the result keeps the three onset cues
     assert abs(r.tempo - 100) < 3
@@ -213,7 +224,7 @@ def test_bar_activation_shares_the_beat_models_features(shipped):
     np.testing.assert_allclose(np.array(got), own, atol=1e-5)
     # the online tracker uses it by default (the offline one looks ahead already)
     on, off = OnlineBeatTracker(22050), OfflineBeatTracker(22050)
-    assert on.bact_ is not None and on._bar_shared and off.bact_ is None
+    assert on.bact_ is not None and on.act_obs_.bar_shared and off.bact_ is None
     with pytest.raises(ValueError, match="target_delay"):
         OnlineBeatTracker(22050, bar_activation=default_weights_path())  # no delay
 
@@ -227,7 +238,7 @@ def test_tune_bar_lines_lock_sooner_with_the_bar_activation():
         for bpm, bars, sr, seed in ((120, 14, 22050, 3), (150, 9, 22050, 4),
                                     (132, 12, 44100, 6), (100, 10, 22050, 7)):
             t = make_tune(bpm, 4, bars=bars, sr=sr, seed=seed)
-            r = OnlineBeatTracker(sr, bar_activation=bar).process(t.y)
+            r = OnlineBeatTracker(sr, bar_activation=bar).track(t.y)
             r_b = r.beats[r.beats < t.beats[-1] + 0.035]
             near = np.abs(r_b[:, None] - t.beats[None, :]).argmin(axis=1)
             assert np.all(np.abs(r_b - t.beats[near])[4:] < 0.07)

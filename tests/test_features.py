@@ -7,6 +7,7 @@ import pytest
 
 from livedance.audio.features import CSCC, MFCC, semitone_frequencies
 from livedance.audio.synth import make_tune
+from livedance.stream import check_streaming
 
 SR = 22050
 
@@ -123,23 +124,18 @@ def test_cscc_rejects_low_rate():
 
 
 @pytest.mark.parametrize("cls", [MFCC, CSCC])
-@pytest.mark.parametrize("block", [1, 64, 512, 1000, 4096, 30000])
-def test_online_equals_offline(cls, block):
+def test_online_equals_offline(cls):
     """Block-by-block frames equal whole-signal frames (tolerance 1e-5 relative)."""
+
+    def close(online, whole):
+        return online.shape == whole.shape and (
+            np.abs(online - whole).max() <= 1e-5 * np.abs(whole).max())
+
     y = _signal(1.5)
-    ext = cls(SR)
-    whole = ext.process(y)
-    ext.reset()
-    if block == 1:
-        y = y[: SR // 2]  # one-sample blocks: keep the Python loop short
-        whole = ext.process(y)
-        ext.reset()
-    parts = [ext.process_online(y[i : i + block]) for i in range(0, len(y), block)]
-    parts.append(ext.flush())
-    online = np.concatenate(parts)
-    assert online.shape == whole.shape
-    scale = np.abs(whole).max()
-    assert np.abs(online - whole).max() <= 1e-5 * scale
+    same = check_streaming(lambda: cls(SR), y, (64, 512, 1000, 4096, 30000), close)
+    # one-sample blocks: keep the Python loop short
+    same.update(check_streaming(lambda: cls(SR), y[: SR // 2], (1,), close))
+    assert all(same.values()), same
 
 
 def test_online_latency_is_four_frames():
@@ -148,6 +144,6 @@ def test_online_latency_is_four_frames():
     n_frames = ext.n_frames(len(y))
     got = sum(len(ext.process_online(y[i : i + 256])) for i in range(0, len(y), 256))
     assert got == n_frames - ext.latency
-    assert len(ext.flush()) == ext.latency
+    assert len(ext.finish()) == ext.latency
     ext.reset()
     assert ext.process_online(y[:100]).shape == (0, 39)

@@ -28,6 +28,7 @@ all rebuilt by ``bench/beats_train.py [--offline | --bar]``.
 
 from __future__ import annotations
 
+import io
 import json
 import math
 from pathlib import Path
@@ -35,7 +36,8 @@ from pathlib import Path
 import numpy as np
 from scipy.signal import lfilter
 
-from livedance.errors import LivedanceError
+from livedance.errors import LivedanceError, atomic_write_bytes
+from livedance.stream import Stage
 
 __all__ = ["BeatActivation", "beat_targets", "default_weights_path"]
 
@@ -75,7 +77,7 @@ def beat_targets(n_frames: int, fps: float, beats: np.ndarray, beat_in_bar: np.n
     return T
 
 
-class BeatActivation:
+class BeatActivation(Stage):
     """Causal per-frame ``(P(beat), P(downbeat))`` from onset frames ``(n, 3 + n_bands)``.
 
     Hyper-parameters: ``lags`` (past frames stacked), ``group`` (adjacent bands averaged),
@@ -88,8 +90,13 @@ class BeatActivation:
     ``target_delay`` frames past while staying causal), ``seed``.  Negative lags look
     ahead (an offline model: :meth:`predict` only).  Fitted: ``weights_`` (list of ``(W, b)``,
     float32, input standardisation folded in), ``n_bands_``, ``fps_``, ``history_``
-    (validation loss per epoch).  Streaming: :meth:`reset`, :meth:`process_online`; whole
-    signal: :meth:`predict`.
+    (validation loss per epoch).
+
+    Streaming (a :class:`~livedance.stream.Stage`, causal models only): :meth:`reset`,
+    :meth:`process_online` (nothing is held back: :meth:`finish` gives nothing), and
+    :meth:`process` = :meth:`process_online` over the whole stream.  Whole stream without
+    streaming state (also for look-ahead models): :meth:`predict`, equal to the streamed
+    activation up to float32 rounding (batches of another size).
     """
 
     def __init__(self, lags: tuple[int, ...] = (0, 1, 2, 3, 5, 8, 12, 18, 25, 35, 50),
@@ -496,10 +503,6 @@ class BeatActivation:
         for i, (W, b) in enumerate(self.weights_):
             arrays[f"W{i}"] = W
             arrays[f"b{i}"] = b
-        import io
-
-        from livedance.errors import atomic_write_bytes
-
         buf = io.BytesIO()
         np.savez_compressed(buf, **arrays)
         atomic_write_bytes(Path(path), buf.getvalue())

@@ -1,12 +1,13 @@
 """Frame-level music features of thesis §3.3: MFCC (§3.3.1) and CSCC (§3.3.2).
 
-Both are streaming stages in madmom's habit: :meth:`~FrameFeatures.process` takes a whole signal,
-:meth:`~FrameFeatures.process_online` takes one block and returns the frames completed by it,
-:meth:`~FrameFeatures.flush` returns the last frames at the end of the stream and
-:meth:`~FrameFeatures.reset` starts a new stream.  Feeding a signal block by block and flushing
-yields exactly the frames of :meth:`process` (same arithmetic on the same samples; the tests
-hold it to 1e-5).  Online frames come out with a latency of four frames (40 ms at the default
-hop): Δ² needs ±2 frames of Δ, which needs ±2 frames of the static coefficients.
+Both are streaming stages (:class:`~livedance.stream.Stage`, madmom's habit):
+:meth:`~FrameFeatures.process` takes a whole signal, :meth:`~FrameFeatures.process_online` takes
+one block and returns the frames completed by it, :meth:`~FrameFeatures.finish` returns the last
+frames at the end of the stream and :meth:`~FrameFeatures.reset` starts a new stream.  Feeding a
+signal block by block and finishing yields the frames of :meth:`process` (same arithmetic on the
+same samples: CSCC bit for bit, MFCC to float32 rounding; the tests hold it to 1e-5 relative).
+Online frames come out with a latency of four frames (40 ms at the default hop): Δ² needs ±2
+frames of Δ, which needs ±2 frames of the static coefficients.
 
 Frame ``n`` covers samples ``[n*hop, n*hop + win)``; only whole frames are produced.  Its
 centre time is :meth:`~FrameFeatures.frame_times`.  Static coefficients are followed by Δ and Δ²
@@ -17,6 +18,8 @@ from __future__ import annotations
 
 import numpy as np
 import scipy.fft
+
+from livedance.stream import Stage
 
 _LOG_FLOOR = 1e-10  # power floor before the log: silence gives log(1e-10), never -inf
 _CHUNK = 256  # frames per FFT batch: bounds memory and stays in cache (fastest measured)
@@ -66,7 +69,7 @@ def regression_deltas(static: np.ndarray, a: int, b: int, first: int, last: int 
     return d1, d2
 
 
-class FrameFeatures:
+class FrameFeatures(Stage):
     """Shared framing, windowing, FFT and Δ/Δ² machinery of the cepstral features.
 
     Subclasses set ``win``, ``hop``, ``nfft``, ``preemph`` and implement
@@ -182,8 +185,9 @@ class FrameFeatures:
             self._n_static += n_new
         return self._emit(self._n_static - 1 - self.latency, None)
 
-    def flush(self) -> np.ndarray:
-        """End of stream: return the frames still held back for the look-ahead."""
+    def finish(self) -> np.ndarray:
+        """End of stream: return the frames still held back for the look-ahead
+        ``(m, n_features)``."""
         out = self._emit(self._n_static - 1, self._n_static - 1)
         return out
 

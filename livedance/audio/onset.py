@@ -15,10 +15,12 @@ frames/s, computed on a log-magnitude, log-frequency spectrogram (12 bands/octav
 
 Frame ``n`` is centred on ``n / fps`` seconds (the signal is preceded by half a window of
 zeros), and is produced as soon as the block holding its last sample arrives, so nothing uses
-audio later than the block.  :meth:`OnsetFeatures.process` (whole signal) and
-:meth:`~OnsetFeatures.process_online` (block by block) give identical frames whatever the block
-size: input is resampled by one ``soxr`` stream (chunking-invariant) and frames are computed
-by the same arithmetic.
+audio later than the block.  :class:`OnsetFeatures` is a :class:`~livedance.stream.Stage`:
+:meth:`~OnsetFeatures.process` (whole signal) and :meth:`~OnsetFeatures.process_online`
+(block by block) then :meth:`~OnsetFeatures.finish` (the resampler's tail) give the same
+frames whatever the block size: input is resampled by one ``soxr`` stream (chunking-invariant,
+bit for bit) and frames are computed by the same arithmetic, in FFT batches whose size
+follows the blocks, so equal up to float32 rounding (at most 4e-6 on the flux, measured).
 
 With ``bands=True`` every frame also carries its log-magnitude band spectrum (columns ``3:``,
 ``log10(1 + 1000 |X|)`` per band of :attr:`OnsetFeatures.band_hz`), the input of the learned
@@ -28,8 +30,10 @@ beat activation (:mod:`livedance.audio.activation`).
 from __future__ import annotations
 
 import numpy as np
+import soxr
 
 from livedance.audio.features import triangular_filters
+from livedance.stream import Stage
 
 ANALYSIS_SR = 22050
 _CHUNK = 512  # frames per FFT batch
@@ -68,18 +72,26 @@ def chroma_matrix(sr: int, nfft: int, fmin: float = 130.0, fmax: float = 2100.0)
     return m
 
 
-class OnsetFeatures:
+class OnsetFeatures(Stage):
     """Streaming onset cues ``(n_frames, 3)`` = (flux, low-band flux, lagged harmonic change),
     followed by the ``n_bands`` log band magnitudes if ``bands`` (``(n_frames, 3 + n_bands)``).
 
     Parameters
     ----------
-    sr: rate of the audio fed in (Hz); resampled internally to 22050 Hz.
-    fps: frames per second (hop = 22050 / fps samples).
-    win: analysis window in samples at 22050 Hz (1024 = 46 ms).
-    low_hz: upper edge of the low band (Hz).
-    harm_window: frames averaged on each side of the harmonic-change comparison.
-    bands: also return the log band spectrum of every frame.
+    sr : int
+        Rate of the audio fed in (Hz); resampled internally to 22050 Hz.
+    fps : float
+        Frames per second (hop = 22050 / fps samples).
+    win : int
+        Analysis window in samples at 22050 Hz (1024 = 46 ms).
+    low_hz : float
+        Upper edge of the low band (Hz).
+    harm_window : int
+        Frames averaged on each side of the harmonic-change comparison.
+    log_mul : float
+        Magnitude scale inside ``log10(1 + log_mul |X|)``.
+    bands : bool
+        Also return the log band spectrum of every frame.
     """
 
     n_cues = 3
@@ -125,8 +137,6 @@ class OnsetFeatures:
         """Start a new stream."""
         self._rs = None
         if self.sr_in != self.sr:
-            import soxr
-
             self._rs = soxr.ResampleStream(self.sr_in, self.sr, 1, dtype="float32", quality="HQ")
         self._buf = np.zeros(self.win // 2, dtype=np.float32)  # half a window of leading zeros
         self._buf_start = 0  # index (in padded samples) of _buf[0]
@@ -146,9 +156,26 @@ class OnsetFeatures:
     def frames_done(self) -> int:
         return self._n_frames
 
-    def process_online(self, block: np.ndarray, last: bool = False) -> np.ndarray:
-        """Feed one block (mono float at ``sr``); return the frames it completes
-        ``(k, n_features)``."""
+    def process_online(self, block: np.ndarray) -> np.ndarray:
+        """Feed the next block of samples ``(k,)`` (mono float at ``sr``); return the frames it
+        completes, ``(m, n_features)``."""
+        return self._feed(block, last=False)
+
+    def finish(self) -> np.ndarray:
+        """End of stream: the frames the resampler's tail completes, ``(m, n_features)``
+        (none without resampling)."""
+        return self._feed(np.zeros(0, dtype=np.float32), last=True)
+
+    def process(self, y: np.ndarray) -> np.ndarray:
+        """Whole signal ``(n,)`` → ``(n_frames, n_features)``; equals :meth:`process_online`
+        on any blocking followed by :meth:`finish`."""
+        self.reset()
+        out = self._feed(y, last=True)
+        self.reset()
+        return out
+
+    def _feed(self, block: np.ndarray, last: bool) -> np.ndarray:
+        """The frames completed by ``block`` (``last``: the stream ends with it)."""
         x = np.asarray(block, dtype=np.float32).reshape(-1)
         if self._rs is not None:
             x = self._rs.resample_chunk(x, last=last)
@@ -174,14 +201,6 @@ class OnsetFeatures:
         self._buf = self._buf[keep_from:]
         self._buf_start += keep_from
         return np.concatenate(out)
-
-    def process(self, y: np.ndarray) -> np.ndarray:
-        """Whole signal → ``(n_frames, n_features)``; equals :meth:`process_online` on any
-        blocking."""
-        self.reset()
-        out = self.process_online(y, last=True)
-        self.reset()
-        return out
 
     # ------------------------------------------------------------------ arithmetic
     def _frames(self, a: int, b: int) -> np.ndarray:

@@ -87,7 +87,7 @@ def run(args) -> int:
             tracker.process_online(block)
             if plot:
                 blocks.append(block)
-        tracker.process_online(np.zeros(0, np.float32), last=True)
+        tracker.finish()
         result = tracker.result()
         if plot:
             y = np.concatenate(blocks) if blocks else np.zeros(0, np.float32)

@@ -363,7 +363,7 @@ class LiveEngine:
 
     def finish(self) -> list[LiveFrame]:
         """End of stream: decide and emit what is left (up to the last analysed time)."""
-        self._add_cscc(self.cscc_ext.flush())
+        self._add_cscc(self.cscc_ext.finish())
         return self._advance(final=True)
 
     def process(self, y: np.ndarray) -> list[LiveFrame]:
