@@ -26,13 +26,13 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from livedance.learn import discovery as dsc  # noqa: E402
-from livedance.learn.hmm import _kmeans  # noqa: E402
+from livedance.learn.hmm import kmeans  # noqa: E402
 
 
 def kmeans_labels(model: dsc.ParallelHMM, X: list[np.ndarray], seed: int) -> list[np.ndarray]:
     Z = [model.transform(x) for x in X]
     allZ = np.concatenate(Z)
-    C = _kmeans(allZ, model.n_branches, np.random.default_rng(seed), n_iter=30)
+    C = kmeans(allZ, model.n_branches, np.random.default_rng(seed), n_iter=30)
     return [np.argmin(((z[:, None, :] - C[None]) ** 2).sum(-1), axis=1) for z in Z]
 
 
@@ -90,7 +90,8 @@ def main() -> int:
     t = time.perf_counter()
     for i in range(0, len(X), 5):  # 0.2 s blocks at 25 fps
         seg.process_online(X[i:i + 5])
-    fin = seg.finish()
+    seg.finish()
+    fin = seg.result()
     to = time.perf_counter() - t
     same = np.array_equal(fin.labels, whole.labels)
     print(f"\nsegmenting {dur:.0f} s of {st} music (M = {h.n_branches}): whole stream "

@@ -12,6 +12,7 @@ import pytest
 from livedance.data.corpus import Corpus, FigureSpan, FigureTake, Performance
 from livedance.learn import discovery as dsc
 from livedance.motion.skeleton import canonical_skeleton
+from livedance.stream import check_streaming
 
 
 def planted(n_frames: int, n_patterns: int = 3, d: int = 4, seed: int = 0):
@@ -76,22 +77,32 @@ def test_crossing_of_normalised_curves():
     assert dsc.crossing(np.array([0, 5, 6, 7.0]), np.array([9, 8, 1, 0])) == 1
 
 
-@pytest.mark.parametrize("block", [1, 17, 64, 1000])
-def test_online_segmenter_equals_the_whole_stream(model, block):
+def test_online_segmenter_equals_the_whole_stream(model):
     X, _ = planted(800, seed=11)
     whole = model.segment(X)
+    # a stage: the segments streamed in blocks of any size, then finish()'s, are the whole's
+    same = check_streaming(model.segmenter, X, (1, 17, 64, 1000))
+    assert all(same.values()), same
     seg = model.segmenter()
-    got = [seg.process_online(X[i:i + block]) for i in range(0, len(X), block)]
-    fin = seg.finish()
-    assert np.array_equal(fin.labels, whole.labels)
-    assert np.array_equal(fin.segments, whole.segments)
-    assert fin.loglik == pytest.approx(whole.loglik, rel=1e-9)
-    streamed = np.concatenate(got)
-    assert len(streamed) >= len(whole.segments) - 2  # all but the last ones before the end
-    assert np.array_equal(streamed, whole.segments[: len(streamed)])
+    assert np.array_equal(seg.process(X), whole.segments)
+    for block in (1, 17, 64, 1000):
+        seg.reset()
+        got = [seg.process_online(X[i:i + block]) for i in range(0, len(X), block)]
+        held = seg.finish()
+        fin = seg.result()
+        assert np.array_equal(fin.labels, whole.labels)
+        assert np.array_equal(fin.states, whole.states)
+        assert np.array_equal(fin.segments, whole.segments)
+        assert fin.loglik == pytest.approx(whole.loglik, rel=1e-9)
+        streamed = np.concatenate(got)
+        assert len(streamed) >= len(whole.segments) - 2  # all but the last ones before the end
+        assert np.array_equal(np.concatenate([streamed, held]), whole.segments)
     # reset starts afresh
-    again = seg.process(X)
+    again = seg.segment(X)
     assert np.array_equal(again.labels, whole.labels)
+    seg.reset()
+    with pytest.raises(RuntimeError, match="finish"):
+        seg.result()
 
 
 def test_online_segmenter_commits_early(model):

@@ -135,7 +135,7 @@ def write_plots(results: dict, out: Path, force: bool) -> list[Path]:
     import numpy as np
 
     from livedance.cli.common import pyplot, save_figure
-    from livedance.learn.discovery import _normalise, pattern_names
+    from livedance.learn.discovery import min_max_normalise, pattern_names
 
     plt = pyplot()
     names = plot_names(list(results), list(next(iter(results.values()))["streams"]), out)
@@ -145,8 +145,8 @@ def write_plots(results: dict, out: Path, force: bool) -> list[Path]:
         k = len(r["streams"])
         fig, axes = plt.subplots(1, k, figsize=(3.6 * k, 3.0), squeeze=False)
         for ax, (name, s) in zip(axes[0], r["streams"].items(), strict=True):
-            ax.plot(s["candidates"], _normalise(np.array(s["alpha"])), "o-", label="alpha")
-            ax.plot(s["candidates"], _normalise(np.array(s["beta"])), "s-", label="beta")
+            ax.plot(s["candidates"], min_max_normalise(np.array(s["alpha"])), "o-", label="alpha")
+            ax.plot(s["candidates"], min_max_normalise(np.array(s["beta"])), "s-", label="beta")
             ax.axvline(s["branches"], color="0.6", ls="--")
             ax.set_title(f"{st} {name}: M = {s['branches']}")
             ax.set_xlabel("M (patterns)")

@@ -46,8 +46,9 @@ def left_to_right_transmat(n_states: int, stay: float | np.ndarray = 0.8, skip: 
     return A
 
 
-def _kmeans(X: np.ndarray, k: int, rng: np.random.Generator, n_iter: int = 10) -> np.ndarray:
-    """Plain Lloyd k-means → centres ``(k, d)`` (k-means++ seeding; tiny, for initialisation)."""
+def kmeans(X: np.ndarray, k: int, rng: np.random.Generator, n_iter: int = 10) -> np.ndarray:
+    """Plain Lloyd k-means of rows ``X`` ``(n, d)`` → centres ``(k, d)`` (k-means++ seeding;
+    tiny, for initialisation)."""
     n = len(X)
     if n <= k:
         reps = np.resize(np.arange(n), k)
@@ -186,7 +187,7 @@ class LeftToRightHMM:
                     C = np.diag(gvar)
                 self.covars_[i, 0] = C + self.min_covar * np.eye(d)
             else:
-                C = _kmeans(P, m, rng)
+                C = kmeans(P, m, rng)
                 self.means_[i] = C
                 lab = np.argmin(((P[:, None, :] - C[None]) ** 2).sum(-1), axis=1)
                 for j in range(m):
