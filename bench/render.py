@@ -33,7 +33,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from livedance.sinks import avatar  # noqa: E402
+from livedance.sinks import render as avatar  # noqa: E402
 from livedance.sinks import testfigure as tf  # noqa: E402
 from livedance.sinks.video import write_video  # noqa: E402
 
@@ -104,7 +104,7 @@ def window_fps(size, n):
             time.sleep(0.1)
     code = f"""
 import json, time
-from livedance.sinks import avatar, testfigure as tf
+from livedance.sinks import render as avatar, testfigure as tf
 P = tf.poses(60, {FPS})
 win = avatar.AvatarWindow(tf.PARENTS, tf.NAMES, size={tuple(size)})
 win.show(P[0])

@@ -12,7 +12,7 @@ from pathlib import Path
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent))
 
-from livedance.sinks import avatar  # noqa: E402
+from livedance.sinks import render as avatar  # noqa: E402
 from livedance.sinks import testfigure as tf  # noqa: E402
 
 

@@ -14,7 +14,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from livedance.sinks import avatar  # noqa: E402
+from livedance.sinks import render as avatar  # noqa: E402
 from livedance.sinks import testfigure as tf  # noqa: E402
 
 

@@ -13,7 +13,7 @@ from conftest import run_in_display
 from livedance.errors import LivedanceError
 from livedance.sinks import testfigure as tf
 
-avatar = pytest.importorskip("livedance.sinks.avatar")
+avatar = pytest.importorskip("livedance.sinks.render")
 ROOT = Path(__file__).resolve().parents[1]
 
 
@@ -179,7 +179,7 @@ _WINDOW_SCRIPT = r"""
 import json, os, sys
 import numpy as np
 import pygame
-from livedance.sinks import avatar, testfigure as tf
+from livedance.sinks import render as avatar, testfigure as tf
 out = sys.argv[1]
 win = avatar.AvatarWindow(tf.PARENTS, tf.NAMES, size=(320, 240), capture_dir=out)
 win.run(lambda t: tf.pose(t), fps=60, max_frames=5)

@@ -137,7 +137,7 @@ def test_bad_audio_file(tmp_path):
 
 
 def test_rendered_clip_round_trip(tmp_path):
-    avatar = pytest.importorskip("livedance.sinks.avatar")
+    avatar = pytest.importorskip("livedance.sinks.render")
     from livedance.sinks import testfigure as tf
 
     try:

@@ -382,7 +382,7 @@ def export_dance(
     figure and beat).  Other arguments as :class:`~livedance.sinks.avatar.AvatarRenderer` and
     :func:`write_video`.  The output path is checked before anything is rendered.
     """
-    from livedance.sinks.avatar import AvatarRenderer
+    from livedance.sinks.render import AvatarRenderer
 
     p = _video_path(path, force)
     r = AvatarRenderer(parents, names, size=size, style=style, camera=camera, floor_y=floor_y)

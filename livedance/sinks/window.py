@@ -1,8 +1,9 @@
-"""The mannequin window as a streaming sink: :class:`~livedance.sinks.avatar.AvatarWindow`."""
+"""The mannequin window as a streaming sink (:class:`~livedance.sinks.render.AvatarWindow`)."""
 
 from __future__ import annotations
 
 from livedance.sinks.base import Frame, Sink, StopPlayback
+from livedance.sinks.render.window import AvatarWindow  # (it imports pygame when it opens)
 
 
 class WindowSink(Sink):
@@ -24,8 +25,6 @@ class WindowSink(Sink):
         return f"window {self.size[0]}x{self.size[1]}"
 
     def open(self) -> WindowSink:
-        from livedance.sinks.avatar import AvatarWindow
-
         if self.win is None:
             self.win = AvatarWindow(self.skeleton.parents, self.skeleton.names, size=self.size,
                                     title=self.title)

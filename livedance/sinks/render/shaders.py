@@ -1,4 +1,4 @@
-"""GLSL 3.30 sources of the avatar renderer (see :mod:`livedance.sinks.avatar`).
+"""GLSL 3.30 sources of the avatar renderer (see :mod:`livedance.sinks.render.renderer`).
 
 Every vertex shader multiplies ``gl_Position.y`` by ``u_flip`` (−1 off-screen, so that
 ``glReadPixels`` returns rows top-down and no CPU flip is needed; +1 on a window).
