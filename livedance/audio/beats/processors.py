@@ -439,7 +439,10 @@ class OfflineBeatTracker(_BarPointer):
         self._reset_observations()
         return self.process_frames(self.onset.process(y))
 
-    track = process
+    def track(self, y: np.ndarray) -> BeatResult:
+        """The same as :meth:`process` (the name the online tracker's whole-signal result has
+        too)."""
+        return self.process(y)
 
     def process_frames(self, F: np.ndarray) -> BeatResult:
         """Decode whole-signal onset frames ``(n, n_features)`` of :attr:`onset` (what

@@ -76,15 +76,24 @@ class AvatarRenderer:
 
     Parameters
     ----------
-    parents: ``(J,)`` parent index of every joint, −1 for the root.
-    names: optional joint names (body-part recognition; see :func:`classify_joints`).
-    size: ``(width, height)`` in pixels.
-    rest: optional pose ``(J, 3)`` (m) to size the body from; default the first rendered pose.
-    floor_y: height of the floor (m); ``None`` puts it under the lowest foot of the first pose.
-    style, camera: :class:`AvatarStyle`, :class:`Camera`.
-    ctx: an existing moderngl context (a window's); default a headless EGL context.
-    scale: body scale (1 = a 1.75 m person) for the part radii and the camera distance;
-        default estimated from the head-to-foot path through the skeleton in ``rest``.
+    parents : array_like, shape (J,), int
+        Parent index of every joint, −1 for the root.
+    names : sequence of J str, optional
+        Joint names (body-part recognition; see
+        :func:`~livedance.sinks.render.body.classify_joints`).
+    size : tuple of int
+        ``(width, height)`` in pixels.
+    rest : ndarray, shape (J, 3), metres, optional
+        Pose to size the body from; default the first rendered pose.
+    floor_y : float or None
+        Height of the floor (m); ``None`` puts it under the lowest foot of the first pose.
+    style : AvatarStyle, optional
+    camera : Camera, optional
+    ctx : moderngl.Context, optional
+        An existing context (a window's); default a headless EGL context.
+    scale : float, optional
+        Body scale (1 = a 1.75 m person) for the part radii and the camera distance; default
+        estimated from the head-to-foot path through the skeleton in ``rest``.
     """
 
     def __init__(

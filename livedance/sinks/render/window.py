@@ -24,6 +24,20 @@ class AvatarWindow:
     Keys: arrows orbit, +/- zoom, W/A/S/D pan, F toggles following, R resets the view,
     C or F12 writes ``capture-NNNN.png`` into ``capture_dir``, Space pauses, Esc/Q quits.
     An fps counter is shown in the top-right corner and in the window title.
+
+    Parameters
+    ----------
+    parents, names :
+        The skeleton, as :class:`~livedance.sinks.render.renderer.AvatarRenderer`'s.
+    size : tuple of int
+        ``(width, height)`` in pixels.
+    title : str
+    capture_dir : path
+        Where captures are written.
+    vsync : bool
+        Wait for the display's refresh.
+    **kw
+        Further :class:`~livedance.sinks.render.renderer.AvatarRenderer` arguments.
     """
 
     def __init__(self, parents, names=None, size=(1280, 720), title="livedance",
