@@ -36,16 +36,15 @@ frame by frame and emits a segment as soon as every surviving path agrees on it
 segmentation.
 
 The package's modules (under ``livedance.learn.discovery``): ``model`` (:class:`ParallelHMM`,
-its training and decoding) on ``viterbi`` (the Viterbi helpers and :class:`Segmentation`),
-``segmenter`` (:class:`OnlineSegmenter`), ``selection`` (choosing M), ``statistics``
-(co-occurrence, mutual information, the chance tests), ``streams`` (a danced piece's music and
-motion streams), ``analysis`` (the whole analysis of a style) and ``report`` (its text).
+its training and decoding, and :class:`OnlineSegmenter`) on ``viterbi`` (the Viterbi helpers
+and :class:`Segmentation`), ``selection`` (choosing M), ``statistics`` (co-occurrence, mutual
+information, the chance tests), ``streams`` (a danced piece's music and motion streams),
+``analysis`` (the whole analysis of a style) and ``report`` (its text).
 """
 
 from livedance.learn.discovery.analysis import PAIRS, STREAMS, analyse
-from livedance.learn.discovery.model import ParallelHMM
+from livedance.learn.discovery.model import OnlineSegmenter, ParallelHMM
 from livedance.learn.discovery.report import format_report, pattern_names
-from livedance.learn.discovery.segmenter import OnlineSegmenter
 from livedance.learn.discovery.selection import (
     BranchSelection,
     crossing,

@@ -5,7 +5,7 @@ A state is ``(m, i)``: state ``i`` of branch ``m`` (``M`` branches of ``N`` stat
 state was reached after a frame is one code: :data:`STAY` (self-loop), :data:`NEXT` (from state
 ``i - 1``) or :data:`ENTER` (a branch entered at its first state from the last state of the
 branch ``frm``); the whole-stream decoder (:meth:`ParallelHMM.segment_many`) and the streaming
-one (:class:`~livedance.learn.discovery.segmenter.OnlineSegmenter`) share these helpers.
+one (:class:`~livedance.learn.discovery.model.OnlineSegmenter`) share these helpers.
 """
 
 from __future__ import annotations
