@@ -147,8 +147,10 @@ def write_plots(results: dict, out: Path, force: bool) -> list[Path]:
         k = len(r["streams"])
         fig, axes = plt.subplots(1, k, figsize=(3.6 * k, 3.0), squeeze=False)
         for ax, (name, s) in zip(axes[0], r["streams"].items(), strict=True):
-            ax.plot(s["candidates"], dsc._normalise(np.array(s["alpha"])), "o-", label="alpha")
-            ax.plot(s["candidates"], dsc._normalise(np.array(s["beta"])), "s-", label="beta")
+            ax.plot(s["candidates"], dsc.min_max_normalise(np.array(s["alpha"])), "o-",
+                    label="alpha")
+            ax.plot(s["candidates"], dsc.min_max_normalise(np.array(s["beta"])), "s-",
+                    label="beta")
             ax.axvline(s["branches"], color="0.6", ls="--")
             ax.set_title(f"{st} {name}: M = {s['branches']}")
             ax.set_xlabel("M (patterns)")

@@ -280,7 +280,7 @@ class LiveEngine(Stage):
 
     def finish(self) -> list[Frame]:
         """End of stream: decide and emit what is left (up to the last analysed time)."""
-        self.measure.process_online(self.cscc_ext.flush())
+        self.measure.process_online(self.cscc_ext.finish())
         return self._advance(final=True)
 
     # ------------------------------------------------------------------------------------

@@ -386,10 +386,10 @@ def export_dance(
 
     ``poses``: ``(T, J, 3)`` array or an iterable of ``(J, 3)`` joint positions (m, Y up) at
     ``fps``; ``captions``: per-frame strings or a function of the frame index (e.g. current
-    figure and beat).  Other arguments as :class:`~livedance.sinks.avatar.AvatarRenderer` and
+    figure and beat).  Other arguments as :class:`~livedance.sinks.render.AvatarRenderer` and
     :func:`write_video`.  The output path is checked before anything is rendered.
     """
-    from livedance.sinks.avatar import AvatarRenderer
+    from livedance.sinks.render import AvatarRenderer
 
     p = _video_path(path, force)
     r = AvatarRenderer(parents, names, size=size, style=style, camera=camera, floor_y=floor_y)
