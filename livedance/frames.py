@@ -9,9 +9,11 @@ dance is known and nowhere else:
   kinematics call per block of frames (:func:`fast_fk`);
 * the beat: fractional beat index, beat in bar, meter, tempo, bar phase and the current beat's
   time (:func:`beat_fields`, the one derivation of bar phase and beat time);
-* the events: ``beat_start`` — the beat index starting at this frame (fed every frame, a beat
-  ``k >= 0`` starts on the first frame whose beat index reaches ``k``; the very first frame of
-  a stream only if the beat began less than a frame period before it) and ``figure_start`` —
+* the events: ``beat_start`` — the beat that falls on this frame: beat ``k >= 0`` is given to
+  the frame *nearest* its predicted time (the first frame whose beat index plus half a frame's
+  worth of beats reaches ``k``), so a receiver that acts on arrival hits the beat within half a
+  frame, early or late; with it ``beat_start_time`` (the beat's predicted time) and
+  ``beat_start_bib`` (its place in the bar) — and ``figure_start`` —
   the figure changed at this frame (the first frame too) (:func:`beat_starts`,
   :func:`figure_starts`); and ``events``, what the engine decided since the previous frame
   (:class:`Event`: a style, a section, …).
@@ -32,7 +34,7 @@ import numpy as np
 from livedance.motion.skeleton import Skeleton
 
 __all__ = ["Event", "Frame", "FrameBuilder", "FrameSource", "MotionSource", "StopPlayback",
-           "beat_fields", "beat_starts", "fast_fk", "figure_starts"]
+           "beat_fields", "beat_starts", "fast_fk", "figure_starts", "half_frame"]
 
 
 class StopPlayback(Exception):  # noqa: N818 - a signal, not an error
@@ -89,7 +91,12 @@ class Frame:
     fps : float
         The output frame rate.
     beat_start : int or None
-        The beat index that starts at this frame, else ``None``.
+        The beat whose predicted time is nearest this frame (it may lie up to half a frame
+        ahead), else ``None``.
+    beat_start_time : float
+        That beat's predicted song time, s (``nan`` without one).
+    beat_start_bib : int
+        Its place in its bar (1 = downbeat; 0 without one).
     figure_start : bool
         The figure changed at this frame (the first frame of a stream too).
     events : tuple of Event
@@ -120,6 +127,8 @@ class Frame:
     figure_start: bool = False
     events: tuple = ()
     wall_time: float = float("nan")
+    beat_start_time: float = float("nan")
+    beat_start_bib: int = 0
 
     @property
     def has_beat(self) -> bool:
@@ -128,17 +137,18 @@ class Frame:
 
     def carrying(self, skipped: list[Frame]) -> Frame:
         """This frame with the events of ``skipped`` frames (dropped before it) added: the
-        newest beat (at this frame's beat index) if one started among them, a figure start if
-        one did, and their engine events first."""
+        newest of their beats if this frame has none, a figure start if one did, and their
+        engine events first."""
         if not skipped:
             return self
-        beat = self.beat_start
-        if beat is None and any(f.beat_start is not None for f in skipped):
-            beat = int(np.floor(self.beat + 1e-6))
-            beat = beat if beat >= 0 else None
+        kw = {}
+        last = next((f for f in reversed(skipped) if f.beat_start is not None), None)
+        if self.beat_start is None and last is not None:
+            kw = {"beat_start": last.beat_start, "beat_start_time": last.beat_start_time,
+                  "beat_start_bib": last.beat_start_bib}
         fig = self.figure_start or any(f.figure_start for f in skipped)
         events = tuple(e for f in skipped for e in f.events) + self.events
-        return replace(self, beat_start=beat, figure_start=fig, events=events)
+        return replace(self, figure_start=fig, events=events, **kw)
 
 
 class FrameSource(Protocol):
@@ -215,31 +225,40 @@ def beat_fields(time_s: np.ndarray, beat: np.ndarray, beat_in_bar: np.ndarray,
     return phase, np.asarray(beat_time, dtype=float)
 
 
-def beat_starts(beat: np.ndarray, time_s: np.ndarray, beat_time: np.ndarray, fps: float,
-                prev: int | None = None) -> np.ndarray:
-    """The beat index starting at each frame of a run of consecutive frames, or ``-1``.
+def half_frame(bpm: np.ndarray, fps: float) -> np.ndarray:
+    """Half a frame period in beats at tempo ``bpm (n,)`` (0 where there is no tempo)."""
+    bpm = np.asarray(bpm, dtype=float)
+    return np.where(bpm > 0, bpm / 60.0 / (2.0 * fps), 0.0)
+
+
+def beat_starts(beat: np.ndarray, half: np.ndarray, prev: int | None = None) -> np.ndarray:
+    """The beat nearest each frame of a run of consecutive frames, or ``-1``.
 
     Parameters
     ----------
-    beat, time_s, beat_time : ndarray, shape (n,)
-        The frames' fractional beat index, time (s) and current beat's time (s).
-    fps : float
+    beat : ndarray, shape (n,)
+        The frames' fractional beat index.
+    half : ndarray, shape (n,)
+        Half a frame period in beats at each frame (:func:`half_frame`).
     prev : int or None
-        ``floor(beat)`` of the frame before the first (``None``: the first frame of a stream,
-        which starts its beat only if that began less than a frame period before it).
+        ``floor(beat + half)`` of the frame before the first (``None``: the first frame of a
+        stream, which takes a beat only if it lies within its own half frame either side).
 
     Returns
     -------
     ndarray of int, shape (n,)
+        Beat ``k`` goes to the first frame where ``beat + half`` reaches ``k`` — the frame
+        whose period, centred on it, holds the beat's time (or the first after it, if the
+        clock stepped over it).
     """
-    k = np.floor(np.asarray(beat, dtype=float) + 1e-6).astype(np.int64)
+    b = np.asarray(beat, dtype=float) + np.asarray(half, dtype=float)
+    k = np.floor(b + 1e-6).astype(np.int64)
     before = np.empty_like(k)
     before[1:] = k[:-1]
     fire = k >= 0
     if len(k):
         if prev is None:
-            d = float(time_s[0]) - float(beat_time[0])
-            fire[0] &= -1e-6 <= d < 1.0 / fps
+            fire[0] &= b[0] - k[0] < 2.0 * float(half[0]) + 1e-6
             before[0] = k[0]
         else:
             before[0] = prev
@@ -319,9 +338,16 @@ class FrameBuilder:
             np.where(np.asarray(meter) > 0, np.asarray(meter), self.meter)
         bpm = np.asarray(bpm, dtype=float)
         phase, bt = beat_fields(t, b, bib, mt, bpm, beat_time)
-        starts = beat_starts(b, t, bt, self.fps, self._beat)
+        half = half_frame(bpm, self.fps)
+        starts = beat_starts(b, half, self._beat)
+        # the beat given to a frame may be the next one: its time and place in the bar
+        ahead = np.where(starts >= 0, starts - np.floor(b + 1e-6), 0.0)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            st_time = np.where(starts >= 0, bt + ahead * 60.0 / bpm, np.nan)
+        st_bib = np.where(starts >= 0, (np.maximum(bib, 1) - 1 + ahead.astype(np.int64))
+                          % mt + 1, 0)
         figs = figure_starts(labels, self._label)
-        self._beat = int(np.floor(b[-1] + 1e-6))
+        self._beat = int(np.floor(b[-1] + half[-1] + 1e-6))
         self._label = str(labels[-1])
         i0 = self.next_index
         self.next_index += n
@@ -329,7 +355,8 @@ class FrameBuilder:
         return [Frame(i0 + i, float(t[i]), A[i], pos[i], world[i], local[i], str(labels[i]),
                       float(b[i]), int(bib[i]), float(phase[i]), int(mt[i]), float(bpm[i]),
                       float(bt[i]), str(style[i]), self.fps,
-                      int(starts[i]) if starts[i] >= 0 else None, bool(figs[i]), tuple(ev[i]))
+                      int(starts[i]) if starts[i] >= 0 else None, bool(figs[i]), tuple(ev[i]),
+                      beat_start_time=float(st_time[i]), beat_start_bib=int(st_bib[i]))
                 for i in range(n)]
 
 
@@ -382,7 +409,15 @@ class MotionSource:
             self.time_s, b, self.beat_in_bar, np.full(len(b), self.meter), self.bpm,
             beats[ref] + (k - ref) * ibi)
         self.labels = np.asarray(motion.labels).astype(str)
-        self.beat_start = beat_starts(b, self.time_s, self.beat_time, self.fps)
+        self.beat_start = beat_starts(b, half_frame(self.bpm, self.fps))
+        # the beat a frame announces (it may be the next one): its time on the song's beats
+        ks = np.maximum(self.beat_start, 0)
+        kr = np.clip(ks, 0, n - 1)
+        edge = np.where(ks < 0, beats[1] - beats[0], beats[-1] - beats[-2])
+        self.beat_start_time = np.where(self.beat_start >= 0, beats[kr] + (ks - kr) * edge,
+                                        np.nan)
+        self.beat_start_bib = np.where(self.beat_start >= 0,
+                                       (bib[kr] - 1 + (ks - kr)) % self.meter + 1, 0)
         self.figure_start = figure_starts(self.labels)
         self._cache: tuple[int, tuple] | None = None
 
@@ -409,7 +444,9 @@ class MotionSource:
                      str(self.labels[i]), float(self.motion.beat[i]), int(self.beat_in_bar[i]),
                      float(self.bar_phase[i]), self.meter, float(self.bpm[i]),
                      float(self.beat_time[i]), self.style, self.fps,
-                     k if k >= 0 else None, bool(self.figure_start[i]))
+                     k if k >= 0 else None, bool(self.figure_start[i]),
+                     beat_start_time=float(self.beat_start_time[i]),
+                     beat_start_bib=int(self.beat_start_bib[i]))
 
     def __len__(self) -> int:
         return len(self.angles)

@@ -245,7 +245,7 @@ def test_forced_style_freeze_rest_variation_scenario_and_tap_steer_the_live_danc
     assert eng.generator.variation == 0.0 and eng.choreography.scenario == "likely"
     # the tap: the tempo hint reached the tracker
     assert eng.show.tap_bpm == pytest.approx(120.0) and eng.show.applied == 11
-    assert eng.tracker.T_ is not eng.tracker._T_base or eng.time > 23.0 + 8.0
+    assert eng.tracker.transition_.T is not eng.tracker._T_base or eng.time > 23.0 + 8.0
 
 
 def test_style_auto_gives_the_choice_back_to_the_classifier(model, tune):

@@ -9,6 +9,11 @@ from pathlib import Path
 from livedance.errors import LivedanceError, check_output_path
 from livedance.learn.decode import SCENARIOS
 from livedance.sinks.base import parse_host_port
+from livedance.sinks.bvhstream import BvhRecorder
+from livedance.sinks.eventlog import EventLog
+from livedance.sinks.osc import OscSink, check_prefix
+from livedance.sinks.resolume import ResolumeSink
+from livedance.sinks.vmc import VmcSink
 
 
 def output_path(path: str | os.PathLike, force: bool) -> Path:
@@ -97,6 +102,24 @@ def parse_sinks(args) -> tuple[list[tuple[str, int]], list[tuple[str, int]]]:
     return osc, vmc
 
 
+def check_sink_options(args) -> dict:
+    """Every sink option checked (one-line errors, before any work): the parsed ``osc``,
+    ``vmc`` and ``resolume`` destinations, the OSC ``prefix``, ``ahead`` (s) and ``follow``."""
+    osc, vmc = parse_sinks(args)
+    prefix = check_prefix(args.osc_prefix)
+    ahead = float(args.osc_ahead)
+    if not 0.0 <= ahead <= 2000.0:
+        raise LivedanceError(f"--osc-ahead {ahead:g}: must be between 0 and 2000 ms")
+    if ahead and not osc:
+        raise LivedanceError("--osc-ahead needs --osc HOST:PORT")
+    follow = bool(getattr(args, "link_follow", False))
+    if follow and args.link:
+        raise LivedanceError("--link and --link-follow: choose one (lead or follow the session)")
+    resolume = [parse_host_port(v, "--resolume") for v in args.resolume]
+    return {"osc": osc, "vmc": vmc, "resolume": resolume, "prefix": prefix,
+            "ahead": ahead / 1000.0, "follow": follow}
+
+
 def make_sinks(args, skeleton, fps: float, source: str = "", motions=None,
                position: str = "song", read_ahead: float = 0.0) -> list:
     """The sinks the options ask for, every destination checked first (one-line errors,
@@ -118,42 +141,27 @@ def make_sinks(args, skeleton, fps: float, source: str = "", motions=None,
     read_ahead : float
         Seconds the analysis runs ahead of what is heard (``--link-follow``).
     """
-    from livedance.errors import LivedanceError
-    from livedance.sinks.base import parse_host_port
-    from livedance.sinks.bvhstream import BvhRecorder
-    from livedance.sinks.eventlog import EventLog
-    from livedance.sinks.osc import OscSink, check_prefix
-    from livedance.sinks.resolume import ResolumeSink
-    from livedance.sinks.vmc import VmcSink
-
-    osc, vmc = parse_sinks(args)
-    prefix = check_prefix(args.osc_prefix)
-    ahead = float(args.osc_ahead)
-    if not 0.0 <= ahead <= 2000.0:
-        raise LivedanceError(f"--osc-ahead {ahead:g}: must be between 0 and 2000 ms")
-    if ahead and not osc:
-        raise LivedanceError("--osc-ahead needs --osc HOST:PORT")
-    follow = bool(getattr(args, "link_follow", False))
-    if follow and args.link:
-        raise LivedanceError("--link and --link-follow: choose one (lead or follow the session)")
-    resolume = [parse_host_port(v, "--resolume") for v in args.resolume]
-    sinks: list = [OscSink(h, p, prefix, skeleton=skeleton, ahead=ahead / 1000.0)
-                   for h, p in osc]
-    sinks += [VmcSink(h, p, skeleton=skeleton) for h, p in vmc]
-    sinks += [ResolumeSink(h, p) for h, p in resolume]
+    o = check_sink_options(args)
+    sinks: list = [OscSink(h, p, o["prefix"], skeleton=skeleton, ahead=o["ahead"])
+                   for h, p in o["osc"]]
+    sinks += [VmcSink(h, p, skeleton=skeleton) for h, p in o["vmc"]]
+    sinks += [ResolumeSink(h, p) for h, p in o["resolume"]]
     if args.events:
         sinks.append(EventLog(args.events, force=args.force, source=source, motions=motions))
     if args.bvh:
         sinks.append(BvhRecorder(args.bvh, skeleton, fps, force=args.force))
     if args.midi is not None:
+        # mido/python-rtmidi: a MIDI back end is loaded only when a MIDI clock is asked for
         from livedance.sinks.midiclock import MidiClockSink
 
         sinks.append(MidiClockSink(args.midi, position=position))
-    if args.link or follow:
+    if args.link or o["follow"]:
+        # the Link library starts network threads on import: only when Link is asked for
         from livedance.sinks.link import LinkFollow, LinkSink
 
-        sinks.append(LinkFollow(read_ahead) if follow else LinkSink())
+        sinks.append(LinkFollow(read_ahead) if o["follow"] else LinkSink())
     if args.window:
+        # pygame: heavy, and only needed for a window
         from livedance.sinks.window import WindowSink
 
         sinks.append(WindowSink(skeleton))

@@ -8,7 +8,13 @@ from livedance.audio.live import LiveInput, ReplayAsLive
 from livedance.cli import add_command
 from livedance.cli.checks import check_distinct
 from livedance.cli.classify import load
-from livedance.cli.common import OSC_HINT, add_dance_arguments, add_sink_arguments, make_sinks
+from livedance.cli.common import (
+    OSC_HINT,
+    add_dance_arguments,
+    add_sink_arguments,
+    check_sink_options,
+    make_sinks,
+)
 from livedance.cli.play import report_sinks
 from livedance.data.corpus import STYLES
 from livedance.errors import LivedanceError, check_readable_file
@@ -104,6 +110,7 @@ def run(args) -> int:
     if args.read_ahead is not None and (args.read_ahead < 0 or not args.song):
         raise LivedanceError("--read-ahead must be >= 0 and needs SONG (a room cannot be "
                              "heard ahead)")
+    check_sink_options(args)
     control = parse_control_address(args.control) if args.control is not None else None
     prefix = args.osc_prefix
     check_distinct([("--bvh", args.bvh), ("--events", args.events)],

@@ -15,6 +15,7 @@ from livedance.cli.common import (
     add_dance_arguments,
     add_sink_arguments,
     check_motion_args,
+    check_sink_options,
     make_sinks,
 )
 from livedance.cli.render import song_dance
@@ -74,6 +75,7 @@ def report_sinks(sinks, st, fps: float) -> int:
 
 def run(args) -> int:
     check_motion_args(args, 240)
+    check_sink_options(args)
     check_distinct([("--bvh", args.bvh), ("--events", args.events)],
                    [("SONG", args.song), ("--model", args.model)])
     check_readable_file(args.song)

@@ -78,7 +78,15 @@ class DanceClock:
     ease : float
         Seconds over which the clock catches up with a new beat.
     fit_beats : int
-        Beats in the line extrapolated past the last usable beat.
+        Beats in the line extrapolated past the last usable beat (without ``lock``).
+    lock : tuple of (float, float, float, int), optional
+        Follow the beats with a phase-locked loop instead: ``(phase_gain, tempo_gain,
+        tolerance, hold)``.  Each beat's time is predicted one period after the last; a beat
+        within ``tolerance`` periods of the prediction moves the phase by ``phase_gain`` and
+        the period by ``tempo_gain`` of the difference; a beat further off is not followed
+        (the phase holds) unless ``hold`` beats in a row agree on a new phase, which the loop
+        then takes.  The lines past the last beat and between heard beats go through the
+        loop's beat times.
 
     Attributes
     ----------
@@ -94,10 +102,13 @@ class DanceClock:
 
     def __init__(self, beats: History, section_starts: Callable[[], tuple[np.ndarray, int]],
                  fps: float = 60.0, read_ahead: float = 0.0, ease: float = 0.4,
-                 fit_beats: int = 2, keep: int = 1024):
+                 fit_beats: int = 2, keep: int = 1024,
+                 lock: tuple[float, float, float, int] | None = None):
         self.beats, self.section_starts = beats, section_starts
         self.fps, self.read_ahead, self.ease = float(fps), float(read_ahead), float(ease)
         self.fit_beats, self.keep = int(fit_beats), int(keep)
+        self.lock = None if lock is None else (float(lock[0]), float(lock[1]), float(lock[2]),
+                                               int(lock[3]))
         self.reset()
 
     def reset(self) -> None:
@@ -109,6 +120,8 @@ class DanceClock:
         self._slope = History(dtype=np.float64, keep=k)
         self._sec = History(dtype=np.int64, keep=k)  # the section of each beat
         self._floor = History(dtype=np.int64, keep=k)  # the first beat of that section
+        self._tau = History(dtype=np.float64, keep=k)  # the loop's time of each beat (lock)
+        self._pll = None  # (section, beat time, period, beats off in a row, their offset)
 
     def fits(self) -> tuple[np.ndarray, np.ndarray, int]:
         """Per beat ``j``: intercept and slope (beats per s) of the least-squares line through
@@ -128,13 +141,46 @@ class DanceClock:
                 np.zeros(1, dtype=int)
             floor = np.maximum(first[sec - s0], b0) if len(starts) else \
                 np.full(n - have, b0, dtype=int)
-            win = jj[:, None] + np.arange(1 - W, 1)[None, :]  # (k, W) beat indices
-            inter, slope, _ = index_lines(times, win, win >= floor[:, None], b0)
+            if self.lock is None:
+                win = jj[:, None] + np.arange(1 - W, 1)[None, :]  # (k, W) beat indices
+                inter, slope, _ = index_lines(times, win, win >= floor[:, None], b0)
+            else:
+                inter, slope = self._locked(jj, new, sec)
             self._inter.extend(inter)
             self._slope.extend(slope)
             self._sec.extend(sec)
             self._floor.extend(floor)
         return self._inter.view(), self._slope.view(), self._slope.start
+
+    def _locked(self, jj: np.ndarray, t: np.ndarray, sec: np.ndarray
+                ) -> tuple[np.ndarray, np.ndarray]:
+        """The phase-locked loop over new beats ``jj`` at times ``t`` of sections ``sec``:
+        each beat's line ``(intercept, slope)`` through the loop's time of it."""
+        a, b, tol, hold = self.lock
+        inter, slope = np.empty(len(jj)), np.empty(len(jj))
+        st = self._pll
+        for i, (j, tj, sj) in enumerate(zip(jj.tolist(), t.tolist(), sec.tolist(),
+                                            strict=True)):
+            if st is None or st[0] != sj:  # a section's first beat: no period yet
+                st = (sj, tj, 0.0, 0, 0.0)
+            elif st[2] <= 0:  # its second: the first interval
+                st = (sj, tj, tj - st[1], 0, 0.0)
+            else:
+                _, tau, per, off, e0 = st
+                pred = tau + per
+                e = tj - pred
+                if abs(e) <= tol * per:
+                    st = (sj, pred + a * e, per + b * e, 0, 0.0)
+                elif off + 1 >= hold and abs(e - e0) <= tol * per:  # beats agree: re-lock
+                    st = (sj, tj, per, 0, 0.0)
+                else:  # hold the phase on the prediction
+                    st = (sj, pred, per, off + 1, e)
+            tau, per = st[1], st[2]
+            self._tau.append(tau)
+            slope[i] = 1.0 / per if per > 0 else 0.0
+            inter[i] = j - tau * slope[i]
+        self._pll = st
+        return inter, slope
 
     def position(self, j: int, t: float) -> float:
         """Beat position at time ``t`` (s) on the line fit ending at beat ``j``, or ``j``
@@ -167,8 +213,9 @@ class DanceClock:
         inside = (i >= floor) & (i + 1 <= k - 1)
         if inside.any():
             win = i[inside, None] + np.arange(-1, 3)[None, :]
-            li, ls, good = index_lines(b, win, (win >= floor[inside, None])
-                                       & (win <= (k[inside] - 1)[:, None]), b0)
+            bt, t0 = (b, b0) if self.lock is None else self._tau.snapshot()
+            li, ls, good = index_lines(bt, win, (win >= floor[inside, None])
+                                       & (win <= (k[inside] - 1)[:, None]), t0)
             ii = np.flatnonzero(inside)[good]
             rate = rate.copy()
             pos[ii] = li[good] + ls[good] * t[ii]

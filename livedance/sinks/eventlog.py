@@ -141,10 +141,10 @@ class EventLog(Sink):
             self._music = music
         k = frame.beat_start
         if k is not None and music:
-            self.write("beat", frame.beat_time, {
-                "index": int(k), "beat_in_bar": int(frame.beat_in_bar),
+            self.write("beat", frame.beat_start_time, {
+                "index": int(k), "beat_in_bar": int(frame.beat_start_bib),
                 "meter": int(frame.meter), "bpm": float(frame.bpm),
-                "heard_at": frame.wall_time - (frame.time_s - frame.beat_time)}, now)
+                "heard_at": frame.wall_time - (frame.time_s - frame.beat_start_time)}, now)
 
     def close(self) -> None:
         if self._fh is not None:

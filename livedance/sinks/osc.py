@@ -182,8 +182,8 @@ class OscSink(Sink):
         k = frame.beat_start
         if k is not None and not self.ahead:
             extra += message_element(f"{self.prefix}/beat", [
-                k, int(frame.beat_in_bar), int(frame.meter), float(frame.bpm),
-                float(frame.beat_time)])
+                k, int(frame.beat_start_bib), int(frame.meter), float(frame.bpm),
+                float(frame.beat_start_time)])
             self.beats += 1
         if frame.figure_start:
             extra += message_element(f"{self.prefix}/figure",
@@ -211,7 +211,8 @@ class OscSink(Sink):
             self._announced = None  # the beats are counted afresh (a new piece)
         s = frame.beat_start
         if s is not None and (self._announced is None or s > self._announced):
-            out.append(self._beat_bundle(s, frame.beat_in_bar, frame, frame.beat_time))
+            out.append(self._beat_bundle(s, frame.beat_start_bib, frame,
+                                         frame.beat_start_time))
             self.beats += 1
             self._announced = s
         p = predict(frame)

@@ -93,7 +93,7 @@ class ResolumeSink(Sink):
             out.append(osc_message(TEMPO, "f", self.normalised(frame.bpm)))
             self._bpm, self._at = float(frame.bpm), float(frame.time_s)
             self.tempos += 1
-        if int(frame.beat_in_bar) == 1:
+        if int(frame.beat_start_bib) == 1:
             out += [osc_message(RESYNC, "i", 1), osc_message(RESYNC, "i", 0)]
             self.resyncs += 1
         return out
