@@ -670,6 +670,7 @@ class OnlineBeatTracker(_BarPointer):
         self._onsets: list[np.ndarray] = []
         self._started = False  # a frame has been filtered
         self._active = False
+        self._act_sum = []  # the activation of the last frames fed (last_activation)
 
     def process_online(self, block: np.ndarray, last: bool = False) -> list[BeatEvent]:
         """Feed a block of samples (mono, at ``sr``); return the beats found in it."""
@@ -680,6 +681,7 @@ class OnlineBeatTracker(_BarPointer):
         :meth:`process_online` does after the front end); return the beats found."""
         events: list[BeatEvent] = []
         if len(F) == 0:
+            self._act_sum = []
             return events
         learned = self.act_ is not None
         if learned:
@@ -753,6 +755,13 @@ class OnlineBeatTracker(_BarPointer):
             self._frame += 1
         self._started, self._active = True, active
         return events
+
+    @property
+    def last_activation(self) -> list[float]:
+        """``P(beat) + P(downbeat)`` of each frame of the last :meth:`process_frames` (or
+        :meth:`process_online`) call, as the learned activation gave them (empty with the
+        hand-made cues); e.g. for :meth:`livedance.audio.musicgate.MusicGate.process_frames`."""
+        return list(self._act_sum) if self.act_ is not None else []
 
     @property
     def report(self) -> BeatReport:

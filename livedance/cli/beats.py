@@ -72,6 +72,7 @@ def run(args) -> int:
 
     from livedance.audio.beats import OfflineBeatTracker, OnlineBeatTracker
     from livedance.audio.io import audio_info, load_audio, stream_audio
+    from livedance.audio.musicgate import MusicGate, beat_note
     from livedance.errors import LivedanceError
 
     out = output_path(args.output, args.force) if args.output else None
@@ -83,18 +84,22 @@ def run(args) -> int:
     y = None
     if args.online:
         tracker = OnlineBeatTracker(sr, activation=None if args.cues else "default")
+        gate, heard = MusicGate(sr), []
         blocks = []
         for block in stream_audio(args.file, block_size=args.block):
             tracker.process_online(block)
+            heard.append(gate.process_online(block))
             if plot:
                 blocks.append(block)
         tracker.process_online(np.zeros(0, np.float32), last=True)
         result = tracker.result()
+        note = beat_note(np.concatenate(heard + [gate.finish()]))
         if plot:
             y = np.concatenate(blocks) if blocks else np.zeros(0, np.float32)
     else:
         y, sr = load_audio(args.file)
         result = OfflineBeatTracker(sr, activation=None if args.cues else "default").process(y)
+        note = beat_note(MusicGate(sr).process(y))
     text = format_beats(result.beats, result.beat_in_bar)
     if out:
         atomic_write_bytes(out, text.encode())
@@ -104,6 +109,8 @@ def run(args) -> int:
     where = f"{out}: " if out else ""
     print(f"{where}{len(result.beats)} beats, {len(result.downbeats)} bars, {tempo}, "
           f"meter {result.meter} ({'online' if args.online else 'offline'})", file=sys.stderr)
+    if note:
+        print(f"{args.file}: note: {note}", file=sys.stderr)
     if plot:
         plot_beats(y, sr, result, f"beats of {args.file}", plot)
         print(f"{plot}: plot written", file=sys.stderr)

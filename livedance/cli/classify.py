@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import sys
+
 from livedance.cli import add_command
 
 
@@ -44,6 +46,7 @@ def load(model_arg):
 
 def run(args) -> int:
     from livedance.audio.io import load_audio
+    from livedance.audio.musicgate import MusicGate, beat_note
     from livedance.data.corpus import STYLES
     from livedance.errors import LivedanceError
     from livedance.learn.features import SR, compute_features
@@ -67,6 +70,9 @@ def run(args) -> int:
             no_pulse = True
     st, conf, _ = model.style.predict(mfcc, beats, bib)
     print(f"{args.song}: {STYLES.get(st, st)} ({st}), confidence {conf:.2f}")
+    note = beat_note(MusicGate(sr).process(y))
+    if note:
+        print(f"{args.song}: note: {note}", file=sys.stderr)
     if no_pulse:
         print("  note: no steady beat found, so tempo and meter could not help")
     fam = model.style.familiarity(mfcc)
