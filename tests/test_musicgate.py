@@ -215,7 +215,7 @@ def test_shared_clips_are_gated_as_music(shared_data, gate):
 
     clips = [shared_data / "beats" / "gtzan" / f"{g}.00000.flac"
              for g in ("disco", "pop", "reggae", "blues")]
-    clips += [shared_data / "choreonet" / "music" / s for s in ("C/3.mp3", "T/7.mp3")]
+    clips += [shared_data / "choreonet" / "music" / s for s in ("C/3.mp3", "T/5.mp3")]
     clips = [c for c in clips if c.exists()]
     if not clips:
         pytest.skip(f"no GTZAN or ChoreoNet music under {shared_data}")

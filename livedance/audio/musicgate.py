@@ -258,8 +258,9 @@ class MusicGate(Stage):
             return self._empty
         pe, pf = self._pend_e, self._pend_f
         sqrt = math.sqrt
-        pe += [sqrt(v) if v > 0.0 else 0.0 for v in np.asarray(activation, np.float64).tolist()]
-        pf += np.asarray(frames[:, 0], dtype=np.float64).tolist()
+        acts = activation.tolist() if isinstance(activation, np.ndarray) else activation
+        pe += [sqrt(v) if v > 0.0 else 0.0 for v in acts]
+        pf += frames[:, 0].tolist()
         out = []
         while len(pe) >= HOP_FRAMES:
             out.append(self._hop(pe[:HOP_FRAMES], pf[:HOP_FRAMES]))
