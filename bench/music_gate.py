@@ -214,8 +214,8 @@ def main(argv=None) -> int:
     gate = MusicGate(SR)
     print(f"MusicGate: window {gate.window:g} s, comb window {gate.comb_window:g} s, open at "
           f"salience {gate.open_salience:g} or comb {gate.open_comb:g} for {gate.open_hops} "
-          f"hops, hold {gate.hold_salience:g}, close after {gate.close_hops} hops "
-          f"(hop 0.1 s), {gate.min_bpm:g}-{gate.max_bpm:g} BPM")
+          f"hops (repeat {gate.repeat_salience:g}), hold {gate.hold_salience:g}, close after "
+          f"{gate.close_hops} hops (hop 0.1 s), {gate.min_bpm:g}-{gate.max_bpm:g} BPM")
     have = (data / "beats" / "gtzan").is_dir() and (data / "choreonet" / "music").is_dir()
     if not have:
         print(f"skip the music: {data} has no beats/gtzan and choreonet/music")
