@@ -8,10 +8,11 @@ import numpy as np
 
 from livedance.audio.beats import OfflineBeatTracker, OnlineBeatTracker
 from livedance.audio.io import audio_info, load_audio, stream_audio
+from livedance.audio.musicgate import MusicGate, beat_note
 from livedance.cli import add_command
 from livedance.cli.checks import check_distinct
 from livedance.cli.common import output_path
-from livedance.errors import LivedanceError, atomic_write_bytes
+from livedance.errors import LivedanceError, atomic_write_bytes, display_path
 from livedance.plots import pyplot, save_figure
 
 #: Beat salience (median onset strength at the beats over the median onset strength) below
@@ -129,18 +130,22 @@ def run(args) -> int:
     y = None
     if args.online:
         tracker = OnlineBeatTracker(sr, activation=None if args.cues else "default")
+        gate, heard = MusicGate(sr), []
         blocks = []
         for block in stream_audio(args.file, block_size=args.block):
             tracker.process_online(block)
+            heard.append(gate.process_online(block))
             if plot:
                 blocks.append(block)
         tracker.finish()
         result = tracker.result()
+        note = beat_note(np.concatenate(heard + [gate.finish()]))
         if plot:
             y = np.concatenate(blocks) if blocks else np.zeros(0, np.float32)
     else:
         y, sr = load_audio(args.file)
         result = OfflineBeatTracker(sr, activation=None if args.cues else "default").process(y)
+        note = beat_note(MusicGate(sr).process(y))
     text = format_beats(result.beats, result.beat_in_bar)
     if out:
         atomic_write_bytes(out, text.encode())
@@ -150,9 +155,9 @@ def run(args) -> int:
     where = f"{out}: " if out else ""
     print(f"{where}{len(result.beats)} beats, {len(result.downbeats)} bars, {tempo}, "
           f"meter {result.meter} ({'online' if args.online else 'offline'})", file=sys.stderr)
-    note = pulse_note(result)
+    note = note or pulse_note(result)  # no beat at all, else beats off the onsets
     if note:
-        print(f"note: {note}", file=sys.stderr)
+        print(f"{display_path(args.file)}: note: {note}", file=sys.stderr)
     if plot:
         plot_beats(y, sr, result, f"beats of {args.file}", plot)
         print(f"{plot}: plot written", file=sys.stderr)

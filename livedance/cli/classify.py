@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+import sys
 from pathlib import Path
 
 from livedance.audio.io import load_audio
+from livedance.audio.musicgate import MusicGate, beat_note
 from livedance.cli import add_command
 from livedance.data.corpus import STYLES
 from livedance.errors import LivedanceError, check_readable_file, display_path
@@ -70,6 +72,9 @@ def run(args) -> int:
             no_pulse = True
     st, conf, _ = model.style.predict(mfcc, beats, bib)
     print(f"{args.song}: {STYLES.get(st, st)} ({st}), confidence {conf:.2f}")
+    note = beat_note(MusicGate(sr).process(y))
+    if note:
+        print(f"{display_path(args.song)}: note: {note}", file=sys.stderr)
     if no_pulse:
         print("  note: no steady beat found, so tempo and meter could not help")
     fam = model.style.familiarity(mfcc)

@@ -274,6 +274,7 @@ class OnlineBeatTracker(_BarPointer, Stage):
         self._onsets: list[np.ndarray] = []
         self._started = False  # a frame has been filtered
         self._active = False
+        self._last_act = []  # the activation of the last frames fed (last_activation)
 
     def hint_tempo(self, bpm: float, seconds: float = 8.0, width: float = 0.06,
                    strength: float = 1e-3) -> None:
@@ -322,6 +323,7 @@ class OnlineBeatTracker(_BarPointer, Stage):
         :meth:`process_online` does after the front end); return the beats found."""
         events: list[BeatEvent] = []
         if len(F) == 0:
+            self._last_act: list[float] = []
             return events
         if self._hint_end is not None and self._frame >= self._hint_end:
             self.transition_.T, self._hint_end = self._T_base, None  # the hint has run out
@@ -330,6 +332,7 @@ class OnlineBeatTracker(_BarPointer, Stage):
         if learned:
             lk = ao.rows(F)
             acts = ao.act_sum
+            self._last_act = list(acts)
         else:
             lk = self._likelihoods(F).tolist()
         ev_min = self.beat_evidence
@@ -404,6 +407,13 @@ class OnlineBeatTracker(_BarPointer, Stage):
                 if len(hist) > 2 * k:
                     del hist[: len(hist) - k]
         return events
+
+    @property
+    def last_activation(self) -> list[float]:
+        """``P(beat) + P(downbeat)`` of each frame of the last :meth:`process_frames` (or
+        :meth:`process_online`) call, as the learned activation gave them (empty with the
+        hand-made cues); e.g. for :meth:`livedance.audio.musicgate.MusicGate.process_frames`."""
+        return list(self._last_act) if self.act_ is not None else []
 
     @property
     def report(self) -> BeatReport:
