@@ -583,7 +583,7 @@ def test_a_reader_that_closes_the_pipe_ends_the_command_quietly(kit, argv):
 
 
 def test_vmc_takes_a_bare_ipv6_address(capsys):
-    from livedance.cli.play import parse_sinks
+    from livedance.cli.common import parse_sinks
 
     class A:
         osc, vmc = [], ["::1", "[::1]:4000", "localhost"]
@@ -640,12 +640,14 @@ def test_beats_notes_a_tempo_that_is_not_a_steady_pulse(tmp_path, capsys, kind):
         y = click_track(bpm=int(kind[5:]), duration=20, sr=sr).y
     sf.write(tmp_path / "x.wav", y, sr)
     assert main(["beats", str(tmp_path / "x.wav")]) == 0
-    notes = [ln for ln in capsys.readouterr().err.splitlines() if ln.startswith("note:")]
+    notes = [ln for ln in capsys.readouterr().err.splitlines() if ": note: " in ln]
     if kind == "tune":
         assert notes == []
     else:
         assert len(notes) == 1, notes
-        assert ("faster than the tracker" if kind == "click300" else "no clear pulse") in notes[0]
+        assert notes[0].startswith(f"{tmp_path / 'x.wav'}: note: ")
+        assert ("faster than the tracker" if kind == "click300"
+                else "does not sound like music with a beat") in notes[0]
 
 
 def test_help_lists_every_command_without_importing_them():
@@ -906,16 +908,20 @@ SIGNAL_RUNS = {
     "train": ["train", "{CORPUS}", "-o", "{D}/m.ldm", "--jobs", "2"],
     "evaluate": ["evaluate", "{CORPUS}", "--folds", "2", "--json", "{D}/e.json"],
     "discover": ["discover", "{CORPUS}", "--json", "{D}/d.json"],
+    "abtest make": ["abtest", "make", "{LONG}", "--out", "{D}/kit", "--seconds", "4",
+                    "--size", "160x90", "--style", "C", "--jobs", "1"],
 }
-#: ``devices`` lists the sound cards and ends at once: there is no work to interrupt.
-NO_SIGNAL = {"devices"}
+#: ``devices`` lists the sound cards and ``events`` summarises a log: both end at once, with
+#: no work to interrupt (``abtest serve`` and ``report`` are covered in tests/test_abtest_*).
+NO_SIGNAL = {"devices", "events"}
+#: the commands with sub-steps, swept by their steps
+STEPPED = {"corpus": {"corpus info", "corpus export-bvh"}, "abtest": {"abtest make"}}
 
 
 def test_sweep_sigterm_stops_every_command_cleanly(kit, tmp_path_factory):
     """All commands at once, each sent SIGTERM 0.5 s into its work: exit 143, one line, no
     partial output (a take, if any, complete), nothing left behind."""
-    assert set(SIGNAL_RUNS) | NO_SIGNAL == {*COMMANDS, "corpus info", "corpus export-bvh"} - {
-        "corpus"}
+    assert set(SIGNAL_RUNS) | NO_SIGNAL == ({*COMMANDS} - set(STEPPED)).union(*STEPPED.values())
     base = tmp_path_factory.mktemp("signals")
     long = base / "long.wav"
     sf.write(long, make_tune(bpm=124, bars=100, sr=22050, seed=5).y, 22050)

@@ -80,8 +80,8 @@ def plot_beats(y: np.ndarray, sr: int, result, title: str, path) -> None:
     save_figure(fig, path)
 
 
-def pulse_note(result) -> str | None:
-    """A one-line note when the tempo found is not a steady pulse of the music, else ``None``.
+def pulse_notes(result) -> tuple[str | None, str | None]:
+    """One-line notes when the tempo found is not a steady pulse of the music.
 
     Two checks on the tracker's onset strength ``result.onset[:, 0]`` (at ``result.fps``):
 
@@ -91,17 +91,22 @@ def pulse_note(result) -> str | None:
     * the onset autocorrelation at a lag shorter than the fastest beat period (60/215 s)
       reaching 90 % of its value at the beat period, where that is strong (>= 0.5): an even
       pulse faster than the tracker's range, of which the tempo counts every 2nd or 3rd.
+
+    Returns
+    -------
+    salience, fast : str or None
+        The note of each check, ``None`` where it passed (or the result is too short).
     """
     on = np.asarray(result.onset[:, 0], dtype=float) if len(result.onset) else np.zeros(0)
     fps = float(result.fps)
     if len(result.beats) < 4 or len(on) < 8:
-        return None
+        return None, None
     fr = np.clip(np.round(result.beats * fps).astype(int), 0, len(on) - 1)
     peak = np.array([on[max(0, f - 2):f + 3].max() for f in fr])
     salience = float(np.median(peak) / (np.median(on) + 1e-9))
     if salience < MIN_SALIENCE:
         return (f"no clear pulse (the beats found do not fall on the music's onsets: salience "
-                f"{salience:.1f} < {MIN_SALIENCE:g}): the tempo is a guess")
+                f"{salience:.1f} < {MIN_SALIENCE:g}): the tempo is a guess"), None
     x = on - on.mean()
     n = len(x)
     spec = np.fft.rfft(x, 2 * n)
@@ -113,10 +118,10 @@ def pulse_note(result) -> str | None:
     if hi > lo and a_beat >= 0.5:
         k = lo + int(np.argmax(ac[lo:hi]))
         if ac[k] >= 0.9 * a_beat:
-            return (f"an even pulse at about {60 * fps / k:.0f} BPM, faster than the tracker's "
-                    f"range (up to {MAX_BPM:g} BPM): the tempo counts one pulse in "
-                    f"{max(2, round(lag_t / k))}")
-    return None
+            return None, (f"an even pulse at about {60 * fps / k:.0f} BPM, faster than the "
+                          f"tracker's range (up to {MAX_BPM:g} BPM): the tempo counts one pulse "
+                          f"in {max(2, round(lag_t / k))}")
+    return None, None
 
 
 def run(args) -> int:
@@ -155,7 +160,8 @@ def run(args) -> int:
     where = f"{out}: " if out else ""
     print(f"{where}{len(result.beats)} beats, {len(result.downbeats)} bars, {tempo}, "
           f"meter {result.meter} ({'online' if args.online else 'offline'})", file=sys.stderr)
-    note = note or pulse_note(result)  # no beat at all, else beats off the onsets
+    salience, fast = pulse_notes(result)
+    note = fast or note or salience  # the most specific reason first: a pulse out of range
     if note:
         print(f"{display_path(args.file)}: note: {note}", file=sys.stderr)
     if plot:
