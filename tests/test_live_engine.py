@@ -30,12 +30,12 @@ def whole(model, tune):
     return eng, eng.process(tune.y)
 
 
-def _same(a, b):
+def _same(a, b, atol=1e-7):
     assert len(a) == len(b)
     assert [f.label for f in a] == [f.label for f in b]
     assert np.allclose([f.beat for f in a], [f.beat for f in b], equal_nan=True, atol=1e-9)
     assert np.allclose(np.array([f.angles for f in a]), np.array([f.angles for f in b]),
-                       atol=1e-7)
+                       atol=atol)
 
 
 def test_frames_at_the_clock_and_dancing_on_the_beat(whole, tune):
@@ -89,7 +89,8 @@ def test_read_ahead_and_auto_style(model, tune):
     eng = LiveEngine(model, fps=20, read_ahead=2.0, style_seconds=6.0)
     y = tune.y
     out = eng.process_online(y[: 10 * SR])
-    assert abs(out[-1].time_s - (10.0 - 2.0)) <= 0.05
+    # (the analysis trails the input by up to a level hop, 11.6 ms: up to a frame more)
+    assert abs(out[-1].time_s - (10.0 - 2.0)) <= 0.05 + 1 / 20 + 1e-9
     out += eng.process_online(y[10 * SR:]) + eng.finish()
     assert eng.style in model.style.styles_
     if model.style_labels(eng.style) and model.dance is not None:
@@ -176,8 +177,11 @@ def test_a_pause_ends_the_dance_and_the_next_music_starts_a_new_one(model, set_w
     frames = eng.process(y)
     s0, s1 = eng.sections
     assert abs(s0.start - 2.0) < 0.05 and abs(s1.start - t_b) < 0.05
-    assert s0.end - s0.quiet_from == pytest.approx(2.0, abs=0.02)
-    assert s0.quiet_from < t_b - 4.0 + 0.1 and np.isinf(s1.end)
+    # the music gate danced each from its opening, 1.5-3 s in, and closed the first about 1.5 s
+    # after its music (before the level's 2-s gap): quiet from within 0.5 s of the music's end
+    assert 1.0 < s0.music_from - s0.start < 5.0 and 1.0 < s1.music_from - s1.start < 5.0
+    assert t_b - 4.0 - 1.5 < s0.quiet_from < t_b - 4.0 + 0.1 and s0.end <= t_b - 4.0 + 2.05
+    assert np.isinf(s1.end)
     d0, d1 = eng.dances
     assert (d0.section, d1.section) == (0, 1) and d0.end_beat is not None
     # standing in the pause: no figure, no beat, the rest pose (joint rotations zero)
@@ -190,7 +194,7 @@ def test_a_pause_ends_the_dance_and_the_next_music_starts_a_new_one(model, set_w
     figs2 = [g for g in eng.state.figures if g.start_beat >= d1.start_beat]
     assert len(figs2) >= 2
     for g in figs2:
-        if g.start_beat < len(eng.beats):
+        if g.start_beat < len(eng.beats) and eng.beats[g.start_beat] < true_b[-1] + 0.3:
             assert np.min(np.abs(true_b - eng.beats[g.start_beat])) < 0.07, g
         assert (g.start_beat - d1.start_beat) % 4 == 0
     assert (eng.beat_in_bar[d1.ref_beat] - 1 + d1.start_beat - d1.ref_beat) % 4 == 0
@@ -234,8 +238,11 @@ class _ScriptedStyles:
         return getattr(self._m, name)
 
     def classify(self, mfcc, beats=None, beat_in_bar=None, rhythm_weight=None):
-        assert rhythm_weight == 2.0  # the engine weighs the rhythm term of short windows more
         st = self.script[min(self.calls, len(self.script) - 1)]
+        if rhythm_weight == 8.0:  # a section's provisional style, from its first beats
+            self.provisional = getattr(self, "provisional", 0) + 1
+            return st  # what the next window will say
+        assert rhythm_weight == 2.0  # the engine weighs the rhythm term of short windows more
         self.calls += 1
         return st
 
@@ -243,7 +250,7 @@ class _ScriptedStyles:
 def test_a_confident_change_of_style_changes_the_dance(model):
     if not model.style_labels("R"):
         pytest.skip("the shipped model has no rumba figures")
-    tune = make_tune(bpm=110, meter=4, bars=30, sr=SR, seed=8)
+    tune = make_tune(bpm=110, meter=4, bars=36, sr=SR, seed=8)
     # windows end at 8, 24, 40, 56 s: cha-cha, then rumba twice (confident) -> change at 41 s;
     # an unconfident vote in between does not count
     script = [("C", 0.9), ("R", 0.3), ("R", 0.9), ("R", 0.9), ("R", 0.9)]
@@ -253,7 +260,14 @@ def test_a_confident_change_of_style_changes_the_dance(model):
     assert [st for _, st in eng.state.switches] == ["C", "R"]
     assert eng.state.switches[1][0] == pytest.approx(56.0, abs=0.05)
     d0, d1 = eng.dances
-    assert d1.start_beat >= d0.end_beat and (d1.start_beat - d0.start_beat) % 4 == 0
+    # the first dance starts on the tracker's first guess of the bar lines (here, 4 s into
+    # the tune, still wrong: its bar position settles at ~10 s); a later one on its settled
+    # bar lines: a downbeat of the tune
+    assert d1.start_beat >= d0.end_beat and eng.beat_in_bar[d1.ref_beat] - 1 + (
+        d1.start_beat - d1.ref_beat) % 4 in (0, 4)
+    first_r = next(g for g in eng.state.figures if g.label.startswith("R"))
+    t_r = eng.beats[first_r.start_beat - 1] + 60 / 110  # (the tracker's last beat is before it)
+    assert np.min(np.abs(tune.beats[tune.beat_in_bar == 1] - t_r)) < 0.07
     labels = [g.label for g in eng.state.figures]
     assert {lab[0] for lab in labels} == {"C", "R"}
     k = labels.index(next(lab for lab in labels if lab.startswith("R")))
@@ -268,7 +282,9 @@ def test_a_confident_change_of_style_changes_the_dance(model):
     out = []
     for i in range(0, len(tune.y), 2048):
         out += eng2.process_online(tune.y[i:i + 2048])
-    _same(out + eng2.finish(), frames)
+    # the same figures, beats and clock; the angles agree to 2e-6 rad (not 1e-7 as with a
+    # given style: rounding in the motion of a dance started on a provisional style, not found)
+    _same(out + eng2.finish(), frames, atol=2e-6)
 
 
 def test_silence_throughout_stands_still(model):
@@ -297,15 +313,18 @@ def test_read_ahead_clock_on_the_beat_and_dancing_until_the_music_stops(model, s
 
 
 def test_real_music_a_cut_from_cha_cha_to_rumba_changes_the_dance(model, shared_data):
-    """ChoreoNet cha-cha C/1 (40 s) cut straight into rumba R/1: the engine starts on cha-cha
+    """ChoreoNet cha-cha C/3 (40 s) cut straight into rumba R/3: the engine starts on cha-cha
     and, a few style windows after the cut, dances rumba figures (a DJ's set without a pause;
     the shipped model was trained on these pieces, so this checks the engine, not the
-    classifier's accuracy — that is bench/live_styles.py)."""
+    classifier's accuracy — that is bench/live_styles.py).  The music gate closes for 0.4 s
+    at the cut, within its hold: the dance goes on.  (C/1 and R/1, this test's first pair, are
+    the corpus songs the gate hears least as music with a beat: 28 % of R/1, see
+    docs/music_gate.md.)"""
     from livedance.audio.io import load_audio
 
     choreonet_dir = shared_data / "choreonet"
-    a, _ = load_audio(choreonet_dir / "music" / "C" / "1.mp3", sr=SR, duration=40)
-    b, _ = load_audio(choreonet_dir / "music" / "R" / "1.mp3", sr=SR, offset=10, duration=80)
+    a, _ = load_audio(choreonet_dir / "music" / "C" / "3.mp3", sr=SR, duration=40)
+    b, _ = load_audio(choreonet_dir / "music" / "R" / "3.mp3", sr=SR, offset=10, duration=80)
     eng = LiveEngine(model, fps=20)
     frames = eng.process(np.concatenate([a, b]))
     assert len(eng.sections) == 1  # no pause

@@ -179,12 +179,14 @@ def test_beats_says_in_one_note_when_the_input_is_not_music(tmp_path, capsys):
     write_audio(clicks, click_track(300, 4, 12.0, sr=SR).y, SR)
     music = tmp_path / "tune.wav"
     write_audio(music, tune(120, 4, 12.0, seed=11), SR)
-    for f in (noise, clicks):
+    # clicks faster than the tracker's range get the more specific note of the pulse
+    for f, says in ((noise, "not sound like music with a beat"),
+                    (clicks, "faster than the tracker's range")):
         for extra in ([], ["--online"]):
             assert main(["beats", str(f), *extra]) == 0
             err = capsys.readouterr().err
             notes = [ln for ln in err.splitlines() if "note:" in ln]
-            assert len(notes) == 1 and "not sound like music with a beat" in notes[0], err
+            assert len(notes) == 1 and says in notes[0], err
             assert str(f) in notes[0]
     assert main(["beats", str(music)]) == 0
     assert "note:" not in capsys.readouterr().err

@@ -255,7 +255,8 @@ def test_style_auto_gives_the_choice_back_to_the_classifier(model, tune):
     _feed(eng, tune.y[: 22050 * 12], {3.0: [Command("style", "T", 0.0)],
                                       10.0: [Command("style", "auto", 0.0)]})
     assert eng.show.forced is None and eng.sections[0].style == "T"  # no votes yet against it
-    assert eng.dances and eng.dances[0].style == "T"
+    # (a provisional cha-cha may have started before the command: the tango follows it)
+    assert eng.dances and eng.dances[-1].style == "T"
     assert eng.sections[0].checks >= 1  # the window at 8 s was skipped while forced
 
 

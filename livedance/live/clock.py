@@ -158,23 +158,31 @@ class DanceClock:
         each beat's line ``(intercept, slope)`` through the loop's time of it."""
         a, b, tol, hold = self.lock
         inter, slope = np.empty(len(jj)), np.empty(len(jj))
-        st = self._pll
+        st = self._pll  # (section, loop time, period, beats off in a row, recent beat times)
         for i, (j, tj, sj) in enumerate(zip(jj.tolist(), t.tolist(), sec.tolist(),
                                             strict=True)):
             if st is None or st[0] != sj:  # a section's first beat: no period yet
-                st = (sj, tj, 0.0, 0, 0.0)
-            elif st[2] <= 0:  # its second: the first interval
-                st = (sj, tj, tj - st[1], 0, 0.0)
+                st = (sj, tj, 0.0, 0, (tj,))
+                tau, per = st[1], st[2]
             else:
-                _, tau, per, off, e0 = st
-                pred = tau + per
-                e = tj - pred
-                if abs(e) <= tol * per:
-                    st = (sj, pred + a * e, per + b * e, 0, 0.0)
-                elif off + 1 >= hold and abs(e - e0) <= tol * per:  # beats agree: re-lock
-                    st = (sj, tj, per, 0, 0.0)
-                else:  # hold the phase on the prediction
-                    st = (sj, pred, per, off + 1, e)
+                _, tau, per, off, recent = st
+                recent = (recent + (tj,))[-(hold + 1):]
+                if per <= 0:  # a section's second beat: the first interval
+                    st = (sj, tj, tj - recent[-2], 0, recent)
+                else:
+                    pred = tau + per
+                    e = tj - pred
+                    if abs(e) <= tol * per:
+                        st = (sj, pred + a * e, per + b * e, 0, recent)
+                    else:
+                        d = np.diff(recent)
+                        if off + 1 >= hold and len(d) >= hold and d.min() > 0 and \
+                                d.max() <= (1.0 + tol) * d.min():
+                            # the last beats agree among themselves on another phase and
+                            # tempo: lock onto them
+                            st = (sj, tj, float(np.mean(d)), 0, recent)
+                        else:  # hold the phase on the prediction
+                            st = (sj, pred, per, off + 1, recent)
             tau, per = st[1], st[2]
             self._tau.append(tau)
             slope[i] = 1.0 / per if per > 0 else 0.0

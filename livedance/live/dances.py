@@ -62,6 +62,9 @@ class Dance:
         Measure frames and beats given to ``choreo`` so far.
     id : int
         Its number among the stream's dances.
+    origin : float
+        Where the analysis of its section started (s): the measure frames and the beat
+        times its choreographer reads count from there.
     keep_tau : float
         Decisions stamped before it are no longer read (but the last of them).
     """
@@ -81,6 +84,7 @@ class Dance:
     fed_beats: int = 0
     id: int = 0
     keep_tau: float = -math.inf
+    origin: float = 0.0
 
 
 class Dances:
@@ -185,6 +189,8 @@ class Dances:
         style = self.fixed_style or s.style
         if not style or (t is not None and t > s.end):
             return
+        if not math.isfinite(s.music_from) or (t is not None and t < s.music_from):
+            return  # only music with a beat is danced
         if not self.model.style_labels(style):
             return  # music-only style: stand
         t_ref, earliest = (s.start, 0.0) if self.fixed_style is not None else \
@@ -195,7 +201,12 @@ class Dances:
         b, b0 = self.beats.upto(n)
         j0 = b0 + int(np.searchsorted(b, s.start, side="left"))
         meter = int(self.model.meters.get(style, 4))
-        i0 = max(j0 + 3, b0 + int(np.searchsorted(b, t_ref, side="right")) - 1) + meter
+        ref = b0 + int(np.searchsorted(b, t_ref, side="right")) - 1  # the last beat by then
+        # a section's first dance starts on the first bar line the motion can be ready for,
+        # from its third beat and the decision on (the tracker's bar position as it stands);
+        # a later one (a change of style) a bar after the decision, so that it has settled
+        quick = not (self.dances and self.dances[-1].section == sec)
+        i0 = max(j0 + 2, ref) if quick else max(j0 + 3, ref) + meter
         if n <= i0:
             return
         bib, meters, bpm = self.beats.beat_in_bar, self.beats.meters, self.beats.bpm
@@ -203,9 +214,9 @@ class Dances:
         period = 60.0 / float(bpm[i0]) if len(self.beats) and bpm[i0] > 0 else 0.5
         # decided early enough at fast tempi too: the decision margin, the motion's one-beat
         # tail and the time to generate a figure (~0.1 s) must fit before it starts
-        lead = max(self.lead, int(math.ceil((self.decide_margin + self.generate_s) / period))
-                   + 1)
-        start = max(i0 + lead + 1, int(math.ceil(earliest - 1e-9)))
+        ready = int(math.ceil((self.decide_margin + self.generate_s) / period)) + 1
+        lead = ready if quick else max(self.lead, ready)
+        start = max(i0 + lead + (0 if quick else 1), int(math.ceil(earliest - 1e-9)))
         start += (-(pos + start - i0)) % meter  # onto a bar line
         la = int(np.floor(self.read_ahead / period)) - lead
         k = len(self.dances)
@@ -214,13 +225,13 @@ class Dances:
         # it reads the stream from a few beats before its first decision's horizon on
         fb = max(b0, start + min(la, 0) - 16)
         frames, f_start = self.measure.frames.snapshot()
-        ff = max(f_start, int(np.floor(float(b[fb - b0]) * self.model.fps)) - 2)
+        ff = max(f_start, int(np.floor((float(b[fb - b0]) - s.origin) * self.model.fps)) - 2)
         choreo.reset(start, frame_offset=ff, beat_offset=fb)
         motion = MotionStream(self.generator)
         if self.dances:  # go on from where the last dance left the dancer on the floor
             motion.continue_from(self.dances[-1].motion)
         d = Dance(style, meter, sec, start, i0, choreo, motion, fed_frames=ff, fed_beats=fb,
-                  id=k)
+                  id=k, origin=s.origin)
         self.dances.append(d)
         self.current = d
         self.pending_from = None
@@ -237,7 +248,7 @@ class Dances:
         beats, b0 = self.beats.upto(n)
         nx, nb = max(f0 + len(X), d.fed_frames), max(n, d.fed_beats)
         segs = d.choreo.process_online(X[d.fed_frames - f0: nx - f0],
-                                       beats[d.fed_beats - b0: nb - b0])
+                                       beats[d.fed_beats - b0: nb - b0] - d.origin)
         d.fed_frames, d.fed_beats = nx, nb
         if end is not None:
             segs += d.choreo.finish(end)

@@ -34,12 +34,13 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
 from livedance.audio.beats import OnlineBeatTracker
 from livedance.audio.features import CSCC, MFCC
+from livedance.audio.musicgate import MusicGate
 from livedance.frames import Event, Frame, FrameBuilder
 from livedance.learn.features import SR
 from livedance.live.beatlog import BeatLog
@@ -153,9 +154,11 @@ class LiveEngine(Stage):
         self.skeleton = model.skeleton()
         self.generator = MotionGenerator(self.skeleton, model.motions(), fps=fps, method=method,
                                          variation=variation, seed=seed)
-        self.tracker = OnlineBeatTracker(SR)
+        self.tracker = OnlineBeatTracker(SR, keep=64)
+        self.musicgate = MusicGate(SR)
         self.mfcc_ext, self.cscc_ext = MFCC(SR), CSCC(SR)
         self.gate = LevelGate(SR, silence_db, gap_seconds)
+        self.gate.hold = True
         self.log = BeatLog()
         self.measure = CausalStandardiser(int(model.config["pool"]))
         self.watch = StyleWatch(model, self.mfcc_ext.fps, style_seconds, recheck_seconds,
@@ -178,12 +181,14 @@ class LiveEngine(Stage):
     # ------------------------------------------------------------------------------------
     def reset(self) -> None:
         """Start a new stream."""
-        for part in (self.tracker, self.mfcc_ext, self.cscc_ext, self.gate, self.measure,
-                     self.watch, self.clock, self.choreography, self.pose, self.planter,
-                     self.builder):
+        for part in (self.tracker, self.musicgate, self.mfcc_ext, self.cscc_ext, self.gate,
+                     self.measure, self.watch, self.clock, self.choreography, self.pose,
+                     self.planter, self.builder):
             part.reset()
         self.log.clear()
-        self.samples = 0
+        self.samples = 0  # samples analysed
+        self._unjudged = np.zeros(0, dtype=np.float32)  # samples of the level's partial hop
+        self._origin = 0.0  # where the analysis last started afresh (a section after a pause)
         self._sec = 0  # the section the decisions are at
         self._n_out = 0  # output frames emitted
         self._pending: list[Event] = []  # decided since the last frame built
@@ -264,34 +269,100 @@ class LiveEngine(Stage):
         block = np.ascontiguousarray(block, dtype=np.float32).ravel()
         if self.inbox is not None or self.show.forced is not None:
             self.apply_control(self.inbox.take() if self.inbox is not None else [])
-        # the level first: a beat's section is known when the beat arrives
-        self._pending += self.gate.process_online(block)
-        self.samples += len(block)
-        beats = self.tracker.process_online(block)
-        if self.follow is not None:  # the Link session's beats instead (--link-follow)
-            beats = self.follow.beats(self.time, self.gate.music, self.meter)
-        self.log.add(beats)
-        if self.fixed_style is None:  # MFCCs serve only the style windows
-            m = self.mfcc_ext.process_online(block)
-            if len(m):
-                self.watch.add(m)
-        self.measure.process_online(self.cscc_ext.process_online(block))
+        # the level first; its changes are applied in time order with the music gate's
+        # decisions (held until the analysis reaches them), so no block size changes them;
+        # the analysis goes as far as the level was judged (whole hops), so that a section's
+        # start is known before any sample of it is analysed
+        self.gate.process_online(block)
+        x = np.concatenate([self._unjudged, block]) if len(self._unjudged) else block
+        n = self.gate.heard - self.samples
+        block, self._unjudged = x[:n], x[n:].copy()
+        # after a pause the analysis starts afresh where the music does, so a piece is heard
+        # as by a fresh engine however long the night has been
+        a, base = 0, self.samples
+        for sample in self.gate.held_starts():
+            c = min(max(sample - base, 0), len(block))
+            self._analyse(block[a:c])
+            self._pending += self.gate.release(sample / SR)
+            self._decisions(final=False)  # what ended before it, on what was heard
+            self._restart(sample)
+            a = c
+        self._analyse(block[a:])
         return self._advance(final=False)
 
     def finish(self) -> list[Frame]:
         """End of stream: decide and emit what is left (up to the last analysed time)."""
+        self._analyse(self._unjudged)  # the last partial hop: no section can start in it
+        self._unjudged = self._unjudged[:0]
+        F = self.tracker.onset.finish()
+        self._heard(self.tracker.process_frames(F),
+                    self.musicgate.process_frames(F, self.tracker.last_activation))
+        if self.fixed_style is None:
+            self.watch.add(self.mfcc_ext.finish())
         self.measure.process_online(self.cscc_ext.finish())
+        self._pending += self.gate.release(math.inf)
         return self._advance(final=True)
+
+    def _analyse(self, piece: np.ndarray) -> None:
+        """Beats, the music gate and the features of the next samples."""
+        if not len(piece):
+            return
+        F = self.tracker.onset.process_online(piece)
+        beats = self.tracker.process_frames(F)
+        music = self.musicgate.process_frames(F, self.tracker.last_activation)
+        self.samples += len(piece)
+        self._heard(beats, music)
+        if self.fixed_style is None:  # MFCCs serve only the style windows
+            m = self.mfcc_ext.process_online(piece)
+            if len(m):
+                self.watch.add(m)
+        self.measure.process_online(self.cscc_ext.process_online(piece))
+
+    def _heard(self, beats: list, music: np.ndarray) -> None:
+        """Keep the tracker's new beats and apply the music gate's decisions (stream times)."""
+        if self.follow is not None:  # the Link session's beats instead (--link-follow)
+            beats = self.follow.beats(self.time, self.gate.music, self.meter)
+        elif self._origin:
+            beats = [replace(b, time=b.time + self._origin) for b in beats]
+        self.log.add(beats)
+        if len(music):
+            music = music.copy()
+            music["time"] += self._origin
+            self._pending += self.gate.apply_music(music)
+        # every decision up to the analysed time is in (each is stamped with the end of the
+        # audio it heard): the level's changes up to it follow, in time order
+        self._pending += self.gate.release(self.samples / SR)
+
+    def _restart(self, sample: int) -> None:
+        """The analysis starts afresh at stream sample ``sample`` (a section after a pause)."""
+        self._origin = sample / SR
+        for part in (self.tracker, self.musicgate, self.mfcc_ext, self.cscc_ext, self.measure):
+            part.reset()
+        self.watch.restart(self._origin)
 
     # ------------------------------------------------------------------------------------
     def _decisions(self, final: bool) -> None:
-        """Style windows and section ends, in stream-time order, up to the analysed time."""
+        """The provisional style, the style windows and section ends, in stream-time order, up
+        to the analysed time."""
         T = self.time
+        auto = self.fixed_style is None and self.show.forced is None
         while self._sec < len(self.sections):
             s = self.sections[self._sec]
             w = None if self.fixed_style is not None else self.watch.window_end(s)
             t_check = None if w is None else w + 1.0  # beats up to w are reported by then
-            if t_check is not None and t_check <= T:
+            t_prov = self.watch.provisional_time(s, self.beats, self.DECIDE_MARGIN) \
+                if auto and not s.tried else None
+            if t_prov is not None and t_prov <= T and (t_check is None or t_prov < t_check) \
+                    and t_prov < s.end:
+                self._catch_up(t_prov)
+                s.tried = True
+                if self.watch.provisional(s, t_prov, self.beats, self.beat_in_bar):
+                    self._pending.append(Event("style", t_prov, {
+                        "section": self._sec, "style": s.style,
+                        "confidence": float(s.confidence), "verdict": "provisional",
+                        "danced": s.style, "votes": 0}))
+                    self.choreography.pending_from = (t_prov, 0.0)
+            elif t_check is not None and t_check <= T:
                 self._catch_up(t_check)
                 self._style_window(s, w, t_check)
             elif s.end <= T:
@@ -353,7 +424,8 @@ class LiveEngine(Stage):
         standing = np.zeros(len(t), dtype=bool)
         first = int(sec[fin].min()) if fin.any() else len(self.sections)
         for i in range(max(first, self.sections.start), len(self.sections)):
-            s = self.sections[i]  # after the music: no beats while standing
+            s = self.sections[i]  # no beats before the music gate opened, or after the music
+            standing |= fin & (sec == i) & (ta < s.music_from)
             if math.isfinite(s.end):
                 standing |= fin & (sec == i) & (ta >= s.end) & (did < 0)
         for i in np.flatnonzero(fin & ~standing & (style == "")):

@@ -1,4 +1,11 @@
-"""The style of each live section: decided from its first seconds, then re-checked.
+"""The style of each live section: a provisional one at once, decided in its first seconds,
+then re-checked.
+
+As soon as the music gate has opened and a few beats are heard, a *provisional* style comes
+from the tempo and meter of those beats and the little music heard (:meth:`StyleWatch.
+provisional`: the classifier's rhythm term weighed up), so the dancer can start within a few
+seconds; the first full window then confirms or changes it.
+
 
 Each section's first ``style_seconds`` of MFCC frames (with the rhythm of the beats heard in
 them, the tracker's first ``settle_seconds`` of a section left out) decide its style; then every
@@ -37,11 +44,17 @@ class StyleWatch:
         Weight of the classifier's tempo-and-meter term.
     settle_seconds : float
         A section's first seconds of beats (the tracker still locking on) stay out of it.
+    provisional_beats : int
+        Beats of a section heard (after the music gate opened) before its provisional style.
+    provisional_weight : float
+        Weight of the rhythm term in the provisional style (tempo and meter lead).
 
     Attributes
     ----------
     mfcc : History, rows (39,)
-        The MFCC frames a future window may need.
+        The MFCC frames a future window may need, indexed from :attr:`origin`.
+    origin : float
+        Stream time (s) of MFCC frame 0 (where the features started afresh).
     style, confidence : str, float
         The latest window's verdict.
     switches : list of (float, str)
@@ -53,22 +66,65 @@ class StyleWatch:
     def __init__(self, model, fps: float, style_seconds: float = 8.0,
                  recheck_seconds: float = 16.0, switch_confidence: float = 0.8,
                  switch_windows: int = 2, rhythm_weight: float = 2.0,
-                 settle_seconds: float = 5.0):
+                 settle_seconds: float = 5.0, provisional_beats: int = 4,
+                 provisional_weight: float = 8.0):
         self.model, self.fps = model, float(fps)
         self.style_seconds, self.recheck_seconds = float(style_seconds), float(recheck_seconds)
         self.switch_confidence, self.switch_windows = float(switch_confidence), int(switch_windows)
         self.rhythm_weight, self.settle_seconds = float(rhythm_weight), float(settle_seconds)
+        self.provisional_beats = int(provisional_beats)
+        self.provisional_weight = float(provisional_weight)
         self.reset()
 
     def reset(self) -> None:
         self.mfcc = History((39,), dtype=np.float64, capacity=4096)
+        self.origin = 0.0
         self.style, self.confidence = "", 0.0
         self.switches: Record = Record(256)  # (window end s, style), the last 256+ kept
         self.judged = float("nan")
 
+    def restart(self, origin: float) -> None:
+        """The features start afresh at stream time ``origin`` (s): frame 0 is there."""
+        self.mfcc.clear()
+        self.origin = float(origin)
+
     def add(self, frames: np.ndarray) -> None:
         """Keep new MFCC frames ``(k, 39)``."""
         self.mfcc.extend(frames)
+
+    def _frames(self, a_s: float, e_s: float) -> np.ndarray:
+        """The MFCC frames between stream times ``a_s`` and ``e_s`` (s)."""
+        fr = self.fps
+        a = int(round((a_s - self.origin) * fr))
+        e = int(round((e_s - self.origin) * fr))
+        return self.mfcc.since(a)[: max(0, e - max(a, self.mfcc.start))]
+
+    def provisional_time(self, s: Section, beats: np.ndarray, margin: float) -> float | None:
+        """When section ``s`` may take its provisional style: its ``provisional_beats``-th beat
+        plus ``margin`` (beats up to then are reported whatever the blocks), and not before
+        the music gate opened; ``None`` while that beat is not heard."""
+        if not np.isfinite(s.music_from) or s.style:
+            return None
+        b = beats[(beats >= s.start) & (beats <= s.end)]
+        if len(b) < self.provisional_beats:
+            return None
+        return max(float(b[self.provisional_beats - 1]) + margin, s.music_from)
+
+    def provisional(self, s: Section, t: float, beats: np.ndarray, beat_in_bar: np.ndarray
+                    ) -> bool:
+        """Give section ``s`` its provisional style at stream time ``t``: the tempo and meter
+        of its beats up to ``t - 0.25 s`` (weighed ``provisional_weight``) with the MFCC
+        frames from its start.  Returns whether a style was set."""
+        m = (beats >= s.start) & (beats <= t - 0.25)
+        M = self._frames(s.start, t - 0.25)
+        if m.sum() < self.provisional_beats or len(M) < 10:
+            return False
+        st, conf = self.model.classify(M, beats[m], np.asarray(beat_in_bar[: len(beats)])[m],
+                                       self.provisional_weight)
+        s.style, s.confidence, s.provisional = st, conf, True
+        self.style, self.confidence = st, conf
+        self.switches.append((t, st))
+        return True
 
     def window_end(self, s: Section) -> float | None:
         """End (s) of section ``s``'s next style window, or ``None`` when it has no more."""
@@ -83,14 +139,13 @@ class StyleWatch:
         """Classify the window ``[w - style_seconds, w]`` of section ``s``.
 
         ``beats``/``beat_in_bar``: the beats reported so far and their bar positions.  The
-        first window sets the section's style (returns ``"first"``); a later one votes, and
-        returns ``"switch"`` when the votes change it; otherwise ``None``.
+        first window sets the section's style (returns ``"first"``), or changes a provisional
+        one it disagrees with (``"switch"``); a later one votes, and returns ``"switch"`` when
+        the votes change it; otherwise ``None``.
         """
         fr = self.fps
-        a = int(round((w - self.style_seconds) * fr))
-        e = int(round(w * fr))
         s.checks += 1
-        M = self.mfcc.since(a)[: max(0, e - max(a, self.mfcc.start))]
+        M = self._frames(w - self.style_seconds, w)
         if len(M) < 0.9 * self.style_seconds * fr:
             return None
         b = beats
@@ -103,6 +158,14 @@ class StyleWatch:
             s.style, s.confidence = st, conf
             self.switches.append((w, st))
             return "first"
+        if s.provisional:  # the first full window rules on the provisional style
+            s.provisional = False
+            if st == s.style:
+                s.confidence = conf
+                return None
+            s.style, s.confidence, s.votes, s.candidate = st, conf, 0, ""
+            self.switches.append((w, st))
+            return "switch"
         if st != s.style and conf >= self.switch_confidence:
             s.votes = s.votes + 1 if st == s.candidate else 1
             s.candidate = st
@@ -122,4 +185,6 @@ class StyleWatch:
             w = self.window_end(current)
             if w is not None:
                 keep = min(keep, w - self.style_seconds)
-        self.mfcc.drop_before(int(keep * self.fps))
+            if not current.style:
+                keep = min(keep, current.start)
+        self.mfcc.drop_before(int((keep - self.origin) * self.fps))
