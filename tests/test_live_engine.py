@@ -30,10 +30,11 @@ def whole(model, tune):
     return eng, eng.process(tune.y)
 
 
-def _same(a, b, atol=1e-7):
+def _same(a, b, atol=1e-7, beat_atol=1e-9):
     assert len(a) == len(b)
     assert [f.label for f in a] == [f.label for f in b]
-    assert np.allclose([f.beat for f in a], [f.beat for f in b], equal_nan=True, atol=1e-9)
+    assert np.allclose([f.beat for f in a], [f.beat for f in b], equal_nan=True,
+                       atol=beat_atol)
     assert np.allclose(np.array([f.angles for f in a]), np.array([f.angles for f in b]),
                        atol=atol)
 
@@ -334,3 +335,66 @@ def test_real_music_a_cut_from_cha_cha_to_rumba_changes_the_dance(model, shared_
     assert late and all(f.style == "R" and f.label.startswith("R-") for f in late)
     early = [f for f in frames if 15.0 < f.time_s < 40.0]
     assert early and all(f.label.startswith("C-") for f in early)
+
+
+# --- the music gate in the engine: only music with a beat is danced ----------------------
+
+@pytest.fixture(scope="module")
+def speech_music_speech():
+    """1 s of silence, 10 s of espeak-ng speech, a 120-BPM tune (20 s) straight after it, then
+    12 s of speech again: no pause the level gate could see."""
+    import shutil
+
+    from livedance.audio import soundscape as ss
+
+    if shutil.which("espeak-ng") is None:
+        pytest.skip("espeak-ng not installed (apt-get install espeak-ng)")
+    talk = ss.speech(10.0, sr=SR)
+    talk2 = ss.speech(12.0, sr=SR, seed=1)
+    tune = make_tune(bpm=120, meter=4, bars=10, sr=SR, seed=3)
+    y = np.concatenate([np.zeros(SR), talk, tune.y, talk2]).astype(np.float32)
+    return y, 11.0, 11.0 + len(tune.y) / SR
+
+
+def test_speech_is_not_danced_and_music_after_it_is_danced_within_seconds(
+        model, speech_music_speech):
+    y, t_on, t_off = speech_music_speech
+    eng = LiveEngine(model, fps=30)
+    frames = eng.process(y)
+    t = np.array([f.time_s for f in frames])
+    danced = np.array([bool(f.label) for f in frames])
+    beats = np.array([f.beat_start is not None for f in frames])
+    talk = t < t_on
+    assert not danced[talk].any() and not beats[talk].any()
+    first = t[danced & (t >= t_on)].min()
+    assert first - t_on <= 5.0, first  # the start budget (part 1: 3 s median, 5 s p90)
+    # the music ends (speech follows it without a pause): the dancer stops within the
+    # gate's close (4.9 s here: the speech keeps its held salience up), its 2-s hold and a
+    # bar, and stands to the end
+    after = t > t_off + 8.0
+    assert after.any() and not danced[after].any() and not beats[after].any()
+    assert np.allclose(np.array([f.angles for f in frames])[after][:, 4:], 0.0)
+    kinds = [(e.kind, e.data.get("music")) for f in frames for e in f.events if e.kind == "gate"]
+    assert ("gate", True) in kinds and ("gate", False) in kinds
+
+
+@pytest.mark.parametrize("block", [512, 4096])
+def test_gate_and_provisional_start_block_by_block_equal_the_whole_signal(
+        model, speech_music_speech, block):
+    y = speech_music_speech[0]
+    ref = LiveEngine(model, fps=30).process(y)
+    eng = LiveEngine(model, fps=30, threaded=block == 512)
+    try:
+        out = []
+        for i in range(0, len(y), block):
+            out += eng.process_online(y[i:i + block])
+        out += eng.finish()
+    finally:
+        eng.close()
+    # the same figures, events and frames; the clock agrees to 1e-6 beat, the angles to
+    # 2e-6 rad (rounding, left: see the note in _same's callers above)
+    _same(out, ref, atol=2e-6, beat_atol=1e-6)
+    # the same events (a frame carries those decided since the last one: in the whole signal
+    # all come with the first)
+    ev = sorted((e.kind, round(e.t, 6)) for f in out for e in f.events)  # to 1 us
+    assert ev == sorted((e.kind, round(e.t, 6)) for f in ref for e in f.events)

@@ -53,6 +53,9 @@ class Section:
         Where the analysis (tracker, features) started afresh for it, s (a pause before it).
     tried : bool
         Its provisional style has been tried.
+    heard_from : float
+        When its music began, s: its start, or for a section the music gate started,
+        ``open_lag`` before the gate opened (the provisional style hears the beats from there).
     """
 
     start: float
@@ -67,6 +70,11 @@ class Section:
     provisional: bool = False
     origin: float = 0.0
     tried: bool = False
+    heard_from: float = -math.inf
+
+    def __post_init__(self):
+        if not math.isfinite(self.heard_from):
+            self.heard_from = self.start
 
 
 class LevelGate(Stage):
@@ -85,8 +93,8 @@ class LevelGate(Stage):
     open_lag, close_lag : float
         How long the music gate takes to open after music starts and to close after it
         stops, s (the medians ``bench/music_gate.py`` measures: 2.5 and 1.6 s): a section the
-        gate starts begins ``open_lag`` before the gate opened, one it ends is quiet from
-        ``close_lag`` before the gate closed.
+        gate starts heard its music from ``open_lag`` before the gate opened; one it ends is
+        quiet from ``close_lag`` before the gate closed.
     close_hold : float
         The gate must stay closed this long (s) before the section it closed ends (at the
         end of the hold, quiet from ``close_lag`` before the close): a cut between tracks, a
@@ -236,17 +244,20 @@ class LevelGate(Stage):
                 if live:
                     continue
             if beat:
-                onset = t - self.open_lag
                 if live and not math.isfinite(s.music_from) and t <= s.start + self.open_within:
                     s.music_from = t  # the music began with the section
                 elif self.music:  # music after speech or noise, without a pause
                     if live:  # a loud section without a beat so far (or with one that ended)
-                        s.quiet_from = s.end = max(onset, s.start)
+                        s.quiet_from = s.end = max(t, s.start)
                         events.append(Event("section", s.end, {
                             "index": len(self.sections) - 1, "state": "end", "by": "music"}))
                     origin = s.origin if s is not None else 0.0
-                    n = Section(start=max(onset, s.end if s is not None else 0.0),
-                                music_from=t, origin=origin)
+                    # it starts at the opening: the beats before it were heard (and the dance
+                    # clock read them) in the section before
+                    start = max(t, s.end if s is not None else 0.0)
+                    n = Section(start=start, music_from=t, origin=origin,
+                                heard_from=max(t - self.open_lag,
+                                               s.start if s is not None else 0.0, origin))
                     events.append(self._open(n, "music"))
             elif live and math.isfinite(s.music_from):  # the beat has gone: held, then ends
                 self._closed_at = t

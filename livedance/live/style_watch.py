@@ -105,7 +105,7 @@ class StyleWatch:
         the music gate opened; ``None`` while that beat is not heard."""
         if not np.isfinite(s.music_from) or s.style:
             return None
-        b = beats[(beats >= s.start) & (beats <= s.end)]
+        b = beats[(beats >= s.heard_from) & (beats <= s.end)]
         if len(b) < self.provisional_beats:
             return None
         return max(float(b[self.provisional_beats - 1]) + margin, s.music_from)
@@ -114,9 +114,10 @@ class StyleWatch:
                     ) -> bool:
         """Give section ``s`` its provisional style at stream time ``t``: the tempo and meter
         of its beats up to ``t - 0.25 s`` (weighed ``provisional_weight``) with the MFCC
-        frames from its start.  Returns whether a style was set."""
-        m = (beats >= s.start) & (beats <= t - 0.25)
-        M = self._frames(s.start, t - 0.25)
+        frames from its start (from when its music began, :attr:`Section.heard_from`).
+        Returns whether a style was set."""
+        m = (beats >= s.heard_from) & (beats <= t - 0.25)
+        M = self._frames(max(s.heard_from, self.origin), t - 0.25)
         if m.sum() < self.provisional_beats or len(M) < 10:
             return False
         st, conf = self.model.classify(M, beats[m], np.asarray(beat_in_bar[: len(beats)])[m],

@@ -378,8 +378,7 @@ class OnlineBeatTracker(_BarPointer, Stage):
             self._conf += (math.hypot(sy, cx) / mass - self._conf) / conf_len
             psi = math.atan2(sy, cx)
             psi = psi / two_pi % 1.0
-            before = self._prev_pos
-            wrapped = psi < before - 0.5
+            wrapped = psi < self._prev_pos - 0.5
             self._prev_pos = psi
             if learned and f - self._last_beat_frame > 2:
                 # the strongest activation since the last beat (not its own peak's tail)
@@ -394,10 +393,7 @@ class OnlineBeatTracker(_BarPointer, Stage):
                     g = np.bincount(self._group[self._early], weights=w,
                                     minlength=self._n_groups)
                     m, b = self._groups[int(np.argmax(g))]
-                    # the phase crossed the beat between the last frame and this one: the
-                    # beat's time by linear interpolation of the phase (not the frame after)
-                    x = (1.0 - before) / max(1.0 - before + psi, 1e-9)
-                    t = (f - 1 + x) / self.fps_ + self.offset_
+                    t = f / self.fps_ + self.offset_
                     self._beats.append(t)
                     self._bib.append(b + 1)
                     self._meters.append(m)
