@@ -22,7 +22,9 @@ def register(sub):
             "likely (coin flip between the two best partial paths), exchangeable (swap figures "
             "within exchangeable groups), acoustic (measure models only), transition (bigram "
             "only).\nWrites JSON {song, style, scenario, seed, figures: [{label, start_beat, "
-            "n_beats, start_s, end_s}]}; beats are counted from the first tracked beat."
+            "n_beats, start_s, end_s, motion, motion_source}]}; beats are counted from the "
+            "first tracked beat; motion is captured, derived (from another figure's capture, "
+            "one step on each beat) or none, and motion_source names the capture."
         ),
     )
     p.add_argument("song", help="audio file")

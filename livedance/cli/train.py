@@ -17,7 +17,10 @@ def register(sub):
         description=(
             "Train on a ChoreoNet-layout corpus directory: the MFCC style classifier (§5.2.1), "
             "the musical-measure HMMs H^m, the figure bigram C and the exchangeable figures X "
-            "(thesis ch. 6).\nAudio features are cached (LIVEDANCE_CACHE, default "
+            "(thesis ch. 6); with motion capture in the corpus, the dance-figure HMMs H^d.  A "
+            "figure without capture (ChoreoNet's waltz) gets the motion of a captured figure "
+            "re-timed to one step on each of its beats; the model records which capture every "
+            "figure's motion came from.\nAudio features are cached (LIVEDANCE_CACHE, default "
             "~/.cache/livedance/features).  Writes a versioned, checksummed model archive."
         ),
     )
@@ -80,7 +83,8 @@ def load_takes(corpus: str):
 def run(args) -> int:
     from tqdm import tqdm
 
-    from livedance.learn.model import dance_training_data, train_model
+    from livedance.learn.derive import motion_training_data
+    from livedance.learn.model import train_model
     from livedance.learn.modelfile import save_model
 
     out = output_path(args.output, args.force)
@@ -88,13 +92,14 @@ def run(args) -> int:
     with tqdm(total=7, desc="training", unit="step", leave=False) as bar:
         songs = load_training_songs(args.corpus, args.jobs, bar)
         t_feat = time.time() - t0
-        feats = trajs = None
+        feats = trajs = sources = None
         takes: dict = {}
         hd_fps = 0.0
         if not args.no_motion:
             takes, skeleton, subjects = load_takes(args.corpus)
-            if takes:
-                feats, trajs, hd_fps = dance_training_data(takes, skeleton, subjects)
+            if takes:  # figures without capture are derived from the capture there is
+                feats, trajs, hd_fps, sources, report = motion_training_data(
+                    takes, skeleton, subjects, [s.perf for s in songs])
         bar.update(1)
         t_motion = time.time() - t0 - t_feat
 
@@ -103,19 +108,26 @@ def run(args) -> int:
             bar.update(1)
 
         model = train_model(songs, dance_features=feats, dance_trajectories=trajs,
-                            progress=tick, n_jobs=args.jobs)
+                            progress=tick, n_jobs=args.jobs, dance_sources=sources)
         model.info["train_seconds"] = round(time.time() - t0, 2)
         model.info["hd_frames_per_beat"] = hd_fps
+        if sources:
+            model.info["motion_derivation"] = report
         if not args.no_motion and takes:
             model.info["skeleton"] = skeleton.to_dict()
         size = save_model(model, out)
         bar.update(1)
     n_fig = len(model.measure.labels_)
     n_hd = len(model.dance.labels_) if model.dance is not None else 0
+    kinds = [model.motion_kind(lab) for lab in (model.dance.labels_ if n_hd else [])]
+    derived = {lab.split("-")[0] for lab, k in zip(model.dance.labels_ if n_hd else [], kinds)
+               if k == "derived"}
     extra = len(model.info.get("style_only_songs", []))
     pieces = f"{model.info['n_songs']} pieces" + (f" (+{extra} music-only for style)"
                                                     if extra else "")
+    der = (f", {kinds.count('derived')} of them derived from other figures' capture "
+           f"({', '.join(sorted(derived))})") if derived else ""
     print(f"{out}: {pieces}, {len(model.style.styles_)} styles, {n_fig} figures "
-          f"({n_hd} with motion models); {size / 1e6:.2f} MB; {time.time() - t0:.1f} s "
+          f"({n_hd} with motion models{der}); {size / 1e6:.2f} MB; {time.time() - t0:.1f} s "
           f"({t_feat:.1f} s audio features, {t_motion:.1f} s motion)")
     return 0

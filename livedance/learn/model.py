@@ -166,6 +166,40 @@ class DanceModel:
 
         return motions_from_dance_models(self.dance) if self.dance is not None else {}
 
+    def motion_sources(self) -> dict[str, dict]:
+        """``label key → source record`` of every motion model: ``{"kind": "captured",
+        "takes": [...], "text"}`` or a derived one (``"from"``, ``"takes"``, ``"n_beats"``,
+        ``"beats_per_bar"``, ``"first_foot"``, ... see :mod:`livedance.learn.derive`).
+        A model file from before sources were recorded gives ``{"kind": "captured"}`` records
+        without takes."""
+        if self.dance is None:
+            return {}
+        known = getattr(self.dance, "sources_", None) or {}
+        return {lab: dict(known.get(lab) or {"kind": "captured", "takes": [],
+                                             "text": "captured (takes not recorded in this "
+                                                     "model file)"})
+                for lab in self.dance.labels_}
+
+    def motion_source(self, label: str) -> str:
+        """Where figure ``label``'s motion came from, one line: ``"captured: C-3-1, C-3-2"``,
+        ``"derived from R-1 takes R-1-1, R-1-2: 3 steps put on the beats of one 3-beat bar
+        (from 4 beats per bar), left foot first"``, or ``"none: …"`` for HOLD and figures
+        without motion (the dancer stands).  ``label``: a model key (``"W-5"``, ``"W-HOLD"``)
+        or a display label (``"HOLD"``)."""
+        if label == HOLD or label.endswith(f"-{HOLD}"):
+            return "none: HOLD (the dancer stands still)"
+        src = self.motion_sources().get(label)
+        if src is None:
+            return "none: no motion for this figure (the dancer stands still)"
+        return str(src.get("text") or src.get("kind"))
+
+    def motion_kind(self, label: str) -> str:
+        """``"captured"``, ``"derived"`` or ``"none"`` (see :meth:`motion_source`)."""
+        if label == HOLD or label.endswith(f"-{HOLD}"):
+            return "none"
+        src = self.motion_sources().get(label)
+        return "none" if src is None else str(src.get("kind", "captured"))
+
     def skeleton(self):
         """The skeleton the motion was learned on (stored at training), else the canonical."""
         from livedance.motion.skeleton import Skeleton, canonical_skeleton
@@ -279,8 +313,16 @@ def _fit_exchange(songs: list[SongData], cfg: dict) -> ExchangeableFigures:
                                min_lift=cfg["x_min_lift"]).fit(exchange_pieces(songs))
 
 
-def fit_dance(features: dict, trajectories: dict | None, cfg: dict) -> DanceFigureModels:
-    allf = np.concatenate([f for v in features.values() for f in v])
+def fit_dance(features: dict, trajectories: dict | None, cfg: dict,
+              sources: dict | None = None) -> DanceFigureModels:
+    """H^d on ``features`` (``label → [(n, F) arrays]``); ``sources`` (``label → source
+    record``, :mod:`livedance.learn.derive`) is kept as ``sources_``.  The z-scoring and the
+    principal components come from the captured figures only (all figures when none is marked
+    derived), so deriving figures leaves the captured figures' models as they were."""
+    sources = sources or {}
+    basis = [f for k, v in features.items() if sources.get(k, {}).get("kind") != "derived"
+             for f in v] or [f for v in features.values() for f in v]
+    allf = np.concatenate(basis)
     mu, sd = allf.mean(axis=0), allf.std(axis=0)
     sd = np.where(sd > 1e-9, sd, 1.0)
     # full covariances need few dimensions: project the z-scored features on their leading
@@ -290,6 +332,7 @@ def fit_dance(features: dict, trajectories: dict | None, cfg: dict) -> DanceFigu
     z = {k: [((f - mu) / sd) @ P.T for f in v] for k, v in features.items()}
     dance = DanceFigureModels(min_covar=cfg["hd_min_covar"]).fit(z, trajectories)
     dance.feature_mean_, dance.feature_scale_, dance.components_ = mu, sd, P
+    dance.sources_ = {k: dict(v) for k, v in sources.items() if k in dance.labels_}
     return dance
 
 
@@ -312,16 +355,19 @@ def _run_part(name: str):
         elif name == "exchangeable figures X":
             m = _fit_exchange(j["songs"], j["cfg"])
         else:
-            m = fit_dance(j["features"], j["trajectories"], j["cfg"])
+            m = fit_dance(j["features"], j["trajectories"], j["cfg"], j["sources"])
     return m, round(time.perf_counter() - t, 2)
 
 
 def train_model(songs: list[SongData], config: dict | None = None, dance_features=None,
-                dance_trajectories=None, progress=None, n_jobs: int = 1) -> DanceModel:
+                dance_trajectories=None, progress=None, n_jobs: int = 1,
+                dance_sources: dict | None = None) -> DanceModel:
     """Fit the style classifier, H^m, C and X on ``songs`` (and H^d on ``dance_features``,
-    ``label → list of (n, d) arrays``, when given).  Songs without figures (music of a known
-    style only) train the style classifier alone.  ``progress(step_name)`` is called per part;
-    ``n_jobs = 2`` fits the parts in two forked processes (results are identical).
+    ``label → list of (n, d) arrays``, when given, with ``dance_sources`` saying where each
+    figure's motion came from, see :func:`livedance.learn.derive.motion_training_data`).
+    Songs without figures (music of a known style only) train the style classifier alone.
+    ``progress(step_name)`` is called per part; ``n_jobs = 2`` fits the parts in two forked
+    processes (results are identical).
     """
     import multiprocessing as mp
     from concurrent.futures import ProcessPoolExecutor, as_completed
@@ -338,7 +384,7 @@ def train_model(songs: list[SongData], config: dict | None = None, dance_feature
     if dance_features:
         parts.insert(0, "dance figure models H^d")
     _JOBS.update(songs=songs, style_songs=style_songs, cfg=cfg, features=dance_features,
-                 trajectories=dance_trajectories)
+                 trajectories=dance_trajectories, sources=dance_sources)
     fitted: dict = {}
     seconds: dict = {}
     try:

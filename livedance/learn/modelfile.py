@@ -3,7 +3,9 @@
 Layout: an ``np.savez_compressed`` archive whose member ``__meta__`` is the UTF-8 JSON
 metadata (as a ``uint8`` array) and every other member a numeric array.  The metadata holds
 ``format`` (``"livedance-model"``), ``version``, the configuration, labels and styles, and a
-SHA-256 ``checksum`` over every array's name, dtype, shape and bytes.  :func:`load_model` opens
+SHA-256 ``checksum`` over every array's name, dtype, shape and bytes.  Where each motion
+model's capture came from (``hd.sources``, UTF-8 JSON) is an array member, so the checksum
+covers it.  :func:`load_model` opens
 it with ``allow_pickle=False`` and checks all of that, so a wrong, truncated or tampered file is
 a one-line :class:`~livedance.errors.LivedanceError`.
 """
@@ -99,6 +101,11 @@ def model_to_arrays(model) -> tuple[dict[str, np.ndarray], dict]:
         arrays["hd.feature_mean"] = d.feature_mean_
         arrays["hd.feature_scale"] = d.feature_scale_
         arrays["hd.components"] = d.components_
+        sources = getattr(d, "sources_", None)
+        if sources:  # where each figure's motion came from: in an array, so the checksum
+            # covers it (the metadata is not checksummed)
+            arrays["hd.sources"] = np.frombuffer(
+                json.dumps(sources, sort_keys=True).encode(), dtype=np.uint8)
         meta["hd"] = {"labels": d.labels_, "n_states": d.n_states_,
                       "candidates": list(d.candidates), "info": getattr(d, "info_", {})}
     return arrays, meta
@@ -202,6 +209,10 @@ def load_model(path: str | os.PathLike):
             dance.feature_scale_ = arrays["hd.feature_scale"]
             dance.components_ = arrays["hd.components"]
             dance.info_ = hd.get("info", {})
+            src = arrays.get("hd.sources")
+            dance.sources_ = json.loads(src.tobytes().decode()) if src is not None else {}
+            if not isinstance(dance.sources_, dict):
+                raise ValueError("bad motion sources")
         meters = {k: int(v) for k, v in meta["meters"].items()}
         positions = {int(k): [int(x) for x in v] for k, v in meta["positions"].items()}
     except (KeyError, ValueError, TypeError, IndexError, np.linalg.LinAlgError) as exc:

@@ -74,8 +74,11 @@ def with_style(song: SongAnalysis, model, style: str, confidence: float = 1.0) -
 
 def choreograph_song(song: SongAnalysis, model, scenario: str = "best", seed: int = 0
                      ) -> list[dict]:
-    """Figure rows ``{label, start_beat, n_beats, start_s, end_s}`` (beats from the first
-    tracked beat) for ``song`` with the given scenario; raises if no figure fits."""
+    """Figure rows ``{label, start_beat, n_beats, start_s, end_s, motion, motion_source}``
+    (beats from the first tracked beat) for ``song`` with the given scenario; ``motion`` is
+    ``"captured"``, ``"derived"`` or ``"none"`` and ``motion_source`` names the capture the
+    figure's motion was made from (:meth:`~livedance.learn.model.DanceModel.motion_source`).
+    Raises if no figure fits."""
     from livedance.learn.model import segments_to_json, song_matrix
 
     if not model.style_labels(song.style):
@@ -85,7 +88,11 @@ def choreograph_song(song: SongAnalysis, model, scenario: str = "best", seed: in
     segs = model.choreograph(X, song.beats, song.beat_in_bar, song.style, scenario, seed)
     if not segs:
         raise LivedanceError(f"{song.path}: too few beats to place a figure")
-    return segments_to_json(segs, song.beats)
+    rows = segments_to_json(segs, song.beats)
+    for r in rows:
+        key = label_key(r["label"], song.style)
+        r["motion"], r["motion_source"] = model.motion_kind(key), model.motion_source(key)
+    return rows
 
 
 def choreography_document(song: SongAnalysis, figures: list[dict], scenario: str,
