@@ -97,12 +97,20 @@ def summarise(c: Corpus) -> dict:
         d["take_beats"] = sorted({t.n_beats for t in ts})
         s["takes"] += len(ts)
         s["motion_minutes"] += mins
+    donors = any(d["takes"] and not lab.endswith("-0") for lab, d in labels.items())
     for st, s in styles.items():
         labs = [lab for lab, d in labels.items() if d["style"] == st]
         s["figures"] = len(labs)
         s["figures_with_takes"] = sum(1 for lab in labs if labels[lab]["takes"])
         s["figures_without_takes"] = sorted(lab for lab in labs if not labels[lab]["takes"]
                                             and labels[lab]["instances"])
+        # what `livedance train` does with them (livedance.learn.derive): figures without a
+        # take, other than the start/end poses, get motion derived from the captured figures
+        missing = [lab for lab in s["figures_without_takes"] if not lab.endswith("-0")]
+        s["derived_at_training"] = sorted(missing, key=_label_key) if donors else []
+        s["labels"] = sorted(labs, key=_label_key)
+        s["capture"] = ("none" if not s["figures_with_takes"] else
+                        "own" if not s["figures_without_takes"] else "partial")
         s["music_minutes"] = round(s["music_minutes"], 2)
         s["motion_minutes"] = round(s["motion_minutes"], 2)
     for d in labels.values():
@@ -123,6 +131,30 @@ def summarise(c: Corpus) -> dict:
                      "subjects": len(c.subjects)} if c.skeleton is not None else None,
         "notes": list(c.notes),
     }
+    return out
+
+
+def capture_line(name: str, d: dict) -> str:
+    """One line on a style's capture (a :func:`summarise` style entry): own, partial or none,
+    and which figures ``livedance train`` derives from the other figures' capture."""
+    have, n = d["figures_with_takes"], d["figures"]
+    der = d["derived_at_training"]
+    rest = [lab for lab in d["figures_without_takes"] if lab not in der]
+    if d["capture"] == "own":
+        out = f"{name}: own capture of all {n} figures"
+    elif have:
+        got = sorted(set(d.get("labels", [])) - set(d["figures_without_takes"]), key=_label_key)
+        poses = all(lab.endswith("-0") for lab in got)
+        which = (f" ({'only the start/end pose ' if poses else ''}{', '.join(got)})"
+                 if got and len(got) <= 3 else "")
+        out = f"{name}: own capture of {have} of {n} figures{which}"
+    else:
+        out = f"{name}: no capture of its own"
+    if der:
+        out += (f"; {len(der)} derived at training from the captured figures (re-timed to one "
+                f"step per beat): {', '.join(der[:6])}{' ...' if len(der) > 6 else ''}")
+    if rest:
+        out += f"; no motion (stands): {', '.join(rest)}"
     return out
 
 
@@ -149,12 +181,18 @@ def run_info(args) -> int:
         return 0
     print(f"corpus {s['root']}")
     print(f"{'style':10s} {'pieces':>6s} {'poor':>4s} {'beats':>6s} {'music':>7s} "
-          f"{'figures':>7s} {'w/take':>6s} {'instances':>9s} {'takes':>5s} {'motion':>7s}")
+          f"{'figures':>7s} {'w/take':>6s} {'instances':>9s} {'takes':>5s} {'motion':>7s}  "
+          f"capture")
     for st, d in s["styles"].items():
+        cap = d["capture"] + (f", {len(d['derived_at_training'])} derived"
+                              if d["derived_at_training"] else "")
         print(f"{STYLES.get(st, st):10s} {d['pieces']:6d} {d['pieces_poor_fit']:4d} "
               f"{d['beats']:6d} {d['music_minutes']:6.1f}m {d['figures']:7d} "
               f"{d['figures_with_takes']:6d} {d['figure_instances']:9d} {d['takes']:5d} "
-              f"{d['motion_minutes']:6.2f}m")
+              f"{d['motion_minutes']:6.2f}m  {cap}")
+    print("\nmotion capture per style:")
+    for st, d in s["styles"].items():
+        print("  " + capture_line(STYLES.get(st, st), d))
     print("\nalignment fit (figure counts laid on the machine beats from start_pos):")
     for p in s["performances"]:
         f = p["fit"]
