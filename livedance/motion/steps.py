@@ -57,17 +57,20 @@ def transfers_of_signal(s: np.ndarray, hysteresis: float = HYSTERESIS
 
     Returns ``(times, feet)``: ``times (k,)`` in frames (fractional: the zero crossing) and
     ``feet (k,)`` the foot that takes the weight, ``"L"`` or ``"R"``.  The support at the start
-    is not a transfer; consecutive transfers alternate feet.
+    is not a transfer unless the pelvis starts between the feet (``|s[0]| ≤ hysteresis``): then
+    the weight moving onto the first foot is one (a take cut on a step starts with it).
+    Consecutive transfers alternate feet.
     """
     s = np.asarray(s, dtype=float)
     times: list[float] = []
     feet: list[str] = []
     state = 0  # -1 weight on the left, +1 on the right, 0 not yet known
+    between = len(s) > 0 and abs(s[0]) <= hysteresis
     for i in np.flatnonzero(np.abs(s) > hysteresis):
         side = -1 if s[i] < 0 else 1
         if side == state:
             continue
-        if state != 0:
+        if state != 0 or between:
             k = i
             while k > 0 and np.sign(s[k - 1]) == side:  # back to the zero crossing
                 k -= 1
