@@ -368,13 +368,13 @@ def derive_figures(captured: dict[str, list[CapturedTake]], performances, skelet
                    config: dict | None = None) -> tuple[dict[str, DerivedFigure], dict]:
     """Derived figures for every figure of ``performances`` without capture
     (``captured``: ``label → takes`` on the grid), and a report ``{"feet": {style: {"pairs",
-    "agree"}}, "not_derived": [...]}``."""
+    "agree"}}, "not_derived": [...], "config": {...}}``."""
     cfg = dict(DERIVE_CONFIG)
     cfg.update(config or {})
     targets, meters, sequences = derive_targets(performances, set(captured))
     donors = {lab: [take_steps(tk, skeleton) for tk in tks]
               for lab, tks in captured.items() if not is_pose(lab)}
-    report: dict = {"feet": {}, "not_derived": []}
+    report: dict = {"feet": {}, "not_derived": [], "config": cfg}
     if not targets or not donors:
         report["not_derived"] = [t.label for t in targets]
         return {}, report
@@ -425,7 +425,9 @@ def motion_training_data(takes: dict, skeleton, subjects: dict | None = None,
     Returns ``(features, trajectories, frames_per_beat, sources, report)``: ``label → list of
     [Δf, Δ²f] arrays``, ``label → list of grid frames``, :data:`FRAMES_PER_BEAT`,
     ``label → source record`` (``{"kind": "captured", "takes": [...]}`` or a derived one, see
-    :func:`derive_figures`; each with its ``"text"``) and the derivation report.
+    :func:`derive_figures`; each with its ``"text"``) and the derivation report (``feet``: per
+    style the consecutive pairs of derived figures and how many the starting feet satisfy;
+    ``not_derived``; ``config``).
     """
     subjects = subjects or {}
     feats: dict[str, list[np.ndarray]] = {}
