@@ -87,6 +87,25 @@ def exhaustive_agreement(pairs) -> int:
     return best
 
 
+def missing_steps(sk, m, beats, figs, sources) -> dict:
+    """Beats of a dance without a step within 0.15 beat, and how many of them lie within one
+    beat of a boundary where the starting feet do not follow on (one step per beat: a figure
+    of odd length hands the next one the other foot)."""
+    t, _ = weight_transfers(sk.fk(m.angles), sk, smooth=3.0)
+    idx = np.interp(m.t0 + t / FPS, beats, np.arange(len(beats), dtype=float))
+    hit = set(np.round(idx[np.abs(idx - np.round(idx)) <= 0.15]).astype(int).tolist())
+    first, last = figs[0][1], figs[-1][1] + figs[-1][2]
+    missing = [b for b in range(first, last + 1) if b not in hit]
+    bad = []
+    for (a, _, na), (b, sb, _) in zip(figs, figs[1:]):
+        fa, fb = sources.get(a, {}).get("first_foot"), sources.get(b, {}).get("first_foot")
+        if fa and fb and (fb != fa) != bool(na % 2):
+            bad.append(sb)
+    near = [b for b in missing if any(abs(b - x) <= 1 for x in bad)]
+    return {"beats": last - first + 1, "missing": len(missing), "missing_at_foot_mismatch":
+            len(near), "foot_mismatch_boundaries": len(bad), "boundaries": len(figs) - 1}
+
+
 def dance_of(perf, style, seconds, labels_ok):
     """The expert's figures of ``perf`` from its first non-pose figure, ``seconds`` long."""
     from livedance.data.corpus import label_key
@@ -214,9 +233,15 @@ def main() -> int:
                 row = {"piece": p.id, "style": style, "variant": name, "figures": len(figs),
                        "seconds": round(len(m.angles) / FPS, 1),
                        **metrics(sk, m.angles, FPS, p.beats, m.boundaries, m.t0)}
+                if "derived" in kinds:
+                    row.update(missing_steps(sk, m, p.beats, figs, sources))
                 rows.append(row)
                 print(f"{p.id:5s} {name:14s} {len(figs):3d} fig {row['seconds']:5.1f} s  "
-                      + "  ".join(f"{k} {row[k]:.3f}" for k in KEYS))
+                      + "  ".join(f"{k} {row[k]:.3f}" for k in KEYS)
+                      + (f"  | {row['missing']} of {row['beats']} beats without a step, "
+                         f"{row['missing_at_foot_mismatch']} of them within a beat of the "
+                         f"{row['foot_mismatch_boundaries']} (of {row['boundaries']}) "
+                         f"boundaries whose feet do not follow on" if "missing" in row else ""))
 
     def mean(variant_pred, key):
         v = [r[key] for r in rows if variant_pred(r["variant"])]
