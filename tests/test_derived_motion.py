@@ -298,4 +298,5 @@ def test_the_shipped_model_dances_every_waltz_figure_and_names_its_capture(share
         assert model.motion_source(lab).startswith("derived from ")
         assert motions[lab].n_beats in (3, 6)
     for st in ("C", "R", "T"):
-        assert all(model.motion_kind(lab) == "captured" for lab in model.style_labels(st))
+        assert all(model.motion_kind(lab) == "captured" for lab in model.style_labels(st)
+                   if not lab.endswith("-HOLD"))

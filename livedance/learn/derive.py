@@ -25,7 +25,8 @@ each of its beats**:
    beat a 3-beat figure hands the next figure the other foot and a 6-beat one the same foot,
    so the consecutive pairs of derived figures in the expert's sequences constrain their
    starting feet; :func:`infer_first_feet` picks the assignment that satisfies most pairs
-   (on ChoreoNet's waltz 88 % of 536 pairs; the rest are figures whose step count differs).
+   (on the 12 ChoreoNet waltz pieces 207 of 231 pairs, 89.6 %; 64.7 % when the sequences are
+   shuffled; the rest are presumably figures whose step count is not one per beat).
 5. Figures are assigned greedily, the most frequent first: the best window with the wanted
    first foot, each further use of a donor figure costing ``reuse`` and no window serving two
    figures (so that different figures look different).  The windows of the donor's other
