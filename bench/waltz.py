@@ -18,10 +18,13 @@ captured figure of another dance, re-timed to one step (weight transfer) on each
    speed from the first step to the end, steps where they fall).  Figures: AIST++ beat
    alignment score (BAS), foot skating, jerk (m/s³), boundary velocity ratio, and the steps
    (weight transfers, :mod:`livedance.motion.steps`) per beat, their median distance to the
-   nearest beat (beat periods) and the share of beats with a step within 0.15 beat.
+   nearest beat (beat periods) and the share of beats with a step within 0.15 (0.25) beat; for
+   the waltz also the beats without a step and how many lie next to a boundary whose starting
+   feet do not follow on.
 3. **The song path** — K waltz songs through the shipped model as ``livedance render`` does
    (beat tracking, style, choreography, motion) for their first S seconds: the same figures,
-   plus the share of figures starting on a tracked bar line and the motion kinds.
+   plus the share of figures starting on a tracked bar line, the motion kinds and the share of
+   the derived figures' beats with a step (the captured start pose W-0 stands).
 
 Ratios are waltz / the captured styles' mean and waltz / waltz-uniform, same run.
 """
@@ -49,7 +52,7 @@ from livedance.motion.steps import step_timing, weight_transfers  # noqa: E402
 
 FPS = 60.0
 KEYS = ("BAS", "skating", "jerk", "boundary", "steps_per_beat", "offset_median",
-        "beats_with_step")
+        "beats_with_step", "beats_with_step_25")
 
 
 def metrics(sk, angles, fps, beats, boundaries, t0=0.0) -> dict:
@@ -59,6 +62,8 @@ def metrics(sk, angles, fps, beats, boundaries, t0=0.0) -> dict:
     t, _ = weight_transfers(pos, sk, smooth=3.0)
     span = tb[(tb >= -1e-9) & (tb <= (len(angles) - 1) / fps + 1e-9)]
     st = step_timing(t / fps, span) if len(span) >= 2 else {}
+    if st:
+        st["beats_with_step_25"] = step_timing(t / fps, span, near=0.25)["beats_with_step"]
     return {"BAS": beat_alignment_score(pos, fps, tb),
             "skating": foot_skating_ratio(pos, fps, feet),
             "jerk": mean_jerk(pos, fps),
@@ -286,6 +291,16 @@ def main() -> int:
             for f in figs:
                 kinds[f["motion"]] = kinds.get(f["motion"], 0) + 1
             met = metrics(msk, m.angles, FPS, song.beats, m.boundaries, m.t0)
+            # the beats of the derived figures only (the start pose W-0 is captured, still)
+            t, _ = weight_transfers(msk.fk(m.angles), msk, smooth=3.0)
+            idx = np.interp(m.t0 + t / FPS, song.beats, np.arange(len(song.beats), dtype=float))
+            hit = set(np.round(idx[np.abs(idx - np.round(idx)) <= 0.15]).astype(int).tolist())
+            end_beat = np.interp(m.t0 + (len(m.angles) - 1) / FPS, song.beats,
+                                 np.arange(len(song.beats), dtype=float))
+            der = [f["start_beat"] + k for f in figs if f["motion"] == "derived"
+                   for k in range(f["n_beats"]) if f["start_beat"] + k <= end_beat]
+            met["derived_beats_with_step"] = float(np.mean([b in hit for b in der])) \
+                if der else float("nan")
             r = {"song": str(path), "style": song.style, "bpm": round(60 / float(
                 np.median(np.diff(song.beats))), 1), "figures": len(figs),
                 "first_figure_beat": first, "on_bar_line": float(on_bar), "motion": kinds,
@@ -294,7 +309,8 @@ def main() -> int:
             print(f"  {path.name:7s} style {song.style} {r['bpm']:5.1f} BPM {len(figs):3d} "
                   f"figures ({', '.join(f'{v} {k}' for k, v in sorted(kinds.items()))}); "
                   f"figure starts on a bar line {on_bar:.0%}; "
-                  + "  ".join(f"{k} {met[k]:.3f}" for k in KEYS if k in met)
+                  + "  ".join(f"{k} {met[k]:.3f}" for k in KEYS + ("derived_beats_with_step",)
+                              if k in met)
                   + f"  [{r['seconds']:.0f} s]")
     if args.json:
         Path(args.json).write_text(json.dumps({"derived": {k: sources[k] for k in derived},
