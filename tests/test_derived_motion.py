@@ -300,3 +300,31 @@ def test_the_shipped_model_dances_every_waltz_figure_and_names_its_capture(share
     for st in ("C", "R", "T"):
         assert all(model.motion_kind(lab) == "captured" for lab in model.style_labels(st)
                    if not lab.endswith("-HOLD"))
+
+
+def test_live_choreography_dances_a_start_pose_only_as_the_first_figure():
+    """With a live lookahead the unheard window is scored by the prior alone, which prefers one
+    long pose to several figures: the pose (``W-0``) opens the dance and does not come back."""
+    from dataclasses import replace
+
+    from livedance.learn.online import OnlineChoreographer
+
+    songs = synthetic_songs(n_songs=4, styles=("W",), n_figures=4, figures_per_song=12, seed=2)
+    for s in songs:  # the 6-beat figure W-4 becomes a start pose W-0, opening every piece
+        s.perf.figures = [replace(f, label="W-0" if f.label == "W-4" else f.label)
+                          for f in s.perf.figures]
+    model = train_model(songs[:3])
+    test = songs[3]
+    p = test.perf
+    free = OnlineChoreographer(model, "W", lookahead=-3, pose_first_only=False).process(
+        test.X, p.beats, p.beat_in_bar)
+    assert [s.label for s in free[1:]].count("W-0") >= 2  # the prior's pose cycle
+    live = OnlineChoreographer(model, "W", lookahead=-3).process(test.X, p.beats,
+                                                                p.beat_in_bar)
+    assert "W-0" not in [s.label for s in live[1:]]
+    # the whole-song form is still exactly the offline best path
+    whole = OnlineChoreographer(model, "W", lookahead=None).process(test.X, p.beats,
+                                                                   p.beat_in_bar)
+    offline = model.choreograph(test.X, p.beats, p.beat_in_bar, "W")
+    assert [(s.label, s.start_beat) for s in whole] == [(s.label, s.start_beat)
+                                                        for s in offline]

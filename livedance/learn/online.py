@@ -12,7 +12,10 @@ segmental search as offline on a *window* lattice:
   recent beat period;
 * a segment wholly heard is scored as offline; one heard in part by the prefix likelihood of
   its heard frames (any final state); one not yet begun by its transition and length terms only;
-* the previous (committed) figure's bigram row replaces ``π``.
+* the previous (committed) figure's bigram row replaces ``π``;
+* with bounded lookahead a start/end pose (figure 0) may only be the first figure: the window's
+  unheard segments are scored by the prior alone, and the prior prefers one 12-beat pose to
+  four figures (the waltz danced live was 81 % pose, W-0 and W-2 in turn).
 
 The scenario's path over the window is computed and only its first figure committed; the
 search then moves on from that figure's end.  With ``lookahead=None`` the window is the rest of
@@ -46,6 +49,8 @@ class OnlineChoreographer(Stage):
     scenario: one of :data:`~livedance.learn.decode.SCENARIOS` (``likely``, ``exchangeable``
         and ``transition`` draw from ``seed``'s generator one figure at a time).
     seed: random seed of the drawing scenarios.
+    pose_first_only: with bounded lookahead, a start/end pose (a figure ``<style>-0``) may only
+        be the first figure (see the module docstring).
 
     Streaming (:class:`~livedance.stream.Stage`): :meth:`process_online` with the next measure
     frames (``X (k, d)`` at ``model.fps``) and beat times returns the newly committed
@@ -54,7 +59,7 @@ class OnlineChoreographer(Stage):
     """
 
     def __init__(self, model, style: str, lookahead: int | None = 8, scenario: str = "best",
-                 seed: int = 0):
+                 seed: int = 0, pose_first_only: bool = True):
         if scenario not in SCENARIOS:
             raise ValueError(f"unknown scenario {scenario!r} (choose from {', '.join(SCENARIOS)})")
         if lookahead is not None and not -64 <= lookahead:
@@ -64,9 +69,14 @@ class OnlineChoreographer(Stage):
         self.lookahead = lookahead
         self.scenario = scenario
         self.seed = seed
+        self.pose_first_only = pose_first_only
         self.labels = model.style_labels(style)
         if not self.labels:
             raise ValueError(f"the model has no figures for style {style!r}")
+        # start/end poses (figure 0) open a dance only: the lookahead's unheard segments are
+        # scored by the prior alone, which favours a 12-beat pose over four figures
+        poses = np.array([lab.endswith("-0") for lab in self.labels]) & pose_first_only
+        self._poses = poses if not poses.all() else np.zeros_like(poses)
         self.meter = int(model.meters.get(style, 4))
         self.offsets = set(model.positions.get(self.meter, [0]))
         self.max_beats = int(model.choreo.durations_.max())
@@ -204,6 +214,9 @@ class OnlineChoreographer(Stage):
         lat = build_lattice(X if known is None else X[:known], m.fps, bt, self.meter, c,
                             win_end, self.offsets, self.labels, m.measure, m.choreo,
                             m.config["acoustic_weight"], origin=self.origin, known_frames=known)
+        if self.prev is not None and self.lookahead is not None and self._poses.any():
+            lat.log_trans[:, self._poses] = -np.inf
+            lat.ac[:, self._poses] = -np.inf
         path = self._path(lat)
         if not path:
             return None
