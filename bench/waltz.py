@@ -22,7 +22,9 @@ captured figure of another dance, re-timed to one step (weight transfer) on each
    the waltz also the beats without a step and how many lie next to a boundary whose starting
    feet do not follow on.
 3. **The song path** — K waltz songs through the shipped model as ``livedance render`` does
-   (beat tracking, style, choreography, motion) for their first S seconds: the same figures,
+   (beat tracking, style, choreography, motion) for their first S seconds, and through the live
+   path's parts (figures decided 3 beats before they start, as the live engine does, motion
+   streamed figure by figure with causal foot planting): the same figures,
    plus the share of figures starting on a tracked bar line, the motion kinds and the share of
    the derived figures' beats with a step (the captured start pose W-0 stands).
 
@@ -205,72 +207,78 @@ def main() -> int:
               f"(mean of 5)")
 
     # 2. dances of the expert's sequences --------------------------------------------------
+    rows, table = [], {}
+    if args.pieces <= 0:
+        print("\n(--pieces 0: no dances of the expert's sequences)")
     t1 = time.time()
-    dance = fit_dance(feats, trajs, DEFAULT_CONFIG, sources)
-    motions = motions_from_dance_models(dance)
-    uni_feats, uni_trajs = dict(feats), dict(trajs)
-    for lab in derived:
-        s = sources[lab]
-        donor_takes = sources[s["from"]]["takes"]
-        frames = []
-        for take, (b0, b1) in zip(s["takes"], s["donor_beats"]):
-            g = trajs[s["from"]][donor_takes.index(take)]
-            frames.append(warp_window(g, np.linspace(b0, b1, s["n_beats"] + 1)))
-        uni_trajs[lab] = frames
-        uni_feats[lab] = [dance_features(x) for x in frames]
-    uni = motions_from_dance_models(fit_dance(uni_feats, uni_trajs, DEFAULT_CONFIG, sources))
-    print(f"\nH^d fitted twice (step-mapped and uniform waltz) in {time.time() - t1:.1f} s")
+    if args.pieces > 0:
+        dance = fit_dance(feats, trajs, DEFAULT_CONFIG, sources)
+        motions = motions_from_dance_models(dance)
+        uni_feats, uni_trajs = dict(feats), dict(trajs)
+        for lab in derived:
+            s = sources[lab]
+            donor_takes = sources[s["from"]]["takes"]
+            frames = []
+            for take, (b0, b1) in zip(s["takes"], s["donor_beats"]):
+                g = trajs[s["from"]][donor_takes.index(take)]
+                frames.append(warp_window(g, np.linspace(b0, b1, s["n_beats"] + 1)))
+            uni_trajs[lab] = frames
+            uni_feats[lab] = [dance_features(x) for x in frames]
+        uni = motions_from_dance_models(fit_dance(uni_feats, uni_trajs, DEFAULT_CONFIG, sources))
+        print(f"\nH^d fitted twice (step-mapped and uniform waltz) in {time.time() - t1:.1f} s")
 
-    rows = []
-    styles = sorted({p.style for p in perfs})
-    for style in styles:
-        cand = [p for p in perfs if p.style == style and p.fit.get("ok", True) and p.figures]
-        for p in cand[: args.pieces]:
-            figs = dance_of(p, style, args.seconds, motions)
-            if len(figs) < 2:
-                continue
-            kinds = {sources.get(k, {}).get("kind", "none") for k, _, _ in figs}
-            variants = [("waltz", motions), ("waltz-uniform", uni)] if "derived" in kinds \
-                else [(style, motions)]
-            for name, mdl in variants:
-                gen = MotionGenerator(sk, mdl, fps=FPS, method="mlpg", variation=0.5, seed=1)
-                m = gen.generate(figs, p.beats)
-                row = {"piece": p.id, "style": style, "variant": name, "figures": len(figs),
-                       "seconds": round(len(m.angles) / FPS, 1),
-                       **metrics(sk, m.angles, FPS, p.beats, m.boundaries, m.t0)}
-                if "derived" in kinds:
-                    row.update(missing_steps(sk, m, p.beats, figs, sources))
-                rows.append(row)
-                print(f"{p.id:5s} {name:14s} {len(figs):3d} fig {row['seconds']:5.1f} s  "
-                      + "  ".join(f"{k} {row[k]:.3f}" for k in KEYS)
-                      + (f"  | {row['missing']} of {row['beats']} beats without a step, "
-                         f"{row['missing_at_foot_mismatch']} of them within a beat of the "
-                         f"{row['foot_mismatch_boundaries']} (of {row['boundaries']}) "
-                         f"boundaries whose feet do not follow on" if "missing" in row else ""))
+        styles = sorted({p.style for p in perfs})
+        for style in styles:
+            cand = [p for p in perfs if p.style == style and p.fit.get("ok", True) and p.figures]
+            for p in cand[: args.pieces]:
+                figs = dance_of(p, style, args.seconds, motions)
+                if len(figs) < 2:
+                    continue
+                kinds = {sources.get(k, {}).get("kind", "none") for k, _, _ in figs}
+                variants = [("waltz", motions), ("waltz-uniform", uni)] if "derived" in kinds \
+                    else [(style, motions)]
+                for name, mdl in variants:
+                    gen = MotionGenerator(sk, mdl, fps=FPS, method="mlpg", variation=0.5, seed=1)
+                    m = gen.generate(figs, p.beats)
+                    row = {"piece": p.id, "style": style, "variant": name, "figures": len(figs),
+                           "seconds": round(len(m.angles) / FPS, 1),
+                           **metrics(sk, m.angles, FPS, p.beats, m.boundaries, m.t0)}
+                    if "derived" in kinds:
+                        row.update(missing_steps(sk, m, p.beats, figs, sources))
+                    rows.append(row)
+                    print(f"{p.id:5s} {name:14s} {len(figs):3d} fig {row['seconds']:5.1f} s  "
+                          + "  ".join(f"{k} {row[k]:.3f}" for k in KEYS)
+                          + (f"  | {row['missing']} of {row['beats']} beats without a step, "
+                             f"{row['missing_at_foot_mismatch']} of them within a beat of the "
+                             f"{row['foot_mismatch_boundaries']} (of {row['boundaries']}) "
+                             f"boundaries whose feet do not follow on" if "missing" in row else ""))
 
-    def mean(variant_pred, key):
-        v = [r[key] for r in rows if variant_pred(r["variant"])]
-        return float(np.nanmean(v)) if v else float("nan")
+        def mean(variant_pred, key):
+            v = [r[key] for r in rows if variant_pred(r["variant"])]
+            return float(np.nanmean(v)) if v else float("nan")
 
-    captured_styles = [s for s in styles if s not in wstyles]
-    print("\nmean over pieces   " + " ".join(f"{k:>15s}" for k in KEYS))
-    table = {}
-    for name in captured_styles + ["captured", "waltz", "waltz-uniform"]:
-        pred = (lambda v: v in captured_styles) if name == "captured" else (lambda v, n=name:
-                                                                            v == n)
-        table[name] = {k: mean(pred, k) for k in KEYS}
-        print(f"{name:18s} " + " ".join(f"{table[name][k]:15.3f}" for k in KEYS))
-    for num, den, name in (("waltz", "captured", "waltz/captured"),
-                           ("waltz", "waltz-uniform", "waltz/uniform")):
-        print(f"{name:18s} " + " ".join(
-            f"{table[num][k] / table[den][k] if table[den][k] else float('nan'):15.2f}"
-            for k in KEYS))
+        captured_styles = [s for s in styles if s not in wstyles]
+        print("\nmean over pieces   " + " ".join(f"{k:>15s}" for k in KEYS))
+        table = {}
+        for name in captured_styles + ["captured", "waltz", "waltz-uniform"]:
+            pred = (lambda v: v in captured_styles) if name == "captured" else (lambda v, n=name:
+                                                                                v == n)
+            table[name] = {k: mean(pred, k) for k in KEYS}
+            print(f"{name:18s} " + " ".join(f"{table[name][k]:15.3f}" for k in KEYS))
+        for num, den, name in (("waltz", "captured", "waltz/captured"),
+                               ("waltz", "waltz-uniform", "waltz/uniform")):
+            print(f"{name:18s} " + " ".join(
+                f"{table[num][k] / table[den][k] if table[den][k] else float('nan'):15.2f}"
+                for k in KEYS))
 
     # 3. the song path ---------------------------------------------------------------------
     songs_out = []
     if args.songs > 0:
+        from livedance.learn.model import song_matrix
         from livedance.learn.modelfile import default_model_path, load_model
+        from livedance.learn.online import OnlineChoreographer
         from livedance.learn.song import analyse_song, choreograph_song, dance_song
+        from livedance.motion.stream import streamed_motion
 
         model = load_model(args.model or default_model_path())
         msk = model.skeleton()
@@ -312,6 +320,36 @@ def main() -> int:
                   + "  ".join(f"{k} {met[k]:.3f}" for k in KEYS + ("derived_beats_with_step",)
                               if k in met)
                   + f"  [{r['seconds']:.0f} s]")
+            # the live path's parts: figures decided 3 beats before they start (the live
+            # engine's lookahead), motion streamed figure by figure with causal foot planting
+            X = song_matrix(song.feats["cscc"], model.config["pool"])
+            segs = OnlineChoreographer(model, song.style, -3).process(X, song.beats,
+                                                                      song.beat_in_bar)
+            t_end = song.beats[0] + args.seconds
+            live = [(g.label, g.start_beat, g.n_beats) for g in segs
+                    if song.beats[min(g.start_beat, len(song.beats) - 1)] < t_end]
+            gen = MotionGenerator(msk, model.motions(), fps=FPS, variation=0.5, seed=0)
+            lm = streamed_motion(gen, live, song.beats, block=1)
+            lmet = metrics(msk, lm.angles, FPS, song.beats, lm.boundaries, lm.t0)
+            t, _ = weight_transfers(msk.fk(lm.angles), msk, smooth=3.0)
+            idx = np.interp(lm.t0 + t / FPS, song.beats, np.arange(len(song.beats), dtype=float))
+            hit = set(np.round(idx[np.abs(idx - np.round(idx)) <= 0.15]).astype(int).tolist())
+            der = [a + k for lab, a, n in live if model.motion_kind(lab) == "derived"
+                   for k in range(n)]
+            beats_all = sum(n for _, _, n in live)
+            pose = sum(n for lab, _, n in live if lab.endswith("-0"))
+            lens = sorted({n for lab, _, n in live if model.motion_kind(lab) == "derived"})
+            lmet.update(derived_beats_with_step=float(np.mean([b in hit for b in der]))
+                        if der else float("nan"), pose_share=pose / max(beats_all, 1),
+                        on_bar_line=float(np.mean([song.beat_in_bar[a] == 1
+                                                   for _, a, _ in live])),
+                        distinct=len({lab for lab, _, _ in live}), figures=len(live))
+            r["live"] = lmet
+            print(f"  {'':7s} live path: {len(live)} figures ({lmet['distinct']} distinct; "
+                  f"derived ones {lens} beats long), pose {lmet['pose_share']:.0%} of the beats, "
+                  f"starts on a bar line {lmet['on_bar_line']:.0%}; "
+                  + "  ".join(f"{k} {lmet[k]:.3f}" for k in KEYS + ("derived_beats_with_step",)
+                              if k in lmet))
     if args.json:
         Path(args.json).write_text(json.dumps({"derived": {k: sources[k] for k in derived},
                                                "feet": feet_rows, "pieces": rows,

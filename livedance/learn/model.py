@@ -405,6 +405,8 @@ def train_model(songs: list[SongData], config: dict | None = None, dance_feature
                                max_beats=cfg["max_beats"]).fit(
         [[(lab, nb) for lab, _, nb in song_labels(p)] for p in perfs], [p.style for p in perfs])
     tick("choreography model C")
+    if dance_sources:
+        derived_lengths(choreo, dance_sources)
 
     meters = {}
     for st in sorted({p.style for p in perfs}):
@@ -417,6 +419,22 @@ def train_model(songs: list[SongData], config: dict | None = None, dance_feature
     return DanceModel(cfg, fitted["style classifier"], fitted["measure models H^m"], choreo,
                       fitted["exchangeable figures X"], meters, positions,
                       fitted.get("dance figure models H^d"), info)
+
+
+def derived_lengths(choreo: ChoreographyModel, sources: dict) -> None:
+    """A figure with derived motion (:mod:`livedance.learn.derive`) has one step on each of its
+    ``n_beats``: C's length model ``P(n | figure)`` is set to that length alone for it (the
+    smoothed model would let a 3-step figure be stretched over 12 beats — a step every four —
+    which a choreography decoded without hearing the music, as live, prefers: one long figure
+    costs one transition)."""
+    pos = {lab: i for i, lab in enumerate(choreo.labels_)}
+    durs = list(np.asarray(choreo.durations_).tolist())
+    for lab, src in sources.items():
+        n = int(src.get("n_beats", 0)) if src.get("kind") == "derived" else 0
+        if lab in pos and n in durs:
+            row = np.full(len(durs), -np.inf)
+            row[durs.index(n)] = 0.0
+            choreo.log_dur_[pos[lab]] = row
 
 
 def segments_to_json(segments: list[Segment], beats: np.ndarray, first_beat: int = 0) -> list[dict]:
