@@ -179,6 +179,12 @@ def test_figures_without_capture_are_derived_and_say_from_which_takes(derived):
     assert model.motion_source("HOLD").startswith("none") and model.motion_kind("W-HOLD") == \
         "none"
     assert set(model.style_labels("W")) <= set(model.motions())
+    # a derived figure is danced at its own length only; a captured one keeps C's smoothing
+    durs = list(model.choreo.durations_)
+    for lab, n in (("W-1", 3), ("W-2", 6)):
+        row = model.choreo.log_dur_[model.choreo.index([lab])[0]]
+        assert np.isfinite(row).sum() == 1 and row[durs.index(n)] == 0.0
+    assert np.isfinite(model.choreo.log_dur_[model.choreo.index(["C-1"])[0]]).sum() == 2
     # every derived figure from its own window of steps
     wins = [(t, tuple(b)) for v in sources.values() if v["kind"] == "derived"
             for t, b in zip(v["takes"], v["donor_beats"])]
