@@ -109,8 +109,16 @@ def missing_steps(sk, m, beats, figs, sources) -> dict:
         if fa and fb and (fb != fa) != bool(na % 2):
             bad.append(sb)
     near = [b for b in missing if any(abs(b - x) <= 1 for x in bad)]
+    # each boundary: the step nearest it within 0.15 beat ("on"), within 0.6 ("moved") or none
+    kind = {}
+    for _, sb, _ in figs[1:]:
+        d = np.abs(idx - sb).min() if len(idx) else np.inf
+        key = ("mismatch" if sb in bad else "follow") + "/" + (
+            "on" if d <= 0.15 else "moved" if d <= 0.6 else "none")
+        kind[key] = kind.get(key, 0) + 1
     return {"beats": last - first + 1, "missing": len(missing), "missing_at_foot_mismatch":
-            len(near), "foot_mismatch_boundaries": len(bad), "boundaries": len(figs) - 1}
+            len(near), "foot_mismatch_boundaries": len(bad), "boundaries": len(figs) - 1,
+            "boundary_steps": kind}
 
 
 def dance_of(perf, style, seconds, labels_ok):
@@ -257,6 +265,15 @@ def main() -> int:
             v = [r[key] for r in rows if variant_pred(r["variant"])]
             return float(np.nanmean(v)) if v else float("nan")
 
+        for name in ("waltz", "waltz-uniform"):
+            tot: dict = {}
+            for r in rows:
+                if r["variant"] == name:
+                    for k, v in r.get("boundary_steps", {}).items():
+                        tot[k] = tot.get(k, 0) + v
+            print(f"{name}: steps at the figure boundaries (feet follow on / not; the step "
+                  f"within 0.15 beat, moved up to 0.6, none): "
+                  + ", ".join(f"{k} {v}" for k, v in sorted(tot.items())))
         captured_styles = [s for s in styles if s not in wstyles]
         print("\nmean over pieces   " + " ".join(f"{k:>15s}" for k in KEYS))
         table = {}
