@@ -8,6 +8,7 @@ import os
 import subprocess
 import sys
 import zipfile
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -28,7 +29,13 @@ from livedance.learn.derive import (
     warp_window,
 )
 from livedance.learn.model import train_model
-from livedance.learn.modelfile import load_model, save_model
+from livedance.learn.modelfile import (
+    archive_checksum,
+    default_model_path,
+    load_model,
+    save_model,
+)
+from livedance.learn.online import OnlineChoreographer
 from livedance.learn.synthetic import synthetic_songs
 from livedance.motion.bvh import write_bvh
 from livedance.motion.skeleton import canonical_skeleton
@@ -213,6 +220,30 @@ def test_the_sources_live_in_the_model_file_under_its_checksum(derived, tmp_path
         load_model(bad)
 
 
+@pytest.mark.parametrize("edit,needle", [
+    (lambda s: ["W-2"], "hd.sources: must be an object"),
+    (lambda s: {**s, "W-99": {"kind": "derived"}}, "hd.sources.W-99: not a label"),
+    (lambda s: {**s, "W-2": {**s["W-2"], "kind": "dreamt"}}, "hd.sources.W-2: must be a record"),
+    (lambda s: {**s, "W-2": {**s["W-2"], "text": 3}}, "hd.sources.W-2.text: must be a string"),
+])
+def test_hand_edited_sources_under_a_recomputed_checksum_are_refused(derived, tmp_path, edit,
+                                                                     needle):
+    model, _, _ = derived
+    path = tmp_path / "m.ldm"
+    save_model(model, path)
+    with np.load(path, allow_pickle=False) as z:
+        arrays = {k: z[k] for k in z.files}
+    meta = json.loads(arrays.pop("__meta__").tobytes().decode())
+    sources = json.loads(arrays["hd.sources"].tobytes().decode())
+    arrays["hd.sources"] = np.frombuffer(json.dumps(edit(sources)).encode(), dtype=np.uint8)
+    meta["checksum"] = archive_checksum(arrays, meta)
+    blob = np.frombuffer(json.dumps(meta, sort_keys=True).encode(), dtype=np.uint8)
+    with open(path, "wb") as fh:
+        np.savez_compressed(fh, __meta__=blob, **arrays)
+    with pytest.raises(LivedanceError, match=r"inconsistent model file \(" + needle):
+        load_model(path)
+
+
 def test_a_derived_waltz_figure_steps_on_every_beat_of_three_four_music(derived):
     model, sources, _ = derived
     motions = model.motions()
@@ -291,8 +322,6 @@ def test_a_manifest_with_waltz_capture_trains_captured_waltz_figures_without_cod
 
 @pytest.mark.shared
 def test_the_shipped_model_dances_every_waltz_figure_and_names_its_capture(shared_data):
-    from livedance.learn.modelfile import default_model_path
-
     model = load_model(default_model_path())
     motions = model.motions()
     labels = model.style_labels("W")
@@ -311,10 +340,6 @@ def test_the_shipped_model_dances_every_waltz_figure_and_names_its_capture(share
 def test_live_choreography_dances_a_start_pose_only_as_the_first_figure():
     """With a live lookahead the unheard window is scored by the prior alone, which prefers one
     long pose to several figures: the pose (``W-0``) opens the dance and does not come back."""
-    from dataclasses import replace
-
-    from livedance.learn.online import OnlineChoreographer
-
     songs = synthetic_songs(n_songs=4, styles=("W",), n_figures=4, figures_per_song=12, seed=2)
     for s in songs:  # the 6-beat figure W-4 becomes a start pose W-0, opening every piece
         s.perf.figures = [replace(f, label="W-0" if f.label == "W-4" else f.label)

@@ -189,6 +189,35 @@ def validate_meta(meta: dict) -> None:
     del styles
 
 
+#: What a motion model's source record (``hd.sources``) may say it is.
+SOURCE_KINDS = ("captured", "derived")
+
+
+def check_sources(sources, labels: list[str]) -> None:
+    """Check the ``hd.sources`` records (:mod:`livedance.learn.derive`): an object mapping
+    motion-model labels to records with a ``kind`` of :data:`SOURCE_KINDS` and, if given, a
+    ``text`` string.  Raises :class:`ValueError` naming the first bad entry.
+
+    Parameters
+    ----------
+    sources : object
+        The decoded JSON of the ``hd.sources`` member.
+    labels : list of str
+        The motion models' labels (``hd.labels``).
+    """
+    if not isinstance(sources, dict):
+        raise ValueError(f"hd.sources: must be an object, got {_short(sources)}")
+    known = set(labels)
+    for lab, rec in sources.items():
+        if lab not in known:
+            raise ValueError(f"hd.sources.{lab}: not a label of hd.labels")
+        if not isinstance(rec, dict) or rec.get("kind") not in SOURCE_KINDS:
+            raise ValueError(f"hd.sources.{lab}: must be a record whose kind is one of "
+                             f"{', '.join(SOURCE_KINDS)}, got {_short(rec)}")
+        if not isinstance(rec.get("text", ""), str):
+            raise ValueError(f"hd.sources.{lab}.text: must be a string")
+
+
 def _hmm_arrays(prefix: str, model, out: dict) -> None:
     for k, v in model.to_arrays().items():
         out[f"{prefix}.{k}"] = v
@@ -364,8 +393,7 @@ def load_model(path: str | os.PathLike):
             dance.info_ = hd.get("info", {})
             src = arrays.get("hd.sources")
             dance.sources_ = json.loads(src.tobytes().decode()) if src is not None else {}
-            if not isinstance(dance.sources_, dict):
-                raise ValueError("bad motion sources")
+            check_sources(dance.sources_, dance.labels_)
         meters = {k: int(v) for k, v in meta["meters"].items()}
         positions = {int(k): [int(x) for x in v] for k, v in meta["positions"].items()}
     except (KeyError, ValueError, TypeError, IndexError, np.linalg.LinAlgError) as exc:
