@@ -44,13 +44,31 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from livedance.corpus import load_corpus  # noqa: E402
+from livedance.data.corpus import label_key  # noqa: E402
 from livedance.evaluate.motion_metrics import (  # noqa: E402
     beat_alignment_score,
     boundary_velocity_ratio,
     foot_skating_ratio,
     mean_jerk,
 )
+from livedance.learn.derive import (  # noqa: E402
+    foot_pairs,
+    infer_first_feet,
+    motion_training_data,
+    warp_window,
+)
+from livedance.learn.model import DEFAULT_CONFIG, fit_dance, song_matrix  # noqa: E402
+from livedance.learn.modelfile import default_model_path, load_model  # noqa: E402
+from livedance.learn.online import OnlineChoreographer  # noqa: E402
+from livedance.learn.song import analyse_song, choreograph_song, dance_song  # noqa: E402
 from livedance.motion.steps import step_timing, weight_transfers  # noqa: E402
+from livedance.motion.stream import streamed_motion  # noqa: E402
+from livedance.motion.synthesize import (  # noqa: E402
+    MotionGenerator,
+    dance_features,
+    motions_from_dance_models,
+)
 
 FPS = 60.0
 KEYS = ("BAS", "skating", "jerk", "boundary", "steps_per_beat", "offset_median",
@@ -123,8 +141,6 @@ def missing_steps(sk, m, beats, figs, sources) -> dict:
 
 def dance_of(perf, style, seconds, labels_ok):
     """The expert's figures of ``perf`` from its first non-pose figure, ``seconds`` long."""
-    from livedance.data.corpus import label_key
-
     figs = []
     for f in perf.figures:
         if not figs and f.is_pose:
@@ -150,20 +166,6 @@ def main() -> int:
     ap.add_argument("--model", help="model for the song path (default: models/default.ldm)")
     ap.add_argument("--json", help="write the per-piece figures as JSON")
     args = ap.parse_args()
-
-    from livedance.corpus import load_corpus
-    from livedance.learn.derive import (
-        foot_pairs,
-        infer_first_feet,
-        motion_training_data,
-        warp_window,
-    )
-    from livedance.learn.model import DEFAULT_CONFIG, fit_dance
-    from livedance.motion.synthesize import (
-        MotionGenerator,
-        dance_features,
-        motions_from_dance_models,
-    )
 
     if not Path(args.corpus).is_dir():
         print(f"skip: {args.corpus} not found")
@@ -291,12 +293,6 @@ def main() -> int:
     # 3. the song path ---------------------------------------------------------------------
     songs_out = []
     if args.songs > 0:
-        from livedance.learn.model import song_matrix
-        from livedance.learn.modelfile import default_model_path, load_model
-        from livedance.learn.online import OnlineChoreographer
-        from livedance.learn.song import analyse_song, choreograph_song, dance_song
-        from livedance.motion.stream import streamed_motion
-
         model = load_model(args.model or default_model_path())
         msk = model.skeleton()
         music = sorted((Path(args.corpus) / "music" / "W").glob("*.mp3"),
