@@ -1,0 +1,106 @@
+"""How soon the live dancer first steps after the music starts (issue 17 part 1).
+
+Every shared clip (the GTZAN beat clips and the ChoreoNet songs, the first ``--seconds`` of
+each) is played as live after 2 s of silence through ``LiveEngine.process_online`` in
+512-sample blocks, read-ahead 0, no style given.  The start is the first frame with a figure,
+counted from the music's first sample; the style danced there and 10 s later is compared
+with the clip's style (ChoreoNet only, whose style is known).
+
+The baseline, in the same run: the same engine without the provisional style (its
+``StyleWatch.provisional_beats`` set beyond reach), so the first full style window decides,
+as before.  Ratios: now / baseline.
+
+    python bench/live_start.py [--data ../shared/data] [--seconds 25] [--every N]
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from livedance.audio.io import load_audio  # noqa: E402
+from livedance.learn.modelfile import default_model_path, load_model  # noqa: E402
+from livedance.live.engine import SR, LiveEngine  # noqa: E402
+
+SILENCE = 2.0
+
+
+def clips(data: Path, limit: int | None) -> list[tuple[str, Path, str]]:
+    out = []
+    for f in sorted((data / "beats" / "gtzan").glob("*.flac")):
+        out.append((f"gtzan/{f.stem}", f, ""))
+    for f in sorted((data / "choreonet" / "music").glob("*/*.mp3")):
+        out.append((f"choreonet/{f.parent.name}/{f.stem}", f, f.parent.name))
+    return out[::limit] if limit else out
+
+
+def first_step(model, y: np.ndarray, baseline: bool) -> tuple[float, str, str]:
+    eng = LiveEngine(model, fps=30)
+    if baseline:
+        eng.watch.provisional_beats = 10 ** 9
+    frames = []
+    for i in range(0, len(y), 512):
+        frames += eng.process_online(y[i:i + 512])
+    frames += eng.finish()
+    on = [f for f in frames if f.label]
+    if not on:
+        return float("inf"), "", ""
+    t0 = on[0].time_s - SILENCE
+    later = [f for f in on if f.time_s >= on[0].time_s + 10.0]
+    return t0, on[0].style, later[0].style if later else ""
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--data", type=Path, default=ROOT.parent / "shared" / "data")
+    ap.add_argument("--seconds", type=float, default=25.0)
+    ap.add_argument("--every", dest="limit", type=int, default=None,
+                    help="every N-th clip only (a quicker sample)")
+    a = ap.parse_args()
+    if not a.data.is_dir():
+        print(f"skip: {a.data} not found")
+        return 0
+    model = load_model(default_model_path())
+    rows = []
+    t_start = time.time()
+    for name, path, style in clips(a.data, a.limit):
+        x, _ = load_audio(path, sr=SR, duration=a.seconds)
+        y = np.concatenate([np.zeros(int(SILENCE * SR), np.float32), x])
+        now = first_step(model, y, baseline=False)
+        base = first_step(model, y, baseline=True)
+        rows.append((name, style, now, base))
+        print(f"{name:28s} now {now[0]:5.1f} s ({now[1] or '-'}/{now[2] or '-'})   "
+              f"baseline {base[0]:5.1f} s ({base[1] or '-'}/{base[2] or '-'})", flush=True)
+    for group in ("gtzan", "choreonet", ""):
+        sel = [r for r in rows if r[0].startswith(group)]
+        if not sel:
+            continue
+        now = np.array([r[2][0] for r in sel])
+        base = np.array([r[3][0] for r in sel])
+        label = group or "all"
+        never_n, never_b = int(np.isinf(now).sum()), int(np.isinf(base).sum())
+        fn, fb = now[np.isfinite(now)], base[np.isfinite(base)]
+        print(f"{label:10s} first step after the music's onset: now median "
+              f"{np.median(fn):.1f} s, p90 {np.percentile(fn, 90):.1f} s (never {never_n}); "
+              f"baseline median {np.median(fb):.1f} s, p90 {np.percentile(fb, 90):.1f} s "
+              f"(never {never_b}); ratio of medians {np.median(fn) / np.median(fb):.2f}")
+    styled = [r for r in rows if r[1]]
+    if styled:
+        for k, what in ((1, "at the first step"), (2, "10 s later")):
+            n_ok = sum(r[2][k] == r[1] for r in styled)
+            b_ok = sum(r[3][k] == r[1] for r in styled)
+            print(f"choreonet style right {what}: now {n_ok}/{len(styled)}, "
+                  f"baseline {b_ok}/{len(styled)}")
+    print(f"({len(rows)} clips, {time.time() - t_start:.0f} s)")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
