@@ -1,0 +1,191 @@
+"""Where the dancer's accents land: the OSC beat messages against the music's beats.
+
+    python bench/accents.py [--data ../shared/data] [--read-ahead 0 4] [--styles C R T W]
+                            [--realtime SONG ...]
+
+Each corpus song is played as live through :class:`livedance.live.engine.LiveEngine` (style
+classified, 60 fps) and its frames through the OSC sink, as ``livedance live`` does.  A beat
+message rides on a frame, and the player sends frame ``i`` when the song reaches
+``t0 + i / fps``, so the message arrives at that frame's time (plus the loopback's
+microseconds).  Against the song's beats (the corpus' beat annotations), after the tracker has
+locked (from 10 s on), per style:
+
+* arrival error of each beat message (to the nearest reference beat): median and 95th
+  percentile of its absolute value, and the signed median;
+* accent F-measure (mir_eval, ±70 ms) of the messages against the reference beats;
+* the same for the tracker's own beats (the baseline, same run): what the engine could reach
+  if it emitted exactly the tracked beats.
+
+``--realtime SONG …`` also plays songs in real time with the wall clock through a real OSC
+sink into a python-osc server, and measures arrival at the receiver (a check that the offline
+figure is what a receiver sees).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import threading
+import time
+import warnings
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+import mir_eval  # noqa: E402
+
+from livedance.audio.io import load_audio  # noqa: E402
+from livedance.data.beatfile import read_beats  # noqa: E402
+from livedance.learn.modelfile import default_model_path, load_model  # noqa: E402
+from livedance.live.engine import SR, LiveEngine  # noqa: E402
+
+LOCKED_S = 10.0
+
+
+def errors(times: np.ndarray, ref: np.ndarray) -> np.ndarray:
+    """Signed distance (s) of each of ``times`` to its nearest reference beat."""
+    if not len(times) or not len(ref):
+        return np.zeros(0)
+    k = np.clip(np.searchsorted(ref, times), 1, len(ref) - 1)
+    left, right = ref[k - 1], ref[k]
+    near = np.where(np.abs(times - left) <= np.abs(times - right), left, right)
+    return times - near
+
+
+def score(times: np.ndarray, ref: np.ndarray, t_end: float) -> dict:
+    """Errors and F-measure of event ``times`` against ``ref`` within [LOCKED_S, t_end)."""
+    r = ref[(ref >= LOCKED_S) & (ref < t_end)]
+    e = times[(times >= LOCKED_S - 0.2) & (times < t_end)]
+    err = errors(e, r)
+    f = mir_eval.beat.f_measure(r, e, 0.07) if len(r) and len(e) else 0.0
+    return {"err": err, "f": 100.0 * f}
+
+
+def offline(model, path: Path, ref: np.ndarray, read_ahead: float, block: int) -> tuple:
+    """Beat-message arrival times (the frame times that carry a beat start) and the tracker's
+    beats for one song played as live."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        y, _ = load_audio(path, sr=SR, allow_truncated=True)
+    eng = LiveEngine(model, fps=60.0, read_ahead=read_ahead)
+    frames = []
+    for i in range(0, len(y), block):
+        frames += eng.process_online(y[i:i + block])
+    frames += eng.finish()
+    sent = np.array([f.time_s for f in frames if f.beat_start is not None])
+    return sent, np.asarray(eng.beats).copy(), len(y) / SR
+
+
+def realtime(model, path: Path, ref: np.ndarray) -> dict:
+    """Play ``path`` as live in real time (wall clock) into a python-osc server."""
+    from pythonosc.dispatcher import Dispatcher
+    from pythonosc.osc_server import ThreadingOSCUDPServer
+
+    from livedance.audio.live import ReplayAsLive
+    from livedance.live.source import EngineSource
+    from livedance.sinks.osc import OscSink
+    from livedance.sinks.player import Player, WallClock
+
+    got: list[float] = []
+    disp = Dispatcher()
+    disp.map("/livedance/beat", lambda *a: got.append(time.perf_counter()))
+    srv = ThreadingOSCUDPServer(("127.0.0.1", 0), disp)
+    th = threading.Thread(target=srv.serve_forever, daemon=True)
+    th.start()
+    eng = LiveEngine(model, fps=60.0, read_ahead=4.0, threaded=True)
+    src = ReplayAsLive(str(path), SR, 2048, realtime=False)
+    source = EngineSource(eng, src.blocks())
+    source.frame(0)
+    clock = WallClock(0.0)
+    sink = OscSink("127.0.0.1", srv.server_address[1], skeleton=eng.skeleton)
+    player = Player(source, [sink], clock)
+    t0 = [None]
+
+    class Start:
+        every_frame, name = False, "start"
+
+        def __enter__(self):
+            return self
+
+        def __exit__(self, *a):
+            pass
+
+        def send(self, f):
+            if t0[0] is None:
+                t0[0] = time.perf_counter() - f.time_s
+
+    player.sinks.insert(0, Start())
+    try:
+        player.run()
+    finally:
+        eng.close()
+        srv.shutdown()
+    arr = np.array(got) - t0[0]
+    return score(arr, ref, 1e9)
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--data", default=str(ROOT.parent / "shared" / "data"))
+    ap.add_argument("--read-ahead", type=float, nargs="*", default=[0.0, 4.0])
+    ap.add_argument("--styles", nargs="*", default=["C", "R", "T", "W"])
+    ap.add_argument("--block", type=int, default=512)
+    ap.add_argument("--realtime", nargs="*", default=[], help="songs (e.g. C/1) to play live")
+    a = ap.parse_args()
+    root = Path(a.data) / "choreonet"
+    if not root.is_dir():
+        print(f"skip: {root} not found")
+        return 0
+    model = load_model(default_model_path())
+    for ra in a.read_ahead:
+        print(f"\nread-ahead {ra:g} s, {a.block}-sample blocks, 60 fps; errors after "
+              f"{LOCKED_S:g} s")
+        print(f"{'style':6s}{'songs':>6s}{'|err| med':>11s}{'p95':>7s}{'signed':>8s}{'F':>7s}"
+              f"   tracker: {'|err| med':>9s}{'p95':>7s}{'F':>7s}")
+        allm, allt, fm, ft = [], [], [], []
+        for st in a.styles:
+            errs, terrs, fs, tfs = [], [], [], []
+            for p in sorted((root / "music" / st).glob("*.mp3")):
+                bp = root / "beats" / st / f"{p.stem}.beats"
+                if not bp.is_file():
+                    continue
+                ref, _ = read_beats(bp)
+                sent, tracked, dur = offline(model, p, ref, ra, a.block)
+                m, t = score(sent, ref, dur), score(tracked, ref, dur)
+                errs.append(m["err"])
+                terrs.append(t["err"])
+                fs.append(m["f"])
+                tfs.append(t["f"])
+            if not errs:
+                continue
+            e, te = np.concatenate(errs), np.concatenate(terrs)
+            allm.append(e)
+            allt.append(te)
+            fm += fs
+            ft += tfs
+            print(f"{st:6s}{len(fs):6d}{1e3 * np.median(np.abs(e)):9.1f}ms"
+                  f"{1e3 * np.percentile(np.abs(e), 95):7.0f}{1e3 * np.median(e):+8.1f}"
+                  f"{np.mean(fs):7.1f}   {1e3 * np.median(np.abs(te)):16.1f}"
+                  f"{1e3 * np.percentile(np.abs(te), 95):7.0f}{np.mean(tfs):7.1f}", flush=True)
+        e, te = np.concatenate(allm), np.concatenate(allt)
+        print(f"{'all':6s}{len(fm):6d}{1e3 * np.median(np.abs(e)):9.1f}ms"
+              f"{1e3 * np.percentile(np.abs(e), 95):7.0f}{1e3 * np.median(e):+8.1f}"
+              f"{np.mean(fm):7.1f}   {1e3 * np.median(np.abs(te)):16.1f}"
+              f"{1e3 * np.percentile(np.abs(te), 95):7.0f}{np.mean(ft):7.1f}")
+        print(f"messages/tracker |err| median ratio: "
+              f"{np.median(np.abs(e)) / max(np.median(np.abs(te)), 1e-9):.2f}")
+    for song in a.realtime:
+        st, pid = song.split("/")
+        ref, _ = read_beats(root / "beats" / st / f"{pid}.beats")
+        r = realtime(model, root / "music" / st / f"{pid}.mp3", ref)
+        print(f"real time {song}: |err| median {1e3 * np.median(np.abs(r['err'])):.1f} ms, "
+              f"p95 {1e3 * np.percentile(np.abs(r['err']), 95):.0f} ms, F {r['f']:.1f}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
