@@ -975,3 +975,21 @@ def test_sweep_sigterm_stops_every_command_cleanly(kit, tmp_path_factory):
         if not ok:
             bad[name] = (rc, messages(err)[-3:], files)
     assert not bad, bad
+
+
+@pytest.mark.parametrize("turned_into", [ImportError, SystemError, RuntimeError, OSError])
+def test_a_stop_inside_a_c_extension_is_still_the_clean_stop(monkeypatch, capsys, turned_into):
+    """SIGTERM landing while numpy imports (the sweep met it on a busy machine) comes out of
+    the C code as another error with the stop as its context: exit 143 and the one line."""
+    import livedance.cli.devices as devices
+
+    def run(args):
+        try:
+            signal.raise_signal(signal.SIGTERM)
+        except KeyboardInterrupt as exc:
+            raise turned_into("numpy failed to import") from exc
+        return 0
+
+    monkeypatch.setattr(devices, "run", run)
+    assert main(["devices"]) == 143
+    assert messages(capsys.readouterr().err) == ["livedance: interrupted (SIGTERM)"]

@@ -200,9 +200,23 @@ def _run(argv: list[str], debug: bool) -> int:
         _quiet_stdout()  # the reader has gone: stop quietly, as Unix tools do
         return 128 + _signal.SIGPIPE
     except (OSError, ValueError, MemoryError) as exc:
+        if signals.received() and not debug:  # the stop, turned into this error (see below)
+            return _interrupted()
         if debug:
             raise
         msg = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
         print(f"livedance: error: {one_line(msg)} (run with --debug for details)",
               file=sys.stderr)
         return 2
+    except Exception:
+        # a stop signal that lands inside a C extension (numpy importing, a decoder) can come
+        # out as another error carrying the Stopped as its context: still the clean stop
+        if signals.received() and not debug:
+            return _interrupted()
+        raise
+
+
+def _interrupted() -> int:
+    """The one line and the exit code of a command a stop signal ended."""
+    print(f"livedance: interrupted ({signals.name()})", file=sys.stderr)
+    return signals.exit_code()
