@@ -32,16 +32,19 @@ from livedance.live.engine import SR, LiveEngine  # noqa: E402
 SILENCE = 2.0
 
 
-def clips(data: Path, limit: int | None) -> list[tuple[str, Path, str]]:
+def clips(data: Path, limit: int | None, only_corpus: bool = False
+          ) -> list[tuple[str, Path, str]]:
     out = []
-    for f in sorted((data / "beats" / "gtzan").glob("*.flac")):
-        out.append((f"gtzan/{f.stem}", f, ""))
+    if not only_corpus:
+        for f in sorted((data / "beats" / "gtzan").glob("*.flac")):
+            out.append((f"gtzan/{f.stem}", f, ""))
     for f in sorted((data / "choreonet" / "music").glob("*/*.mp3")):
         out.append((f"choreonet/{f.parent.name}/{f.stem}", f, f.parent.name))
     return out[::limit] if limit else out
 
 
-def first_step(model, y: np.ndarray, baseline: bool) -> tuple[float, str, str]:
+def first_step(model, y: np.ndarray, baseline: bool, style: str = ""
+               ) -> tuple[float, str, str, float]:
     eng = LiveEngine(model, fps=30)
     if baseline:
         eng.watch.provisional_beats = 10 ** 9
@@ -50,11 +53,13 @@ def first_step(model, y: np.ndarray, baseline: bool) -> tuple[float, str, str]:
         frames += eng.process_online(y[i:i + 512])
     frames += eng.finish()
     on = [f for f in frames if f.label]
+    music = [f for f in frames if f.time_s >= SILENCE]
+    right = sum(bool(f.label) and f.style == style for f in music) / max(len(music), 1)
     if not on:
-        return float("inf"), "", ""
+        return float("inf"), "", "", right
     t0 = on[0].time_s - SILENCE
     later = [f for f in on if f.time_s >= on[0].time_s + 10.0]
-    return t0, on[0].style, later[0].style if later else ""
+    return t0, on[0].style, later[0].style if later else "", right
 
 
 def main() -> int:
@@ -63,6 +68,7 @@ def main() -> int:
     ap.add_argument("--seconds", type=float, default=25.0)
     ap.add_argument("--every", dest="limit", type=int, default=None,
                     help="every N-th clip only (a quicker sample)")
+    ap.add_argument("--corpus-only", action="store_true", help="the ChoreoNet songs only")
     a = ap.parse_args()
     if not a.data.is_dir():
         print(f"skip: {a.data} not found")
@@ -70,11 +76,11 @@ def main() -> int:
     model = load_model(default_model_path())
     rows = []
     t_start = time.time()
-    for name, path, style in clips(a.data, a.limit):
+    for name, path, style in clips(a.data, a.limit, a.corpus_only):
         x, _ = load_audio(path, sr=SR, duration=a.seconds)
         y = np.concatenate([np.zeros(int(SILENCE * SR), np.float32), x])
-        now = first_step(model, y, baseline=False)
-        base = first_step(model, y, baseline=True)
+        now = first_step(model, y, baseline=False, style=style)
+        base = first_step(model, y, baseline=True, style=style)
         rows.append((name, style, now, base))
         print(f"{name:28s} now {now[0]:5.1f} s ({now[1] or '-'}/{now[2] or '-'})   "
               f"baseline {base[0]:5.1f} s ({base[1] or '-'}/{base[2] or '-'})", flush=True)
@@ -98,6 +104,10 @@ def main() -> int:
             b_ok = sum(r[3][k] == r[1] for r in styled)
             print(f"choreonet style right {what}: now {n_ok}/{len(styled)}, "
                   f"baseline {b_ok}/{len(styled)}")
+        sn = np.mean([r[2][3] for r in styled])
+        sb = np.mean([r[3][3] for r in styled])
+        print(f"choreonet share of the music's time danced in its style: now {100 * sn:.1f} %, "
+              f"baseline {100 * sb:.1f} %, ratio {sn / max(sb, 1e-9):.2f}")
     print(f"({len(rows)} clips, {time.time() - t_start:.0f} s)")
     return 0
 
