@@ -36,7 +36,9 @@ still until the next figure.
 
 Takes: ``label``, optional ``take`` name, ``file`` — a BVH file (``units`` ``"m"`` default or
 ``"cm"``) or a C3D capture with the 41-marker Plug-in-Gait set (solved to the livedance
-skeleton) — optional ``frames`` ``[start, end)`` and ``beats`` (the figure's length in beats).
+skeleton; ``"markers": "joints"`` for the 17-marker joint set of ``livedance capture``, see
+:mod:`livedance.capture.joints`) — optional ``frames`` ``[start, end)`` and ``beats`` (the
+figure's length in beats).
 All BVH takes must share one hierarchy, and C3D takes cannot be mixed with BVH takes of another
 hierarchy; the corpus skeleton is that hierarchy (for C3D, the mean of the subjects).
 """
@@ -111,6 +113,8 @@ def read_manifest(path: str | os.PathLike) -> dict:
         b = t.get("beats", 0)
         if not isinstance(b, int) or b < 0:
             raise LivedanceError(f"{where}: 'beats' must be a non-negative integer")
+        if t.get("markers", "plug-in-gait") not in ("plug-in-gait", "joints"):
+            raise LivedanceError(f"{where}: 'markers' must be \"plug-in-gait\" or \"joints\"")
     return data
 
 
@@ -168,7 +172,7 @@ def load_manifest(path: str | os.PathLike, progress: bool = True, use_cache: boo
     takes: dict[str, list[FigureTake]] = {}
     subjects: dict = {}
     bvh_skeleton = None
-    solved_cache: dict[Path, object] = {}
+    solved_cache: dict[tuple, object] = {}
     kinds = set()
     for k, t in enumerate(tqdm(data.get("takes", []), desc="reading takes", unit="take",
                                disable=not progress)):
@@ -188,9 +192,16 @@ def load_manifest(path: str | os.PathLike, progress: bool = True, use_cache: boo
             subj = f.stem
         elif ext == ".c3d":
             kinds.add("c3d")
-            if f not in solved_cache:
-                solved_cache[f] = solve_capture(f, use_cache=use_cache, cache_path=cache_path)
-            s = solved_cache[f]
+            key = (f, t.get("markers", "plug-in-gait"))
+            if key not in solved_cache:
+                if key[1] == "joints":  # livedance capture's joint-marker set
+                    from livedance.capture.joints import solve_joint_capture
+
+                    solved_cache[key] = solve_joint_capture(f)
+                else:
+                    solved_cache[key] = solve_capture(f, use_cache=use_cache,
+                                                      cache_path=cache_path)
+            s = solved_cache[key]
             sk, angles, fps, subj = s.skeleton, s.angles, s.fps, f.stem
         else:
             raise LivedanceError(f"{where}: take file {f.name} is neither .bvh nor .c3d")

@@ -1,0 +1,160 @@
+"""Marker colour models in (Cr, Cb) and marker detection in a search window (thesis §3.1.1,
+§3.1.2).
+
+Each marker's chrominance is a Gaussian ``(mu, Sigma)`` over (Cr, Cb) learnt from a pixel
+neighbourhood of its labelled point, one per view (cameras differ in white balance and
+lighting).  In a frame, the pixels of the marker's search window whose Mahalanobis distance to
+``(mu, Sigma)`` is below a threshold are its candidates; with at least ``min_pixels`` of them
+the marker is visible in that view, at their mean.
+
+One addition to the thesis: the candidates are split into connected blobs, and only the blob
+nearest the predicted position (with any blob within a marker radius of it) is kept, so that a
+second marker of a similar colour entering the window does not drag the mean towards it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from livedance.errors import LivedanceError
+
+
+def to_crcb(bgr: np.ndarray) -> np.ndarray:
+    """BGR ``(..., 3)`` uint8 -> (Cr, Cb) ``(..., 2)`` float32 (OpenCV's full-range YCrCb)."""
+    ycc = cv2.cvtColor(np.ascontiguousarray(bgr), cv2.COLOR_BGR2YCrCb)
+    return ycc[..., 1:3].astype(np.float32)
+
+
+@dataclass
+class ColourModel:
+    """Per-marker, per-view (Cr, Cb) Gaussians.
+
+    Attributes
+    ----------
+    mean_ : ndarray, shape (n_markers, n_views, 2)
+    cov_ : ndarray, shape (n_markers, n_views, 2, 2)
+    icov_ : ndarray, shape (n_markers, n_views, 2, 2), inverse covariances
+    learnt_ : ndarray of bool, shape (n_markers, n_views), learnt from a label in that view
+        (else the mean of the views that were labelled)
+    """
+
+    mean_: np.ndarray
+    cov_: np.ndarray
+    icov_: np.ndarray
+    learnt_: np.ndarray
+
+
+def neighbourhood_colours(crcb: np.ndarray, xy: np.ndarray, radius: float) -> np.ndarray:
+    """(Cr, Cb) of the pixels within ``radius`` px of ``xy`` (x, y), shape (k, 2)."""
+    h, w = crcb.shape[:2]
+    r = int(np.ceil(radius))
+    x0, y0 = int(round(xy[0])), int(round(xy[1]))
+    ys, xs = np.mgrid[max(0, y0 - r):min(h, y0 + r + 1), max(0, x0 - r):min(w, x0 + r + 1)]
+    keep = (xs - xy[0]) ** 2 + (ys - xy[1]) ** 2 <= radius ** 2
+    return crcb[ys[keep], xs[keep]].reshape(-1, 2)
+
+
+def fit_gaussian(c: np.ndarray, min_std: float = 2.0, spread: float = 12.0
+                 ) -> tuple[np.ndarray, np.ndarray]:
+    """``(mu (2,), Sigma (2, 2))`` of colour samples ``c (k, 2)``.
+
+    The neighbourhood of a click on a small marker also holds background pixels: only the
+    samples within ``spread`` (Cr, Cb units) of the samples' median are kept.  ``min_std`` is a
+    floor on the standard deviation (quantisation, compression and sensor noise a few clean
+    samples do not show).
+    """
+    med = np.median(c, axis=0)
+    keep = np.linalg.norm(c - med, axis=1) <= spread
+    s = c[keep] if keep.sum() >= 3 else c
+    mu = s.mean(axis=0)
+    cov = np.cov(s.T) if len(s) > 1 else np.zeros((2, 2))
+    return mu, cov + np.eye(2) * min_std ** 2
+
+
+def learn_colours(images: list[np.ndarray], pixels: np.ndarray, radius: float = 3.0,
+                  min_std: float = 2.0, names: list[str] | None = None) -> ColourModel:
+    """Learn the Gaussians from the labelled frame.
+
+    Parameters
+    ----------
+    images : N BGR images of the labelled frame
+    pixels : ndarray, shape (n_markers, n_views, 2), labelled pixels, NaN where unlabelled
+    radius : neighbourhood radius around each labelled pixel, px
+    """
+    m, n = pixels.shape[:2]
+    mean = np.zeros((m, n, 2))
+    cov = np.zeros((m, n, 2, 2))
+    learnt = np.zeros((m, n), bool)
+    crcb = [to_crcb(img) for img in images]
+    for i in range(m):
+        for v in range(n):
+            if np.all(np.isfinite(pixels[i, v])):
+                c = neighbourhood_colours(crcb[v], pixels[i, v], radius)
+                if len(c):
+                    mean[i, v], cov[i, v] = fit_gaussian(c, min_std)
+                    learnt[i, v] = True
+        if not learnt[i].any():
+            nm = names[i] if names else str(i)
+            raise LivedanceError(f"labels: marker {nm} has no labelled pixel to learn its colour")
+        for v in np.nonzero(~learnt[i])[0]:
+            mean[i, v] = mean[i, learnt[i]].mean(axis=0)
+            cov[i, v] = cov[i, learnt[i]].mean(axis=0)
+    return ColourModel(mean, cov, np.linalg.inv(cov), learnt)
+
+
+@dataclass
+class Detection:
+    """A marker in one view: ``xy`` (2,) px (mean of the kept candidates, NaN if not
+    visible), ``count`` kept candidates, ``total`` candidates in the window, ``mask`` the
+    window's candidate mask (kept blobs only) for the review drawing."""
+
+    xy: np.ndarray
+    count: int
+    total: int
+    mask: np.ndarray | None = None
+
+
+def detect(bgr: np.ndarray, window: tuple[int, int, int, int], mean: np.ndarray,
+           icov: np.ndarray, threshold: float = 3.0, min_pixels: int = 4,
+           predicted: np.ndarray | None = None, merge_radius: float = 4.0,
+           keep_mask: bool = False) -> Detection:
+    """Find one marker in ``window`` = ``(x0, y0, x1, y1)`` (half-open, clipped to the image).
+
+    ``threshold``: Mahalanobis distance (not squared) below which a pixel is a candidate;
+    ``predicted``: (x, y) px the blob nearest to which is kept (default the window centre);
+    ``merge_radius``: px, blobs whose centroid is this close to the kept one are merged in.
+    """
+    x0, y0, x1, y1 = window
+    nan = np.array([np.nan, np.nan])
+    if x1 <= x0 or y1 <= y0:
+        return Detection(nan, 0, 0)
+    c = to_crcb(bgr[y0:y1, x0:x1]) - mean.astype(np.float32)
+    a, b, d = float(icov[0, 0]), float(icov[0, 1]), float(icov[1, 1])
+    d2 = a * c[..., 0] ** 2 + 2 * b * c[..., 0] * c[..., 1] + d * c[..., 1] ** 2
+    mask = (d2 < threshold * threshold).astype(np.uint8)
+    total = int(mask.sum())
+    if total < min_pixels:
+        return Detection(nan, total, total, mask if keep_mask else None)
+    n, lab, stats, cents = cv2.connectedComponentsWithStats(mask, connectivity=8)
+    if n > 2:
+        p = (np.array([(x1 - x0 - 1) / 2, (y1 - y0 - 1) / 2]) if predicted is None
+             else np.asarray(predicted, float) - (x0, y0))
+        cc = cents[1:]
+        dist = np.linalg.norm(cc - p, axis=1)
+        seed = int(np.argmin(dist))
+        near = np.linalg.norm(cc - cc[seed], axis=1) <= merge_radius
+        keep = np.nonzero(near)[0] + 1
+        areas = stats[keep, cv2.CC_STAT_AREA].astype(float)
+        count = int(areas.sum())
+        xy = (cc[keep - 1] * areas[:, None]).sum(axis=0) / max(count, 1)
+        if keep_mask:
+            mask = np.isin(lab, keep).astype(np.uint8)
+    else:
+        count = total
+        xy = cents[1]
+    if count < min_pixels:
+        return Detection(nan, count, total, mask if keep_mask else None)
+    return Detection(xy + (x0, y0), count, total, mask if keep_mask else None)

@@ -1,0 +1,425 @@
+"""The multicamera marker tracker of thesis §3.1.2 (Fig. 3.2), as a streaming stage.
+
+Per frame (a set of N synchronised images):
+
+1. each marker's Kalman filter predicts its 3D position; projected into every view, the
+   prediction centres the marker's search window ``w_m`` there, sized by the projected
+   prediction uncertainty and the marker's apparent radius (the first frame uses the labels);
+2. in every window, the pixels within the Mahalanobis threshold of the marker's (Cr, Cb)
+   Gaussian are the candidates; enough of them make the marker visible in that view, at their
+   mean (:mod:`livedance.capture.colour`);
+3. a marker visible in two or more views is triangulated (linear least squares refined by
+   reprojection error, outlier views dropped, :mod:`livedance.capture.triangulate`) and, if the
+   point is consistent with the prediction, it updates the filter, which smooths it;
+4. a marker seen in fewer than two views is carried by the prediction, flagged
+   :data:`PREDICTED`, for at most ``max_gap`` seconds; then it is :data:`LOST` (no position)
+   until two views see it again, its windows staying at the last position and growing.
+
+Label sets after the first (corrections, :mod:`livedance.capture.labels`) restart the named
+markers' tracks from the given pixels at their frame.
+
+:class:`MarkerTracker` follows madmom's OnlineProcessor habit: :meth:`~MarkerTracker.
+process_online` takes one time step's N images and returns that frame's
+:class:`FrameResult`; :meth:`~MarkerTracker.finish` returns the whole take's
+:class:`TrackResult`; :meth:`~MarkerTracker.process` runs a whole take;
+:meth:`~MarkerTracker.reset` starts a new take.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from livedance.capture.calib import Calibration
+from livedance.capture.colour import ColourModel, detect, learn_colours
+from livedance.capture.kalman import KalmanBank
+from livedance.capture.labels import Labels, check_labels
+from livedance.capture.triangulate import Rig, triangulate
+from livedance.errors import LivedanceError
+
+#: Marker states per frame.
+TRACKED, PREDICTED, LOST = 0, 1, 2
+STATE_NAMES = {TRACKED: "tracked", PREDICTED: "predicted", LOST: "lost"}
+
+
+@dataclass
+class FrameResult:
+    """One frame of tracking (M markers, N views).
+
+    Attributes
+    ----------
+    frame : int, frame index in the take
+    xyz : ndarray, shape (M, 3), metres, calibration world frame: the filtered position
+        (tracked), the prediction (predicted) or NaN (lost)
+    state : ndarray of int8, shape (M,), :data:`TRACKED`, :data:`PREDICTED` or :data:`LOST`
+    n_views : ndarray, shape (M,), views used by the triangulation
+    residual_px : ndarray, shape (M,), RMS reprojection error of the triangulation (NaN if none)
+    obs : ndarray, shape (M, N, 2), px, detected marker centres (NaN where not visible)
+    counts : ndarray, shape (M, N), candidate pixels kept per view
+    used : ndarray of bool, shape (M, N), views the triangulation kept
+    windows : ndarray of int, shape (M, N, 4), search windows ``(x0, y0, x1, y1)`` (half-open)
+    predicted : ndarray, shape (M, 3), metres, the prediction that placed the windows
+    masks : list of M lists of N candidate masks (window-sized uint8), only with
+        ``keep_masks=True`` (for the review drawing)
+    """
+
+    frame: int
+    xyz: np.ndarray
+    state: np.ndarray
+    n_views: np.ndarray
+    residual_px: np.ndarray
+    obs: np.ndarray
+    counts: np.ndarray
+    used: np.ndarray
+    windows: np.ndarray
+    predicted: np.ndarray
+    masks: list | None = None
+
+
+@dataclass
+class TrackResult:
+    """A tracked take: :class:`FrameResult` fields stacked over T frames (``xyz`` (T, M, 3),
+    ``state`` (T, M), ...), the marker ``names`` and the frame rate ``fps``."""
+
+    names: list[str]
+    fps: float
+    xyz: np.ndarray
+    state: np.ndarray
+    n_views: np.ndarray
+    residual_px: np.ndarray
+    obs: np.ndarray
+    counts: np.ndarray
+    used: np.ndarray
+    windows: np.ndarray
+    predicted: np.ndarray
+    info: dict = field(default_factory=dict)
+
+    @property
+    def n_frames(self) -> int:
+        return int(self.xyz.shape[0])
+
+    def gaps(self, m: int) -> list[tuple[int, int, int]]:
+        """Runs of non-tracked frames of marker ``m``: ``(start, end, state)`` with state
+        :data:`PREDICTED` for a run that was carried throughout, :data:`LOST` otherwise."""
+        s = self.state[:, m]
+        out, i, n = [], 0, len(s)
+        while i < n:
+            if s[i] == TRACKED:
+                i += 1
+                continue
+            j = i
+            while j < n and s[j] != TRACKED:
+                j += 1
+            out.append((i, j, LOST if np.any(s[i:j] == LOST) else PREDICTED))
+            i = j
+        return out
+
+    def summary(self) -> list[dict]:
+        """Per marker: % of frames tracked / predicted / lost, the longest predicted run (s),
+        the mean number of views and the median reprojection residual (px)."""
+        rows = []
+        T = max(self.n_frames, 1)
+        for m, name in enumerate(self.names):
+            s = self.state[:, m]
+            runs = [b - a for a, b, _ in self.gaps(m)]
+            pred_runs = []
+            cur = 0
+            for v in s:
+                cur = cur + 1 if v == PREDICTED else 0
+                pred_runs.append(cur)
+            r = self.residual_px[:, m]
+            rows.append({
+                "marker": name,
+                "tracked_pct": round(100.0 * float(np.mean(s == TRACKED)), 2) if len(s) else 0.0,
+                "predicted_pct": (round(100.0 * float(np.mean(s == PREDICTED)), 2) if len(s)
+                                  else 0.0),
+                "lost_pct": round(100.0 * float(np.mean(s == LOST)), 2) if len(s) else 0.0,
+                "longest_predicted_s": round(max(pred_runs, default=0) / self.fps, 3),
+                "longest_gap_s": round(max(runs, default=0) / self.fps, 3),
+                "mean_views": round(float(np.mean(self.n_views[:, m])), 2) if T else 0.0,
+                "median_residual_px": (round(float(np.nanmedian(r)), 3)
+                                       if np.any(np.isfinite(r)) else None),
+            })
+        return rows
+
+
+def _stack(frames: list[FrameResult], names: list[str], fps: float, n_views: int
+           ) -> TrackResult:
+    m = len(names)
+    if not frames:
+        z = np.zeros
+        return TrackResult(names, fps, z((0, m, 3)), z((0, m), np.int8), z((0, m), int),
+                           z((0, m)), z((0, m, n_views, 2)), z((0, m, n_views), int),
+                           z((0, m, n_views), bool), z((0, m, n_views, 4), int),
+                           z((0, m, 3)))
+    keys = ("xyz", "state", "n_views", "residual_px", "obs", "counts", "used", "windows",
+            "predicted")
+    return TrackResult(names, fps, *(np.stack([getattr(f, k) for f in frames]) for k in keys))
+
+
+class MarkerTracker:
+    """Track labelled colour markers through N synchronised views (thesis §3.1).
+
+    Parameters
+    ----------
+    calibration : :class:`~livedance.capture.calib.Calibration` of the N cameras
+    labels : :class:`~livedance.capture.labels.Labels`, the first set starts the tracking
+    fps : float, frame rate of the videos, Hz
+    threshold : float, Mahalanobis distance below which a pixel is a marker candidate
+    min_pixels : int, candidates needed for a marker to be visible in a view
+    label_radius : float, px, neighbourhood of a labelled pixel the colour is learnt from
+    min_colour_std : float, floor on the colour standard deviation (Cr/Cb units)
+    marker_radius : float, m, physical radius of a marker (sizes the windows and blobs)
+    window_sigmas : float, search windows cover this many predicted standard deviations
+    min_window, max_window : int, px, bounds on a search window's half-size
+    max_residual_px : float, px, a view with a larger reprojection error is an outlier
+    gate_sigmas : float, a triangulated point further than this from the prediction (in
+        predicted standard deviations) is rejected
+    max_gap : float, s, longest gap carried by the prediction before a marker is lost
+    accel_std, meas_std : Kalman process (m/s²) and measurement (m) noise
+    keep_masks : bool, return candidate masks with each frame (for the review drawing)
+
+    Attributes
+    ----------
+    colours_ : :class:`~livedance.capture.colour.ColourModel`, learnt at the first label frame
+    names_ : list of marker names
+    """
+
+    def __init__(self, calibration: Calibration, labels: Labels, fps: float,
+                 threshold: float = 3.0, min_pixels: int = 4, label_radius: float = 3.0,
+                 min_colour_std: float = 2.0, marker_radius: float = 0.02,
+                 window_sigmas: float = 3.0, min_window: int = 6, max_window: int = 48,
+                 max_residual_px: float = 3.0, gate_sigmas: float = 6.0, max_gap: float = 0.5,
+                 accel_std: float = 25.0, meas_std: float = 0.003, keep_masks: bool = False):
+        self.calibration = calibration
+        self.labels = labels
+        self.fps = float(fps)
+        self.threshold = threshold
+        self.min_pixels = min_pixels
+        self.label_radius = label_radius
+        self.min_colour_std = min_colour_std
+        self.marker_radius = marker_radius
+        self.window_sigmas = window_sigmas
+        self.min_window = min_window
+        self.max_window = max_window
+        self.max_residual_px = max_residual_px
+        self.gate_sigmas = gate_sigmas
+        self.max_gap = max_gap
+        self.accel_std = accel_std
+        self.meas_std = meas_std
+        self.keep_masks = keep_masks
+        if not fps > 0:
+            raise LivedanceError(f"frame rate must be positive, got {fps}")
+        check_labels(labels, [c.image_size for c in calibration])
+        self.names_ = list(labels.names)
+        self.rig = Rig.from_calibration(calibration)
+        self.reset()
+
+    # -----------------------------------------------------------------------------------------
+    def reset(self) -> None:
+        """Start a new take (the colour models are learnt again at the first label frame)."""
+        m = len(self.names_)
+        self.t = 0
+        self.kf = KalmanBank(m, 1.0 / self.fps, self.accel_std, self.meas_std)
+        self.gap = np.zeros(m, int)
+        self.lost = np.zeros(m, bool)
+        self.colours_: ColourModel | None = None
+        self._frames: list[FrameResult] = []
+
+    @property
+    def max_gap_frames(self) -> int:
+        return int(np.floor(self.max_gap * self.fps + 1e-9))
+
+    def _normalise(self, obs: np.ndarray) -> np.ndarray:
+        """Pixels ``(M, N, 2)`` -> normalised coordinates (NaN kept)."""
+        out = np.full(obs.shape, np.nan)
+        for v, cam in enumerate(self.calibration):
+            ok = np.all(np.isfinite(obs[:, v]), axis=1)
+            if ok.any():
+                out[ok, v] = cam.normalise(obs[ok, v])
+        return out
+
+    def _windows(self, centres: np.ndarray, X: np.ndarray, sigma: np.ndarray) -> np.ndarray:
+        """Search windows ``(M, N, 4)`` around pixel ``centres`` (M, N, 2) for markers at ``X``
+        (M, 3) with position std ``sigma`` (M,) m; empty where the marker is out of view."""
+        M, N = centres.shape[:2]
+        win = np.zeros((M, N, 4), int)
+        for v, cam in enumerate(self.calibration):
+            w, h = cam.image_size
+            z = cam.to_camera(X)[:, 2]
+            ok = np.isfinite(centres[:, v, 0]) & (z > 0.05)
+            zs = np.where(ok, z, 1.0)
+            half = (cam.focal * (1.5 * self.marker_radius + self.window_sigmas * sigma) / zs
+                    + 2.0)
+            half = np.clip(half, self.min_window, self.max_window)
+            c = np.where(ok[:, None], centres[:, v], 0.0)
+            x0 = np.clip(np.floor(c[:, 0] - half), 0, w).astype(int)
+            x1 = np.clip(np.ceil(c[:, 0] + half) + 1, 0, w).astype(int)
+            y0 = np.clip(np.floor(c[:, 1] - half), 0, h).astype(int)
+            y1 = np.clip(np.ceil(c[:, 1] + half) + 1, 0, h).astype(int)
+            win[:, v] = np.where(ok[:, None], np.stack([x0, y0, x1, y1], 1), 0)
+        return win
+
+    def _project(self, X: np.ndarray) -> np.ndarray:
+        return reproject(self.calibration, X)
+
+    def _start(self, images: list[np.ndarray]) -> None:
+        lab = self.labels.initial_array()
+        self.colours_ = learn_colours(images, lab, self.label_radius, self.min_colour_std,
+                                      self.names_)
+        X0 = self._triangulate_labels(lab, self.labels.initial.frame, strict=True)
+        self.kf.start(np.arange(len(self.names_)), X0)
+
+    def _triangulate_labels(self, pix: np.ndarray, frame: int, strict: bool) -> np.ndarray:
+        xn = self._normalise(pix)
+        X = np.full((len(pix), 3), np.nan)
+        tol = max(4.0 * self.max_residual_px, 8.0)
+        for i in range(len(pix)):
+            tr = triangulate(self.rig, xn[i], tol)
+            if not np.all(np.isfinite(tr.X)) and strict:
+                where = self.labels.source or "labels"
+                raise LivedanceError(
+                    f"{where}: the labelled pixels of marker {self.names_[i]} at frame {frame} "
+                    f"do not meet in 3D (reprojection error over {tol:g} px): check the clicks "
+                    f"and that the calibration matches the videos")
+            X[i] = tr.X
+        return X
+
+    # -----------------------------------------------------------------------------------------
+    def process_online(self, images: list[np.ndarray]) -> FrameResult:
+        """Track one frame: ``images`` are the N views' BGR ``(H, W, 3)`` uint8 frames.
+
+        Frames before the first label set's frame come back with every marker :data:`LOST`.
+        """
+        N, M = len(self.calibration), len(self.names_)
+        if len(images) != N:
+            raise LivedanceError(f"{N} cameras but {len(images)} images given for frame {self.t}")
+        k = self.t
+        self.t += 1
+        f0 = self.labels.initial.frame
+        nanM = np.full((M, 3), np.nan)
+        if k < f0:
+            fr = FrameResult(k, nanM, np.full(M, LOST, np.int8), np.zeros(M, int),
+                             np.full(M, np.nan), np.full((M, N, 2), np.nan),
+                             np.zeros((M, N), int), np.zeros((M, N), bool),
+                             np.zeros((M, N, 4), int), nanM.copy())
+            self._frames.append(fr)
+            return fr
+        restart = np.zeros(M, bool)
+        if k == f0:
+            self._start(images)
+            pred = self.kf.position
+            sigma = np.full(M, 2.0 * self.marker_radius)
+            centres = self._project(pred)
+            lab = self.labels.initial_array()
+            has = np.all(np.isfinite(lab), axis=2)
+            centres[has] = lab[has]
+        else:
+            pred, sigma = self.kf.predict()
+            centres = self._project(pred)
+        corr = self.labels.corrections.get(k)
+        if corr is not None:
+            idx = [self.names_.index(n) for n in corr.pixels]
+            pix = np.stack([corr.pixels[n] for n in corr.pixels])
+            Xc = self._triangulate_labels(pix, k, strict=False)
+            ok = np.all(np.isfinite(Xc), axis=1)
+            for j, i in enumerate(idx):
+                if not ok[j]:
+                    continue
+                restart[i] = True
+                self.kf.start([i], Xc[j][None])
+                pred[i] = Xc[j]
+                sigma[i] = 2.0 * self.marker_radius
+                centres[i] = self._project(Xc[j][None])[0]
+                has = np.all(np.isfinite(pix[j]), axis=1)
+                centres[i, has] = pix[j, has]
+        windows = self._windows(centres, pred, sigma)
+        # --- detection in the windows -------------------------------------------------------
+        obs = np.full((M, N, 2), np.nan)
+        counts = np.zeros((M, N), int)
+        masks = [[None] * N for _ in range(M)] if self.keep_masks else None
+        col = self.colours_
+        for v in range(N):
+            img = images[v]
+            f = self.calibration[v].focal
+            zc = self.calibration[v].to_camera(pred)[:, 2]
+            for i in range(M):
+                wdw = tuple(windows[i, v])
+                if wdw[2] <= wdw[0] or wdw[3] <= wdw[1]:
+                    continue
+                r_px = f * self.marker_radius / max(float(zc[i]), 0.05)
+                d = detect(img, wdw, col.mean_[i, v], col.icov_[i, v], self.threshold,
+                           self.min_pixels, centres[i, v], r_px + 1.0, self.keep_masks)
+                counts[i, v] = d.count
+                obs[i, v] = d.xy
+                if masks is not None:
+                    masks[i][v] = d.mask
+        # --- triangulation, gating, filtering -----------------------------------------------
+        xn = self._normalise(obs)
+        Xm = np.full((M, 3), np.nan)
+        used = np.zeros((M, N), bool)
+        resid = np.full(M, np.nan)
+        for i in range(M):
+            tr = triangulate(self.rig, xn[i], self.max_residual_px)
+            if np.all(np.isfinite(tr.X)):
+                Xm[i], used[i], resid[i] = tr.X, tr.used, tr.residual_px
+        seen = np.all(np.isfinite(Xm), axis=1)
+        if k > f0:
+            check = np.nonzero(seen & ~self.lost & ~restart)[0]
+            if len(check):
+                d2 = self.kf.gate(check, Xm[check])
+                bad = check[d2 > self.gate_sigmas ** 2]
+                seen[bad] = False
+                Xm[bad], used[bad], resid[bad] = np.nan, False, np.nan
+        back = np.nonzero(seen & self.lost)[0]
+        if len(back):
+            self.kf.start(back, Xm[back])
+        upd = np.nonzero(seen & ~self.lost)[0]
+        self.kf.update(upd, Xm[upd])
+        self.lost[seen] = False
+        self.gap[seen] = 0
+        self.gap[~seen] += 1
+        newly_lost = ~seen & ~self.lost & (self.gap > self.max_gap_frames)
+        if newly_lost.any():
+            # freeze a lost marker where it was last carried: its windows stay there and grow
+            # with the covariance until two views find it again
+            self.kf.x[newly_lost, 1] = 0.0
+            self.lost |= newly_lost
+        state = np.where(seen, TRACKED, np.where(self.lost, LOST, PREDICTED)).astype(np.int8)
+        xyz = self.kf.position
+        xyz[state == LOST] = np.nan
+        fr = FrameResult(k, xyz, state, used.sum(axis=1), resid, obs, counts, used, windows,
+                         pred, masks)
+        self._frames.append(FrameResult(k, xyz, state, fr.n_views, resid, obs, counts, used,
+                                        windows, pred))
+        return fr
+
+    def finish(self) -> TrackResult:
+        """End the take: the :class:`TrackResult` of every frame processed since :meth:`reset`
+        (the same as :meth:`process` on all of them)."""
+        res = _stack(self._frames, list(self.names_), self.fps, len(self.calibration))
+        res.info = {"colour_mean": self.colours_.mean_.tolist() if self.colours_ else None}
+        return res
+
+    def process(self, frames: Iterable[list[np.ndarray]]) -> TrackResult:
+        """Track a whole take: an iterable of per-frame lists of N images."""
+        self.reset()
+        for images in frames:
+            self.process_online(images)
+        return self.finish()
+
+
+def reproject(calibration: Calibration, xyz: np.ndarray) -> np.ndarray:
+    """Markers ``(M, 3)`` m -> pixels ``(M, N, 2)`` in every view (NaN where unknown)."""
+    out = np.full((len(xyz), len(calibration), 2), np.nan)
+    ok = np.all(np.isfinite(xyz), axis=1)
+    for v, cam in enumerate(calibration):
+        if ok.any():
+            out[ok, v] = cam.project(xyz[ok])
+    return out
+
+
+__all__ = ["FrameResult", "LOST", "MarkerTracker", "PREDICTED", "STATE_NAMES", "TRACKED",
+           "TrackResult", "reproject"]

@@ -1,0 +1,133 @@
+"""Small synthetic multicamera marker scenes for the capture tests, drawn with OpenCV.
+
+Cameras look at the origin from a ring (Z up world); markers are filled discs of their
+projected radius, drawn far to near (so a nearer marker hides a farther one), on a grey
+background with optional noise.  An occluder (a grey bar) can hide a marker in chosen views and
+frames.
+"""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+
+from livedance.capture.calib import Calibration, Camera
+from livedance.capture.labels import Labels, LabelSet
+
+COLOURS = {  # BGR, saturated, far apart in (Cr, Cb)
+    "red": (40, 40, 220), "green": (60, 200, 40), "blue": (220, 80, 30),
+    "yellow": (30, 220, 230), "magenta": (200, 40, 210), "cyan": (220, 210, 40),
+}
+
+
+def look_at_camera(name, eye, target, size=(320, 240), f=260.0, dist=(0.0, 0.0, 0.0, 0.0, 0.0)):
+    eye, target = np.asarray(eye, float), np.asarray(target, float)
+    z = target - eye
+    z /= np.linalg.norm(z)
+    x = np.cross(z, [0.0, 0.0, 1.0])
+    x /= np.linalg.norm(x)
+    y = np.cross(z, x)
+    R = np.stack([x, y, z])
+    K = np.array([[f, 0, size[0] / 2 - 0.5], [0, f, size[1] / 2 - 0.5], [0, 0, 1]])
+    return Camera(name, size, K, np.array(dist, float), R, -R @ eye)
+
+
+def ring_rig(n=3, radius=3.0, height=1.6, size=(320, 240), f=260.0, dist=None) -> Calibration:
+    cams = []
+    for i in range(n):
+        a = 2 * np.pi * i / n + 0.3
+        eye = (radius * np.cos(a), radius * np.sin(a), height)
+        d = dist if dist is not None else (-0.08 if i % 2 else 0.05, 0.01, 0.0, 0.0, 0.0)
+        cams.append(look_at_camera(f"cam{i}", eye, (0, 0, 1.0), size, f, d))
+    return Calibration(cams, "+z")
+
+
+def trajectories(n_frames=60, n_markers=3, fps=30.0, seed=0) -> np.ndarray:
+    """Smooth marker paths ``(T, M, 3)`` m around (0, 0, 1): circles and figure-eights."""
+    rng = np.random.default_rng(seed)
+    t = np.arange(n_frames) / fps
+    out = np.zeros((n_frames, n_markers, 3))
+    for m in range(n_markers):
+        c = np.array([0.35 * np.cos(2 * np.pi * m / n_markers),
+                      0.35 * np.sin(2 * np.pi * m / n_markers), 1.0 + 0.2 * (m - 1)])
+        w = 2 * np.pi * rng.uniform(0.3, 0.6)
+        ph = rng.uniform(0, 2 * np.pi)
+        out[:, m] = c + 0.15 * np.stack([np.cos(w * t + ph), np.sin(2 * w * t + ph),
+                                         0.5 * np.sin(w * t)], 1)
+    return out
+
+
+def render(calib: Calibration, X: np.ndarray, colours: list[tuple], radius=0.03, noise=0.0,
+           hide: dict | None = None, rng=None, background=(110, 110, 110)) -> list[np.ndarray]:
+    """The N views of one frame: markers ``X`` (M, 3) as discs of ``colours`` (BGR);
+    ``hide`` = {marker index: set of view indices} covered by a grey occluder."""
+    imgs = []
+    for v, cam in enumerate(calib):
+        w, h = cam.image_size
+        img = np.empty((h, w, 3), np.uint8)
+        img[:] = background
+        z = cam.to_camera(X)[:, 2]
+        uv = cam.project(X)
+        for m in np.argsort(-z):
+            if not np.all(np.isfinite(uv[m])):
+                continue
+            r = cam.focal * radius / z[m]
+            sh = 4
+            c = (int(round(uv[m, 0] * 16)), int(round(uv[m, 1] * 16)))
+            cv2.circle(img, c, int(round(r * 16)), colours[m], -1, cv2.LINE_AA, sh)
+            if hide and v in hide.get(int(m), ()):
+                cv2.circle(img, c, int(round((r + 3) * 16)), background, -1, cv2.LINE_AA, sh)
+        if noise:
+            rng = rng or np.random.default_rng(0)
+            img = np.clip(img + rng.normal(0, noise, img.shape), 0, 255).astype(np.uint8)
+        imgs.append(img)
+    return imgs
+
+
+def labels_for(calib: Calibration, X0: np.ndarray, names: list[str], frame: int = 0):
+    pix = {n: np.stack([cam.project(X0[m][None])[0] for cam in calib])
+           for m, n in enumerate(names)}
+    return Labels(list(names), [LabelSet(frame, pix)], None, len(calib))
+
+
+def bgr_to_i420(img: np.ndarray, siting: str = "left", full_range: bool = False) -> np.ndarray:
+    """BGR -> planar YUV 4:2:0 (I420) with the chroma filtered and sited as an encoder should
+    (``left``: H.264's default; ``center``: JPEG), BT.601."""
+    ycc = cv2.cvtColor(img, cv2.COLOR_BGR2YCrCb).astype(np.float32)
+    y, cr, cb = ycc[..., 0], ycc[..., 1], ycc[..., 2]
+    if not full_range:
+        y = 16 + y * 219 / 255
+        cr, cb = 128 + (cr - 128) * 224 / 255, 128 + (cb - 128) * 224 / 255
+    h, w = y.shape
+    if siting == "center":
+        sub = [cv2.resize(c, (w // 2, h // 2), interpolation=cv2.INTER_AREA) for c in (cb, cr)]
+    else:  # left: rows 2i, 2i+1 averaged; columns 2j-1, 2j, 2j+1 weighted 1, 2, 1
+        k = np.array([[1, 2, 1], [1, 2, 1]], np.float32) / 8
+        sub = [cv2.filter2D(c, -1, k, anchor=(1, 0), borderType=cv2.BORDER_REPLICATE)[0::2, 0::2]
+               for c in (cb, cr)]
+    planes = [y] + sub
+    out = np.concatenate([p.reshape(-1) for p in planes])
+    return np.clip(np.round(out), 0, 255).astype(np.uint8).reshape(h * 3 // 2, w)
+
+
+def write_bgr_video(path, frames, fps: float = 30.0, codec: str = "libx264", crf: int = 12):
+    """Encode BGR frames as H.264 (``libx264``, yuv420p, left-sited chroma) or MJPEG
+    (``mjpeg``, yuvj420p, centred chroma) with PyAV."""
+    import av  # only the video tests need PyAV here
+
+    jpeg = codec == "mjpeg"
+    with av.open(str(path), mode="w") as c:
+        s = c.add_stream(codec, rate=int(fps))
+        s.width, s.height = frames[0].shape[1], frames[0].shape[0]
+        s.pix_fmt = "yuvj420p" if jpeg else "yuv420p"
+        s.options = {"qscale": "3"} if jpeg else {"crf": str(crf), "preset": "veryfast"}
+        if jpeg:
+            s.codec_context.qmin = s.codec_context.qmax = 3
+        for i, f in enumerate(frames):
+            vf = av.VideoFrame.from_ndarray(bgr_to_i420(f, "center" if jpeg else "left", jpeg),
+                                            format="yuvj420p" if jpeg else "yuv420p")
+            vf.pts = i
+            for pkt in s.encode(vf):
+                c.mux(pkt)
+        for pkt in s.encode():
+            c.mux(pkt)
