@@ -79,7 +79,8 @@ def render(calib: Calibration, X: np.ndarray, colours: list[tuple], radius=0.03,
                 cv2.circle(img, c, int(round((r + 3) * 16)), background, -1, cv2.LINE_AA, sh)
         if noise:
             rng = rng or np.random.default_rng(0)
-            img = np.clip(img + rng.normal(0, noise, img.shape), 0, 255).astype(np.uint8)
+            n = (rng.standard_normal(img.shape, np.float32) * noise).astype(np.int16)
+            img = np.clip(img.astype(np.int16) + n, 0, 255).astype(np.uint8)
         imgs.append(img)
     return imgs
 
@@ -131,3 +132,44 @@ def write_bgr_video(path, frames, fps: float = 30.0, codec: str = "libx264", crf
                 c.mux(pkt)
         for pkt in s.encode():
             c.mux(pkt)
+
+
+def board_texture(cols: int, rows: int, px: int = 24, margin: int = 24) -> np.ndarray:
+    """A checkerboard of ``(cols + 1) x (rows + 1)`` squares of ``px`` pixels with a white
+    margin (grey uint8 image); its first inner corner, the one OpenCV's detector numbers 0, is
+    between pixels margin + px - 1 and margin + px (pixel-centre coordinate margin + px - 0.5).
+    """
+    h, w = (rows + 1) * px + 2 * margin, (cols + 1) * px + 2 * margin
+    img = np.full((h, w), 255, np.uint8)
+    for r in range(rows + 1):
+        for c in range(cols + 1):
+            if (r + c) % 2 == 1:
+                y, x = margin + r * px, margin + c * px
+                img[y:y + px, x:x + px] = 0
+    return img
+
+
+def board_view(cam: Camera, R_wb: np.ndarray, t_wb: np.ndarray, cols: int, rows: int,
+               square: float, px: int = 24, margin: int = 24) -> np.ndarray | None:
+    """The board (pose ``X_world = R_wb X_board + t_wb``) seen by ``cam`` as a BGR image, white
+    background replaced by mid grey; ``None`` when the board faces away from the camera."""
+    tex = board_texture(cols, rows, px, margin)
+    normal_to_cam = cam.centre - t_wb
+    if np.dot(R_wb[:, 2], normal_to_cam) > 0:      # board Z points into the board
+        return None
+    s = square / px
+    # texture pixel (u, v) -> board metres (X, Y, 0)
+    o = margin + px - 0.5
+    A = np.array([[s, 0, -o * s], [0, s, -o * s], [0, 0, 1]])
+    R = cam.R @ R_wb
+    t = cam.R @ t_wb + cam.t
+    H = cam.K @ np.column_stack([R[:, 0], R[:, 1], t]) @ A
+    w, h = cam.image_size
+    img = cv2.warpPerspective(tex, H, (w, h), flags=cv2.INTER_AREA, borderValue=128)
+    mask = cv2.warpPerspective(np.ones_like(tex), H, (w, h), flags=cv2.INTER_NEAREST)
+    img = np.where(mask > 0, img, 128).astype(np.uint8)
+    return cv2.cvtColor(img, cv2.COLOR_GRAY2BGR)
+
+
+def rotation(axis, angle: float) -> np.ndarray:
+    return cv2.Rodrigues(np.asarray(axis, float) * angle)[0]

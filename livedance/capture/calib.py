@@ -307,7 +307,7 @@ def read_calibration(path: str | os.PathLike) -> Calibration:
             fs = cv2.FileStorage(text, cv2.FILE_STORAGE_READ | cv2.FILE_STORAGE_MEMORY)
             doc = _fs_to_python(fs.root())
             fs.release()
-        except (UnicodeDecodeError, cv2.error) as exc:
+        except (UnicodeDecodeError, cv2.error, SystemError) as exc:  # cv2 wraps parse errors
             msg = str(exc).strip().splitlines()[-1] if str(exc).strip() else type(exc).__name__
             raise LivedanceError(f"{p}: not a readable YAML calibration ({msg})") from exc
     if not isinstance(doc, dict):
@@ -360,6 +360,11 @@ class Board:
             raise LivedanceError(f"board: kind must be checkerboard or charuco, got {self.kind}")
         if self.cols < 2 or self.rows < 2:
             raise LivedanceError("board: needs at least 2 x 2 corners/squares")
+        if self.kind == "checkerboard" and self.cols % 2 == self.rows % 2:
+            raise LivedanceError(
+                f"board: a {self.cols} x {self.rows} checkerboard looks the same turned half "
+                f"round, so its corners cannot be ordered; use one even and one odd count of "
+                f"inner corners (e.g. 9 x 6)")
         if not self.square > 0 or (self.kind == "charuco" and not 0 < self.marker < self.square):
             raise LivedanceError("board: square (and marker < square) sizes must be positive")
 
