@@ -120,12 +120,14 @@ class Detection:
 def detect(bgr: np.ndarray, window: tuple[int, int, int, int], mean: np.ndarray,
            icov: np.ndarray, threshold: float = 3.0, min_pixels: int = 4,
            predicted: np.ndarray | None = None, merge_radius: float = 4.0,
-           keep_mask: bool = False) -> Detection:
+           max_pixels: int | None = None, keep_mask: bool = False) -> Detection:
     """Find one marker in ``window`` = ``(x0, y0, x1, y1)`` (half-open, clipped to the image).
 
     ``threshold``: Mahalanobis distance (not squared) below which a pixel is a candidate;
     ``predicted``: (x, y) px the blob nearest to which is kept (default the window centre);
-    ``merge_radius``: px, blobs whose centroid is this close to the kept one are merged in.
+    ``merge_radius``: px, blobs whose centroid is this close to the kept one are merged in;
+    ``max_pixels``: a kept blob larger than this is not a marker (a garment or the background
+    of the marker's colour) and the marker is not visible.
     """
     x0, y0, x1, y1 = window
     nan = np.array([np.nan, np.nan])
@@ -155,6 +157,6 @@ def detect(bgr: np.ndarray, window: tuple[int, int, int, int], mean: np.ndarray,
     else:
         count = total
         xy = cents[1]
-    if count < min_pixels:
+    if count < min_pixels or (max_pixels is not None and count > max_pixels):
         return Detection(nan, count, total, mask if keep_mask else None)
     return Detection(xy + (x0, y0), count, total, mask if keep_mask else None)

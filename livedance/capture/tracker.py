@@ -169,6 +169,8 @@ class MarkerTracker:
     fps : float, frame rate of the videos, Hz
     threshold : float, Mahalanobis distance below which a pixel is a marker candidate
     min_pixels : int, candidates needed for a marker to be visible in a view
+    max_area : float, a blob larger than this many times a marker's expected area is not the
+        marker (clothing or background of its colour; motion blur spreads a marker ~2-3x)
     label_radius : float, px, neighbourhood of a labelled pixel the colour is learnt from
     min_colour_std : float, floor on the colour standard deviation (Cr/Cb units)
     marker_radius : float, m, physical radius of a marker (sizes the windows and blobs)
@@ -188,7 +190,8 @@ class MarkerTracker:
     """
 
     def __init__(self, calibration: Calibration, labels: Labels, fps: float,
-                 threshold: float = 3.0, min_pixels: int = 4, label_radius: float = 3.0,
+                 threshold: float = 3.0, min_pixels: int = 4, max_area: float = 6.0,
+                 label_radius: float = 3.0,
                  min_colour_std: float = 2.0, marker_radius: float = 0.02,
                  window_sigmas: float = 3.0, min_window: int = 6, max_window: int = 48,
                  max_residual_px: float = 3.0, gate_sigmas: float = 6.0, max_gap: float = 0.5,
@@ -198,6 +201,7 @@ class MarkerTracker:
         self.fps = float(fps)
         self.threshold = threshold
         self.min_pixels = min_pixels
+        self.max_area = max_area
         self.label_radius = label_radius
         self.min_colour_std = min_colour_std
         self.marker_radius = marker_radius
@@ -276,14 +280,21 @@ class MarkerTracker:
         xn = self._normalise(pix)
         X = np.full((len(pix), 3), np.nan)
         tol = max(4.0 * self.max_residual_px, 8.0)
+        where = self.labels.source or "labels"
         for i in range(len(pix)):
             tr = triangulate(self.rig, xn[i], tol)
-            if not np.all(np.isfinite(tr.X)) and strict:
-                where = self.labels.source or "labels"
+            labelled = np.all(np.isfinite(pix[i]), axis=1)
+            if strict and not np.all(np.isfinite(tr.X)):
                 raise LivedanceError(
                     f"{where}: the labelled pixels of marker {self.names_[i]} at frame {frame} "
                     f"do not meet in 3D (reprojection error over {tol:g} px): check the clicks "
                     f"and that the calibration matches the videos")
+            if strict and np.any(labelled & ~tr.used):
+                v = int(np.nonzero(labelled & ~tr.used)[0][0])
+                raise LivedanceError(
+                    f"{where}: the labelled pixel of marker {self.names_[i]} in view {v} at frame "
+                    f"{frame} does not meet the other views' in 3D (reprojection error over "
+                    f"{tol:g} px): check that click")
             X[i] = tr.X
         return X
 
@@ -350,8 +361,9 @@ class MarkerTracker:
                 if wdw[2] <= wdw[0] or wdw[3] <= wdw[1]:
                     continue
                 r_px = f * self.marker_radius / max(float(zc[i]), 0.05)
+                big = int(self.max_area * np.pi * r_px ** 2) + 25
                 d = detect(img, wdw, col.mean_[i, v], col.icov_[i, v], self.threshold,
-                           self.min_pixels, centres[i, v], r_px + 1.0, self.keep_masks)
+                           self.min_pixels, centres[i, v], r_px + 1.0, big, self.keep_masks)
                 counts[i, v] = d.count
                 obs[i, v] = d.xy
                 if masks is not None:
