@@ -91,49 +91,6 @@ def labels_for(calib: Calibration, X0: np.ndarray, names: list[str], frame: int 
     return Labels(list(names), [LabelSet(frame, pix)], None, len(calib))
 
 
-def bgr_to_i420(img: np.ndarray, siting: str = "left", full_range: bool = False) -> np.ndarray:
-    """BGR -> planar YUV 4:2:0 (I420) with the chroma filtered and sited as an encoder should
-    (``left``: H.264's default; ``center``: JPEG), BT.601."""
-    ycc = cv2.cvtColor(img, cv2.COLOR_BGR2YCrCb).astype(np.float32)
-    y, cr, cb = ycc[..., 0], ycc[..., 1], ycc[..., 2]
-    if not full_range:
-        y = 16 + y * 219 / 255
-        cr, cb = 128 + (cr - 128) * 224 / 255, 128 + (cb - 128) * 224 / 255
-    h, w = y.shape
-    if siting == "center":
-        sub = [cv2.resize(c, (w // 2, h // 2), interpolation=cv2.INTER_AREA) for c in (cb, cr)]
-    else:  # left: rows 2i, 2i+1 averaged; columns 2j-1, 2j, 2j+1 weighted 1, 2, 1
-        k = np.array([[1, 2, 1], [1, 2, 1]], np.float32) / 8
-        sub = [cv2.filter2D(c, -1, k, anchor=(1, 0), borderType=cv2.BORDER_REPLICATE)[0::2, 0::2]
-               for c in (cb, cr)]
-    planes = [y] + sub
-    out = np.concatenate([p.reshape(-1) for p in planes])
-    return np.clip(np.round(out), 0, 255).astype(np.uint8).reshape(h * 3 // 2, w)
-
-
-def write_bgr_video(path, frames, fps: float = 30.0, codec: str = "libx264", crf: int = 12):
-    """Encode BGR frames as H.264 (``libx264``, yuv420p, left-sited chroma) or MJPEG
-    (``mjpeg``, yuvj420p, centred chroma) with PyAV."""
-    import av  # only the video tests need PyAV here
-
-    jpeg = codec == "mjpeg"
-    with av.open(str(path), mode="w") as c:
-        s = c.add_stream(codec, rate=int(fps))
-        s.width, s.height = frames[0].shape[1], frames[0].shape[0]
-        s.pix_fmt = "yuvj420p" if jpeg else "yuv420p"
-        s.options = {"qscale": "3"} if jpeg else {"crf": str(crf), "preset": "veryfast"}
-        if jpeg:
-            s.codec_context.qmin = s.codec_context.qmax = 3
-        for i, f in enumerate(frames):
-            vf = av.VideoFrame.from_ndarray(bgr_to_i420(f, "center" if jpeg else "left", jpeg),
-                                            format="yuvj420p" if jpeg else "yuv420p")
-            vf.pts = i
-            for pkt in s.encode(vf):
-                c.mux(pkt)
-        for pkt in s.encode():
-            c.mux(pkt)
-
-
 def board_texture(cols: int, rows: int, px: int = 24, margin: int = 24) -> np.ndarray:
     """A checkerboard of ``(cols + 1) x (rows + 1)`` squares of ``px`` pixels with a white
     margin (grey uint8 image); its first inner corner, the one OpenCV's detector numbers 0, is

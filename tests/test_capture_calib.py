@@ -8,7 +8,7 @@ import sys
 
 import numpy as np
 import pytest
-from _capture_scene import board_view, look_at_camera, ring_rig, rotation, write_bgr_video
+from _capture_scene import board_view, look_at_camera, ring_rig, rotation
 
 from livedance.capture.calib import (
     Board,
@@ -17,6 +17,7 @@ from livedance.capture.calib import (
     read_calibration,
     write_calibration,
 )
+from livedance.capture.video import write_bgr_video
 from livedance.errors import LivedanceError
 
 COLS, ROWS, SQUARE = 8, 5, 0.055

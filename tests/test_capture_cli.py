@@ -11,12 +11,13 @@ import warnings
 
 import numpy as np
 import pytest
-from _capture_scene import COLOURS, labels_for, render, ring_rig, trajectories, write_bgr_video
+from _capture_scene import COLOURS, labels_for, render, ring_rig, trajectories
 
 from livedance.capture.calib import write_calibration
 from livedance.capture.io import read_report_csv
 from livedance.capture.labels import labels_document, read_labels, write_labels
 from livedance.capture.tracker import TRACKED
+from livedance.capture.video import write_bgr_video
 from livedance.cli import main
 from livedance.data.c3d import ZUP_TO_YUP, read_c3d
 
@@ -90,8 +91,9 @@ def test_capture_review_writes_the_overlays_of_every_view(take, tmp_path):
 
     with av.open(str(out)) as c:
         img = next(c.decode(video=0)).to_ndarray(format="rgb24")
-    red = (img[..., 0] > 200) & (img[..., 1] < 90) & (img[..., 2] < 90)
-    assert red.sum() > 50                               # windows and candidates are drawn
+    # the yellow crosses of the predictions (no yellow in the scene itself)
+    yellow = (img[..., 0] > 170) & (img[..., 1] > 170) & (img[..., 2] < 110)
+    assert yellow.sum() > 10
 
 
 def _one_line_error(capsys, code, *needles):

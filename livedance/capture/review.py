@@ -66,8 +66,8 @@ def tile(images: list[np.ndarray], max_width: int = 1280) -> np.ndarray:
 def review_frame(images: list[np.ndarray], fr: FrameResult, calibration: Calibration,
                  names: list[str], views: list[int] | None = None, max_width: int = 1280
                  ) -> np.ndarray:
-    """The review picture of one frame: the chosen ``views`` (default all) drawn and tiled,
-    as an RGB image (for :func:`livedance.sinks.video.write_video`)."""
+    """The review picture of one frame: the chosen ``views`` (default all) drawn and tiled
+    (BGR, for :func:`livedance.capture.video.write_bgr_video`)."""
     views = list(range(len(images))) if views is None else views
     drawn = [draw_view(images[v], fr, v, calibration, names) for v in views]
-    return cv2.cvtColor(tile(drawn, max_width), cv2.COLOR_BGR2RGB)
+    return tile(drawn, max_width)

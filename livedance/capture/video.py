@@ -8,15 +8,21 @@ mismatch is a one-line :class:`~livedance.errors.LivedanceError` naming the file
 from __future__ import annotations
 
 import os
-from collections.abc import Iterator
+from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
+from fractions import Fraction
 from pathlib import Path
 
 import av
 import cv2
 import numpy as np
 
-from livedance.errors import LivedanceError, check_readable_file
+from livedance.errors import (
+    LivedanceError,
+    atomic_output,
+    check_output_path,
+    check_readable_file,
+)
 
 
 @dataclass
@@ -221,3 +227,66 @@ def open_take(paths: list[str | os.PathLike], calibration=None) -> TakeVideos:
                     f"{where}: camera {cam.name} is calibrated for {cam.image_size[0]}x"
                     f"{cam.image_size[1]} but {m.path} is {m.size[0]}x{m.size[1]}")
     return TakeVideos(metas)
+
+
+def bgr_to_i420(img: np.ndarray, siting: str = "left", full_range: bool = False) -> np.ndarray:
+    """BGR ``(H, W, 3)`` uint8 -> planar YUV 4:2:0 ``(3 H / 2, W)`` with the chroma low-pass
+    filtered and sited as :func:`yuv420_to_bgr` expects (``left``: H.264's default, rows
+    averaged in pairs and columns weighted 1-2-1 around the even ones; ``center``: JPEG, 2 x 2
+    means), BT.601, limited range unless ``full_range``.  (OpenCV's own I420 conversion keeps
+    the top-left pixel of each block, which aliases colour edges and shifts them.)"""
+    ycc = cv2.cvtColor(img, cv2.COLOR_BGR2YCrCb).astype(np.float32)
+    y, cr, cb = ycc[..., 0], ycc[..., 1], ycc[..., 2]
+    if not full_range:
+        y = 16 + y * (219 / 255)
+        cr, cb = 128 + (cr - 128) * (224 / 255), 128 + (cb - 128) * (224 / 255)
+    h, w = y.shape
+    if siting == "center":
+        sub = [cv2.resize(c, (w // 2, h // 2), interpolation=cv2.INTER_AREA) for c in (cb, cr)]
+    else:
+        k = np.array([[1, 2, 1], [1, 2, 1]], np.float32) / 8
+        sub = [cv2.filter2D(c, -1, k, anchor=(1, 0), borderType=cv2.BORDER_REPLICATE)[0::2, 0::2]
+               for c in (cb, cr)]
+    out = np.concatenate([p.reshape(-1) for p in [y] + sub])
+    return np.clip(np.round(out), 0, 255).astype(np.uint8).reshape(h * 3 // 2, w)
+
+
+def write_bgr_video(path: str | os.PathLike, frames: Iterable[np.ndarray], fps: float = 30.0,
+                    codec: str = "libx264", crf: int = 18, force: bool = True,
+                    preset: str = "veryfast", qscale: int = 3) -> int:
+    """Encode BGR frames (all one even size) with PyAV, atomically: H.264 (``libx264``,
+    yuv420p, left-sited chroma, quality ``crf``) or Motion JPEG (``mjpeg``, yuvj420p, centred
+    chroma, quality ``qscale`` 2-31, lower is better).  Returns the number of frames written.
+    Refuses to overwrite unless ``force``."""
+    p = check_output_path(path, force=force)
+    jpeg = codec == "mjpeg"
+    fmt = "yuvj420p" if jpeg else "yuv420p"
+    n = 0
+    try:
+        with atomic_output(p) as tmp:
+            with av.open(str(tmp), mode="w") as c:
+                s = None
+                for img in frames:
+                    if s is None:
+                        h, w = img.shape[:2]
+                        if w % 2 or h % 2:
+                            raise LivedanceError(f"{p}: frame size {w}x{h} must be even")
+                        s = c.add_stream(codec, rate=Fraction(fps).limit_denominator(1001))
+                        s.width, s.height, s.pix_fmt = w, h, fmt
+                        if jpeg:
+                            s.codec_context.qmin = s.codec_context.qmax = int(qscale)
+                        else:
+                            s.options = {"crf": str(crf), "preset": preset}
+                    vf = av.VideoFrame.from_ndarray(
+                        bgr_to_i420(img, "center" if jpeg else "left", jpeg), format=fmt)
+                    vf.pts = n
+                    for pkt in s.encode(vf):
+                        c.mux(pkt)
+                    n += 1
+                if s is None:
+                    raise LivedanceError(f"{p}: no frames to write")
+                for pkt in s.encode():
+                    c.mux(pkt)
+    except av.error.FFmpegError as exc:
+        raise LivedanceError(f"{p}: cannot write video ({exc})") from exc
+    return n

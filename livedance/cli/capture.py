@@ -215,6 +215,7 @@ def run_track(args) -> int:
     from livedance.capture.joints import JOINT_SET
     from livedance.capture.labels import Labels, check_labels, click_labels, write_labels
     from livedance.capture.review import review_frame
+    from livedance.capture.video import write_bgr_video
 
     out = output_path(args.output, args.force)
     if out.suffix.lower() not in (".c3d", ".csv"):
@@ -249,11 +250,8 @@ def run_track(args) -> int:
 
     try:
         if review is not None:
-            from livedance.sinks.video import write_video
-
-            write_video(review, (review_frame(imgs, fr, calib, labels.names)
-                                 for imgs, fr in frames()), fps=take.fps, force=args.force,
-                        threaded=False)
+            write_bgr_video(review, (review_frame(imgs, fr, calib, labels.names)
+                                     for imgs, fr in frames()), fps=take.fps, force=args.force)
         else:
             for _ in frames():
                 pass
@@ -284,6 +282,7 @@ def run_track(args) -> int:
 def run_review(args) -> int:
     from livedance.capture.labels import LabelSet, click_labels, write_labels
     from livedance.capture.review import draw_view, review_frame
+    from livedance.capture.video import write_bgr_video
 
     if args.output is None and args.correct is None:
         raise LivedanceError("give -o review.mp4 and/or --correct FRAME")
@@ -324,9 +323,7 @@ def run_review(args) -> int:
 
     try:
         if out is not None:
-            from livedance.sinks.video import write_video
-
-            write_video(out, frames(), fps=take.fps, force=args.force, threaded=False)
+            write_bgr_video(out, frames(), fps=take.fps, force=args.force)
         else:
             for _ in frames():
                 pass
