@@ -47,28 +47,33 @@ class ColourModel:
     learnt_: np.ndarray
 
 
-def neighbourhood_colours(crcb: np.ndarray, xy: np.ndarray, radius: float) -> np.ndarray:
-    """(Cr, Cb) of the pixels within ``radius`` px of ``xy`` (x, y), shape (k, 2)."""
+def neighbourhood_colours(crcb: np.ndarray, xy: np.ndarray, radius: float,
+                          r0: float = 0.0) -> np.ndarray:
+    """(Cr, Cb) of the pixels at a distance in ``[r0, radius]`` px of ``xy`` (x, y), (k, 2)."""
     h, w = crcb.shape[:2]
     r = int(np.ceil(radius))
     x0, y0 = int(round(xy[0])), int(round(xy[1]))
     ys, xs = np.mgrid[max(0, y0 - r):min(h, y0 + r + 1), max(0, x0 - r):min(w, x0 + r + 1)]
-    keep = (xs - xy[0]) ** 2 + (ys - xy[1]) ** 2 <= radius ** 2
+    d2 = (xs - xy[0]) ** 2 + (ys - xy[1]) ** 2
+    keep = (d2 <= radius ** 2) & (d2 >= r0 ** 2)
     return crcb[ys[keep], xs[keep]].reshape(-1, 2)
 
 
-def fit_gaussian(c: np.ndarray, min_std: float = 2.0, spread: float = 12.0
-                 ) -> tuple[np.ndarray, np.ndarray]:
-    """``(mu (2,), Sigma (2, 2))`` of colour samples ``c (k, 2)``.
+def fit_gaussian(c: np.ndarray, surround: np.ndarray | None = None, min_std: float = 2.0,
+                 keep: float = 0.5) -> tuple[np.ndarray, np.ndarray]:
+    """``(mu (2,), Sigma (2, 2))`` of the marker's colour samples ``c (k, 2)``.
 
-    The neighbourhood of a click on a small marker also holds background pixels: only the
-    samples within ``spread`` (Cr, Cb units) of the samples' median are kept.  ``min_std`` is a
-    floor on the standard deviation (quantisation, compression and sensor noise a few clean
-    samples do not show).
+    A click on a small marker also takes in its edge and some background: with ``surround``
+    (colours of a ring around the neighbourhood) only the ``keep`` fraction of samples that
+    stand out most from the ring's median colour are used, the marker being by definition
+    what differs from its surroundings.  ``min_std`` floors the standard deviation
+    (quantisation, compression and sensor noise a few clean samples do not show).
     """
-    med = np.median(c, axis=0)
-    keep = np.linalg.norm(c - med, axis=1) <= spread
-    s = c[keep] if keep.sum() >= 3 else c
+    s = c
+    if surround is not None and len(surround) and len(c) >= 4:
+        bg = np.median(surround, axis=0)
+        d = np.linalg.norm(c - bg, axis=1)
+        s = c[d >= np.quantile(d, 1.0 - keep)]
     mu = s.mean(axis=0)
     cov = np.cov(s.T) if len(s) > 1 else np.zeros((2, 2))
     return mu, cov + np.eye(2) * min_std ** 2
@@ -82,7 +87,8 @@ def learn_colours(images: list[np.ndarray], pixels: np.ndarray, radius: float = 
     ----------
     images : N BGR images of the labelled frame
     pixels : ndarray, shape (n_markers, n_views, 2), labelled pixels, NaN where unlabelled
-    radius : neighbourhood radius around each labelled pixel, px
+    radius : neighbourhood radius around each labelled pixel, px; the ring from 2 to 3 times
+        it is the surroundings the marker must stand out from (:func:`fit_gaussian`)
     """
     m, n = pixels.shape[:2]
     mean = np.zeros((m, n, 2))
@@ -93,8 +99,9 @@ def learn_colours(images: list[np.ndarray], pixels: np.ndarray, radius: float = 
         for v in range(n):
             if np.all(np.isfinite(pixels[i, v])):
                 c = neighbourhood_colours(crcb[v], pixels[i, v], radius)
+                ring = neighbourhood_colours(crcb[v], pixels[i, v], 3 * radius, 2 * radius)
                 if len(c):
-                    mean[i, v], cov[i, v] = fit_gaussian(c, min_std)
+                    mean[i, v], cov[i, v] = fit_gaussian(c, ring, min_std)
                     learnt[i, v] = True
         if not learnt[i].any():
             nm = names[i] if names else str(i)

@@ -61,6 +61,8 @@ class FrameResult:
     used : ndarray of bool, shape (M, N), views the triangulation kept
     windows : ndarray of int, shape (M, N, 4), search windows ``(x0, y0, x1, y1)`` (half-open)
     predicted : ndarray, shape (M, 3), metres, the prediction that placed the windows
+    measured : ndarray, shape (M, 3), metres, the triangulated position before the filter
+        smoothed it (NaN where the marker was not triangulated)
     masks : list of M lists of N candidate masks (window-sized uint8), only with
         ``keep_masks=True`` (for the review drawing)
     """
@@ -75,6 +77,7 @@ class FrameResult:
     used: np.ndarray
     windows: np.ndarray
     predicted: np.ndarray
+    measured: np.ndarray
     masks: list | None = None
 
 
@@ -94,6 +97,7 @@ class TrackResult:
     used: np.ndarray
     windows: np.ndarray
     predicted: np.ndarray
+    measured: np.ndarray
     info: dict = field(default_factory=dict)
 
     @property
@@ -153,9 +157,9 @@ def _stack(frames: list[FrameResult], names: list[str], fps: float, n_views: int
         return TrackResult(names, fps, z((0, m, 3)), z((0, m), np.int8), z((0, m), int),
                            z((0, m)), z((0, m, n_views, 2)), z((0, m, n_views), int),
                            z((0, m, n_views), bool), z((0, m, n_views, 4), int),
-                           z((0, m, 3)))
+                           z((0, m, 3)), z((0, m, 3)))
     keys = ("xyz", "state", "n_views", "residual_px", "obs", "counts", "used", "windows",
-            "predicted")
+            "predicted", "measured")
     return TrackResult(names, fps, *(np.stack([getattr(f, k) for f in frames]) for k in keys))
 
 
@@ -315,7 +319,7 @@ class MarkerTracker:
             fr = FrameResult(k, nanM, np.full(M, LOST, np.int8), np.zeros(M, int),
                              np.full(M, np.nan), np.full((M, N, 2), np.nan),
                              np.zeros((M, N), int), np.zeros((M, N), bool),
-                             np.zeros((M, N, 4), int), nanM.copy())
+                             np.zeros((M, N, 4), int), nanM.copy(), nanM.copy())
             self._frames.append(fr)
             return fr
         restart = np.zeros(M, bool)
@@ -403,9 +407,9 @@ class MarkerTracker:
         xyz = self.kf.position
         xyz[state == LOST] = np.nan
         fr = FrameResult(k, xyz, state, used.sum(axis=1), resid, obs, counts, used, windows,
-                         pred, masks)
+                         pred, Xm, masks)
         self._frames.append(FrameResult(k, xyz, state, fr.n_views, resid, obs, counts, used,
-                                        windows, pred))
+                                        windows, pred, Xm))
         return fr
 
     def finish(self) -> TrackResult:
