@@ -66,7 +66,7 @@ OCCLUDER_TAKE = "T-3-1"
 
 CONDITIONS = {
     "clean": Trouble(),
-    "noisy": Trouble(noise=4.0),
+    "noisy": Trouble(noise=4.0, crf=23),
     "blurred": Trouble(blur_shutter=0.5),
     "lighting": Trouble(lighting=0.25),
     "h264-crf28": Trouble(crf=28),

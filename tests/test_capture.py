@@ -66,6 +66,28 @@ def test_two_views_that_disagree_place_no_point():
     assert not np.isfinite(tr.X).any() and not tr.used.any()
 
 
+def test_triangulating_many_markers_at_once_equals_one_by_one():
+    from livedance.capture.triangulate import triangulate_many
+
+    calib = ring_rig(4)
+    rig = Rig.from_calibration(calib)
+    rng = np.random.default_rng(5)
+    X = np.array([0, 0, 1.0]) + rng.uniform(-0.5, 0.5, (12, 3))
+    uv = reproject(calib, X) + rng.normal(0, 0.3, (12, 4, 2))
+    uv[3, 1] += (20.0, 5.0)                            # an outlier view
+    uv[5, :3] = np.nan                                 # seen once: not placed
+    uv[7, [0, 2]] = np.nan                             # two views
+    xn = np.stack([[cam.normalise(uv[m, v][None])[0] if np.isfinite(uv[m, v]).all()
+                    else (np.nan, np.nan) for v, cam in enumerate(calib)] for m in range(12)])
+    Xb, used, res = triangulate_many(rig, xn)
+    for m in range(12):
+        one = triangulate(rig, xn[m])
+        assert np.allclose(Xb[m], one.X, atol=1e-7, equal_nan=True)
+        assert (used[m] == one.used).all()
+        assert np.isclose(res[m], one.residual_px, equal_nan=True, atol=1e-6)
+    assert not used[3, 1] and np.isnan(Xb[5]).all() and used[7].sum() == 2
+
+
 def test_the_kalman_filter_follows_a_constant_velocity_and_carries_it_through_a_gap():
     kf = KalmanBank(1, 1 / 30, accel_std=5.0, meas_std=0.002)
     v = np.array([0.6, -0.3, 0.1])

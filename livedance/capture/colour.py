@@ -128,7 +128,23 @@ def detect(bgr: np.ndarray, window: tuple[int, int, int, int], mean: np.ndarray,
            icov: np.ndarray, threshold: float = 3.0, min_pixels: int = 4,
            predicted: np.ndarray | None = None, merge_radius: float = 4.0,
            max_pixels: int | None = None, keep_mask: bool = False) -> Detection:
-    """Find one marker in ``window`` = ``(x0, y0, x1, y1)`` (half-open, clipped to the image).
+    """Find one marker in ``window`` = ``(x0, y0, x1, y1)`` (half-open, clipped to the image)
+    of a BGR image (see :func:`detect_crcb`)."""
+    x0, y0, x1, y1 = window
+    if x1 <= x0 or y1 <= y0:
+        return Detection(np.array([np.nan, np.nan]), 0, 0)
+    return detect_crcb(to_crcb(bgr[y0:y1, x0:x1]), (x0, y0), window, mean, icov, threshold,
+                       min_pixels, predicted, merge_radius, max_pixels, keep_mask)
+
+
+def detect_crcb(crcb: np.ndarray, origin: tuple[int, int], window: tuple[int, int, int, int],
+                mean: np.ndarray, icov: np.ndarray, threshold: float = 3.0,
+                min_pixels: int = 4, predicted: np.ndarray | None = None,
+                merge_radius: float = 4.0, max_pixels: int | None = None,
+                keep_mask: bool = False) -> Detection:
+    """Find one marker in ``window`` = ``(x0, y0, x1, y1)`` (image pixels, half-open) of a
+    (Cr, Cb) float32 image region ``crcb`` whose top-left pixel is ``origin`` (x, y) of the
+    image (the region must hold the window).
 
     ``threshold``: Mahalanobis distance (not squared) below which a pixel is a candidate;
     ``predicted``: (x, y) px the blob nearest to which is kept (default the window centre);
@@ -140,13 +156,15 @@ def detect(bgr: np.ndarray, window: tuple[int, int, int, int], mean: np.ndarray,
     nan = np.array([np.nan, np.nan])
     if x1 <= x0 or y1 <= y0:
         return Detection(nan, 0, 0)
-    c = to_crcb(bgr[y0:y1, x0:x1]) - mean.astype(np.float32)
-    a, b, d = float(icov[0, 0]), float(icov[0, 1]), float(icov[1, 1])
-    d2 = a * c[..., 0] ** 2 + 2 * b * c[..., 0] * c[..., 1] + d * c[..., 1] ** 2
-    mask = (d2 < threshold * threshold).astype(np.uint8)
-    total = int(mask.sum())
+    ox, oy = origin
+    c = crcb[y0 - oy:y1 - oy, x0 - ox:x1 - ox] - mean.astype(np.float32)
+    c0, c1 = c[..., 0], c[..., 1]
+    d2 = float(icov[0, 0]) * c0 * c0 + float(2 * icov[0, 1]) * c0 * c1 \
+        + float(icov[1, 1]) * c1 * c1
+    mask = (d2 < threshold * threshold).view(np.uint8)
+    total = int(np.count_nonzero(mask))
     if total < min_pixels:
-        return Detection(nan, total, total, mask if keep_mask else None)
+        return Detection(nan, total, total, mask.copy() if keep_mask else None)
     n, lab, stats, cents = cv2.connectedComponentsWithStats(mask, connectivity=8)
     if n > 2:
         p = (np.array([(x1 - x0 - 1) / 2, (y1 - y0 - 1) / 2]) if predicted is None
@@ -165,5 +183,5 @@ def detect(bgr: np.ndarray, window: tuple[int, int, int, int], mean: np.ndarray,
         count = total
         xy = cents[1]
     if count < min_pixels or (max_pixels is not None and count > max_pixels):
-        return Detection(nan, count, total, mask if keep_mask else None)
-    return Detection(xy + (x0, y0), count, total, mask if keep_mask else None)
+        return Detection(nan, count, total, mask.copy() if keep_mask else None)
+    return Detection(xy + (x0, y0), count, total, mask.copy() if keep_mask else None)

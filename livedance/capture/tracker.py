@@ -33,10 +33,10 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from livedance.capture.calib import Calibration
-from livedance.capture.colour import ColourModel, detect, learn_colours
+from livedance.capture.colour import ColourModel, detect_crcb, learn_colours, to_crcb
 from livedance.capture.kalman import KalmanBank
 from livedance.capture.labels import Labels, check_labels
-from livedance.capture.triangulate import Rig, triangulate
+from livedance.capture.triangulate import Rig, triangulate, triangulate_many
 from livedance.errors import LivedanceError
 
 #: Marker states per frame.
@@ -357,30 +357,28 @@ class MarkerTracker:
         masks = [[None] * N for _ in range(M)] if self.keep_masks else None
         col = self.colours_
         for v in range(N):
-            img = images[v]
+            wv = windows[:, v]
+            live = (wv[:, 2] > wv[:, 0]) & (wv[:, 3] > wv[:, 1])
+            if not live.any():
+                continue
+            # (Cr, Cb) of the box around this view's windows only, converted once
+            bx0, by0 = wv[live, 0].min(), wv[live, 1].min()
+            bx1, by1 = wv[live, 2].max(), wv[live, 3].max()
+            crcb = to_crcb(images[v][by0:by1, bx0:bx1])
             f = self.calibration[v].focal
             zc = self.calibration[v].to_camera(pred)[:, 2]
-            for i in range(M):
-                wdw = tuple(windows[i, v])
-                if wdw[2] <= wdw[0] or wdw[3] <= wdw[1]:
-                    continue
+            for i in np.nonzero(live)[0]:
                 r_px = f * self.marker_radius / max(float(zc[i]), 0.05)
                 big = int(self.max_area * np.pi * r_px ** 2) + 25
-                d = detect(img, wdw, col.mean_[i, v], col.icov_[i, v], self.threshold,
-                           self.min_pixels, centres[i, v], r_px + 1.0, big, self.keep_masks)
+                d = detect_crcb(crcb, (bx0, by0), tuple(wv[i]), col.mean_[i, v],
+                                col.icov_[i, v], self.threshold, self.min_pixels,
+                                centres[i, v], r_px + 1.0, big, self.keep_masks)
                 counts[i, v] = d.count
                 obs[i, v] = d.xy
                 if masks is not None:
                     masks[i][v] = d.mask
         # --- triangulation, gating, filtering -----------------------------------------------
-        xn = self._normalise(obs)
-        Xm = np.full((M, 3), np.nan)
-        used = np.zeros((M, N), bool)
-        resid = np.full(M, np.nan)
-        for i in range(M):
-            tr = triangulate(self.rig, xn[i], self.max_residual_px)
-            if np.all(np.isfinite(tr.X)):
-                Xm[i], used[i], resid[i] = tr.X, tr.used, tr.residual_px
+        Xm, used, resid = triangulate_many(self.rig, self._normalise(obs), self.max_residual_px)
         seen = np.all(np.isfinite(Xm), axis=1)
         if k > f0:
             check = np.nonzero(seen & ~self.lost & ~restart)[0]

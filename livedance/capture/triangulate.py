@@ -153,3 +153,72 @@ def triangulate(rig: Rig, x: np.ndarray, max_residual_px: float = 3.0, min_views
     used = np.zeros(n, bool)
     used[best] = True
     return Triangulated(X, used, float(np.sqrt(np.mean(e ** 2))))
+
+
+def triangulate_many(rig: Rig, x: np.ndarray, max_residual_px: float = 3.0, min_views: int = 2,
+                     iters: int = 4) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`triangulate` for M markers at once.
+
+    Parameters
+    ----------
+    x : ndarray, shape (M, N, 2), normalised image points, NaN where a marker is not seen
+
+    Returns
+    -------
+    X : ndarray, shape (M, 3), metres (NaN where not placed)
+    used : ndarray of bool, shape (M, N)
+    residual_px : ndarray, shape (M,), RMS reprojection error over the used views
+
+    The all-view solution (linear least squares, then Gauss-Newton) is computed for every
+    marker together; only the markers with an outlier view go through :func:`triangulate`'s
+    consensus search one by one.
+    """
+    M, N = x.shape[:2]
+    w = np.all(np.isfinite(x), axis=2)                              # (M, N)
+    X = np.full((M, 3), np.nan)
+    used = np.zeros((M, N), bool)
+    res = np.full(M, np.nan)
+    ok = w.sum(axis=1) >= min_views
+    if not ok.any():
+        return X, used, res
+    idx = np.nonzero(ok)[0]
+    xs, ws = np.where(w[idx, :, None], x[idx], 0.0), w[idx].astype(float)
+    P = rig.P                                                       # (N, 3, 4)
+    A1 = xs[..., 0:1] * P[None, :, 2] - P[None, :, 0]               # (k, N, 4)
+    A2 = xs[..., 1:2] * P[None, :, 2] - P[None, :, 1]
+    A = np.concatenate([A1, A2], axis=1)                            # (k, 2N, 4)
+    A = A / np.linalg.norm(A[..., :3], axis=2, keepdims=True)
+    W = np.concatenate([ws, ws], axis=1)[..., None]                 # (k, 2N, 1)
+    AtA = np.einsum("kri,krj->kij", A[..., :3] * W, A[..., :3])
+    Atb = -np.einsum("kri,kr->ki", A[..., :3] * W, A[..., 3])
+    Xk = np.linalg.solve(AtA + np.eye(3) * 1e-12, Atb[..., None])[..., 0]
+    R, t, f = rig.R, rig.t, rig.focal
+    for _ in range(iters):
+        Xc = np.einsum("nij,kj->kni", R, Xk) + t[None]              # (k, N, 3)
+        z = np.where(Xc[..., 2] > 1e-6, Xc[..., 2], 1e-6)
+        u = Xc[..., :2] / z[..., None]
+        r = (u - xs) * f[None, :, None] * ws[..., None]             # (k, N, 2)
+        J = np.zeros(Xc.shape[:2] + (2, 3))
+        J[..., 0, 0] = 1 / z
+        J[..., 1, 1] = 1 / z
+        J[..., 0, 2] = -u[..., 0] / z
+        J[..., 1, 2] = -u[..., 1] / z
+        J = np.einsum("knab,nbc->knac", J, R) * (f[None, :, None, None] * ws[..., None, None])
+        JtJ = np.einsum("knai,knaj->kij", J, J)
+        Jtr = np.einsum("knai,kna->ki", J, r)
+        Xk = Xk - np.linalg.solve(JtJ + np.eye(3) * 1e-9, Jtr[..., None])[..., 0]
+    Xc = np.einsum("nij,kj->kni", R, Xk) + t[None]
+    z = Xc[..., 2]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        e = np.linalg.norm(Xc[..., :2] / z[..., None] - xs, axis=2) * f[None]
+    e = np.where(z > 1e-6, e, np.inf)
+    good = np.all((e <= max_residual_px) | ~w[idx], axis=1)
+    gi = idx[good]
+    X[gi] = Xk[good]
+    used[gi] = w[gi]
+    eg = np.where(w[gi], e[good], 0.0)
+    res[gi] = np.sqrt((eg ** 2).sum(axis=1) / w[gi].sum(axis=1))
+    for i in idx[~good]:
+        tr = triangulate(rig, x[i], max_residual_px, min_views)
+        X[i], used[i], res[i] = tr.X, tr.used, tr.residual_px
+    return X, used, res
