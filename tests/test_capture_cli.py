@@ -200,3 +200,32 @@ def test_the_label_window_returns_the_clicked_pixels(monkeypatch):
     with pytest.raises(LivedanceError, match="label window"):
         click_labels(imgs, ["a"], events=[pygame.event.Event(pygame.KEYDOWN,
                                                             key=pygame.K_ESCAPE)])
+
+
+def test_review_correct_saves_the_clicked_markers_as_a_correction(take, tmp_path, monkeypatch):
+    import livedance.capture.labels as labels_mod
+    from livedance.capture.labels import LabelSet
+
+    seen = {}
+
+    def fake_click(images, names, frame=0, overlays=None, **kw):
+        seen["frame"], seen["n"] = frame, len(overlays)
+        px = take["calib"][0].project(take["X"][frame, 1][None])[0]
+        pix = {n: np.full((3, 2), np.nan) for n in names}
+        pix["wrist"][0] = px
+        pix["wrist"][2] = take["calib"][2].project(take["X"][frame, 1][None])[0]
+        return LabelSet(frame, pix)
+
+    monkeypatch.setattr(labels_mod, "click_labels", fake_click)
+    d = take["dir"]
+    out = tmp_path / "fixed.json"
+    code = main(["capture", "review", *take["videos"], "--calib", str(d / "cams.yaml"),
+                 "--labels", str(d / "labels.json"), "--correct", "12", "--labels-out",
+                 str(out)])
+    assert code == 0 and seen == {"frame": 12, "n": 3}
+    lab = read_labels(out)
+    assert [s.frame for s in lab.sets] == [0, 12]
+    assert list(lab.corrections[12].pixels) == ["wrist"]          # only the clicked marker
+    r = _run("capture", "track", *take["videos"], "--calib", d / "cams.yaml", "--labels", out,
+             "-o", tmp_path / "t.c3d")
+    assert r.returncode == 0, r.stderr
