@@ -507,10 +507,18 @@ def view_lighting(n_views: int, spread: float, seed: int = 7) -> np.ndarray:
     return g
 
 
-def to_bgr8(rgb: np.ndarray, gain: np.ndarray, noise: float, rng) -> np.ndarray:
-    """Linear RGB float -> BGR uint8 with a view's gain, display gamma and sensor noise."""
-    x = np.clip(rgb * gain[None, None, :], 0, 1) ** (1 / 1.8) * 255.0
+_GAMMA = (np.linspace(0.0, 1.0, 4096) ** (1 / 1.8) * 255.0).astype(np.float32)
+
+
+def to_bgr8(rgb: np.ndarray, gain: np.ndarray, noise: float, rng=None) -> np.ndarray:
+    """Linear RGB float -> BGR uint8 with a view's gain, display gamma and sensor noise (read
+    noise ``noise`` levels plus shot noise growing with the level; OpenCV's generator, seed it
+    with ``cv2.setRNGSeed`` for repeatable noise)."""
+    g = np.asarray(gain, np.float32)[::-1] * 4095.0
+    idx = np.clip(rgb[..., ::-1] * g, 0, 4095).astype(np.uint16)
+    x = _GAMMA[idx]
     if noise:
-        sd = np.sqrt(noise ** 2 + 0.05 * x)
-        x = x + rng.standard_normal(x.shape, np.float32) * sd
-    return np.clip(x[..., ::-1] + 0.5, 0, 255).astype(np.uint8)
+        n = np.empty_like(x)
+        cv2.randn(n, 0.0, 1.0)
+        x += n * np.sqrt(noise * noise + 0.05 * x)
+    return np.clip(x + 0.5, 0, 255).astype(np.uint8)

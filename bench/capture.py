@@ -73,10 +73,10 @@ CONDITIONS = {
     "mjpeg-q8": Trouble(codec="mjpeg", qscale=8),
     "occluded": Trouble(occluder=True),
     "similar-colour": Trouble(similar=True),
-    "all": Trouble(noise=4.0, blur_shutter=0.5, lighting=0.25, crf=23, occluder=True,
-                   similar=True),
     "all-8-views": Trouble(noise=4.0, blur_shutter=0.5, lighting=0.25, crf=23, occluder=True,
                            similar=True),
+    "all": Trouble(noise=4.0, blur_shutter=0.5, lighting=0.25, crf=23, occluder=True,
+                   similar=True),
 }
 
 
@@ -116,9 +116,9 @@ def render_take(r: CaptureRenderer, calib, clip: Clip, trouble: Trouble, out: Pa
     gains = view_lighting(len(calib), trouble.lighting, seed=seed)
     ext = ".avi" if trouble.codec == "mjpeg" else ".mp4"
     for v in range(len(calib)):
-        rng = np.random.default_rng(seed * 100 + v)
+        cv2.setRNGSeed(seed * 100 + v)
 
-        def frames(v=v, rng=rng):
+        def frames(v=v):
             for k in range(n):
                 if trouble.blur_shutter > 0:
                     ts = t[k] + (np.linspace(-0.5, 0.5, trouble.blur_samples)
@@ -133,7 +133,7 @@ def render_take(r: CaptureRenderer, calib, clip: Clip, trouble: Trouble, out: Pa
                                                                    occ_scale)])
                     img = r.render(v, body, r.spheres(clip.markers_at(tt), colours))
                     acc = img if acc is None else acc + img
-                yield to_bgr8(acc / len(ts), gains[v], trouble.noise, rng)
+                yield to_bgr8(acc / len(ts), gains[v], trouble.noise)
 
         write_bgr_video(out / f"cam{v}{ext}", frames(), fps=FPS, codec=trouble.codec,
                         crf=trouble.crf, qscale=trouble.qscale)

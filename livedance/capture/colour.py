@@ -22,10 +22,19 @@ import numpy as np
 from livedance.errors import LivedanceError
 
 
-def to_crcb(bgr: np.ndarray) -> np.ndarray:
-    """BGR ``(..., 3)`` uint8 -> (Cr, Cb) ``(..., 2)`` float32 (OpenCV's full-range YCrCb)."""
+def to_crcb(bgr: np.ndarray, normalise: float = 0.0) -> np.ndarray:
+    """BGR ``(..., 3)`` uint8 -> (Cr, Cb) ``(..., 2)`` float32 (OpenCV's full-range YCrCb).
+
+    ``normalise`` > 0: chrominance divided by luma, ``128 + (C - 128) * 128 / max(Y,
+    normalise)``, so that the shaded side of a ball has the colour of its lit side (plain YCrCb
+    chroma shrinks towards grey with the light); ``normalise`` is the darkest luma divided by,
+    which keeps the noise of dark pixels from being amplified."""
     ycc = cv2.cvtColor(np.ascontiguousarray(bgr), cv2.COLOR_BGR2YCrCb)
-    return ycc[..., 1:3].astype(np.float32)
+    c = ycc[..., 1:3].astype(np.float32)
+    if normalise > 0:
+        y = np.maximum(ycc[..., 0:1].astype(np.float32), normalise)
+        c = 128.0 + (c - 128.0) * (128.0 / y)
+    return c
 
 
 @dataclass
@@ -80,7 +89,8 @@ def fit_gaussian(c: np.ndarray, surround: np.ndarray | None = None, min_std: flo
 
 
 def learn_colours(images: list[np.ndarray], pixels: np.ndarray, radius: float = 3.0,
-                  min_std: float = 2.0, names: list[str] | None = None) -> ColourModel:
+                  min_std: float = 2.0, names: list[str] | None = None,
+                  normalise: float = 0.0) -> ColourModel:
     """Learn the Gaussians from the labelled frame.
 
     Parameters
@@ -89,12 +99,13 @@ def learn_colours(images: list[np.ndarray], pixels: np.ndarray, radius: float = 
     pixels : ndarray, shape (n_markers, n_views, 2), labelled pixels, NaN where unlabelled
     radius : neighbourhood radius around each labelled pixel, px; the ring from 2 to 3 times
         it is the surroundings the marker must stand out from (:func:`fit_gaussian`)
+    normalise : luma normalisation of the chrominance (:func:`to_crcb`)
     """
     m, n = pixels.shape[:2]
     mean = np.zeros((m, n, 2))
     cov = np.zeros((m, n, 2, 2))
     learnt = np.zeros((m, n), bool)
-    crcb = [to_crcb(img) for img in images]
+    crcb = [to_crcb(img, normalise) for img in images]
     for i in range(m):
         for v in range(n):
             if np.all(np.isfinite(pixels[i, v])):

@@ -185,6 +185,9 @@ class MarkerTracker:
         predicted standard deviations) is rejected
     max_gap : float, s, longest gap carried by the prediction before a marker is lost
     accel_std, meas_std : Kalman process (m/s²) and measurement (m) noise
+    gap_tau : float, s, time constant with which a carried marker's velocity fades
+    normalise : float, chrominance divided by luma when > 0 (the darkest luma divided by; see
+        :func:`~livedance.capture.colour.to_crcb`); 0 is the thesis' plain (Cr, Cb)
     keep_masks : bool, return candidate masks with each frame (for the review drawing)
 
     Attributes
@@ -199,7 +202,8 @@ class MarkerTracker:
                  min_colour_std: float = 2.0, marker_radius: float = 0.02,
                  window_sigmas: float = 3.0, min_window: int = 6, max_window: int = 48,
                  max_residual_px: float = 3.0, gate_sigmas: float = 6.0, max_gap: float = 0.5,
-                 accel_std: float = 25.0, meas_std: float = 0.003, keep_masks: bool = False):
+                 accel_std: float = 25.0, meas_std: float = 0.003, gap_tau: float = 0.15,
+                 normalise: float = 0.0, keep_masks: bool = False):
         self.calibration = calibration
         self.labels = labels
         self.fps = float(fps)
@@ -217,6 +221,8 @@ class MarkerTracker:
         self.max_gap = max_gap
         self.accel_std = accel_std
         self.meas_std = meas_std
+        self.gap_tau = gap_tau
+        self.normalise = normalise
         self.keep_masks = keep_masks
         if not fps > 0:
             raise LivedanceError(f"frame rate must be positive, got {fps}")
@@ -276,7 +282,7 @@ class MarkerTracker:
     def _start(self, images: list[np.ndarray]) -> None:
         lab = self.labels.initial_array()
         self.colours_ = learn_colours(images, lab, self.label_radius, self.min_colour_std,
-                                      self.names_)
+                                      self.names_, self.normalise)
         X0 = self._triangulate_labels(lab, self.labels.initial.frame, strict=True)
         self.kf.start(np.arange(len(self.names_)), X0)
 
@@ -364,7 +370,7 @@ class MarkerTracker:
             # (Cr, Cb) of the box around this view's windows only, converted once
             bx0, by0 = wv[live, 0].min(), wv[live, 1].min()
             bx1, by1 = wv[live, 2].max(), wv[live, 3].max()
-            crcb = to_crcb(images[v][by0:by1, bx0:bx1])
+            crcb = to_crcb(images[v][by0:by1, bx0:bx1], self.normalise)
             f = self.calibration[v].focal
             zc = self.calibration[v].to_camera(pred)[:, 2]
             for i in np.nonzero(live)[0]:
@@ -380,13 +386,28 @@ class MarkerTracker:
         # --- triangulation, gating, filtering -----------------------------------------------
         Xm, used, resid = triangulate_many(self.rig, self._normalise(obs), self.max_residual_px)
         seen = np.all(np.isfinite(Xm), axis=1)
+        score = np.where(seen & (self.lost | restart), np.inf, 0.0)
         if k > f0:
             check = np.nonzero(seen & ~self.lost & ~restart)[0]
             if len(check):
                 d2 = self.kf.gate(check, Xm[check])
+                score[check] = d2
                 bad = check[d2 > self.gate_sigmas ** 2]
                 seen[bad] = False
                 Xm[bad], used[bad], resid[bad] = np.nan, False, np.nan
+            # two markers cannot be in one place: a point on top of another marker's (its
+            # measurement, else its prediction) is that marker seen by mistake, typically by a
+            # lost marker whose grown windows found another of its colour; the point furthest
+            # from its own prediction gives way
+            score[restart & seen] = -1.0
+            here = np.where(seen[:, None], Xm, np.where(self.lost[:, None], np.nan, pred))
+            for i in sorted(np.nonzero(seen)[0], key=lambda i: -score[i]):
+                d = np.linalg.norm(here - Xm[i], axis=1)
+                d[i] = np.inf
+                if np.any(d < 1.6 * self.marker_radius):
+                    seen[i] = False
+                    here[i] = np.nan if self.lost[i] else pred[i]
+                    Xm[i], used[i], resid[i] = np.nan, False, np.nan
         back = np.nonzero(seen & self.lost)[0]
         if len(back):
             self.kf.start(back, Xm[back])
@@ -395,11 +416,15 @@ class MarkerTracker:
         self.lost[seen] = False
         self.gap[seen] = 0
         self.gap[~seen] += 1
+        # a marker in a gap keeps moving as it was, but its velocity fades (time constant
+        # gap_tau): a constant-velocity guess from the last few noisy frames is soon wrong, and
+        # one carried for half a second at dance speeds would land a metre away
+        self.kf.damp(~seen & ~self.lost, float(np.exp(-1.0 / (self.fps * self.gap_tau))))
         newly_lost = ~seen & ~self.lost & (self.gap > self.max_gap_frames)
         if newly_lost.any():
             # freeze a lost marker where it was last carried: its windows stay there and grow
             # with the covariance until two views find it again
-            self.kf.x[newly_lost, 1] = 0.0
+            self.kf.freeze(newly_lost)
             self.lost |= newly_lost
         state = np.where(seen, TRACKED, np.where(self.lost, LOST, PREDICTED)).astype(np.int8)
         xyz = self.kf.position
