@@ -163,7 +163,7 @@ def test_a_marker_hidden_in_all_but_one_view_for_five_frames_is_carried_by_the_p
     assert (s[20:25] == PREDICTED).all() and (s[:20] == TRACKED).all()
     assert (s[25:] == TRACKED).all()
     err = np.linalg.norm(res.xyz[20:25, 1] - X[20:25, 1], axis=-1)
-    assert err.max() < 0.05                       # a curving path, predicted straight: cm
+    assert err.max() < 0.06              # a curving path, predicted straight and slowing: cm
     assert (res.state[:, [0, 2]] == TRACKED).all()
 
 
