@@ -54,7 +54,7 @@ from _capture_render import (  # noqa: E402
 from livedance.capture.calib import write_calibration  # noqa: E402
 from livedance.capture.io import write_take_c3d  # noqa: E402
 from livedance.capture.joints import JOINT_SET  # noqa: E402
-from livedance.capture.labels import Labels, LabelSet, write_labels  # noqa: E402
+from livedance.capture.labels import Labels, LabelSet, read_labels, write_labels  # noqa: E402
 from livedance.capture.tracker import LOST, PREDICTED, TRACKED, MarkerTracker  # noqa: E402
 from livedance.capture.video import TakeVideos, open_take, read_frames, write_bgr_video  # noqa
 
@@ -107,12 +107,10 @@ def visible_fraction(r: CaptureRenderer, v: int, body: np.ndarray, spheres: np.n
 
 def render_take(r: CaptureRenderer, calib, clip: Clip, trouble: Trouble, out: Path,
                 occluder: Clip | None, scale: np.ndarray, occ_scale: np.ndarray | None,
-                colours: np.ndarray, seed: int) -> tuple[np.ndarray, int]:
-    """Render and encode the N videos of a take; returns the truth ``(T, M, 3)`` at the video
-    frames and the label frame."""
+                colours: np.ndarray, seed: int) -> None:
+    """Render and encode the N videos of a take (``cam<v>.mp4``, or ``.avi`` for MJPEG)."""
     n = int(np.floor(clip.duration * FPS)) + 1
     t = np.arange(n) / FPS
-    truth = clip.markers_at(t)
     gains = view_lighting(len(calib), trouble.lighting, seed=seed)
     ext = ".avi" if trouble.codec == "mjpeg" else ".mp4"
     for v in range(len(calib)):
@@ -137,7 +135,6 @@ def render_take(r: CaptureRenderer, calib, clip: Clip, trouble: Trouble, out: Pa
 
         write_bgr_video(out / f"cam{v}{ext}", frames(), fps=FPS, codec=trouble.codec,
                         crf=trouble.crf, qscale=trouble.qscale)
-    return truth, 0
 
 
 def occluder_body(r: CaptureRenderer, clip: Clip, occ: Clip, t: float, scale) -> np.ndarray:
@@ -282,8 +279,6 @@ def main() -> int:
                 write_calibration(d / "cams.yaml", calib)
                 write_labels(d / "labels.json", labels)
                 np.save(d / "truth.npy", truth)
-            from livedance.capture.labels import read_labels
-
             labels = read_labels(d / "labels.json")
             take = open_take([str(p) for p in vids], calib)
             res, sec = track(take, calib, labels)

@@ -119,6 +119,18 @@ def test_the_colour_gaussian_finds_its_marker_and_not_a_differently_coloured_one
         assert d.count < 4 or np.linalg.norm(d.xy - uv[m, 0]) > 3  # not this blob
 
 
+def test_luma_normalised_chroma_gives_a_shaded_ball_one_colour():
+    from livedance.capture.colour import to_crcb
+
+    lit = np.array([[[40, 40, 220]]], np.uint8)                  # BGR red, and in shadow:
+    dark = (lit * 0.45).astype(np.uint8)
+    plain = np.linalg.norm(to_crcb(lit) - to_crcb(dark))
+    norm = np.linalg.norm(to_crcb(lit, 32.0) - to_crcb(dark, 32.0))
+    assert plain > 20 and norm < 0.2 * plain
+    grey = np.full((1, 1, 3), 12, np.uint8)                        # dark grey stays grey
+    assert np.allclose(to_crcb(grey, 32.0), 128, atol=1)
+
+
 def test_a_similar_coloured_blob_in_the_window_does_not_drag_the_marker():
     calib = ring_rig(3)
     X = np.array([[0.0, 0.0, 1.0]])

@@ -4,9 +4,10 @@
 Every camera is OpenCV's model: intrinsics ``K`` (3, 3) in pixels, distortion ``dist``
 (k1, k2, p1, p2[, k3, ...]) and extrinsics ``R`` (3, 3), ``t`` (3,) in metres mapping a world
 point ``X`` to camera coordinates ``R X + t`` (x right, y down, z forward).  A
-:class:`Calibration` also records which world axis points **up** (``"+z"`` for a lab frame or
-a board lying face up... see :data:`UP_AXES`), so that tracked markers can be written in
-livedance's Y-up convention.
+:class:`Calibration` also records which world axis points **up** (:data:`UP_AXES`: ``"+z"``
+for a lab frame; ``"-z"`` when the world is a calibration board lying face up, OpenCV's board
+Z pointing into the board), so that tracked markers can be written in livedance's Y-up
+convention.
 
 Files (YAML or JSON, chosen by the extension) hold the same fields::
 

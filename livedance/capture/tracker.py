@@ -10,10 +10,12 @@ Per frame (a set of N synchronised images):
    mean (:mod:`livedance.capture.colour`);
 3. a marker visible in two or more views is triangulated (linear least squares refined by
    reprojection error, outlier views dropped, :mod:`livedance.capture.triangulate`) and, if the
-   point is consistent with the prediction, it updates the filter, which smooths it;
+   point is consistent with the prediction (within ``gate_sigmas``) and not on top of another
+   marker (two markers cannot be in one place), it updates the filter, which smooths it;
 4. a marker seen in fewer than two views is carried by the prediction, flagged
-   :data:`PREDICTED`, for at most ``max_gap`` seconds; then it is :data:`LOST` (no position)
-   until two views see it again, its windows staying at the last position and growing.
+   :data:`PREDICTED`, its velocity fading (``gap_tau``), for at most ``max_gap`` seconds; then
+   it is :data:`LOST` (no position) until two views see it again, its windows staying at the
+   last position and growing.
 
 Label sets after the first (corrections, :mod:`livedance.capture.labels`) restart the named
 markers' tracks from the given pixels at their frame.
