@@ -124,7 +124,7 @@ def main() -> int:
     errs = {}
     for t in TEST_TAKES:
         d = src / t
-        vids = sorted(str(p) for p in d.glob("cam*.*"))
+        vids = sorted(str(p) for p in d.glob("cam[0-9]*.*"))
         out = corpus / "takes" / f"{t}.c3d"
         livedance("capture", "track", *vids, "--calib", d / "cams.yaml", "--labels",
                   d / "labels.json", "-o", out, "--marker-radius", "25", "--force")

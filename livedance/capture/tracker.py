@@ -319,6 +319,12 @@ class MarkerTracker:
         N, M = len(self.calibration), len(self.names_)
         if len(images) != N:
             raise LivedanceError(f"{N} cameras but {len(images)} images given for frame {self.t}")
+        if self.t == 0:
+            for cam, img in zip(self.calibration, images):
+                if (img.shape[1], img.shape[0]) != tuple(cam.image_size):
+                    raise LivedanceError(
+                        f"camera {cam.name} is calibrated for {cam.image_size[0]}x"
+                        f"{cam.image_size[1]} but its images are {img.shape[1]}x{img.shape[0]}")
         k = self.t
         self.t += 1
         f0 = self.labels.initial.frame
