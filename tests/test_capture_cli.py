@@ -87,13 +87,22 @@ def test_capture_review_writes_the_overlays_of_every_view(take, tmp_path):
     assert code == 0
     info = probe_video(out, decode_audio=False)
     assert info.n_frames == T and (info.width, info.height) == (640, 480)
-    import av
+    from livedance.capture.labels import read_labels as rl
+    from livedance.capture.review import review_frame, tile
+    from livedance.capture.tracker import MarkerTracker
+    from livedance.capture.video import read_frames
 
-    with av.open(str(out)) as c:
-        img = next(c.decode(video=0)).to_ndarray(format="rgb24")
-    # the yellow crosses of the predictions (no yellow in the scene itself)
-    yellow = (img[..., 0] > 170) & (img[..., 1] > 170) & (img[..., 2] < 110)
-    assert yellow.sum() > 10
+    decoded = next(read_frames(out))
+    raw = [next(read_frames(p)) for p in take["videos"]]
+    fr = MarkerTracker(take["calib"], rl(d / "labels.json"), 30.0,
+                       keep_masks=True).process_online(raw)
+    drawn = review_frame(raw, fr, take["calib"], NAMES).astype(float)
+    plain = tile(raw).astype(float)
+    ink = np.abs(drawn - plain).max(axis=2) > 40                  # the overlay's pixels
+    assert ink.sum() > 200
+    err_drawn = np.abs(decoded - drawn)[ink].mean()
+    err_plain = np.abs(decoded - plain)[ink].mean()
+    assert err_drawn < 0.5 * err_plain                            # the video shows the overlay
 
 
 def _one_line_error(capsys, code, *needles):
