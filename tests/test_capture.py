@@ -102,6 +102,17 @@ def test_the_kalman_filter_follows_a_constant_velocity_and_carries_it_through_a_
     assert sd[0] > 0.002                               # the uncertainty grew
 
 
+def test_a_measurement_trusted_less_moves_the_kalman_track_less():
+    moved = []
+    for std in (None, 0.009):
+        kf = KalmanBank(2, 1 / 30, accel_std=5.0, meas_std=0.003)
+        kf.start([0, 1], np.zeros((2, 3)))
+        kf.predict()
+        kf.update([0, 1], np.full((2, 3), 0.01), None if std is None else np.array([0.003, std]))
+        moved.append(kf.position[:, 0])
+    assert moved[0][0] == moved[0][1] == moved[1][0]    # default: meas_std for both
+    assert 0 < moved[1][1] < moved[1][0]
+
 def test_the_colour_gaussian_finds_its_marker_and_not_a_differently_coloured_one():
     calib = ring_rig(3)
     X = trajectories(1, 3)[0]
@@ -148,6 +159,32 @@ def test_a_similar_coloured_blob_in_the_window_does_not_drag_the_marker():
     assert np.linalg.norm(plain.xy - c) > 1.0         # the thesis' plain mean is dragged
 
 
+
+def test_a_touching_blob_of_the_marker_colour_drags_the_disc_centre_less():
+    calib = ring_rig(3)
+    X = np.array([[0.0, 0.0, 1.0]])
+    imgs = render(calib, X, [COLOURS["red"]], radius=0.06)
+    uv = reproject(calib, X)
+    model = learn_colours(imgs, uv)
+    c = uv[0, 0]
+    r = calib[0].focal * 0.06 / calib[0].to_camera(X)[0, 2]           # 5 px
+    win = (int(c[0]) - 25, int(c[1]) - 25, int(c[0]) + 26, int(c[1]) + 26)
+    drag = []
+    for length in (6, 10, 14):
+        img = imgs[0].copy()
+        # a red strap touching the marker: one connected blob with it
+        cv2.rectangle(img, (int(c[0] + r - 1), int(c[1] - 1)),
+                      (int(c[0] + r + length), int(c[1] + 1)), COLOURS["red"], -1)
+        whole = detect(img, win, model.mean_[0, 0], model.icov_[0, 0], predicted=c)
+        disc = detect(img, win, model.mean_[0, 0], model.icov_[0, 0], predicted=c,
+                      disc_radius=1.5 * r + 1.0)
+        assert disc.count < whole.count
+        drag.append((np.linalg.norm(whole.xy - c), np.linalg.norm(disc.xy - c)))
+    whole, disc = np.array(drag).T
+    assert whole[-1] > 3.0 and np.all(np.diff(whole) > 0)   # the blob's mean follows the strap
+    assert disc.max() < 1.5                                  # the disc's stays on the marker
+
+
 def _track(calib, X, noise=2.0, hide=None, tracker_kw=None, labels=None):
     frames = [render(calib, X[k], COLS[:X.shape[1]], noise=noise,
                      hide=hide(k) if hide else None, rng=np.random.default_rng(k))
@@ -191,8 +228,9 @@ def test_a_gap_longer_than_the_bound_is_lost_and_the_marker_comes_back_when_seen
     assert np.isnan(res.xyz[10 + bound:40, 2]).all()
     back = np.nonzero(s[40:] == TRACKED)[0]
     assert len(back) and back[0] <= 3             # found again within a few frames
+    assert s[40] == LOST                          # a lost marker's first sighting is not taken
     run = max(b - a for a, b, st in res.gaps(2))
-    assert run == 30
+    assert run == 30 + back[0]                    # ... until the next frame confirms it
     assert res.summary()[2]["longest_predicted_s"] == pytest.approx(bound / 30)
 
 

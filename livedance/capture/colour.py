@@ -138,21 +138,22 @@ class Detection:
 def detect(bgr: np.ndarray, window: tuple[int, int, int, int], mean: np.ndarray,
            icov: np.ndarray, threshold: float = 3.0, min_pixels: int = 4,
            predicted: np.ndarray | None = None, merge_radius: float = 4.0,
-           max_pixels: int | None = None, keep_mask: bool = False) -> Detection:
+           max_pixels: int | None = None, disc_radius: float = 0.0,
+           keep_mask: bool = False) -> Detection:
     """Find one marker in ``window`` = ``(x0, y0, x1, y1)`` (half-open, clipped to the image)
     of a BGR image (see :func:`detect_crcb`)."""
     x0, y0, x1, y1 = window
     if x1 <= x0 or y1 <= y0:
         return Detection(np.array([np.nan, np.nan]), 0, 0)
     return detect_crcb(to_crcb(bgr[y0:y1, x0:x1]), (x0, y0), window, mean, icov, threshold,
-                       min_pixels, predicted, merge_radius, max_pixels, keep_mask)
+                       min_pixels, predicted, merge_radius, max_pixels, disc_radius, keep_mask)
 
 
 def detect_crcb(crcb: np.ndarray, origin: tuple[int, int], window: tuple[int, int, int, int],
                 mean: np.ndarray, icov: np.ndarray, threshold: float = 3.0,
                 min_pixels: int = 4, predicted: np.ndarray | None = None,
                 merge_radius: float = 4.0, max_pixels: int | None = None,
-                keep_mask: bool = False) -> Detection:
+                disc_radius: float = 0.0, keep_mask: bool = False) -> Detection:
     """Find one marker in ``window`` = ``(x0, y0, x1, y1)`` (image pixels, half-open) of a
     (Cr, Cb) float32 image region ``crcb`` whose top-left pixel is ``origin`` (x, y) of the
     image (the region must hold the window).
@@ -161,7 +162,9 @@ def detect_crcb(crcb: np.ndarray, origin: tuple[int, int], window: tuple[int, in
     ``predicted``: (x, y) px the blob nearest to which is kept (default the window centre);
     ``merge_radius``: px, blobs whose centroid is this close to the kept one are merged in;
     ``max_pixels``: a kept blob larger than this is not a marker (a garment or the background
-    of the marker's colour) and the marker is not visible.
+    of the marker's colour) and the marker is not visible;
+    ``disc_radius``: px, > 0 to settle the centre by mean shift over the kept candidates within
+    this distance (the marker's apparent radius plus a margin), counting only those.
     """
     x0, y0, x1, y1 = window
     nan = np.array([np.nan, np.nan])
@@ -188,11 +191,28 @@ def detect_crcb(crcb: np.ndarray, origin: tuple[int, int], window: tuple[int, in
         areas = stats[keep, cv2.CC_STAT_AREA].astype(float)
         count = int(areas.sum())
         xy = (cc[keep - 1] * areas[:, None]).sum(axis=0) / max(count, 1)
-        if keep_mask:
+        if keep_mask or disc_radius:
             mask = np.isin(lab, keep).astype(np.uint8)
     else:
         count = total
         xy = cents[1]
-    if count < min_pixels or (max_pixels is not None and count > max_pixels):
+    if max_pixels is not None and count > max_pixels:
+        return Detection(nan, count, total, mask.copy() if keep_mask else None)
+    if disc_radius and count >= min_pixels:
+        # mean shift with a disc the marker's apparent size: a blob of its colour touching it
+        # (a hand, clothing, a marker of a similar paint) no longer drags the centre away
+        ys, xs = np.nonzero(mask)
+        pts = np.stack([xs, ys], 1).astype(float)
+        for _ in range(4):
+            inside = np.sum((pts - xy) ** 2, axis=1) <= disc_radius ** 2
+            if not inside.any():
+                break
+            new = pts[inside].mean(axis=0)
+            done = np.abs(new - xy).max() < 0.05
+            xy = new
+            if done:
+                break
+        count = int(inside.sum())
+    if count < min_pixels:
         return Detection(nan, count, total, mask.copy() if keep_mask else None)
     return Detection(xy + (x0, y0), count, total, mask.copy() if keep_mask else None)

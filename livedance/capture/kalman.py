@@ -61,13 +61,15 @@ class KalmanBank:
     def position_std(self) -> np.ndarray:
         return np.sqrt(np.trace(self.P[:, :3, :3], axis1=1, axis2=2) / 3.0)
 
-    def update(self, idx, z: np.ndarray) -> None:
-        """Correct the tracks ``idx`` with measured positions ``z`` (k, 3) m."""
+    def update(self, idx, z: np.ndarray, std: np.ndarray | None = None) -> None:
+        """Correct the tracks ``idx`` with measured positions ``z`` (k, 3) m, of standard
+        deviation ``std`` (k,) m (default ``meas_std``)."""
         idx = np.asarray(idx, int)
         if len(idx) == 0:
             return
         P = self.P[idx]
-        S = P[:, :3, :3] + np.eye(3) * self.meas_std ** 2
+        r = np.full(len(idx), self.meas_std) if std is None else np.asarray(std, float)
+        S = P[:, :3, :3] + np.eye(3) * (r ** 2)[:, None, None]
         K = np.linalg.solve(S, P[:, :3, :]).transpose(0, 2, 1)        # (k, 6, 3)
         self.x[idx] += np.einsum("kij,kj->ki", K, z - self.x[idx, :3])
         self.P[idx] = P - K @ P[:, :3, :]

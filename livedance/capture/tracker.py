@@ -185,9 +185,16 @@ class MarkerTracker:
     max_residual_px : float, px, a view with a larger reprojection error is an outlier
     gate_sigmas : float, a triangulated point further than this from the prediction (in
         predicted standard deviations) is rejected
+    gate2_sigmas : float, the same for a point seen in two views only (an error along their
+        epipolar line leaves no reprojection residual)
+    two_view_noise : float, a two-view point's measurement noise is this many ``meas_std``
     max_gap : float, s, longest gap carried by the prediction before a marker is lost
     accel_std, meas_std : Kalman process (m/s²) and measurement (m) noise
     gap_tau : float, s, time constant with which a carried marker's velocity fades
+    disc : float, the centre of a marker's blob settles by mean shift over the candidates
+        within this many apparent marker radii (+1 px); 0 takes the mean of the whole blob
+    confirm_m : float, m, a lost marker is taken back when two consecutive frames place it
+        within this distance of each other
     normalise : float, chrominance divided by luma when > 0 (the darkest luma divided by; see
         :func:`~livedance.capture.colour.to_crcb`); 0 is the thesis' plain (Cr, Cb)
     keep_masks : bool, return candidate masks with each frame (for the review drawing)
@@ -203,9 +210,11 @@ class MarkerTracker:
                  label_radius: float = 3.0,
                  min_colour_std: float = 2.0, marker_radius: float = 0.02,
                  window_sigmas: float = 3.0, min_window: int = 6, max_window: int = 48,
-                 max_residual_px: float = 3.0, gate_sigmas: float = 6.0, max_gap: float = 0.5,
+                 max_residual_px: float = 3.0, gate_sigmas: float = 6.0,
+                 gate2_sigmas: float = 6.0, two_view_noise: float = 3.0, max_gap: float = 0.5,
                  accel_std: float = 25.0, meas_std: float = 0.003, gap_tau: float = 0.15,
-                 normalise: float = 0.0, keep_masks: bool = False):
+                 disc: float = 1.5, confirm_m: float = 0.15, normalise: float = 0.0,
+                 keep_masks: bool = False):
         self.calibration = calibration
         self.labels = labels
         self.fps = float(fps)
@@ -220,10 +229,14 @@ class MarkerTracker:
         self.max_window = max_window
         self.max_residual_px = max_residual_px
         self.gate_sigmas = gate_sigmas
+        self.gate2_sigmas = gate2_sigmas
+        self.two_view_noise = two_view_noise
         self.max_gap = max_gap
         self.accel_std = accel_std
         self.meas_std = meas_std
         self.gap_tau = gap_tau
+        self.disc = disc
+        self.confirm_m = confirm_m
         self.normalise = normalise
         self.keep_masks = keep_masks
         if not fps > 0:
@@ -241,6 +254,7 @@ class MarkerTracker:
         self.kf = KalmanBank(m, 1.0 / self.fps, self.accel_std, self.meas_std)
         self.gap = np.zeros(m, int)
         self.lost = np.zeros(m, bool)
+        self.pending = np.full((m, 3), np.nan)
         self.colours_: ColourModel | None = None
         self._frames: list[FrameResult] = []
 
@@ -386,7 +400,8 @@ class MarkerTracker:
                 big = int(self.max_area * np.pi * r_px ** 2) + 25
                 d = detect_crcb(crcb, (bx0, by0), tuple(wv[i]), col.mean_[i, v],
                                 col.icov_[i, v], self.threshold, self.min_pixels,
-                                centres[i, v], r_px + 1.0, big, self.keep_masks)
+                                centres[i, v], r_px + 1.0, big,
+                                self.disc * r_px + 1.0 if self.disc else 0.0, self.keep_masks)
                 counts[i, v] = d.count
                 obs[i, v] = d.xy
                 if masks is not None:
@@ -400,7 +415,10 @@ class MarkerTracker:
             if len(check):
                 d2 = self.kf.gate(check, Xm[check])
                 score[check] = d2
-                bad = check[d2 > self.gate_sigmas ** 2]
+                # a two-view point may be held to a closer agreement with the prediction
+                lim = np.where(used[check].sum(axis=1) >= 3, self.gate_sigmas,
+                               self.gate2_sigmas) ** 2
+                bad = check[d2 > lim]
                 seen[bad] = False
                 Xm[bad], used[bad], resid[bad] = np.nan, False, np.nan
             # two markers cannot be in one place: a point on top of another marker's (its
@@ -416,11 +434,22 @@ class MarkerTracker:
                     seen[i] = False
                     here[i] = np.nan if self.lost[i] else pred[i]
                     Xm[i], used[i], resid[i] = np.nan, False, np.nan
+        # a lost marker comes back only when two frames in a row place it consistently (a
+        # single consistent pair of views may be another marker of its colour passing by); a
+        # user's correction is taken at once
+        found = seen & self.lost & ~restart
+        confirm = found & (np.linalg.norm(Xm - self.pending, axis=1) < self.confirm_m)
+        self.pending = np.where(found[:, None] & ~confirm[:, None], Xm, np.nan)
+        unconfirmed = found & ~confirm
+        seen[unconfirmed] = False
+        Xm[unconfirmed], used[unconfirmed], resid[unconfirmed] = np.nan, False, np.nan
         back = np.nonzero(seen & self.lost)[0]
         if len(back):
             self.kf.start(back, Xm[back])
         upd = np.nonzero(seen & ~self.lost)[0]
-        self.kf.update(upd, Xm[upd])
+        # two views cannot show an error along their epipolar line: their point is trusted less
+        r = np.where(used[upd].sum(axis=1) >= 3, 1.0, self.two_view_noise) * self.meas_std
+        self.kf.update(upd, Xm[upd], r)
         self.lost[seen] = False
         self.gap[seen] = 0
         self.gap[~seen] += 1
