@@ -13,8 +13,9 @@ projections of the markers visible then, clicked with +-1.5 px error).  Printed 
   measured in the same run on the same videos: decoding them and converting every whole frame
   to YCrCb (what tracking a colour would cost without search windows), as a ratio.
 
-The tracker's parameters were chosen on the tuning take (R-1-1) only; the test takes are six
-cha-cha and rumba figures (C-1-1, C-1-2, C-2-1, C-2-2, R-10-1, R-11-1) of two performers.
+The tracker's parameters were chosen on the tuning takes (``--tune``: R-1-1, C-1-1, C-1-2, C-2-1,
+C-2-2, R-10-1, R-11-1); the figures are on six held-out takes (tango T-4-1, T-12-1, T-16-2 from
+two captures, cha-cha C-18-1, C-20-1 and rumba R-20-1 of another performer).
 
 Run: ``python bench/capture.py [--data ../shared/data] [--out out/capture] [--conditions clean,..]
 [--tune]``.  Videos and the recovered C3D takes stay in ``--out`` (bench/capture_corpus.py
@@ -60,8 +61,12 @@ from livedance.capture.video import TakeVideos, open_take, read_frames, write_bg
 
 FPS = 30.0
 MARKER_RADIUS = 0.025
-TEST_TAKES = ["C-1-1", "C-1-2", "C-2-1", "C-2-2", "R-10-1", "R-11-1"]
-TUNE_TAKES = ["R-1-1"]
+#: Held out: no parameter was chosen on these (tango from two captures, cha-cha and rumba of a
+#: second performer).
+TEST_TAKES = ["T-4-1", "T-12-1", "T-16-2", "C-18-1", "C-20-1", "R-20-1"]
+#: The parameters were chosen on these (and bench/capture_corpus.py builds its corpus from the
+#: cha-cha and rumba ones).
+TUNE_TAKES = ["R-1-1", "C-1-1", "C-1-2", "C-2-1", "C-2-2", "R-10-1", "R-11-1"]
 OCCLUDER_TAKE = "T-3-1"
 
 CONDITIONS = {

@@ -1,8 +1,8 @@
 """Closing the loop: figure takes captured by ``livedance capture`` become a manifest corpus that
 ``livedance corpus info``, ``train`` and ``render`` use end to end.
 
-Needs the rendered takes of bench/capture.py (``--condition``, default ``all``: noise, blur,
-lighting change, H.264, an occluding second body and two similar colours, 4 views).  For each
+Needs the rendered takes of bench/capture.py (``--condition``, default ``noisy``: sensor noise
+and H.264 at CRF 23 from 4 webcam-like views; ``bench/capture.py --tune`` renders them).  For each
 take it runs ``livedance capture track`` (the CLI) to a joint-set C3D, then measures how the
 capture error reaches the skeleton: the joint-set solver (:mod:`livedance.capture.joints`) on
 the recovered markers against the same solver on the true markers (joint positions after
@@ -17,7 +17,7 @@ captured C3D files (``"markers": "joints"``), and runs
     livedance render <rumba song> -o DIR/dance.mp4 --model DIR/model.ldm --duration 12
 
 Run: ``python bench/capture_corpus.py [--data ../shared/data] [--out out/capture]
-[--condition all]``.
+[--condition noisy]``.
 """
 
 from __future__ import annotations
@@ -37,7 +37,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "bench"))
 
-from capture import FPS, TEST_TAKES, take_intervals  # noqa: E402
+from capture import FPS, take_intervals  # noqa: E402
 
 from livedance.capture.joints import (  # noqa: E402
     joint_markers_from_plug_in_gait,
@@ -49,6 +49,8 @@ from livedance.motion.mocap import solve  # noqa: E402
 
 #: (dance, number of leading figures used): every figure of these has a captured take.
 PERFORMANCES = [("C", 1, 4), ("C", 5, 2), ("R", 2, 4), ("R", 8, 4)]
+#: The takes those figures name (rendered and tracked by bench/capture.py).
+TAKES = ["C-1-1", "C-1-2", "C-2-1", "C-2-2", "R-10-1", "R-11-1"]
 
 
 def livedance(*args, timeout=3600) -> subprocess.CompletedProcess:
@@ -106,23 +108,23 @@ def main() -> int:
     ap.add_argument("--data", default=os.environ.get(
         "LIVEDANCE_SHARED", str(ROOT.parent / "shared" / "data")))
     ap.add_argument("--out", default=str(ROOT / "out" / "capture"))
-    ap.add_argument("--condition", default="all")
+    ap.add_argument("--condition", default="noisy")
     args = ap.parse_args()
     root = Path(args.data) / "choreonet"
     if not (root / "movement_interval.csv").exists():
         print(f"skip: {root} not found")
         return 0
     src = Path(args.out) / args.condition
-    missing = [t for t in TEST_TAKES if not (src / t / "labels.json").exists()]
+    missing = [t for t in TAKES if not (src / t / "labels.json").exists()]
     if missing:
-        print(f"skip: run bench/capture.py --conditions {args.condition} first "
-              f"(missing {', '.join(missing)})")
+        print(f"skip: run bench/capture.py --takes {','.join(TAKES)} --conditions "
+              f"{args.condition} first (missing {', '.join(missing)})")
         return 0
     intervals = take_intervals(root)
     corpus = Path(args.out) / f"corpus-{args.condition}"
     (corpus / "takes").mkdir(parents=True, exist_ok=True)
     errs = {}
-    for t in TEST_TAKES:
+    for t in TAKES:
         d = src / t
         vids = sorted(str(p) for p in d.glob("cam[0-9]*.*"))
         out = corpus / "takes" / f"{t}.c3d"
@@ -147,8 +149,8 @@ def main() -> int:
                       "beats": str(root / "beats" / style / f"{dance}.beats"),
                       "start_time": doc["start_pos"] / 25.0, "figures": figs})
     takes = [{"label": "-".join(t.split("-")[:2]), "take": t, "file": f"takes/{t}.c3d",
-              "markers": "joints", "beats": intervals[t][3]} for t in TEST_TAKES]
-    assert used <= set(TEST_TAKES), used - set(TEST_TAKES)
+              "markers": "joints", "beats": intervals[t][3]} for t in TAKES]
+    assert used <= set(TAKES), used - set(TAKES)
     manifest = {"livedance_corpus": 1, "name": f"captured-{args.condition}",
                 "performances": perfs, "takes": takes}
     (corpus / "corpus.json").write_text(json.dumps(manifest, indent=1) + "\n")
