@@ -8,6 +8,7 @@ from pathlib import Path
 
 from tqdm import tqdm
 
+from livedance.capture.joints import solve_joint_capture
 from livedance.corpus.solve import solve_capture
 from livedance.data.corpus import Corpus, FigureTake
 from livedance.data.manifest import read_manifest, read_performance
@@ -28,7 +29,7 @@ def load_manifest(path: str | os.PathLike, progress: bool = True, use_cache: boo
     takes: dict[str, list[FigureTake]] = {}
     subjects: dict = {}
     bvh_skeleton = None
-    solved_cache: dict[Path, object] = {}
+    solved_cache: dict[tuple, object] = {}
     kinds = set()
     for k, t in enumerate(tqdm(data.get("takes", []), desc="reading takes", unit="take",
                                disable=not progress)):
@@ -48,9 +49,14 @@ def load_manifest(path: str | os.PathLike, progress: bool = True, use_cache: boo
             subj = f.stem
         elif ext == ".c3d":
             kinds.add("c3d")
-            if f not in solved_cache:
-                solved_cache[f] = solve_capture(f, use_cache=use_cache, cache_path=cache_path)
-            s = solved_cache[f]
+            key = (f, t.get("markers", "plug-in-gait"))
+            if key not in solved_cache:
+                if key[1] == "joints":  # livedance capture's joint-marker set
+                    solved_cache[key] = solve_joint_capture(f)
+                else:
+                    solved_cache[key] = solve_capture(f, use_cache=use_cache,
+                                                      cache_path=cache_path)
+            s = solved_cache[key]
             sk, angles, fps, subj = s.skeleton, s.angles, s.fps, f.stem
         else:
             raise LivedanceError(f"{where}: take file {f.name} is neither .bvh nor .c3d")
