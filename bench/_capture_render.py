@@ -1,7 +1,7 @@
 """The validation renderer for ``bench/capture.py`` (not part of the product).
 
 Real marker trajectories (the ChoreoNet Vicon captures, 41 Plug-in-Gait markers at 80 Hz) are
-reduced to the 17-marker joint set of :mod:`livedance.capture.joints` and rendered as coloured
+reduced to the 17-marker joint set of :mod:`livedance.capture.markers` and rendered as coloured
 spheres on a dancer-sized body of capsules (bones between the joint centres the corpus solver
 computes from the full marker set, so the body occludes the markers as a real one would), with
 moderngl on a headless EGL context, from N virtual cameras with known OpenCV calibration
@@ -28,7 +28,8 @@ if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
 from livedance.capture.calib import Calibration, Camera  # noqa: E402
-from livedance.capture.joints import JOINT_SET, joint_markers_from_plug_in_gait  # noqa: E402
+from livedance.capture.markers import JOINT_SET  # noqa: E402
+from livedance.corpus.joints import joint_markers_from_plug_in_gait  # noqa: E402
 from livedance.data.c3d import ZUP_TO_YUP, read_c3d  # noqa: E402
 from livedance.motion.mocap import joint_centres  # noqa: E402
 from livedance.sinks.render import capsule_mesh, create_headless_context  # noqa: E402

@@ -54,8 +54,8 @@ from _capture_render import (  # noqa: E402
 
 from livedance.capture.calib import write_calibration  # noqa: E402
 from livedance.capture.io import write_take_c3d  # noqa: E402
-from livedance.capture.joints import JOINT_SET  # noqa: E402
 from livedance.capture.labels import Labels, LabelSet, read_labels, write_labels  # noqa: E402
+from livedance.capture.markers import JOINT_SET  # noqa: E402
 from livedance.capture.tracker import LOST, PREDICTED, TRACKED, MarkerTracker  # noqa: E402
 from livedance.capture.video import TakeVideos, open_take, read_frames, write_bgr_video  # noqa
 

@@ -4,7 +4,7 @@
 Needs the rendered takes of bench/capture.py (``--condition``, default ``noisy``: sensor noise
 and H.264 at CRF 23 from 4 webcam-like views; ``bench/capture.py --tune`` renders them).  For each
 take it runs ``livedance capture track`` (the CLI) to a joint-set C3D, then measures how the
-capture error reaches the skeleton: the joint-set solver (:mod:`livedance.capture.joints`) on
+capture error reaches the skeleton: the joint-set solver (:mod:`livedance.corpus.joints`) on
 the recovered markers against the same solver on the true markers (joint positions after
 forward kinematics, mm; joint angles, degrees), and the joint-set solve of the true markers
 against the corpus' Plug-in-Gait solve of the full 41 markers (what the smaller marker set
@@ -39,7 +39,7 @@ sys.path.insert(0, str(ROOT / "bench"))
 
 from capture import FPS, take_intervals  # noqa: E402
 
-from livedance.capture.joints import (  # noqa: E402
+from livedance.corpus.joints import (  # noqa: E402
     joint_markers_from_plug_in_gait,
     solve_joint_capture,
     solve_joint_markers,

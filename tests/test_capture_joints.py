@@ -9,11 +9,9 @@ import warnings
 import numpy as np
 import pytest
 
-from livedance.capture.joints import (
-    JOINT_SET,
-    joint_markers_from_plug_in_gait,
-    solve_joint_markers,
-)
+from livedance.capture.markers import JOINT_SET
+from livedance.corpus import load_corpus
+from livedance.corpus.joints import joint_markers_from_plug_in_gait, solve_joint_markers
 from livedance.data.c3d import MarkerData, read_c3d, write_c3d
 from livedance.errors import LivedanceError
 from livedance.motion.mocap import solve
@@ -45,8 +43,6 @@ def test_the_joint_set_solves_to_the_skeleton_close_to_the_plug_in_gait_solve(ca
 
 
 def test_a_manifest_take_with_the_joint_set_is_loaded_as_a_corpus(capture, tmp_path):
-    from livedance.corpus import load_corpus
-
     jm = joint_markers_from_plug_in_gait(capture)
     xyz = jm.xyz[::8].copy()
     xyz[20:24, 3] = np.nan                                  # a short gap, as capture leaves

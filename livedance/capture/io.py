@@ -10,7 +10,7 @@ the per-marker, per-frame visibility and residual report.
   z_m`` with ``state`` tracked / predicted / lost and ``views`` the cameras used, e.g. ``0 2 3``.
 
 A marker map file (JSON ``{"label name": "C3D name", ...}``) renames the markers in the outputs,
-e.g. to the joint-marker names of :mod:`livedance.capture.joints`.
+e.g. to the joint-marker names of :mod:`livedance.capture.markers`.
 """
 
 from __future__ import annotations

@@ -8,7 +8,7 @@ from pathlib import Path
 
 from tqdm import tqdm
 
-from livedance.capture.joints import solve_joint_capture
+from livedance.corpus.joints import solve_joint_capture
 from livedance.corpus.solve import solve_capture
 from livedance.data.corpus import Corpus, FigureTake
 from livedance.data.manifest import read_manifest, read_performance

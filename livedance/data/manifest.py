@@ -37,7 +37,7 @@ still until the next figure.
 Takes: ``label``, optional ``take`` name, ``file`` — a BVH file (``units`` ``"m"`` default or
 ``"cm"``) or a C3D capture with the 41-marker Plug-in-Gait set (solved to the livedance
 skeleton; ``"markers": "joints"`` for the 17-marker joint set of ``livedance capture``, see
-:mod:`livedance.capture.joints`) — optional ``frames`` ``[start, end)`` and ``beats`` (the
+:mod:`livedance.corpus.joints`) — optional ``frames`` ``[start, end)`` and ``beats`` (the
 figure's length in beats).
 All BVH takes must share one hierarchy, and C3D takes cannot be mixed with BVH takes of another
 hierarchy; the corpus skeleton is that hierarchy (for C3D, the mean of the subjects).

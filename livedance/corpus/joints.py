@@ -1,9 +1,10 @@
-"""A 17-marker joint set (thesis §3.1: markers at the joints) solved to livedance's skeleton.
+"""The 17-marker joint set of ``livedance capture`` (thesis §3.1: markers at the joints,
+:data:`livedance.capture.markers.JOINT_SET`) solved to livedance's skeleton.
 
 The thesis captured about 15 colour markers placed at or around the joints (Fig. 3.1) and fitted
 a body model to them (§3.2.2).  The corpus reader's solver (:mod:`livedance.motion.mocap`) needs
 the 41-marker Plug-in-Gait set; this module computes the same 24 joint centres and segment
-frames from the joint set below, then hands them to that solver's public steps (least-squares
+frames from the joint set, then hands them to that solver's public steps (least-squares
 bone offsets, world and local rotations, continuous Euler angles), so a captured take becomes a
 :class:`~livedance.motion.mocap.SolvedCapture` like any Vicon capture.  A manifest take selects
 it with ``"markers": "joints"`` (docs/corpus.md).
@@ -33,6 +34,7 @@ import warnings
 
 import numpy as np
 
+from livedance.capture.markers import JOINT_SET
 from livedance.data.c3d import MarkerData, MocapWarning, read_c3d
 from livedance.errors import LivedanceError
 from livedance.motion.mocap import (
@@ -49,22 +51,6 @@ from livedance.motion.mocap import (
 )
 from livedance.motion.rotations import frame_from_axes
 from livedance.motion.skeleton import Skeleton, canonical_skeleton
-
-#: The joint-marker set: name -> where it goes on the body.
-JOINT_MARKERS = {
-    "HEAD": "top of the head (a marker on a cap)",
-    "C7": "7th cervical vertebra (the bump at the base of the neck, at the back)",
-    "LSHO": "left acromion (top of the shoulder)", "RSHO": "right acromion",
-    "LELB": "left lateral epicondyle (outside of the elbow)", "RELB": "right elbow, outside",
-    "LWRA": "left wrist, thumb side", "RWRA": "right wrist, thumb side",
-    "LFWT": "left front of the pelvis (anterior superior iliac spine)",
-    "RFWT": "right front of the pelvis",
-    "SACR": "sacrum (back of the pelvis, between the two dimples)",
-    "LKNE": "left lateral knee (outside of the knee joint line)", "RKNE": "right knee, outside",
-    "LANK": "left lateral malleolus (outside of the ankle)", "RANK": "right ankle, outside",
-    "LTOE": "left toe (top of the foot over the second metatarsal head)", "RTOE": "right toe",
-}
-JOINT_SET = tuple(JOINT_MARKERS)
 
 NECK_FORWARD = 0.10
 SPINE1_FRACTION, SPINE1_FORWARD = 0.40, 0.07
