@@ -212,7 +212,7 @@ def test_the_label_window_returns_the_clicked_pixels(monkeypatch):
 
 
 def test_review_correct_saves_the_clicked_markers_as_a_correction(take, tmp_path, monkeypatch):
-    import livedance.capture.labels as labels_mod
+    import livedance.cli.capture as capture_cli
     from livedance.capture.labels import LabelSet
 
     seen = {}
@@ -225,7 +225,7 @@ def test_review_correct_saves_the_clicked_markers_as_a_correction(take, tmp_path
         pix["wrist"][2] = take["calib"][2].project(take["X"][frame, 1][None])[0]
         return LabelSet(frame, pix)
 
-    monkeypatch.setattr(labels_mod, "click_labels", fake_click)
+    monkeypatch.setattr(capture_cli, "click_labels", fake_click)
     d = take["dir"]
     out = tmp_path / "fixed.json"
     code = main(["capture", "review", *take["videos"], "--calib", str(d / "cams.yaml"),

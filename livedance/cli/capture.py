@@ -8,18 +8,50 @@ JSON) and ``review`` (tracking overlays as a video; correct a marker from a fram
 from __future__ import annotations
 
 import sys
+from contextlib import nullcontext
 from pathlib import Path
 
+import cv2
+import numpy as np
+from tqdm import tqdm
+
+from livedance.capture.calib import (
+    UP_AXES,
+    Board,
+    calibrate_views,
+    read_calibration,
+    write_calibration,
+)
+from livedance.capture.io import (
+    output_names,
+    read_marker_map,
+    summary_table,
+    write_positions_csv,
+    write_report_csv,
+    write_take_c3d,
+)
+from livedance.capture.labels import (
+    Labels,
+    LabelSet,
+    check_labels,
+    click_labels,
+    read_labels,
+    write_labels,
+)
+from livedance.capture.markers import JOINT_SET
+from livedance.capture.review import draw_view, review_frame
+from livedance.capture.tracker import TRACKED, MarkerTracker
+from livedance.capture.video import open_take, write_bgr_video
 from livedance.cli import add_command
+from livedance.cli.checks import check_distinct
 from livedance.cli.common import output_path
-from livedance.errors import LivedanceError
+from livedance.errors import LivedanceError, atomic_output
 
 
 def register(sub):
     p = add_command(
         sub,
         "capture",
-        help="track coloured markers in synchronised camera videos into a C3D capture",
         example="livedance capture track cam0.mp4 cam1.mp4 cam2.mp4 cam3.mp4 --calib cams.yaml "
                 "--labels first.json -o take.c3d",
         description=(
@@ -147,18 +179,12 @@ def _register_review(csub):
 
 
 def _progress(total: int, desc: str):
-    from tqdm import tqdm
-
     return tqdm(total=total or None, desc=desc, unit="frame", leave=False,
                 disable=not sys.stderr.isatty())
 
 
 def _open(args):
     """Calibration, checked videos and labels of a tracking command."""
-    from livedance.capture.calib import read_calibration
-    from livedance.capture.labels import check_labels, read_labels
-    from livedance.capture.video import open_take
-
     calib = read_calibration(args.calib)
     take = open_take(args.videos, calib)
     labels = None
@@ -168,15 +194,25 @@ def _open(args):
     return calib, take, labels
 
 
-def _tracker(args, calib, labels, fps, keep_masks=False):
-    from livedance.capture.tracker import MarkerTracker
-
+def _check_tracking_options(args) -> None:
+    """The tracker's options, checked before any file is read."""
     for name, v in (("--threshold", args.threshold), ("--marker-radius", args.marker_radius),
                     ("--max-residual", args.max_residual), ("--accel", args.accel)):
         if not v > 0:
             raise LivedanceError(f"{name} must be positive, got {v:g}")
     if args.min_pixels < 1 or args.max_gap < 0:
         raise LivedanceError("--min-pixels must be >= 1 and --max-gap >= 0")
+
+
+def _inputs(args) -> list[tuple[str, str | None]]:
+    """The input files of a tracking command, for :func:`check_distinct`."""
+    ins = [("VIDEOS", v) for v in args.videos] + [("--calib", args.calib)]
+    if not getattr(args, "label", False):
+        ins.append(("--labels", args.labels))
+    return ins + [("--markers", getattr(args, "markers", None))]
+
+
+def _tracker(args, calib, labels, fps, keep_masks=False):
     return MarkerTracker(calib, labels, fps, threshold=args.threshold,
                          min_pixels=args.min_pixels, marker_radius=args.marker_radius / 1000.0,
                          max_residual_px=args.max_residual, max_gap=args.max_gap,
@@ -191,10 +227,6 @@ def _frames_at(take, k: int):
 
 
 def _never_seen(res, where: str) -> None:
-    import numpy as np
-
-    from livedance.capture.tracker import TRACKED
-
     never = [n for m, n in enumerate(res.names) if not np.any(res.state[:, m] == TRACKED)]
     if never:
         raise LivedanceError(f"{where}: marker(s) {', '.join(never)} never seen in two views "
@@ -202,21 +234,7 @@ def _never_seen(res, where: str) -> None:
 
 
 def run_track(args) -> int:
-    import numpy as np
-
-    from livedance.capture.io import (
-        output_names,
-        read_marker_map,
-        summary_table,
-        write_positions_csv,
-        write_report_csv,
-        write_take_c3d,
-    )
-    from livedance.capture.joints import JOINT_SET
-    from livedance.capture.labels import Labels, check_labels, click_labels, write_labels
-    from livedance.capture.review import review_frame
-    from livedance.capture.video import write_bgr_video
-
+    _check_tracking_options(args)
     out = output_path(args.output, args.force)
     if out.suffix.lower() not in (".c3d", ".csv"):
         raise LivedanceError(f"{out}: the take is written as .c3d or .csv")
@@ -226,6 +244,9 @@ def run_track(args) -> int:
     review = output_path(args.review, args.force) if args.review else None
     if review is not None and review.suffix.lower() != ".mp4":
         raise LivedanceError(f"{review}: the review video is written as .mp4")
+    check_distinct([("-o", out), ("the report", report), ("--csv", csv_out),
+                    ("--review", review), ("--labels", args.labels if args.label else None)],
+                   _inputs(args))
     mapping = read_marker_map(args.markers) if args.markers else None
     calib, take, labels = _open(args)
     if args.label:
@@ -248,19 +269,21 @@ def run_track(args) -> int:
             bar.update(1)
             yield imgs, fr
 
-    try:
-        if review is not None:
-            write_bgr_video(review, (review_frame(imgs, fr, calib, labels.names)
-                                     for imgs, fr in frames()), fps=take.fps, force=args.force)
-        else:
-            for _ in frames():
-                pass
-    finally:
-        bar.close()
-    res = tracker.finish()
-    if res.n_frames == 0:
-        raise LivedanceError(f"{take.paths[0]}: no frames decoded")
-    _never_seen(res, str(labels.source or args.labels))
+    # the review video is renamed into place only with the take (a refused take leaves none)
+    with atomic_output(review) if review is not None else nullcontext() as tmp:
+        try:
+            if review is not None:
+                write_bgr_video(tmp, (review_frame(imgs, fr, calib, labels.names)
+                                      for imgs, fr in frames()), fps=take.fps, force=True)
+            else:
+                for _ in frames():
+                    pass
+        finally:
+            bar.close()
+        res = tracker.finish()
+        if res.n_frames == 0:
+            raise LivedanceError(f"{take.paths[0]}: no frames decoded")
+        _never_seen(res, str(labels.source or args.labels))
     if out.suffix.lower() == ".c3d":
         write_take_c3d(out, res, calib, names_out)
     else:
@@ -280,10 +303,7 @@ def run_track(args) -> int:
 
 
 def run_review(args) -> int:
-    from livedance.capture.labels import LabelSet, click_labels, write_labels
-    from livedance.capture.review import draw_view, review_frame
-    from livedance.capture.video import write_bgr_video
-
+    _check_tracking_options(args)
     if args.output is None and args.correct is None:
         raise LivedanceError("give -o review.mp4 and/or --correct FRAME")
     out = output_path(args.output, args.force) if args.output else None
@@ -294,6 +314,7 @@ def run_review(args) -> int:
         if not args.labels_out:
             raise LivedanceError("--correct needs --labels-out (where the corrected labels go)")
         fixed = output_path(args.labels_out, args.force)
+    check_distinct([("-o", out), ("--labels-out", fixed)], _inputs(args))
     calib, take, labels = _open(args)
     views = None
     if args.views:
@@ -338,8 +359,6 @@ def run_review(args) -> int:
         drawn = [draw_view(im, fr, v, calib, labels.names, "click the markers to correct; "
                            "n to skip") for v, im in enumerate(imgs)]
         s = click_labels(imgs, labels.names, args.correct, overlays=drawn)
-        import numpy as np
-
         keep = {n: a for n, a in s.pixels.items() if np.isfinite(a).all(axis=1).sum() >= 2}
         if not keep:
             print(f"{fixed}: nothing to correct (no marker clicked in two views)")
@@ -351,11 +370,6 @@ def run_review(args) -> int:
 
 
 def run_calibrate(args) -> int:
-    import cv2
-
-    from livedance.capture.calib import UP_AXES, Board, calibrate_views, write_calibration
-    from livedance.capture.video import open_take
-
     out = output_path(args.output, args.force)
     if out.suffix.lower() not in (".yaml", ".yml", ".json"):
         raise LivedanceError(f"{out}: calibration files are .yaml, .yml or .json")
@@ -363,6 +377,7 @@ def run_calibrate(args) -> int:
         raise LivedanceError(f"--up {args.up!r}: one of {', '.join(UP_AXES)}")
     if args.every < 1:
         raise LivedanceError("--every must be >= 1")
+    check_distinct([("-o", out)], [("VIDEOS", v) for v in args.videos])
     board = Board(args.board, args.cols, args.rows, args.square / 1000.0, args.marker / 1000.0,
                   args.dict)
     take = open_take(args.videos)
