@@ -375,6 +375,7 @@ class Board:
         return np.hstack([g, np.zeros((len(g), 1))]).astype(np.float32)
 
     def charuco(self):
+        """The OpenCV ``CharucoBoard`` of this board (ChArUco boards only)."""
         name = self.dictionary.upper()
         if not hasattr(cv2.aruco, name):
             raise LivedanceError(f"board: unknown ArUco dictionary {self.dictionary}")
@@ -415,6 +416,7 @@ class CalibrationReport:
     origin_frame: int
 
     def lines(self, names: list[str]) -> list[str]:
+        """One printable line per camera of ``names`` (in calibration order)."""
         return [f"{n}: {k} board views, reprojection error {a:.3f} px (intrinsics), "
                 f"{b:.3f} px (extrinsics at frame {self.origin_frame})"
                 for n, k, a, b in zip(names, self.frames_used, self.intrinsic_rms_px,

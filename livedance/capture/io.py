@@ -71,6 +71,8 @@ def write_take_c3d(path: str | os.PathLike, result: TrackResult, calibration: Ca
 
 
 def positions_csv(result: TrackResult, names: list[str] | None = None) -> str:
+    """The take's positions as wide CSV text (see the module docstring); ``names`` replace
+    the tracker's marker names in the header."""
     names = names or result.names
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
@@ -85,6 +87,7 @@ def positions_csv(result: TrackResult, names: list[str] | None = None) -> str:
 
 
 def report_csv(result: TrackResult, names: list[str] | None = None) -> str:
+    """The per-marker, per-frame report as long CSV text (see the module docstring)."""
     names = names or result.names
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
@@ -104,6 +107,7 @@ def report_csv(result: TrackResult, names: list[str] | None = None) -> str:
 
 def write_positions_csv(path: str | os.PathLike, result: TrackResult,
                         names: list[str] | None = None) -> Path:
+    """Write :func:`positions_csv` to ``path`` atomically; returns the path."""
     p = Path(path)
     atomic_write_bytes(p, positions_csv(result, names).encode())
     return p
@@ -111,6 +115,7 @@ def write_positions_csv(path: str | os.PathLike, result: TrackResult,
 
 def write_report_csv(path: str | os.PathLike, result: TrackResult,
                      names: list[str] | None = None) -> Path:
+    """Write :func:`report_csv` to ``path`` atomically; returns the path."""
     p = Path(path)
     atomic_write_bytes(p, report_csv(result, names).encode())
     return p

@@ -59,6 +59,7 @@ class KalmanBank:
 
     @property
     def position_std(self) -> np.ndarray:
+        """RMS per-axis position standard deviation of each track, (n,) m."""
         return np.sqrt(np.trace(self.P[:, :3, :3], axis1=1, axis2=2) / 3.0)
 
     def update(self, idx, z: np.ndarray, std: np.ndarray | None = None) -> None:
@@ -98,8 +99,10 @@ class KalmanBank:
 
     @property
     def position(self) -> np.ndarray:
+        """Positions (n, 3) m (a copy)."""
         return self.x[:, :3].copy()
 
     @property
     def velocity(self) -> np.ndarray:
+        """Velocities (n, 3) m/s (a copy)."""
         return self.x[:, 3:].copy()

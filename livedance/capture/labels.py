@@ -52,10 +52,12 @@ class Labels:
 
     @property
     def initial(self) -> LabelSet:
+        """The first label set (the frame tracking starts from)."""
         return self.sets[0]
 
     @property
     def corrections(self) -> dict[int, LabelSet]:
+        """The later label sets by frame: corrections applied from that frame on."""
         return {s.frame: s for s in self.sets[1:]}
 
     def initial_array(self) -> np.ndarray:
@@ -149,6 +151,9 @@ def read_labels(path: str | os.PathLike) -> Labels:
 
 
 def labels_document(labels: Labels) -> dict:
+    """The JSON document of ``labels`` (what :func:`write_labels` writes): pixels rounded to
+    0.01 px, ``null`` where a marker is not labelled in a view."""
+
     def row(a):
         return [None if not np.all(np.isfinite(xy)) else [round(float(xy[0]), 2),
                                                             round(float(xy[1]), 2)] for xy in a]

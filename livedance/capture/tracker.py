@@ -104,6 +104,7 @@ class TrackResult:
 
     @property
     def n_frames(self) -> int:
+        """Frames in the take."""
         return int(self.xyz.shape[0])
 
     def gaps(self, m: int) -> list[tuple[int, int, int]]:
@@ -260,6 +261,7 @@ class MarkerTracker:
 
     @property
     def max_gap_frames(self) -> int:
+        """The longest gap carried by the prediction, in frames."""
         return int(np.floor(self.max_gap * self.fps + 1e-9))
 
     def _normalise(self, obs: np.ndarray) -> np.ndarray:

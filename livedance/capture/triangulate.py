@@ -25,6 +25,7 @@ class Rig:
 
     @classmethod
     def from_calibration(cls, calib) -> Rig:
+        """The rig of a :class:`~livedance.capture.calib.Calibration`'s cameras."""
         return cls(np.stack([c.R for c in calib]), np.stack([c.t for c in calib]),
                    np.array([c.focal for c in calib]))
 

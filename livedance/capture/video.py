@@ -163,6 +163,7 @@ class TakeVideos:
 
     @property
     def fps(self) -> float:
+        """Frame rate of the take (Hz)."""
         return self.metas[0].fps
 
     @property
@@ -172,6 +173,7 @@ class TakeVideos:
 
     @property
     def paths(self) -> list[Path]:
+        """The videos, in camera order."""
         return [m.path for m in self.metas]
 
     def frames(self, threads: int = 1) -> Iterator[list[np.ndarray]]:
