@@ -25,6 +25,15 @@ from livedance.errors import (
 )
 
 
+def opencv_capture(path: Path) -> cv2.VideoCapture:
+    """OpenCV's reader of ``path`` (the fallback where PyAV cannot open a file), with the
+    FFmpeg inside OpenCV kept quiet: its log lines on stderr would break livedance's one-line
+    errors (``OPENCV_FFMPEG_LOGLEVEL``, read when OpenCV's FFmpeg backend starts; a value the
+    user set is kept)."""
+    os.environ.setdefault("OPENCV_FFMPEG_LOGLEVEL", "-8")
+    return cv2.VideoCapture(str(path))
+
+
 @dataclass
 class VideoMeta:
     """What a video's container says: ``fps`` (Hz), ``n_frames`` (0 when unknown),
@@ -50,10 +59,11 @@ def probe(path: str | os.PathLike) -> VideoMeta:
             if size[0] <= 0 or size[1] <= 0:
                 raise LivedanceError(f"{p}: not a readable video (no frame size)")
     except av.error.FFmpegError as exc:
-        cap = cv2.VideoCapture(str(p))
+        cap = opencv_capture(p)
         ok = cap.isOpened() and cap.read()[0]
         if not ok:
-            raise LivedanceError(f"{p}: not a readable video ({exc})") from exc
+            why = getattr(exc, "strerror", None) or exc
+            raise LivedanceError(f"{p}: not a readable video ({why})") from exc
         fps = float(cap.get(cv2.CAP_PROP_FPS))
         n = int(cap.get(cv2.CAP_PROP_FRAME_COUNT))
         size = (int(cap.get(cv2.CAP_PROP_FRAME_WIDTH)), int(cap.get(cv2.CAP_PROP_FRAME_HEIGHT)))
@@ -121,7 +131,7 @@ def _frames_av(p: Path, threads: int) -> Iterator[np.ndarray]:
 
 
 def _frames_cv(p: Path) -> Iterator[np.ndarray]:
-    cap = cv2.VideoCapture(str(p))
+    cap = opencv_capture(p)
     try:
         while True:
             ok, img = cap.read()
@@ -290,5 +300,6 @@ def write_bgr_video(path: str | os.PathLike, frames: Iterable[np.ndarray], fps: 
                 for pkt in s.encode():
                     c.mux(pkt)
     except av.error.FFmpegError as exc:
-        raise LivedanceError(f"{p}: cannot write video ({exc})") from exc
+        why = getattr(exc, "strerror", None) or exc
+        raise LivedanceError(f"{p}: cannot write video ({why})") from exc
     return n
