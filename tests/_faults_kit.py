@@ -1,5 +1,6 @@
 """Inputs the fault tests make for themselves: a tune in every format, cut copies, bad files,
-tampered models, a small manifest corpus with music, BVH and C3D takes."""
+tampered models, a small manifest corpus with music, BVH and C3D takes, and a multicamera
+marker take (``livedance capture``)."""
 
 from __future__ import annotations
 
@@ -13,11 +14,24 @@ import time
 from pathlib import Path
 from types import SimpleNamespace
 
+import cv2
 import numpy as np
 import soundfile as sf
+from _capture_scene import (
+    COLOURS,
+    board_view,
+    labels_for,
+    look_at_camera,
+    render,
+    ring_rig,
+    rotation,
+    trajectories,
+)
 from _synth import synth_angles, synth_markers, synth_skeleton
 
 from livedance.audio.synth import make_tune
+from livedance.capture.calib import write_calibration
+from livedance.capture.labels import write_labels
 from livedance.data.c3d import write_c3d
 from livedance.learn.modelfile import archive_checksum, read_archive
 from livedance.motion.bvh import write_bvh
@@ -117,6 +131,47 @@ def make_corpus(root: Path, n_songs: int = 4, bars: int = 8) -> Path:
     return root
 
 
+def _write_mp4v(path: Path, frames, fps: float) -> Path:
+    """BGR frames as MPEG-4 part 2 with OpenCV's writer (ten times faster than H.264 here)."""
+    h, w = frames[0].shape[:2]
+    out = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"mp4v"), fps, (w, h))
+    for f in frames:
+        out.write(f)
+    out.release()
+    return path
+
+
+def make_capture_take(root: Path, n_frames: int = 8) -> Path:
+    """Three 320x240 views of three coloured markers (``cam0.mp4`` ..), their calibration
+    ``cams.yaml`` and first-frame labels ``labels.json``, in ``root`` (600 frames: 2 s)."""
+    root.mkdir(parents=True, exist_ok=True)
+    calib = ring_rig(3)
+    X = trajectories(n_frames, 3, seed=4)
+    cols = [COLOURS["red"], COLOURS["green"], COLOURS["blue"]]
+    frames = [render(calib, X[k], cols) for k in range(n_frames)]
+    for v in range(3):
+        _write_mp4v(root / f"cam{v}.mp4", [f[v] for f in frames], 30.0)
+    write_calibration(root / "cams.yaml", calib)
+    write_labels(root / "labels.json", labels_for(calib, X[0], ["a", "b", "c"]))
+    return root
+
+
+def make_board_videos(root: Path, n_frames: int = 60) -> list[Path]:
+    """Three synchronised 640x480 videos of a checkerboard (8x5 inner corners, 55 mm squares)
+    lying still on the floor, seen by all three cameras (``board0.mp4`` ..)."""
+    root.mkdir(parents=True, exist_ok=True)
+    flat = rotation([1, 0, 0], np.pi)
+    t = -flat @ np.array([8 * 0.055 / 2, 5 * 0.055 / 2, 0.0])
+    paths = []
+    for i in range(3):
+        a = 2 * np.pi * i / 3 + 0.4
+        cam = look_at_camera(f"cam{i}", (1.5 * np.cos(a), 1.5 * np.sin(a), 1.1), (0, 0, 0.15),
+                             (640, 480), 520.0)
+        img = board_view(cam, flat, t, 8, 5, 0.055)
+        paths.append(_write_mp4v(root / f"board{i}.mp4", [img] * n_frames, 10.0))
+    return paths
+
+
 def edited_model(src: Path, dst: Path, edit, checksum: bool = True) -> Path:
     """A copy of a model file with its metadata edited by ``edit(meta)``; with ``checksum``
     the checksum is recomputed (only the field checks can then refuse it)."""
@@ -155,6 +210,7 @@ def build(d: Path) -> SimpleNamespace:
     k.tampered_model = edited_model(DEFAULT_MODEL, d / "tampered.ldm",
                                     lambda m: m["meters"].__setitem__("C", 3), checksum=False)
     k.corpus = make_corpus(d / "corpus")
+    k.capture = make_capture_take(d / "capture")
     k.cache = d / "cache"
     k.build_seconds = time.time() - t0
     return k

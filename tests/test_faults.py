@@ -34,6 +34,8 @@ from _faults_kit import (
     edited_model,
     env,
     leftovers,
+    make_board_videos,
+    make_capture_take,
     make_corpus,
     messages,
     snapshot,
@@ -772,6 +774,60 @@ def _corpus_cases():
     return cases
 
 
+CAPTURE_TAKE = ["{CAP}/cam1.mp4", "{CAP}/cam2.mp4", "--calib", "{CAP}/cams.yaml", "--labels",
+                "{CAP}/labels.json"]
+CAPTURE = {  # the first video is the case's input
+    "capture track": ["capture", "track", "{IN}", *CAPTURE_TAKE, "-o", "{D}/t.c3d"],
+    "capture review": ["capture", "review", "{IN}", *CAPTURE_TAKE, "-o", "{D}/r.mp4"],
+    "capture calibrate": ["capture", "calibrate", "{IN}", "{CAP}/cam1.mp4", "--cols", "8",
+                          "--rows", "5", "-o", "{D}/cams.yaml"],
+}
+CAPTURE_BAD_OPTION = {"capture track": ["--threshold", "0"],
+                      "capture review": ["--max-gap", "-1"],
+                      "capture calibrate": ["--every", "0"]}
+#: outputs that can be named like an input video (the take and a calibration cannot: their
+#: suffix is refused first)
+CAPTURE_VIDEO_OUTPUT = {"capture track": "--review", "capture review": "-o"}
+CAPTURE_CLASH = {"capture track": ["--label", "--labels", "{D}/t.c3d"],
+                 "capture review": ["--correct", "1", "--labels-out", "{D}/r.mp4"]}
+
+
+def _capture_cases():
+    cases = []
+    for cmd in CAPTURE:
+        for klass, name, needles in [
+                ("missing", "nope.mp4", ["nope.mp4", "no such file"]),
+                ("directory", "adir", ["adir", "directory"]),
+                ("empty", "empty.wav", ["empty.wav", "empty"]),
+                ("not-video", "text.mp3", ["text.mp3", "not a readable video"]),
+                ("unsupported", "song.xyz", ["song.xyz", "not a readable video"]),
+                ("fifo", "pipe.wav", ["pipe.wav", "named pipe"]),
+                ("device", "/dev/zero", ["/dev/zero", "character device"]),
+                ("newline-name", "new\nline.wav", ["new\\nline.wav"])]:
+            cases.append((cmd, klass, dict(input=name, needles=needles)))
+        cases.append((cmd, "bad-option-first", dict(input="nope.mp4",
+                                                    extra=CAPTURE_BAD_OPTION[cmd],
+                                                    needles=[CAPTURE_BAD_OPTION[cmd][0]])))
+        cases.append((cmd, "output-exists", dict(input="capture/cam0.mp4", exists="-o",
+                                                 needles=["already exists"])))
+        cases.append((cmd, "output-dir-missing", dict(input="capture/cam0.mp4", nodir="-o",
+                                                      needles=["does not exist"])))
+        if cmd in CAPTURE_VIDEO_OUTPUT:
+            cases.append((cmd, "output-is-input", dict(input="capture/cam0.mp4",
+                                                       out_is_input=CAPTURE_VIDEO_OUTPUT[cmd],
+                                                       needles=["is the input"])))
+            cases.append((cmd, "outputs-clash", dict(input="capture/cam0.mp4",
+                                                     extra=CAPTURE_CLASH[cmd],
+                                                     needles=["are the same file"])))
+            cases.append((cmd, "calibration-not-one", dict(
+                input="capture/cam0.mp4", extra=["--calib", "{D}/notes.txt"],
+                needles=["notes.txt", "calibration files are"])))
+            cases.append((cmd, "labels-not-json", dict(
+                input="capture/cam0.mp4", extra=["--labels", "{D}/notes.txt"],
+                needles=["notes.txt", "not valid JSON"])))
+    return cases
+
+
 OTHER_CASES = [
     ("demo", "output-exists", dict(argv=["demo", "-o", "{D}/d.mp4"], exists="d.mp4",
                                    needles=["already exists"])),
@@ -787,7 +843,7 @@ OTHER_CASES = [
 
 
 def _sweep():
-    return [*_audio_cases(), *_corpus_cases(), *OTHER_CASES]
+    return [*_audio_cases(), *_corpus_cases(), *_capture_cases(), *OTHER_CASES]
 
 
 SWEEP = _sweep()
@@ -800,6 +856,7 @@ def _prepare(kit, d: Path, cmd: str, spec: dict) -> list[str]:
         copy_into(kit, d, f"cut.{ext}")
     copy_into(kit, d, "text", "empty", "unsupported")
     shutil.copytree(kit.corpus, d / "corpus")
+    shutil.copytree(kit.capture, d / "capture")
     (d / "adir").mkdir()
     (d / "emptydir").mkdir()
     (d / "notes.txt").write_text("not a corpus\n")
@@ -814,12 +871,15 @@ def _prepare(kit, d: Path, cmd: str, spec: dict) -> list[str]:
         return argv
     if cmd in AUDIO:
         argv = list(AUDIO[cmd][0])
+    elif cmd in CAPTURE:
+        argv = list(CAPTURE[cmd])
     else:
         argv = list(CORPUS[cmd])
     src = spec["input"]
     inp = src if src.startswith("/") else str(d / src)
-    argv = [a.replace("{IN}", inp).replace("{D}", str(d)) for a in argv]
     argv += spec.get("extra", [])
+    argv = [a.replace("{IN}", inp).replace("{D}", str(d)).replace("{CAP}", str(d / "capture"))
+            for a in argv]
     if spec.get("model"):
         argv += ["--model", str(d / spec["model"])]
     if spec.get("out_is_input"):
@@ -910,12 +970,22 @@ SIGNAL_RUNS = {
     "discover": ["discover", "{CORPUS}", "--json", "{D}/d.json"],
     "abtest make": ["abtest", "make", "{LONG}", "--out", "{D}/kit", "--seconds", "4",
                     "--size", "160x90", "--style", "C", "--jobs", "1"],
+    "capture track": ["capture", "track", "{TAKE}/cam0.mp4", "{TAKE}/cam1.mp4",
+                      "{TAKE}/cam2.mp4", "--calib", "{TAKE}/cams.yaml", "--labels",
+                      "{TAKE}/labels.json", "-o", "{D}/t.c3d", "--csv", "--review", "{D}/t.mp4"],
+    "capture review": ["capture", "review", "{TAKE}/cam0.mp4", "{TAKE}/cam1.mp4",
+                       "{TAKE}/cam2.mp4", "--calib", "{TAKE}/cams.yaml", "--labels",
+                       "{TAKE}/labels.json", "-o", "{D}/r.mp4"],
+    "capture calibrate": ["capture", "calibrate", "{BOARD}/board0.mp4", "{BOARD}/board1.mp4",
+                          "{BOARD}/board2.mp4", "--cols", "8", "--rows", "5", "--square", "55",
+                          "--every", "1", "-o", "{D}/cams.yaml"],
 }
 #: ``devices`` lists the sound cards and ``events`` summarises a log: both end at once, with
 #: no work to interrupt (``abtest serve`` and ``report`` are covered in tests/test_abtest_*).
 NO_SIGNAL = {"devices", "events"}
 #: the commands with sub-steps, swept by their steps
-STEPPED = {"corpus": {"corpus info", "corpus export-bvh"}, "abtest": {"abtest make"}}
+STEPPED = {"corpus": {"corpus info", "corpus export-bvh"}, "abtest": {"abtest make"},
+           "capture": {"capture track", "capture review", "capture calibrate"}}
 
 
 def test_sweep_sigterm_stops_every_command_cleanly(kit, tmp_path_factory):
@@ -933,13 +1003,16 @@ def test_sweep_sigterm_stops_every_command_cleanly(kit, tmp_path_factory):
     ssk = synth_skeleton()
     labels, xyz = synth_markers(ssk, synth_angles(ssk, n=6000))
     write_c3d(big / "mocap" / "session.c3d", labels, xyz, 80.0)
+    take = make_capture_take(base / "take", n_frames=600)    # 20 s of three views
+    make_board_videos(base / "board")
     runs = {}
     for name, argv in SIGNAL_RUNS.items():
         d = base / name.replace(" ", "-")
         d.mkdir()
         args = [a.replace("{D}", str(d)).replace("{LONG}", str(long)).replace(
             "{BIG}", str(big)).replace("{SONG}", str(kit.song)).replace(
-            "{CORPUS}", str(kit.corpus)) for a in argv]
+            "{CORPUS}", str(kit.corpus)).replace("{TAKE}", str(take)).replace(
+            "{BOARD}", str(base / "board")) for a in argv]
         p = _popen(args, LIVEDANCE_CACHE=d / "cache")
         runs[name] = (p, d, time.time())
     try:
