@@ -143,7 +143,7 @@ def _write_mp4v(path: Path, frames, fps: float) -> Path:
 
 def make_capture_take(root: Path, n_frames: int = 8) -> Path:
     """Three 320x240 views of three coloured markers (``cam0.mp4`` ..), their calibration
-    ``cams.yaml`` and first-frame labels ``labels.json``, in ``root`` (600 frames: 2 s)."""
+    ``cams.yaml`` and first-frame labels ``labels.json``, in ``root`` (240 frames: 1 s)."""
     root.mkdir(parents=True, exist_ok=True)
     calib = ring_rig(3)
     X = trajectories(n_frames, 3, seed=4)

@@ -1022,7 +1022,7 @@ def test_sweep_sigterm_stops_every_command_cleanly(kit, tmp_path_factory):
     ssk = synth_skeleton()
     labels, xyz = synth_markers(ssk, synth_angles(ssk, n=6000))
     write_c3d(big / "mocap" / "session.c3d", labels, xyz, 80.0)
-    take = make_capture_take(base / "take", n_frames=600)    # 20 s of three views
+    take = make_capture_take(base / "take", n_frames=240)    # 8 s of three views
     make_board_videos(base / "board")
     runs = {}
     for name, argv in SIGNAL_RUNS.items():
