@@ -56,6 +56,7 @@ def test_a_manifest_take_with_the_joint_set_is_loaded_as_a_corpus(capture, tmp_p
     take = c.takes["R-1"][0]
     assert take.angles.shape == (100, c.skeleton.n_dof) and take.fps == 10.0
     assert np.isfinite(take.angles).all()
+    assert take.fk_rms is not None and take.fk_rms < 0.02   # corpus info reports it
     doc["takes"][0]["markers"] = "vicon"
     (tmp_path / "corpus.json").write_text(json.dumps(doc))
     with pytest.raises(LivedanceError, match="'markers' must be"):

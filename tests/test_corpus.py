@@ -82,6 +82,8 @@ def test_manifest_corpus(tmp_path, fmt):
     turn = c.takes["salsa-turn"][0]
     assert turn.frames == (40, 120) and turn.n_beats == 4 and len(turn.angles) == 80
     assert c.skeleton.n_dof == 60
+    assert basic.fk_rms is None                      # a BVH take has no solve to measure
+    assert turn.fk_rms is not None and 0 <= turn.fk_rms < 0.01   # the C3D take's solve, m
 
 
 def test_manifest_errors(tmp_path):

@@ -176,7 +176,8 @@ def run_info(args) -> int:
         k = s["skeleton"]
         print(f"\nskeleton: {k['joints']} joints, {k['dof']} values/frame, canonical height "
               f"{k['height_m']:.2f} m, {k['subjects']} captures; FK error over the takes "
-              f"{s['fk_rms_mm']} mm RMS")
+              + (f"{s['fk_rms_mm']} mm RMS" if s["fk_rms_mm"] is not None
+                 else "not measured (BVH takes)"))
     if s["notes"]:
         print(f"\nnotes ({len(s['notes'])}):")
         for n in s["notes"]:

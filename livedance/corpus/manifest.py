@@ -6,6 +6,7 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
+import numpy as np
 from tqdm import tqdm
 
 from livedance.corpus.joints import solve_joint_capture
@@ -36,6 +37,7 @@ def load_manifest(path: str | os.PathLike, progress: bool = True, use_cache: boo
         where = f"{p}: takes[{k}]"
         f = base / t["file"]
         ext = f.suffix.lower()
+        err = None  # the solve's FK error per frame and joint (C3D takes)
         if ext == ".bvh":
             kinds.add("bvh")
             mot = read_bvh(f, units=t.get("units", "m"), like=canonical_skeleton())
@@ -57,7 +59,7 @@ def load_manifest(path: str | os.PathLike, progress: bool = True, use_cache: boo
                     solved_cache[key] = solve_capture(f, use_cache=use_cache,
                                                       cache_path=cache_path)
             s = solved_cache[key]
-            sk, angles, fps, subj = s.skeleton, s.angles, s.fps, f.stem
+            sk, angles, fps, subj, err = s.skeleton, s.angles, s.fps, f.stem, s.error
         else:
             raise LivedanceError(f"{where}: take file {f.name} is neither .bvh nor .c3d")
         subjects[subj] = sk
@@ -69,7 +71,8 @@ def load_manifest(path: str | os.PathLike, progress: bool = True, use_cache: boo
         takes.setdefault(label, []).append(FigureTake(
             label=label, take=str(t.get("take") or f"{label}#{k}"),
             angles=angles[a:b].copy(), fps=float(fps), n_beats=int(t.get("beats", 0)),
-            source=f, frames=(a, b), subject=subj))
+            source=f, frames=(a, b), subject=subj,
+            fk_rms=None if err is None else float(np.sqrt(np.mean(err[a:b] ** 2)))))
     if kinds == {"bvh", "c3d"} and bvh_skeleton is not None:
         ref = canonical_skeleton()
         if bvh_skeleton.names != ref.names or list(bvh_skeleton.parents) != list(ref.parents):
