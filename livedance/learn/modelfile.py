@@ -4,11 +4,13 @@ Layout: an ``np.savez_compressed`` archive whose member ``__meta__`` is the UTF-
 metadata (as a ``uint8`` array) and every other member a numeric array.  The metadata holds
 ``format`` (``"livedance-model"``), ``version``, the configuration, labels and styles, and a
 SHA-256 ``checksum`` over every array's name, dtype, shape and bytes and (version 2) over the
-metadata itself, as canonical JSON without the checksum.  :func:`load_model` opens it with
-``allow_pickle=False``, checks all of that and then each metadata field's type and range
-(:func:`validate_meta`), so a wrong, truncated, tampered or hand-edited file is a one-line
-:class:`~livedance.errors.LivedanceError` naming the file and the field.  Version 1 files (whose
-checksum covers the arrays only) still load, their fields validated the same way.
+metadata itself, as canonical JSON without the checksum.  Where each motion model's capture came
+from (``hd.sources``, UTF-8 JSON) is an array member, so the checksum covers it in either
+version.  :func:`load_model` opens it with ``allow_pickle=False``, checks all of that and then
+each metadata field's type and range (:func:`validate_meta`), so a wrong, truncated, tampered or
+hand-edited file is a one-line :class:`~livedance.errors.LivedanceError` naming the file and the
+field.  Version 1 files (whose checksum covers the arrays only) still load, their fields
+validated the same way.
 """
 
 from __future__ import annotations
@@ -187,6 +189,35 @@ def validate_meta(meta: dict) -> None:
     del styles
 
 
+#: What a motion model's source record (``hd.sources``) may say it is.
+SOURCE_KINDS = ("captured", "derived")
+
+
+def check_sources(sources, labels: list[str]) -> None:
+    """Check the ``hd.sources`` records (:mod:`livedance.learn.derive`): an object mapping
+    motion-model labels to records with a ``kind`` of :data:`SOURCE_KINDS` and, if given, a
+    ``text`` string.  Raises :class:`ValueError` naming the first bad entry.
+
+    Parameters
+    ----------
+    sources : object
+        The decoded JSON of the ``hd.sources`` member.
+    labels : list of str
+        The motion models' labels (``hd.labels``).
+    """
+    if not isinstance(sources, dict):
+        raise ValueError(f"hd.sources: must be an object, got {_short(sources)}")
+    known = set(labels)
+    for lab, rec in sources.items():
+        if lab not in known:
+            raise ValueError(f"hd.sources.{lab}: not a label of hd.labels")
+        if not isinstance(rec, dict) or rec.get("kind") not in SOURCE_KINDS:
+            raise ValueError(f"hd.sources.{lab}: must be a record whose kind is one of "
+                             f"{', '.join(SOURCE_KINDS)}, got {_short(rec)}")
+        if not isinstance(rec.get("text", ""), str):
+            raise ValueError(f"hd.sources.{lab}.text: must be a string")
+
+
 def _hmm_arrays(prefix: str, model, out: dict) -> None:
     for k, v in model.to_arrays().items():
         out[f"{prefix}.{k}"] = v
@@ -247,6 +278,11 @@ def model_to_arrays(model) -> tuple[dict[str, np.ndarray], dict]:
         arrays["hd.feature_mean"] = d.feature_mean_
         arrays["hd.feature_scale"] = d.feature_scale_
         arrays["hd.components"] = d.components_
+        sources = getattr(d, "sources_", None)
+        if sources:  # where each figure's motion came from: in an array, so the checksum
+            # covers it in version 1 files too (their checksum leaves the metadata out)
+            arrays["hd.sources"] = np.frombuffer(
+                json.dumps(sources, sort_keys=True).encode(), dtype=np.uint8)
         meta["hd"] = {"labels": d.labels_, "n_states": d.n_states_,
                       "candidates": list(d.candidates), "info": getattr(d, "info_", {})}
     return arrays, meta
@@ -355,6 +391,9 @@ def load_model(path: str | os.PathLike):
             dance.feature_scale_ = arrays["hd.feature_scale"]
             dance.components_ = arrays["hd.components"]
             dance.info_ = hd.get("info", {})
+            src = arrays.get("hd.sources")
+            dance.sources_ = json.loads(src.tobytes().decode()) if src is not None else {}
+            check_sources(dance.sources_, dance.labels_)
         meters = {k: int(v) for k, v in meta["meters"].items()}
         positions = {int(k): [int(x) for x in v] for k, v in meta["positions"].items()}
     except (KeyError, ValueError, TypeError, IndexError, np.linalg.LinAlgError) as exc:
