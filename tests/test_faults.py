@@ -113,25 +113,6 @@ def _popen(args, **kw):
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
 
 
-def test_a_signal_during_the_command_import_stops_after_it():
-    """SIGTERM while the command's module is imported is held until the import is done (an
-    import interrupted half-way breaks numpy), then stops the command as usual."""
-    from livedance.cli import signals
-
-    old = signals.install()
-    try:
-        with pytest.raises(signals.Stopped) as stop:
-            with signals.deferred():
-                os.kill(os.getpid(), signal.SIGTERM)
-                for _ in range(100):      # the handler runs here and holds the signal
-                    time.sleep(0.001)
-                done = True
-        assert done and stop.value.signum == signal.SIGTERM
-        assert signals.received() == signal.SIGTERM
-    finally:
-        signals.restore(old)
-
-
 @pytest.mark.parametrize("sig,command", [(signal.SIGTERM, "live"), (signal.SIGHUP, "play")])
 def test_sigterm_and_sighup_keep_the_take_with_its_frame_count(kit, tmp_path, sig, command):
     take = tmp_path / "take.bvh"

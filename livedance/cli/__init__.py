@@ -90,8 +90,7 @@ def build_parser(only: str | None | bool = None) -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     for name in COMMAND_MODULES:
         if only is None or only == name:
-            with signals.deferred():  # a signal mid-import would break numpy, not stop
-                mod = importlib.import_module(f"livedance.cli.{name}")
+            mod = importlib.import_module(f"livedance.cli.{name}")
             mod.register(sub)
         else:
             sub.add_parser(name, help=COMMANDS[name], add_help=False)

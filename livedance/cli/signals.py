@@ -11,10 +11,7 @@ is then ``128 + signal`` (130 for Ctrl-C, 143 for SIGTERM, 129 for SIGHUP), as a
 process killed by it.
 
 While a command cleans up, a repeated signal is ignored (a second Ctrl-C would otherwise break
-the cleanup it waits for); a third one ends the process at once.  While the command's module
-is imported (:class:`deferred`), a stop signal is held until the import is done: an import
-interrupted half-way leaves a C extension half-initialised (numpy: ``PyCapsule_Import could
-not import module "datetime"``), an ImportError and a traceback instead of a clean stop.
+the cleanup it waits for); a third one ends the process at once.
 """
 
 from __future__ import annotations
@@ -37,14 +34,11 @@ class Stopped(KeyboardInterrupt):
 
 
 _received: list[int] = []
-_holding: list[bool] = []
 
 
 def _handler(signum, frame) -> None:
     _received.append(int(signum))
     if len(_received) == 1:
-        if _holding:  # raised when the deferred block ends
-            return
         raise Stopped(signum)
     if len(_received) >= 3:  # the user insists: stop now
         os._exit(128 + _received[0])
@@ -54,28 +48,12 @@ def install() -> dict:
     """Route :data:`STOP_SIGNALS` to the clean stop; returns the previous handlers (for
     :func:`restore`).  Does nothing outside the main thread (where Python cannot set them)."""
     _received.clear()
-    _holding.clear()
     if threading.current_thread() is not threading.main_thread():
         return {}
     old = {}
     for s in STOP_SIGNALS:
         old[s] = signal.signal(s, _handler)
     return old
-
-
-class deferred:  # noqa: N801 - a context manager, used like open()
-    """``with deferred():`` — a stop signal that arrives inside the block is held, and
-    :class:`Stopped` raised when the block ends (used around imports)."""
-
-    def __enter__(self) -> deferred:
-        self.stopping = bool(_received)  # already stopping: nothing to hold
-        _holding.append(True)
-        return self
-
-    def __exit__(self, exc_type, exc, tb) -> None:
-        _holding.pop()
-        if not _holding and _received and not self.stopping and exc_type is None:
-            raise Stopped(_received[0])
 
 
 def restore(old: dict) -> None:
