@@ -51,6 +51,7 @@ COMMANDS = {
     "evaluate": "cross-validate choreography synthesis and style classification by piece",
     "discover": "find recurrent music and dance patterns without labels and how they co-occur",
     "abtest": "subjective A/B test of choreographies in a browser (thesis §6.4.2, Table 6.4)",
+    "capture": "multicamera colour-marker motion capture: calibrate, track to C3D, review",
 }
 
 #: Sub-command modules, in the order ``--help`` lists them.

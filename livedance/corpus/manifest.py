@@ -6,8 +6,10 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
+import numpy as np
 from tqdm import tqdm
 
+from livedance.corpus.joints import solve_joint_capture
 from livedance.corpus.solve import solve_capture
 from livedance.data.corpus import Corpus, FigureTake
 from livedance.data.manifest import read_manifest, read_performance
@@ -28,13 +30,14 @@ def load_manifest(path: str | os.PathLike, progress: bool = True, use_cache: boo
     takes: dict[str, list[FigureTake]] = {}
     subjects: dict = {}
     bvh_skeleton = None
-    solved_cache: dict[Path, object] = {}
+    solved_cache: dict[tuple, object] = {}
     kinds = set()
     for k, t in enumerate(tqdm(data.get("takes", []), desc="reading takes", unit="take",
                                disable=not progress)):
         where = f"{p}: takes[{k}]"
         f = base / t["file"]
         ext = f.suffix.lower()
+        err = None  # the solve's FK error per frame and joint (C3D takes)
         if ext == ".bvh":
             kinds.add("bvh")
             mot = read_bvh(f, units=t.get("units", "m"), like=canonical_skeleton())
@@ -48,10 +51,15 @@ def load_manifest(path: str | os.PathLike, progress: bool = True, use_cache: boo
             subj = f.stem
         elif ext == ".c3d":
             kinds.add("c3d")
-            if f not in solved_cache:
-                solved_cache[f] = solve_capture(f, use_cache=use_cache, cache_path=cache_path)
-            s = solved_cache[f]
-            sk, angles, fps, subj = s.skeleton, s.angles, s.fps, f.stem
+            key = (f, t.get("markers", "plug-in-gait"))
+            if key not in solved_cache:
+                if key[1] == "joints":  # livedance capture's joint-marker set
+                    solved_cache[key] = solve_joint_capture(f)
+                else:
+                    solved_cache[key] = solve_capture(f, use_cache=use_cache,
+                                                      cache_path=cache_path)
+            s = solved_cache[key]
+            sk, angles, fps, subj, err = s.skeleton, s.angles, s.fps, f.stem, s.error
         else:
             raise LivedanceError(f"{where}: take file {f.name} is neither .bvh nor .c3d")
         subjects[subj] = sk
@@ -63,7 +71,8 @@ def load_manifest(path: str | os.PathLike, progress: bool = True, use_cache: boo
         takes.setdefault(label, []).append(FigureTake(
             label=label, take=str(t.get("take") or f"{label}#{k}"),
             angles=angles[a:b].copy(), fps=float(fps), n_beats=int(t.get("beats", 0)),
-            source=f, frames=(a, b), subject=subj))
+            source=f, frames=(a, b), subject=subj,
+            fk_rms=None if err is None else float(np.sqrt(np.mean(err[a:b] ** 2)))))
     if kinds == {"bvh", "c3d"} and bvh_skeleton is not None:
         ref = canonical_skeleton()
         if bvh_skeleton.names != ref.names or list(bvh_skeleton.parents) != list(ref.parents):

@@ -36,7 +36,9 @@ still until the next figure.
 
 Takes: ``label``, optional ``take`` name, ``file`` — a BVH file (``units`` ``"m"`` default or
 ``"cm"``) or a C3D capture with the 41-marker Plug-in-Gait set (solved to the livedance
-skeleton) — optional ``frames`` ``[start, end)`` and ``beats`` (the figure's length in beats).
+skeleton; ``"markers": "joints"`` for the 17-marker joint set of ``livedance capture``, see
+:mod:`livedance.corpus.joints`) — optional ``frames`` ``[start, end)`` and ``beats`` (the
+figure's length in beats).
 All BVH takes must share one hierarchy, and C3D takes cannot be mixed with BVH takes of another
 hierarchy; the corpus skeleton is that hierarchy (for C3D, the mean of the subjects).
 """
@@ -112,6 +114,8 @@ def read_manifest(path: str | os.PathLike) -> dict:
         b = t.get("beats", 0)
         if not isinstance(b, int) or b < 0:
             raise LivedanceError(f"{where}: 'beats' must be a non-negative integer")
+        if t.get("markers", "plug-in-gait") not in ("plug-in-gait", "joints"):
+            raise LivedanceError(f"{where}: 'markers' must be \"plug-in-gait\" or \"joints\"")
     return data
 
 
