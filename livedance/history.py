@@ -12,11 +12,13 @@ readers in other threads read views taken before.
 
 from __future__ import annotations
 
+from collections import deque
 from collections.abc import Sequence
+from typing import NamedTuple
 
 import numpy as np
 
-__all__ = ["History", "Record"]
+__all__ = ["Held", "History", "Record", "footprint"]
 
 
 class History:
@@ -112,12 +114,26 @@ class History:
         self._publish()
 
     def drop_before(self, index: int) -> None:
-        """Forget the rows before absolute ``index`` (no-op for rows already gone)."""
+        """Forget the rows before absolute ``index`` (no-op for rows already gone).  When the
+        rows kept fill less than a quarter of the buffer, they move to a smaller one (at
+        least ``capacity`` rows), so that a history that has shrunk holds little memory."""
         k = min(max(0, int(index) - self.start), self._n)
+        if k == 0:
+            return
         self._off += k
         self._n -= k
         self.start += k
+        if len(self._buf) > max(self.capacity, 4 * self._n):
+            fresh = np.zeros((max(self.capacity, 2 * self._n),) + self.row_shape,
+                             dtype=self.dtype)
+            fresh[: self._n] = self._buf[self._off: self._off + self._n]
+            self._buf, self._off = fresh, 0
         self._publish()
+
+    @property
+    def nbytes(self) -> int:
+        """Bytes of the buffer the rows are kept in."""
+        return self._buf.nbytes
 
     def _bound(self) -> None:
         if self.keep is not None and self._n > 2 * self.keep:
@@ -182,3 +198,92 @@ class Record(Sequence):
     def kept(self) -> list:
         """The objects kept, oldest first."""
         return list(self._items)
+
+
+class Held(NamedTuple):
+    """One path of :func:`footprint`: the values held there, and the most it can hold by
+    construction (``None``: no bound of its own)."""
+
+    size: int
+    cap: int | None
+
+
+def footprint(root, skip=()) -> dict[str, Held]:
+    """What a stage keeps: the size of every container reachable from ``root``.
+
+    Walks the attributes of ``root`` and of every ``livedance`` object reachable from it
+    (through attributes, lists, tuples, dicts, deques, sets, :class:`Record` s and
+    :class:`History` s), and gives each container's size: a :class:`History`'s buffer (its
+    rows times their values, and the room for more), a :class:`Record`'s objects kept, a
+    list's (tuple's, dict's…) items, an array's values (a view's are its base's).  Objects in
+    ``skip`` (e.g. a model, shared and constant), and what they hold, are not counted.
+
+    Parameters
+    ----------
+    root : object
+    skip : iterable of object
+        Objects not to walk into.
+
+    Returns
+    -------
+    dict of str to Held
+        ``{path: Held(size, cap)}``, the path of attributes from ``root`` (``"log.times"``;
+        the shortest); the elements of a container share one path
+        (``"choreography.dances[*].pushes"``) and the largest size among them.  ``cap`` is
+        the bound a history, record or deque has by construction (its ``keep`` or
+        ``maxlen``), else ``None``: a test that feeds a stream for long and compares the
+        sizes of the others finds a history that grows with it.  The sum of the sizes is a
+        rough measure of what the stage holds.
+    """
+    out: dict[str, Held] = {}
+    seen: set[int] = set()
+    _walk([("", o) for o in skip], seen, {})  # what the skipped objects hold is theirs
+    _walk([("", root)], seen, out)
+    return out
+
+
+def _walk(todo: list, seen: set, out: dict) -> None:
+    """:func:`footprint`'s walk (breadth first) from ``todo`` (``(path, object)`` pairs),
+    past the objects ``seen``."""
+    def note(path: str, n: int, cap: int | None = None) -> None:
+        old = out.get(path)
+        if old is not None:
+            n = max(n, old.size)
+            cap = None if cap is None or old.cap is None else max(cap, old.cap)
+        out[path] = Held(int(n), cap)
+
+    queue = deque(todo)
+    while queue:
+        path, obj = queue.popleft()
+        if id(obj) in seen or obj is None or isinstance(obj, (str, bytes, int, float, bool)):
+            continue
+        seen.add(id(obj))
+        if isinstance(obj, History):
+            row = int(np.prod(obj.row_shape, dtype=np.int64))
+            cap = None if obj.keep is None else max(obj.capacity, 4 * obj.keep + 2) * row
+            note(path, obj._buf.size, cap)
+            seen.add(id(obj._buf))  # its views count nothing more
+            rows = obj.view()
+            if rows.dtype == object:
+                queue += [(path + "[*]", x) for x in rows.ravel()]
+        elif isinstance(obj, np.ndarray):
+            if isinstance(obj.base, np.ndarray):
+                queue.append((path, obj.base))
+            else:
+                note(path, obj.size)
+            if obj.dtype == object:
+                queue += [(path + "[*]", x) for x in obj.ravel()]
+        elif isinstance(obj, Record):
+            note(path, len(obj.kept()), None if obj.keep is None else 2 * obj.keep)
+            queue += [(path + "[*]", x) for x in obj.kept()]
+        elif isinstance(obj, dict):
+            note(path, len(obj))
+            queue += [(path + "[*]", x) for x in obj.values()]
+        elif isinstance(obj, deque):
+            note(path, len(obj), obj.maxlen)
+            queue += [(path + "[*]", x) for x in list(obj)]
+        elif isinstance(obj, (list, tuple, set, frozenset)):
+            note(path, len(obj))
+            queue += [(path + "[*]", x) for x in list(obj)]
+        elif type(obj).__module__.split(".")[0] == "livedance" and hasattr(obj, "__dict__"):
+            queue += [(f"{path}.{k}" if path else k, v) for k, v in vars(obj).items()]

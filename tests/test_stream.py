@@ -117,3 +117,16 @@ def test_a_bounded_history_keeps_memory_flat_over_a_long_stream():
     assert max(sizes) <= 512
     assert h.end == 100_000 and len(h) >= 100 and h[99_999] == 99_999.0
     assert np.array_equal(h.since(h.end - 100), np.arange(99_900, 100_000, dtype=float))
+
+
+def test_a_history_that_shrinks_gives_its_buffer_back_and_old_views_stay_valid():
+    h = History((3,), capacity=8)
+    h.extend(np.arange(30_000, dtype=float).reshape(10_000, 3))
+    big = len(h._buf)
+    old = h.view()
+    h.drop_before(9_990)
+    assert len(h._buf) <= max(8, 2 * 10) < big
+    assert (h.start, len(h)) == (9_990, 10) and h[9_995].tolist() == [29_985, 29_986, 29_987]
+    assert old[-1].tolist() == [29_997, 29_998, 29_999] and len(old) == 10_000
+    h.drop_before(h.end)
+    assert len(h) == 0 and len(h._buf) == 8 and h.nbytes == 8 * 3 * 8

@@ -105,6 +105,14 @@ class OnlineChoreographer(Stage):
         self._bib.clear(int(beat_offset))
         self._bib_given = False
 
+    def release(self) -> None:
+        """No more figures will be decided: forget the frames and beats heard (the figures
+        committed stay in :attr:`segments_`), e.g. a live dance that has ended."""
+        self._frame_offset = self.frame0
+        self._X = None
+        self._beats.clear(self._beats.end)
+        self._bib.clear(self._bib.end)
+
     @property
     def X(self) -> np.ndarray:
         """The measure frames kept ``(T, d)`` (a view; the first is frame :attr:`frame0`)."""

@@ -419,6 +419,7 @@ class Dances:
             if not over or dn is self.current:
                 return
             dn.motion.release()
+            dn.choreo.release()
             self._live += 1
 
     @property

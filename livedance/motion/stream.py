@@ -278,6 +278,8 @@ class MotionStream(Stage):
         """No frame will be read again: forget all but what another stream's
         :meth:`continue_from` needs (call only when no figure is being pushed)."""
         self.keep_from = np.inf
+        self._figs = []  # no figure comes again: their targets are not needed
+        self._hist_m, self._hist_v = self._hist_m[:0], self._hist_v[:0]
         self._publish()
 
     def _solve_thesis(self, done: int, upto: int) -> np.ndarray:
