@@ -1,19 +1,25 @@
 """A whole night through the live engine: cost and memory per 10 minutes, and the dance at the
 end against a fresh engine's.
 
-    python bench/soak.py [--hours 6] [--block 512] [--data ../shared/data] [--report 600]
+    OPENBLAS_NUM_THREADS=1 python bench/soak.py [--hours 6] [--block 512] [--report 600]
+        [--data ../shared/data] [--style C]
 
 The corpus songs are played back to back with 2-s pauses (a set that loops until ``--hours``
 of audio), fed block by block through :class:`livedance.live.engine.LiveEngine` (style
 classified and re-checked, no read-ahead, as in a room).  Every ``--report`` seconds of audio it
-prints the engine's CPU time per second of audio (× real time) and the process's resident
-memory; at the end the first and the last hour against each other (targets: last hour's cost
-≤ 1.1 × the first's, memory growth ≤ 20 MB).  Then the piece that follows the pause at the last
-hour's start is fed alone, after the same pause, to a fresh engine: its frames from the
-section's start are compared with the long run's (figures, beat positions, tempo and the
-joint angles other than the root's place and heading on the floor, which a long run carries
-over from the dances before).  The baseline of the cost is the engine's own first hour, in the
-same run.
+prints the engine's CPU time per second of audio (× real time), the process's resident memory
+and the values the engine keeps (:func:`livedance.history.footprint`: every history's rows,
+every list's items); at the end the first and the last hour against each other (targets: the
+last hour's cost ≤ 1.1 × the first's, memory growth ≤ 20 MB).  The baseline of the cost is the
+engine's own first hour, in the same run.
+
+Then the piece that starts near the last hour's start is fed alone to a fresh engine, after
+the same pause (8.5 s: the piece is placed so that the long run's level hops and output frames
+fall where the fresh engine's do, :data:`GRID`; the pause before the piece ahead of it is
+longer): its frames are matched by time with the long run's, and the figures, styles, bar
+positions, beat positions (up to the night's beat count) and the joint angles are compared —
+all but the root's place and heading on the floor, which a long run carries over from the
+dances before.
 """
 
 from __future__ import annotations
@@ -24,6 +30,7 @@ import sys
 import time
 import warnings
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 
@@ -31,6 +38,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from livedance.audio.io import load_audio  # noqa: E402
+from livedance.history import footprint  # noqa: E402
 from livedance.learn.modelfile import default_model_path, load_model  # noqa: E402
 from livedance.live.engine import SR, LiveEngine  # noqa: E402
 
@@ -52,38 +60,72 @@ def songs(data: Path) -> list[np.ndarray]:
         warnings.simplefilter("ignore")
         for p in music:
             y, _ = load_audio(p, sr=SR, allow_truncated=True)
-            # whole hops of the level gate: a piece's analysis then lines up with a fresh run
-            out.append(y[: len(y) // 256 * 256].astype(np.float32))
+            out.append(y.astype(np.float32))
     return out
 
 
-def programme(tracks: list[np.ndarray], seconds: float, pause: float):
-    """``(start sample, track index)`` of each piece of a set of ``seconds`` looping over
-    ``tracks`` with ``pause`` s of silence before each."""
+#: samples of the grid a compared piece is placed on: whole level-gate hops (256 samples) and
+#: whole output frames at 60 fps (367.5 samples), so that the long run's hops and frames fall
+#: where a fresh engine's do (8.53 s)
+GRID = 256 * 735
+
+
+def programme(tracks: list[np.ndarray], seconds: float, pause: float, at_s: float):
+    """A set of ``seconds`` looping over ``tracks`` with ``pause`` s of silence before each
+    piece; the piece starting nearest ``at_s`` is placed :data:`GRID` samples after a grid
+    point (the pause before the piece ahead of it is lengthened).  Returns ``(start sample,
+    track index)`` of each piece, the total samples and the index of the placed piece."""
     gap = int(pause * SR)
-    at, k, out = 0, 0, []
+    at, k, out, placed = 0, 0, [], None
     while at < seconds * SR:
+        nxt = at + gap + len(tracks[k % len(tracks)])  # where this piece would end
+        if placed is None and nxt + GRID >= at_s * SR:
+            # this one ends on a grid point, the next starts one GRID of silence after it
+            at = max(at + gap, -(-nxt // GRID) * GRID - len(tracks[k % len(tracks)]))
+            out.append((at, k % len(tracks)))
+            at += len(tracks[k % len(tracks)])
+            placed = len(out)
+            out.append((at + GRID, (k + 1) % len(tracks)))
+            at += GRID + len(tracks[(k + 1) % len(tracks)])
+            k += 2
+            continue
         at += gap
         out.append((at, k % len(tracks)))
         at += len(tracks[k % len(tracks)])
         k += 1
-    return out, at
+    return out, at, placed
 
 
-def feed(eng: LiveEngine, tracks, plan, total: int, block: int, report: float, keep_from=None):
-    """Feed the programme; returns per-report rows and the frames from ``keep_from`` s."""
-    gap_of = {}
+class Light(NamedTuple):
+    """What :func:`compare` reads of a frame (a whole frame, with its joints' world
+    rotations, is 4 kB: a piece's worth would show as memory growth)."""
+
+    time_s: float
+    label: str
+    style: str
+    beat_in_bar: int
+    has_beat: bool
+    beat: float
+    angles: np.ndarray
+
+
+def light(f) -> Light:
+    return Light(f.time_s, f.label, f.style, f.beat_in_bar, f.has_beat, f.beat, f.angles.copy())
+
+
+def feed(eng: LiveEngine, tracks, plan, total: int, block: int, report: float,
+         keep: tuple[float, float] = (0.0, 0.0)):
+    """Feed the programme block by block; every ``report`` s of audio print a row.
+
+    Returns the rows ``(audio s, engine CPU s over the row, resident MB, rows the engine
+    keeps)`` and the frames whose times lie in ``keep = (from, to)`` s (only those: the
+    frames of a night would be the largest thing in memory)."""
     rows, frames = [], []
     per = int(report * SR)
-    pos, nxt = 0, per
-    c0, m0 = time.process_time(), rss_mb()
-    c_last = c0
-    blocks = 0
-    plan = list(plan)
-    for start, k in plan:
-        gap_of[start] = k
+    pos, nxt, blocks = 0, per, 0
+    c_last = time.process_time()
     cursor = 0
-    for start, k in plan + [(total, None)]:
+    for start, k in list(plan) + [(total, None)]:
         pieces = [np.zeros(start - cursor, np.float32)]
         if k is not None:
             pieces.append(tracks[k])
@@ -92,20 +134,45 @@ def feed(eng: LiveEngine, tracks, plan, total: int, block: int, report: float, k
                 b = seg[i:i + block]
                 out = eng.process_online(b)
                 blocks += 1
-                if keep_from is not None and pos >= keep_from * SR - block:
-                    frames += out
+                if out and out[-1].time_s >= keep[0] and out[0].time_s < keep[1]:
+                    frames += [light(f) for f in out if keep[0] <= f.time_s < keep[1]]
                 pos += len(b)
                 if pos >= nxt:
                     c = time.process_time()
-                    rows.append((pos / SR, (c - c_last), rss_mb()))
-                    c_last = c
+                    held = footprint(eng, skip=(eng.model, eng.generator))
+                    kept = sum(h.size for h in held.values())
+                    rows.append((pos / SR, c - c_last, rss_mb(), kept))
                     nxt += per
                     speed = report / max(rows[-1][1], 1e-9)
                     print(f"{pos / SR / 60:6.0f} min  {speed:6.1f} x real time  "
-                          f"{rows[-1][2]:7.1f} MB  ({blocks} blocks)", flush=True)
+                          f"{rows[-1][2]:7.1f} MB  {kept:8d} values kept  ({blocks} blocks)",
+                          flush=True)
+                    c_last = time.process_time()  # the footprint walk is not the engine's
         cursor = start + (len(tracks[k]) if k is not None else 0)
-    frames += eng.finish()
-    return rows, frames, c0, m0
+    frames += [light(f) for f in eng.finish() if keep[0] <= f.time_s < keep[1]]
+    return rows, frames
+
+
+def compare(long: list, ref: list, off: float) -> dict:
+    """The long run's frames of a piece against a fresh engine's (times shifted by
+    ``off``): frames matched by time, the share with the same figure, style and bar
+    position, the beat offset (the long run counts beats from the night's start: a whole
+    number) and how far the beat positions and the joint angles (all but the root's place
+    and heading on the floor, which a long run carries over from the dances before) differ."""
+    by_t = {round((f.time_s - off) * 1e3): f for f in long}
+    pairs = [(by_t[round(r.time_s * 1e3)], r) for r in ref if round(r.time_s * 1e3) in by_t]
+    del by_t
+    n = len(pairs)
+    same = sum(x.label == r.label and x.style == r.style and x.beat_in_bar == r.beat_in_bar
+               and x.has_beat == r.has_beat for x, r in pairs)
+    both = [(x.beat, r.beat) for x, r in pairs if x.has_beat and r.has_beat]
+    shift = float(np.median([a - b for a, b in both])) if both else 0.0
+    dbeat = max((abs(a - b - shift) for a, b in both), default=0.0)
+    body = np.r_[1, 4:len(ref[0].angles)] if ref else np.zeros(0, int)  # root height, joints
+    dang = max((float(np.max(np.abs(x.angles[body] - r.angles[body]))) for x, r in pairs),
+               default=0.0)
+    return {"frames": n, "of": len(ref), "same": same, "shift": shift, "dbeat": dbeat,
+            "dang": dang, "danced": sum(bool(r.label) for r in ref)}
 
 
 def main() -> int:
@@ -116,6 +183,7 @@ def main() -> int:
     ap.add_argument("--data", default=str(ROOT.parent / "shared" / "data"))
     ap.add_argument("--report", type=float, default=600.0, help="seconds of audio per row")
     ap.add_argument("--pause", type=float, default=2.0)
+    ap.add_argument("--style", help="dance this style (default: classified, re-checked)")
     a = ap.parse_args()
     data = Path(a.data)
     if not (data / "choreonet" / "music").is_dir():
@@ -123,46 +191,44 @@ def main() -> int:
         return 0
     model = load_model(default_model_path())
     tracks = songs(data)
-    plan, total = programme(tracks, a.hours * 3600.0, a.pause)
-    # the piece whose start lies nearest the last hour's start, for the fresh comparison
+    # the piece starting near the last hour's start, for the comparison with a fresh engine
     t_cmp = max(0.0, a.hours * 3600.0 - 3600.0)
-    s_cmp, k_cmp = min(plan, key=lambda p: abs(p[0] / SR - t_cmp))
+    plan, total, j = programme(tracks, a.hours * 3600.0, a.pause, t_cmp)
+    s_cmp, k_cmp = plan[j]
     print(f"{len(tracks)} songs, {len(plan)} pieces, {total / SR / 3600:.2f} h of audio, "
           f"{a.block}-sample blocks; compare the piece at {s_cmp / SR / 60:.1f} min")
-    eng = LiveEngine(model, fps=60.0)
-    rows, frames, _, m0 = feed(eng, tracks, plan, total, a.block, a.report,
-                               keep_from=s_cmp / SR - a.pause)
+    eng = LiveEngine(model, fps=60.0, style=a.style)
+    y = np.concatenate([np.zeros(GRID, np.float32), tracks[k_cmp]])
+    off = (s_cmp - GRID) / SR  # the pause before the compared piece starts here
+    rows, frames = feed(eng, tracks, plan, total, a.block, a.report,
+                        keep=(off, off + len(y) / SR))
     t = np.array([r[0] for r in rows])
     cpu = np.array([r[1] for r in rows])
     mem = np.array([r[2] for r in rows])
-    first, last = t <= 3600.0, t > t[-1] - 3600.0
-    ratio = cpu[last].sum() / max(last.sum(), 1) / (cpu[first].sum() / max(first.sum(), 1))
+    kept = np.array([r[3] for r in rows])
+    first, last = t <= 3600.0 + 1e-6, t > t[-1] - 3600.0 + 1e-6
+    ratio = (cpu[last].sum() / last.sum()) / (cpu[first].sum() / first.sum())
     print(f"\ncost: first hour {a.report * first.sum() / cpu[first].sum():.1f} x real time, "
           f"last hour {a.report * last.sum() / cpu[last].sum():.1f} x; last/first CPU per "
           f"second of audio = {ratio:.3f} (target <= 1.1)")
     print(f"memory: {mem[0]:.1f} MB after the first {a.report / 60:.0f} min, {mem[-1]:.1f} MB "
-          f"at the end: growth {mem[-1] - mem[0]:+.1f} MB (target <= 20 MB)")
+          f"at the end (peak of the rows {mem.max():.1f} MB): growth {mem[-1] - mem[0]:+.1f} MB "
+          f"(target <= 20 MB)")
+    print(f"values the engine keeps: {kept[0]} after the first {a.report / 60:.0f} min, "
+          f"{kept[first].max()} at most in the first hour, {kept[last].max()} in the last")
     # the same piece after the same pause, fed alone to a fresh engine
-    fresh = LiveEngine(model, fps=60.0)
-    y = np.concatenate([np.zeros(int(a.pause * SR), np.float32), tracks[k_cmp]])
+    fresh = LiveEngine(model, fps=60.0, style=a.style)
     ref = []
     for i in range(0, len(y), a.block):
         ref += fresh.process_online(y[i:i + a.block])
     ref += fresh.finish()
-    off = s_cmp / SR - a.pause
-    long = [f for f in frames if off <= f.time_s < off + len(y) / SR]
-    n = min(len(long), len(ref))
-    same_lab = sum(x.label == r.label for x, r in zip(long[:n], ref[:n]))
-    body = slice(4, None)
-    dang = max((float(np.max(np.abs(x.angles[body] - r.angles[body])))
-                for x, r in zip(long[:n], ref[:n])), default=0.0)
-    dbeat = max((abs((x.beat - long[0].beat if x.has_beat else 0) -
-                     (r.beat - ref[0].beat if r.has_beat else 0))
-                 for x, r in zip(long[:n], ref[:n])), default=0.0)
-    print(f"the piece at {s_cmp / SR / 60:.1f} min against a fresh engine: {n} frames, "
-          f"{same_lab} with the same figure ({100 * same_lab / max(n, 1):.1f} %), largest "
-          f"joint-angle difference {dang:.2e} rad (root place and heading excepted)")
-    del dbeat
+    c = compare(frames, ref, off)
+    print(f"the piece at {s_cmp / SR / 60:.1f} min ({len(y) / SR:.0f} s with its pause) "
+          f"against a fresh engine: {c['frames']} of {c['of']} frames matched by time "
+          f"({c['danced']} danced), {c['same']} with the same figure, style and bar position "
+          f"({100 * c['same'] / max(c['frames'], 1):.1f} %); beats counted {c['shift']:.0f} "
+          f"further, beat positions within {c['dbeat']:.1e}; largest joint-angle difference "
+          f"{c['dang']:.1e} rad (root place and heading excepted)")
     return 0
 
 
