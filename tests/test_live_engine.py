@@ -33,6 +33,9 @@ def whole(model, tune):
 def _same(a, b, atol=1e-7, beat_atol=1e-9):
     assert len(a) == len(b)
     assert [f.label for f in a] == [f.label for f in b]
+    # the figure's style and the beat's place in its bar, in a dance and between dances
+    assert [(f.style, f.beat_in_bar, f.meter) for f in a] == \
+        [(f.style, f.beat_in_bar, f.meter) for f in b]
     assert np.allclose([f.beat for f in a], [f.beat for f in b], equal_nan=True,
                        atol=beat_atol)
     assert np.allclose(np.array([f.angles for f in a]), np.array([f.angles for f in b]),

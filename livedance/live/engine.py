@@ -357,6 +357,7 @@ class LiveEngine(Stage):
                 self._catch_up(t_prov)
                 s.tried = True
                 if self.watch.provisional(s, t_prov, self.beats, self.beat_in_bar):
+                    s.note_style(t_prov)
                     self._pending.append(Event("style", t_prov, {
                         "section": self._sec, "style": s.style,
                         "confidence": float(s.confidence), "verdict": "provisional",
@@ -365,6 +366,7 @@ class LiveEngine(Stage):
             elif t_check is not None and t_check <= T:
                 self._catch_up(t_check)
                 self._style_window(s, w, t_check)
+                s.note_style(t_check)
             elif s.end <= T:
                 self._catch_up(s.end)
                 self.choreography.end(s.end, s)
@@ -429,8 +431,11 @@ class LiveEngine(Stage):
             if math.isfinite(s.end):
                 standing |= fin & (sec == i) & (ta >= s.end) & (did < 0)
         for i in np.flatnonzero(fin & ~standing & (style == "")):
-            if 0 <= sec[i] < len(self.sections):
-                style[i] = self.fixed_style or self.sections[sec[i]].style
+            if self.sections.start <= sec[i] < len(self.sections):
+                style[i] = self.fixed_style or self.sections[sec[i]].style_at(ta[i])
+        if len(t):
+            for s in self.sections[max(first, self.sections.start):]:
+                s.forget_styles(ta[-1])
         self.pose.forget_before(self.choreography.first_live)
         angles, lift = self.pose.blend(t, did, dpose, dlift)
         angles = self.planter.process_online(angles, lift)
@@ -438,12 +443,14 @@ class LiveEngine(Stage):
                                               self.show.resting)
         clock = np.where(standing, np.nan, clock)
         tempo = np.where(standing, np.nan, tempo)
-        # outside a dance a beat's place in its bar is the tracker's (it was 1 for every beat)
+        # outside a dance a beat's place in its bar is the tracker's (it was 1 for every beat),
+        # from the beats the clock of each frame could use (the same however the stream was cut)
         k = np.floor(np.where(np.isfinite(clock), clock, -1.0) + 1e-6).astype(np.int64)
-        b0, n_b = self.log.first, len(self.log)
+        b0 = self.log.first
+        n_b = b0 + np.searchsorted(self.log.t, ta - self.clock.BEAT_MARGIN, side="right")
         free = (bib == 0) & (k >= b0) & (n_b > b0)
         if free.any():
-            last = np.minimum(k[free], n_b - 1)
+            last = np.minimum(k[free], n_b[free] - 1)
             m = np.maximum(self.log.meters.view()[last - b0], 1)
             bib[free] = (self.log.beat_in_bar.view()[last - b0] - 1 + (k[free] - last)) % m + 1
             meter[free] = m
@@ -497,6 +504,7 @@ class LiveEngine(Stage):
         if sh.forced is not None:  # pieces that begin later dance the forced style too
             for s in self.sections[self._sec:]:
                 s.style, s.votes, s.candidate = sh.forced, 0, ""
+                s.note_style(self.time)
 
     def _force_style(self, style: str | None, restart: bool = False) -> None:
         """Dance ``style`` from the next bar line after the decided figures (``None``: give
@@ -512,6 +520,7 @@ class LiveEngine(Stage):
         self.fixed_style = ch.fixed_style = None  # the sections' styles rule from now on
         for s in self.sections[self._sec:]:
             s.style, s.votes, s.candidate = style, 0, ""
+            s.note_style(self.time)
         d = ch.current
         if d is not None and (d.style != style or restart):
             ch.end(self.time)

@@ -17,7 +17,7 @@ and a new section starts with the music.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -56,6 +56,9 @@ class Section:
     heard_from : float
         When its music began, s: its start, or for a section the music gate started,
         ``open_lag`` before the gate opened (the provisional style hears the beats from there).
+    styled : list of (float, str)
+        ``(stream time s, style)`` of its style decisions (:meth:`note_style`); those no frame
+        still to be built can show are forgotten (:meth:`forget_styles`).
     """
 
     start: float
@@ -71,10 +74,33 @@ class Section:
     origin: float = 0.0
     tried: bool = False
     heard_from: float = -math.inf
+    styled: list = field(default_factory=list)
 
     def __post_init__(self):
         if not math.isfinite(self.heard_from):
             self.heard_from = self.start
+
+    def note_style(self, t: float) -> None:
+        """Its style (:attr:`style`) as decided at stream time ``t`` (s), if it changed."""
+        if self.style != (self.styled[-1][1] if self.styled else ""):
+            self.styled.append((float(t), self.style))
+
+    def style_at(self, t: float) -> str:
+        """The style decided by stream time ``t`` (s; ``""`` before the first decision), so
+        that a frame shows what was known at its time, however the stream was cut."""
+        out = ""
+        for at, st in self.styled:
+            if at > t:
+                break
+            out = st
+        return out
+
+    def forget_styles(self, t: float) -> None:
+        """No frame to build reads a time before ``t``: keep the decision in force at ``t``
+        and the later ones."""
+        k = sum(at <= t for at, _ in self.styled)
+        if k > 1:
+            del self.styled[: k - 1]
 
 
 class LevelGate(Stage):
