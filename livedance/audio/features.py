@@ -57,16 +57,30 @@ def regression_deltas(static: np.ndarray, a: int, b: int, first: int, last: int 
     ``b+3`` must be in the buffer).  Indices outside ``[0, last]`` are clamped, i.e. the edge
     frames are repeated.  Returns ``(delta, delta2)``, each ``(b-a, d)``.
     """
-    hi = np.iinfo(np.int64).max if last is None else last
-    r = np.arange(-2, 3)
+    hi = _INT_MAX if last is None else last
+    r = _REGRESSION
     m = np.arange(a - 2, b + 2)  # Δ is needed on these (unclamped) positions
-    s_idx = np.clip(np.clip(m, 0, hi)[:, None] + r[None, :], 0, hi) - first
-    d1_all = np.tensordot(r, static[s_idx], axes=([0], [1])) / 10.0  # (b-a+4, d)
+    # (np.minimum/np.maximum: np.clip, without its per-call overhead at every live block)
+    s_idx = np.minimum(np.maximum(np.minimum(np.maximum(m, 0), hi)[:, None] + r[None, :], 0),
+                       hi) - first
+    d1_all = _weigh(static[s_idx]) / 10.0  # (b-a+4, d)
     n = np.arange(a, b)
-    m_idx = np.clip(n[:, None] + r[None, :], 0, hi) - (a - 2)
-    d2 = np.tensordot(r, d1_all[m_idx], axes=([0], [1])) / 10.0
+    m_idx = np.minimum(np.maximum(n[:, None] + r[None, :], 0), hi) - (a - 2)
+    d2 = _weigh(d1_all[m_idx]) / 10.0
     d1 = d1_all[2:-2]
     return d1, d2
+
+
+_INT_MAX = np.iinfo(np.int64).max
+_REGRESSION = np.arange(-2, 3)  # the regression weights of Δ over 5 frames
+_REGRESSION_ROW = _REGRESSION.reshape(1, 5)
+
+
+def _weigh(S: np.ndarray) -> np.ndarray:
+    """``sum_k r[k] S[:, k]`` of ``S (m, 5, d)``: ``np.tensordot(r, S, axes=([0], [1]))``
+    done as tensordot does it (the same product, the same bits), without its overhead."""
+    m, _, d = S.shape
+    return np.dot(_REGRESSION_ROW, S.transpose(1, 0, 2).reshape(5, m * d)).reshape(m, d)
 
 
 class FrameFeatures(Stage):

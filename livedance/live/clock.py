@@ -49,7 +49,7 @@ def index_lines(times: np.ndarray, win: np.ndarray, mask: np.ndarray, offset: in
         Whether the row had two distinct times (else slope 0).
     """
     w = mask.astype(float)
-    tb = times[np.clip(win - offset, 0, len(times) - 1)] * w
+    tb = times[np.minimum(np.maximum(win - offset, 0), len(times) - 1)] * w
     ib = win * w
     m, st, si = w.sum(1), tb.sum(1), ib.sum(1)
     var = m * (tb * tb).sum(1) - st * st
@@ -211,7 +211,7 @@ class DanceClock:
             nxt = np.searchsorted(starts, t, side="right")
             first = np.append(b0 + np.searchsorted(b, starts, side="left"), n)
             k = np.minimum(k, first[np.minimum(nxt, len(starts))])
-        j = np.clip(k - 1, b0, n - 1)
+        j = np.minimum(np.maximum(k - 1, b0), n - 1)
         inter, slope, f0 = self.fits()
         jf = j - f0
         floor = self._floor.view()[jf]

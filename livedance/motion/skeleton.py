@@ -135,13 +135,24 @@ class Skeleton:
             rot[:, js] = euler_to_matrix(eul[:, ks], order)
         return a[:, :3], rot
 
+    def _structure(self, what: str, make):
+        """``make()`` cached per tree (parents and Euler orders): the kinematics of a live
+        stream ask for the same plan at every block."""
+        cache = self.__dict__.setdefault("_plans", {})
+        key = (what, self.parents.tobytes(), tuple(self.orders))
+        if key not in cache:
+            cache[key] = make()
+        return cache[key]
+
     def _order_groups(self) -> list[tuple[str, np.ndarray, np.ndarray]]:
         """Rotating joints grouped by Euler order: ``(order, channel-triple indices, joints)``."""
-        groups: dict[str, list[tuple[int, int]]] = {}
-        for k, j in enumerate(self.rot_joints):
-            groups.setdefault(self.orders[j], []).append((k, int(j)))
-        return [(o, np.array([k for k, _ in v]), np.array([j for _, j in v]))
-                for o, v in groups.items()]
+        def make():
+            groups: dict[str, list[tuple[int, int]]] = {}
+            for k, j in enumerate(self.rot_joints):
+                groups.setdefault(self.orders[j], []).append((k, int(j)))
+            return [(o, np.array([k for k, _ in v]), np.array([j for _, j in v]))
+                    for o, v in groups.items()]
+        return self._structure("orders", make)
 
     def fk(self, angles: np.ndarray, return_rotations: bool = False):
         """Forward kinematics: pose frames ``(n, n_dof)`` → joint world positions
@@ -208,11 +219,13 @@ class Skeleton:
 
     def _levels(self) -> list[tuple[np.ndarray, np.ndarray]]:
         """Joints by depth below the root, with their parents: ``[(joints, parents), …]``."""
-        depth = np.zeros(self.n_joints, int)
-        for j in range(1, self.n_joints):
-            depth[j] = depth[self.parents[j]] + 1
-        return [(np.flatnonzero(depth == d), self.parents[depth == d])
-                for d in range(1, int(depth.max()) + 1)]
+        def make():
+            depth = np.zeros(self.n_joints, int)
+            for j in range(1, self.n_joints):
+                depth[j] = depth[self.parents[j]] + 1
+            return [(np.flatnonzero(depth == d), self.parents[depth == d])
+                    for d in range(1, int(depth.max()) + 1)]
+        return self._structure("levels", make)
 
     def hip_height(self) -> float:
         """Rest-pose height of the root above the lowest joint (m)."""

@@ -29,6 +29,8 @@ signal) and ``process_online`` (blocks) give the same frames.
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 from scipy.signal import lfilter
 
@@ -208,7 +210,8 @@ class MotionStream(Stage):
         if len(E) == 0:
             raise ValueError("no final grid frames yet")
         spans, lifts = spans, np.asarray(lifts)
-        gpos = np.clip(np.asarray(beat, dtype=float) * FRAMES_PER_BEAT - self.g0_, 0, G - 1)
+        gpos = np.minimum(np.maximum(np.asarray(beat, dtype=float) * FRAMES_PER_BEAT - self.g0_,
+                                     0), G - 1)
         i = np.minimum(np.floor(gpos).astype(int), G - 1)
         t = (gpos - i)[:, None]
         p0, p1 = E[np.maximum(i - 1 - e0, 0)], E[np.maximum(i - e0, 0)]
@@ -220,9 +223,10 @@ class MotionStream(Stage):
         angles = (u ** 3 * p0 + (3 * t ** 3 - 6 * t ** 2 + 4) * p1
                   + (-3 * t ** 3 + 3 * t ** 2 + 3 * t + 1) * p2 + t ** 3 * p3) / 6.0
         starts = np.array([g for _, g, _ in spans]) - self.g0_
-        k = np.clip(np.searchsorted(starts, gpos, side="right") - 1, 0, len(starts) - 1)
+        k = np.minimum(np.maximum(np.searchsorted(starts, gpos, side="right") - 1, 0),
+                       len(starts) - 1)
         prev = lifts[np.maximum(k - 1, 0)]
-        ramp = np.clip((gpos - starts[k]) / (FRAMES_PER_BEAT / 2), 0.0, 1.0)
+        ramp = np.minimum(np.maximum((gpos - starts[k]) / (FRAMES_PER_BEAT / 2), 0.0), 1.0)
         lift = prev + (lifts[k] - prev) * ramp
         labels = np.array([lab for lab, _, _ in spans])[k]
         return angles, lift, labels
@@ -416,15 +420,26 @@ class FootPlanter(Stage):
         return root - pull
 
 
+@functools.lru_cache(maxsize=64)
+def _one_pole_powers(n: int, alpha: float) -> tuple[np.ndarray, np.ndarray]:
+    """The closed form's ``(1 - alpha)`` powers for ``n`` rows (made once per block size: a
+    live stream asks for the same few at every block)."""
+    g = 1.0 - alpha
+    k = np.arange(n)
+    pw = g ** np.maximum(k[:, None] - k[None, :], 0) * (k[:, None] >= k[None, :])
+    pw.flags.writeable = False
+    gk = g ** (k + 1)
+    gk.flags.writeable = False
+    return pw, gk
+
+
 def _one_pole(x: np.ndarray, alpha: float, state: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """``y_t = alpha x_t + (1 - alpha) y_{t-1}`` over rows ``x (n, d)`` from ``y_{-1} = state``;
     returns ``(y, y[-1])`` (a closed form for the few frames of a live block, else lfilter)."""
     n = len(x)
     if n <= 16:
-        g = 1.0 - alpha
-        k = np.arange(n)
-        pw = g ** np.maximum(k[:, None] - k[None, :], 0) * (k[:, None] >= k[None, :])
-        y = alpha * (pw @ x) + (g ** (k + 1))[:, None] * state[None, :]
+        pw, gk = _one_pole_powers(n, alpha)
+        y = alpha * (pw @ x) + gk[:, None] * state[None, :]
     else:
         y, _ = lfilter([alpha], [1.0, alpha - 1.0], x, axis=0,
                        zi=((1.0 - alpha) * state)[None, :])

@@ -336,7 +336,7 @@ class ActivationObservationModel:
             dk, th1, th0, g1, g0, l1, l0 = (v[3] for v in self.cues.gamma_terms)
             r = dk * np.log(h) - h / th1 + h / th0 - g1 + g0 - l1 + l0
             r *= self.harm_gain
-            np.exp(np.clip(r, -50.0, 50.0), out=out[:, 3])
+            np.exp(np.minimum(np.maximum(r, -50.0), 50.0), out=out[:, 3])
         else:
             out[:, 3] = 1.0
         return out
@@ -415,5 +415,6 @@ class ActivationObservationModel:
         out = np.empty((len(Q), len(self.bar_idx)))
         for j, pi in enumerate(self.bar_pi):
             q = (Q[:, 1] + 0.05 * pi) / (Q[:, 0] + Q[:, 1] + 0.05)
-            out[:, j] = np.exp(np.clip(self.bar_gain * np.log(q / pi), -50.0, 50.0))
+            out[:, j] = np.exp(np.minimum(np.maximum(self.bar_gain * np.log(q / pi), -50.0),
+                                          50.0))
         return out
