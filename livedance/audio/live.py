@@ -2,17 +2,23 @@
 
 Both sources yield mono float32 blocks ``(block_size,)`` at the requested rate and are used the
 same way (``with source: for block in source.blocks(): ...``), so the streaming engine does not
-care where the music comes from.  sounddevice/PortAudio is imported lazily: nothing else in
-livedance needs it, and where PortAudio is missing the live path says in one line how to
-install it.
+care where the music comes from.  A sound-card input also keeps an :class:`InputTimeline`:
+when each delivered sample reached the converter (PortAudio's ADC time of its block), on the
+wall clock, so the sinks can put what the engine hears late back on the room's time.
+:class:`TimedPlayback` is the other side: a signal played through an output stream, with the
+time each block reached the DAC (the replay-based latency tests and ``bench/latency.py``).
+sounddevice/PortAudio is imported lazily: nothing else in livedance needs it, and where
+PortAudio is missing the live path says in one line how to install it.
 """
 
 from __future__ import annotations
 
 import os
 import queue
+import threading
 import time
 import warnings
+from collections import deque
 from collections.abc import Iterator
 
 import numpy as np
@@ -50,6 +56,99 @@ def list_input_devices() -> list[dict]:
     ]
 
 
+class InputTimeline:
+    """When each delivered sample of a live input reached the converter, on the wall clock.
+
+    PortAudio tells with every input block when its first sample was captured at the ADC
+    (``inputBufferAdcTime``) and when the callback was called (``currentTime``), both on the
+    stream's own clock.  The stream clock is put on the wall clock (``time.time()``) by the
+    smallest ``arrival - currentTime`` over the last ``offset_window`` blocks (``arrival`` =
+    ``time.time()`` in the callback, never early, late by whatever kept the callback waiting,
+    such as the GIL).  Each block then says where the delivered stream's sample 0 lies on the
+    wall clock (its ADC time minus its place in the stream, s); :attr:`base` is the median of
+    the last ``window`` blocks, so a block reported oddly (PulseAudio's ALSA plugin reports the
+    first ones up to a few hundred ms off while the stream starts) or a burst of late
+    callbacks does not move it, and a drift between the converter's and the system's clocks
+    is followed.  Blocks dropped before delivery are not counted: their samples are not in
+    the stream, and the next block's ADC time says so.  Where the host API reports no ADC time
+    (0), a block's first sample is taken to have reached the converter ``fallback`` s (default
+    the block's length) before the callback (:attr:`reported` is then ``False``).
+
+    Parameters
+    ----------
+    sr : int
+        The stream's sample rate, Hz.
+    window : int
+        Blocks whose median place the stream on the wall clock.
+    offset_window : int
+        Blocks over which the stream clock's offset to the wall clock is the smallest.
+    fallback : float, optional
+        Seconds from a block's first sample at the converter to its callback, where PortAudio
+        does not say (default: the block's length).
+
+    Every history kept is bounded (the windows), so a night costs no more per block than a
+    minute.
+    """
+
+    def __init__(self, sr: int, window: int = 32, offset_window: int = 256,
+                 fallback: float | None = None):
+        self.sr = int(sr)
+        self.fallback = fallback
+        self._bases: deque = deque(maxlen=int(window))
+        self._offsets: deque = deque(maxlen=int(offset_window))
+        self._delays: deque = deque(maxlen=int(offset_window))
+        self.samples = 0  #: samples delivered so far
+        self.blocks = 0  #: blocks delivered so far
+        self.reported = True  #: the host API reports ADC times (else the fallback)
+        self.base = float("nan")  #: wall time (``time.time()`` s) of stream sample 0
+
+    def add(self, n: int, adc: float, current: float, arrival: float) -> None:
+        """Record the next delivered block.
+
+        Parameters
+        ----------
+        n : int
+            Its samples.
+        adc, current : float
+            PortAudio's ``inputBufferAdcTime`` and ``currentTime`` of its callback, s on the
+            stream's clock (0: not reported).
+        arrival : float
+            ``time.time()`` in its callback, s.
+        """
+        fb = n / self.sr if self.fallback is None else float(self.fallback)
+        if current > 0:
+            self._offsets.append(arrival - current)
+            if 0 < adc <= current:
+                delay = current - adc
+            else:
+                delay, self.reported = fb, False
+            adc_wall = current + min(self._offsets) - delay
+        else:
+            delay, self.reported = fb, False
+            adc_wall = arrival - delay
+        self._delays.append(delay)
+        self._bases.append(adc_wall - self.samples / self.sr)
+        self.base = float(np.median(self._bases))
+        self.samples += int(n)
+        self.blocks += 1
+
+    @property
+    def heard(self) -> float:
+        """Stream time delivered so far, s."""
+        return self.samples / self.sr
+
+    def wall_of(self, t: float) -> float:
+        """Wall-clock time (``time.time()`` s) at which stream time ``t`` (s) reached the
+        converter (``nan`` before the first block)."""
+        return self.base + t
+
+    def latency(self, q: float = 50.0) -> float:
+        """The input latency as reported: the ``q``-th percentile, over the recent blocks, of
+        the time from a block's first sample at the converter to its callback (s; ``nan``
+        before the first block)."""
+        return float(np.percentile(self._delays, q)) if self._delays else float("nan")
+
+
 class LiveInput:
     """Blocks from a sound-card input (PortAudio), mixed to mono.
 
@@ -59,6 +158,9 @@ class LiveInput:
     sr: sample rate in Hz; block_size: samples per block; channels: channels to open (mixed).
     max_queue: blocks buffered between the audio thread and the consumer; when the consumer
         falls behind, the oldest blocks are dropped and counted in :attr:`dropped`.
+
+    :attr:`timeline` (:class:`InputTimeline`) says when each delivered sample reached the
+    converter; :attr:`latency` is PortAudio's nominal input latency (s) once started.
     """
 
     def __init__(self, device: int | str | None = None, sr: int = 44100, block_size: int = 512,
@@ -67,23 +169,28 @@ class LiveInput:
         self.channels, self.max_queue = int(channels), int(max_queue)
         self.dropped = 0
         self.overflows = 0
+        self.latency = float("nan")
+        self.timeline = InputTimeline(self.sr)
         self._q: queue.Queue = queue.Queue(maxsize=self.max_queue)
         self._stream = None
 
     def _callback(self, indata, frames, time_info, status) -> None:
+        arrival = time.time()
         if status and status.input_overflow:
             self.overflows += 1
         block = indata.mean(axis=1).astype(np.float32) if indata.shape[1] > 1 else \
             indata[:, 0].astype(np.float32)
+        item = (block, float(time_info.inputBufferAdcTime), float(time_info.currentTime),
+                arrival)
         try:
-            self._q.put_nowait(block)
+            self._q.put_nowait(item)
         except queue.Full:
             try:
                 self._q.get_nowait()
             except queue.Empty:
                 pass
             self.dropped += 1
-            self._q.put_nowait(block)
+            self._q.put_nowait(item)
 
     def start(self) -> LiveInput:
         sd = sounddevice()
@@ -91,6 +198,7 @@ class LiveInput:
             self._stream = sd.InputStream(
                 samplerate=self.sr, blocksize=self.block_size, device=self.device,
                 channels=self.channels, dtype="float32", callback=self._callback)
+            self.latency = float(self._stream.latency)
             self._stream.start()
         except Exception as exc:
             self._stream = None
@@ -112,7 +220,8 @@ class LiveInput:
         self.stop()
 
     def blocks(self, duration: float | None = None, timeout: float = 2.0) -> Iterator[np.ndarray]:
-        """Yield blocks as they arrive (``duration`` seconds, or until stopped).
+        """Yield blocks as they arrive (``duration`` seconds, or until stopped); each is
+        entered in :attr:`timeline` as it is handed on.
 
         Raises :class:`LivedanceError` if the device delivers nothing for ``timeout`` s.
         """
@@ -122,12 +231,126 @@ class LiveInput:
         n = 0
         while n_max is None or n < n_max:
             try:
-                yield self._q.get(timeout=timeout)
+                block, adc, current, arrival = self._q.get(timeout=timeout)
             except queue.Empty:
                 raise LivedanceError(
                     f"audio input delivered no sound for {timeout:g} s (device stalled?)"
                 ) from None
+            self.timeline.add(len(block), adc, current, arrival)
+            yield block
             n += 1
+
+
+class TimedPlayback:
+    """A signal played through a PortAudio output, with the time each block reached the DAC.
+
+    For measuring a live input against the truth: what is played here into a PulseAudio null
+    sink is heard from its monitor, and :meth:`sounded` says when any moment of the signal
+    actually sounded, from PortAudio's ``outputBufferDacTime`` of the block that carried it
+    (put on the wall clock as :class:`InputTimeline` does).  Every callback is recorded (a
+    measuring tool: its memory grows with the signal, ~40 bytes per block).
+
+    Parameters
+    ----------
+    y : ndarray, shape (n,)
+        Mono samples.
+    sr : int
+        Their rate, Hz.
+    device : int or str, optional
+        The output device (default: PortAudio's default output).
+    latency : str or float
+        PortAudio's output latency setting, s (0.2: no underflows on a busy machine; the DAC
+        time is reported either way).  Blocks that underflowed are counted in
+        :attr:`underflows` and their wall times kept in :attr:`gaps` (the signal sounded with
+        a gap there).
+    """
+
+    def __init__(self, y: np.ndarray, sr: int, device=None, latency: str | float = 0.2):
+        self.y = np.ascontiguousarray(y, dtype=np.float32).reshape(-1)
+        self.sr, self.device, self.latency = int(sr), device, latency
+        self._pos = 0
+        self._log: list[tuple[int, int, float, float, float]] = []
+        self._done = threading.Event()
+        self._stream = None
+        self._latency = 0.0
+        self.underflows = 0
+        self.gaps: list[float] = []
+
+    def _callback(self, outdata, frames, time_info, status) -> None:
+        arrival = time.time()
+        if status and status.output_underflow:
+            self.underflows += 1
+            self.gaps.append(arrival)
+        pos = self._pos
+        n = max(0, min(frames, len(self.y) - pos))
+        outdata[:n, 0] = self.y[pos:pos + n]
+        outdata[n:] = 0.0
+        self._log.append((pos, frames, float(time_info.outputBufferDacTime),
+                          float(time_info.currentTime), arrival))
+        self._pos = pos + frames
+        if pos >= len(self.y) + self.sr // 2:  # half a second of silence after the signal
+            self._done.set()
+
+    def start(self) -> TimedPlayback:
+        sd = sounddevice()
+        try:
+            self._stream = sd.OutputStream(samplerate=self.sr, channels=1, dtype="float32",
+                                           device=self.device, latency=self.latency,
+                                           callback=self._callback)
+            self._latency = float(self._stream.latency)
+            self._stream.start()
+        except Exception as exc:  # PortAudio errors are not a stable exception class
+            self._stream = None
+            raise LivedanceError(f"cannot open audio output {self.device or '(default)'} at "
+                                 f"{self.sr} Hz: {str(exc).splitlines()[0]}") from exc
+        return self
+
+    def wait(self, timeout: float | None = None) -> bool:
+        """Wait until the signal has played (``True``) or ``timeout`` s passed."""
+        return self._done.wait(timeout)
+
+    def stop(self) -> None:
+        if self._stream is not None:
+            try:
+                self._stream.abort()
+                self._stream.close()
+            finally:
+                self._stream = None
+
+    def __enter__(self) -> TimedPlayback:
+        return self.start()
+
+    def __exit__(self, *exc) -> None:
+        self.stop()
+
+    @property
+    def started(self) -> float:
+        """Wall time (``time.time()`` s) at which the signal's first sample sounded (``nan``
+        before the first block)."""
+        return float(self.sounded(np.zeros(1))[0]) if self._log else float("nan")
+
+    def sounded(self, t: np.ndarray) -> np.ndarray:
+        """Wall-clock times (``time.time()`` s) at which signal times ``t (m,)`` (s) reached
+        the DAC (``nan`` for those not played yet).
+
+        The block that carried each sample gives it: its DAC time plus the sample's place in
+        it; a block without a reported DAC time is taken to reach the DAC the stream's output
+        latency after its callback.
+        """
+        t = np.atleast_1d(np.asarray(t, dtype=float))
+        if not self._log:
+            return np.full(len(t), np.nan)
+        log = np.array(self._log, dtype=float)
+        pos, frames, dac, cur, arr = log.T
+        ok = cur > 0
+        off = float(np.min(arr[ok] - cur[ok])) if ok.any() else 0.0
+        dac_wall = np.where(ok & (dac >= cur), dac + off,
+                            np.where(ok, cur + off, arr) + self._latency)
+        s = t * self.sr
+        k = np.searchsorted(pos, s, side="right") - 1
+        inside = (k >= 0) & (s < pos[np.maximum(k, 0)] + frames[np.maximum(k, 0)])
+        k = np.maximum(k, 0)
+        return np.where(inside, dac_wall[k] + (s - pos[k]) / self.sr, np.nan)
 
 
 class ReplayAsLive:
