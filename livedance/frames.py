@@ -103,9 +103,16 @@ class Frame:
         What the engine decided since the previous frame (and, from the player, a
         ``"dropped_frames"`` event when frames were skipped before this one).
     wall_time : float
-        When the frame is due on the wall clock (``time.time()`` s), set by the player as it
+        When the frame's song time is heard (``time.time()`` s), set by the player as it
         sends the frame (``nan`` before): a sink that schedules ahead maps any song time
-        ``t`` to ``wall_time + (t - time_s)``.
+        ``t`` to ``wall_time + (t - time_s)``.  For a played song, when it reaches the
+        speaker; for a live input, when its sound reached the converter (the input's ADC
+        time), less ``--latency-offset``.
+    lag : float
+        Seconds from ``wall_time`` to when the player sent the frame: under a frame when the
+        frames are sent as they are heard (a song read ahead), the input path and the
+        analysis for a live input (its frames can only follow what was heard; its beats are
+        predicted onto ``wall_time``'s timeline, :class:`~livedance.sinks.osc.OscSink`).
     """
 
     index: int
@@ -129,6 +136,7 @@ class Frame:
     wall_time: float = float("nan")
     beat_start_time: float = float("nan")
     beat_start_bib: int = 0
+    lag: float = 0.0
 
     @property
     def has_beat(self) -> bool:

@@ -4,8 +4,11 @@ owns the clock and the sinks.
 The source gives the frame of any output index (:class:`~livedance.frames.MotionSource` for a
 whole offline motion, :class:`~livedance.live.source.EngineSource` for the live engine).  The
 player asks its clock what song time it is — :class:`AudioClock` follows the sound card's
-playback position (the sample being heard now), :class:`WallClock` the monotonic wall clock —
-and sends the frame due at that time to every sink.  When the machine is late it skips to the
+playback position (the sample being heard now), :class:`WallClock` the monotonic wall clock,
+:class:`InputClock` a live input's converter timeline (the frames follow the room by the
+input's latency) — and sends the frame due at that time to every sink, stamped with the
+wall-clock time its song time is heard (``wall_time``) and how long after that it was sent
+(``lag``).  When the machine is late it skips to the
 due frame (counted in ``dropped``) rather than drifting behind the music, and that frame
 carries the skipped frames' events (a beat, a figure start), so no sink misses one; recording
 sinks (``every_frame``) still receive the skipped frames, so a BVH take has every frame.
@@ -20,6 +23,7 @@ cannot be written) does not keep the others from closing: its error is in
 
 from __future__ import annotations
 
+import math
 import threading
 import time
 import warnings
@@ -28,7 +32,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from livedance.audio.live import sounddevice
+from livedance.audio.live import InputTimeline, sounddevice
 from livedance.errors import LivedanceError, LivedanceWarning, one_line
 from livedance.frames import Event, FrameSource, StopPlayback
 from livedance.sinks.base import Sink
@@ -162,6 +166,95 @@ class AudioClock:
         return f"audio ({self.sr} Hz, {self._delay * 1000:.0f} ms output latency)"
 
 
+class InputClock:
+    """Song time of a live input's frames, on the converter's timeline.
+
+    Stream time ``t`` reached the converter at ``timeline.wall_of(t)``
+    (:class:`~livedance.audio.live.InputTimeline`, from PortAudio's ADC time of each block);
+    the room heard it ``offset`` s before that (``--latency-offset``: what PortAudio cannot
+    see, such as a microphone across the hall, or a receiver's own delay), so
+    :meth:`wall_of` is ``timeline.wall_of(t) - offset``.  Its frame can only be sent once the
+    block is in and analysed: :meth:`time` is the song time heard :attr:`lag` s ago, with
+    ``lag = latency + margin + offset`` (at least 0) where ``latency`` is the high percentile
+    (``q``) of the input latency PortAudio reports over the recent blocks (its first sample
+    at the converter → its callback) and ``margin`` the time allowed to analyse it.  ``lag``
+    grows at once when the input gets later (else the frames would not be there) and shrinks
+    by at most ``slew`` s per s (the frames do not jump ahead).  The time never runs
+    backwards.  A block later than that (a stall) holds its frames back until it is in: the
+    beats do not wait for frames (:class:`~livedance.sinks.osc.OscSink` sends them on a timer).
+
+    Parameters
+    ----------
+    timeline : InputTimeline
+        The live input's.
+    offset : float
+        Seconds the room hears the music before the input's converter does (positive: the
+        beats go out earlier).
+    margin : float
+        Seconds allowed for a block's analysis after its callback.
+    q : float
+        Percentile of the reported input latency that the frames wait for.
+    slew : float
+        Largest rate at which :attr:`lag` shrinks, s per s.
+    """
+
+    def __init__(self, timeline: InputTimeline, offset: float = 0.0, margin: float = 0.025,
+                 q: float = 90.0, slew: float = 0.02):
+        self.timeline, self.offset, self.margin = timeline, float(offset), float(margin)
+        self.q, self.slew = float(q), float(slew)
+        self.lag = float("nan")
+        self._last = -math.inf
+        self._t_prev: float | None = None
+        self._n_seen = -1
+        self._need = 0.0
+
+    def _needed(self) -> float:
+        tl = self.timeline
+        if tl.blocks != self._n_seen:  # a percentile per block, not per call
+            self._n_seen = tl.blocks
+            self._need = max(0.0, tl.latency(self.q) + self.margin + self.offset)
+        return self._need
+
+    def start(self) -> InputClock:
+        self._t_prev = None
+        self._last = -math.inf
+        self.lag = float("nan")
+        return self
+
+    def time(self) -> float:
+        tl = self.timeline
+        if not math.isfinite(tl.base):
+            return self._last if math.isfinite(self._last) else -1.0
+        now = time.time()
+        need = self._needed()
+        if not math.isfinite(self.lag) or need >= self.lag:
+            self.lag = need
+        elif self._t_prev is not None:
+            self.lag = max(need, self.lag - self.slew * max(0.0, now - self._t_prev))
+        self._t_prev = now
+        t = now - (tl.base - self.offset) - self.lag
+        self._last = max(self._last, t)
+        return self._last
+
+    def wall_of(self, t: float) -> float:
+        """Wall-clock time (``time.time()`` s) at which the room heard stream time ``t``."""
+        return self.timeline.wall_of(t) - self.offset
+
+    @property
+    def finished(self) -> bool:
+        return False
+
+    def stop(self) -> None:
+        pass
+
+    def describe(self) -> str:
+        lat = self.timeline.latency()
+        how = "reported" if self.timeline.reported else "assumed: no ADC time from PortAudio"
+        off = f", {self.offset * 1000:+.0f} ms offset" if self.offset else ""
+        return (f"input clock ({lat * 1000:.0f} ms input latency {how}{off})"
+                if math.isfinite(lat) else "input clock")
+
+
 # --------------------------------------------------------------------------------------------
 # the player
 # --------------------------------------------------------------------------------------------
@@ -273,6 +366,7 @@ class Player:
         self.stats = st
         fps, t0 = float(src.fps), float(src.t0)
         every = [s for s in self.sinks if s.every_frame]
+        heard = getattr(self.clock, "wall_of", None)  # the clock knows when the room heard it
         w0 = time.perf_counter()
         with ExitStack() as stack:
             for s in self.sinks:
@@ -316,7 +410,9 @@ class Player:
                             "count": len(skipped), "first": nxt,
                             "total": st.dropped + len(skipped)}),)
                     st.dropped += due - nxt
-                    f = replace(f, wall_time=time.time() - (t - f.time_s))
+                    now = time.time()
+                    wall = heard(f.time_s) if heard is not None else now - (t - f.time_s)
+                    f = replace(f, wall_time=wall, lag=now - wall)
                     for s in self.sinks:
                         s.send(f)
                     st.max_late = max(st.max_late, t - (t0 + due / fps))
