@@ -21,6 +21,17 @@ the next downbeat.  A beat that could not be announced ahead (the first of a run
 came sooner than predicted) goes out on its frame, tagged with its (just passed) time.  With
 ``ahead = 0`` (the default) the bundles are byte for byte those without the option.
 
+A live input's frames are sent after the room heard them (``Frame.lag``: the input's latency
+and the analysis, ``docs/live.md``), so a beat on its frame would arrive that late.  When a
+frame lags by more than a frame and a half its beats are predicted instead: the next beat,
+at the newest frame's tempo, is held in one slot that every frame updates, and a timer
+thread sends it in its own bundle at the moment the room hears it (``wall_time``'s timeline:
+the input's ADC time, less ``--latency-offset``), time-tagged with that moment, with
+``P/beat/next`` as for ``ahead`` — so the beat arrives on time whatever the frame loop is
+doing.  A beat that could not be predicted (the first of a run, or one sooner than
+predicted) goes out at once, late.  With ``ahead`` the same beats leave up to ``ahead``
+before that moment, time-tagged with it, from the frame loop.
+
 The per-frame part is packed into a byte template once; each frame then writes its floats into
 the template with one vectorised assignment (big-endian float32, as OSC wants), so the cost per
 frame does not grow with Python work per joint.  Events are built with python-osc.  A bundle
@@ -29,7 +40,10 @@ of the canonical skeleton is 2.3 kB: on a 1500-byte-MTU network it travels as tw
 
 from __future__ import annotations
 
+import math
 import struct
+import threading
+import time
 
 import numpy as np
 
@@ -137,6 +151,9 @@ class OscSink(Sink):
     ahead: seconds (0..2) by which beat bundles are sent before the beat, time-tagged (0: the
     beats go in the frame bundles, as without the option).
 
+    Frames that lag their song time (a live input's) have their beats predicted and sent on
+    time by a timer thread (module docstring; ``on_time`` counts them).
+
     Raises :class:`LivedanceError` (one line) for a bad host, port or prefix.  Counts
     ``sent`` bundles, ``beats`` and ``figures``; a send that fails (no route, buffer full) is
     counted in ``errors`` (the last one kept in ``last_error``) instead of stopping the show.
@@ -150,8 +167,14 @@ class OscSink(Sink):
         if not (isinstance(ahead, (int, float)) and 0.0 <= ahead <= 2.0):
             raise LivedanceError(f"--osc-ahead {ahead * 1000:g} ms: must be between 0 and 2000")
         self.ahead = float(ahead)
-        self.early = 0  # beats announced ahead of time
-        self._announced: int | None = None  # the last beat sent in its own bundle
+        self.early = 0  # beats announced ahead of their frame (time-tagged, or predicted)
+        self._announced: int | None = None  # the last beat sent ahead of or on its frame
+        self._predicted: int | None = None  # the last beat a late frame sent ahead of its own
+        self.on_time = 0  # beats the timer sent at the moment they are heard
+        self._cond = threading.Condition()  # guards the slot, the counts and _announced
+        self._slot: tuple[int, float, bytes] | None = None  # (beat, wall time, bundle) to send
+        self._timer: threading.Thread | None = None
+        self._closing = False
         self.skeleton = skeleton if skeleton is not None else canonical_skeleton()
         self.joints, self.pose = bool(joints), bool(pose)
         self.sock, self.addr = udp_socket(host, port, f"OSC {host}:{port}")
@@ -179,11 +202,9 @@ class OscSink(Sink):
             parts.append(np.concatenate([frame.positions, q], axis=1).ravel())
         data = self.template.pack(np.concatenate(parts), np.array([frame.index]))
         extra = b""
-        k = frame.beat_start
-        if k is not None and not self.ahead:
+        for k, bib, t in ([] if self.ahead or self._late(frame) else self._frame_beats(frame)):
             extra += message_element(f"{self.prefix}/beat", [
-                k, int(frame.beat_start_bib), int(frame.meter), float(frame.bpm),
-                float(frame.beat_start_time)])
+                int(k), int(bib), int(frame.meter), float(frame.bpm), float(t)])
             self.beats += 1
         if frame.figure_start:
             extra += message_element(f"{self.prefix}/figure",
@@ -196,32 +217,131 @@ class OscSink(Sink):
         if self.ahead:
             for b in self.beat_bundles(frame):
                 self._send(b)
+        elif self._late(frame):
+            for b in self._schedule(frame):
+                self._send(b)
         self._last_time = float(frame.time_s)
 
-    def beat_bundles(self, frame: Frame) -> list[bytes]:
-        """With ``ahead``: the time-tagged beat bundles to send with ``frame`` — its own beat
-        if it starts here and was not announced, and the next beat once it is due within
-        ``ahead`` of the frame's wall-clock time."""
-        out: list[bytes] = []
+    #: a frame that lags its song time by more than this many frame periods has its beats
+    #: predicted (a live input's); under it (a song, sent as heard) they ride on their frames
+    LATE_FRAMES = 1.5
+
+    def _late(self, frame: Frame) -> bool:
+        """``frame`` is sent after its song time was heard (by more than ``LATE_FRAMES``)."""
+        return frame.lag > self.LATE_FRAMES / frame.fps
+
+    def _frame_beats(self, frame: Frame) -> list[tuple[int, int, float]]:
+        """Without ``ahead``, for a frame sent as it is heard: its beat start for its bundle
+        ``(index, beat in bar, song time s)``, unless a late frame before it already sent it."""
+        s = frame.beat_start
+        if s is None:
+            if not frame.has_beat:
+                self._predicted = None
+            return []
+        if self._predicted is not None:
+            if self._predicted - 2 <= s <= self._predicted:
+                return []  # a late frame before this one already sent it
+            self._predicted = None
+        return [(s, int(frame.beat_start_bib), float(frame.beat_start_time))]
+
+    def _due_beats(self, frame: Frame, within: float) -> list[tuple[int, int, float]]:
+        """The beats ``(index, beat in bar, song time s)`` to send with ``frame``: its own beat
+        start if it was not sent yet, and the next beats (at the frame's tempo) heard no more
+        than ``within`` s after the frame is sent (``wall_time + lag``); as many as the frame
+        lags behind, at least the next one."""
+        out: list[tuple[int, int, float]] = []
         if not frame.has_beat:
             self._announced = None
             return out
         k = int(np.floor(frame.beat + 1e-6))
-        if self._announced is not None and k < self._announced - 1:
+        period = 60.0 / frame.bpm
+        lag = frame.lag if math.isfinite(frame.lag) else 0.0
+        span = int(math.ceil(max(lag, 0.0) / period - 1e-9))  # beats the frame lags behind
+        if self._announced is not None and k + span < self._announced - 1:
             self._announced = None  # the beats are counted afresh (a new piece)
         s = frame.beat_start
         if s is not None and (self._announced is None or s > self._announced):
-            out.append(self._beat_bundle(s, frame.beat_start_bib, frame,
-                                         frame.beat_start_time))
-            self.beats += 1
+            out.append((s, int(frame.beat_start_bib), float(frame.beat_start_time)))
             self._announced = s
         p = predict(frame)
+        if p is None:
+            return out
+        now = frame.wall_time + lag
+        meter = max(1, int(frame.meter))
         last = self._announced if self._announced is not None else k
-        if p is not None and p.beat > last and p.wall_beat - frame.wall_time <= self.ahead:
-            out.append(self._beat_bundle(p.beat, p.beat_in_bar, frame, p.t_beat))
-            self.beats += 1
-            self.early += 1
-            self._announced = p.beat
+        for j in range(span + 1):
+            t = p.t_beat + j * p.period
+            if wall_of(frame, t) - now > within:
+                break
+            if p.beat + j > last:
+                out.append((p.beat + j, (p.beat_in_bar - 1 + j) % meter + 1, t))
+                self.early += 1
+                last = self._announced = p.beat + j
+        return out
+
+    def _schedule(self, frame: Frame) -> list[bytes]:
+        """A late frame without ``ahead``: the beat bundles to send now (beats already heard
+        that were not sent), and the next beat put in the timer's slot."""
+        with self._cond:
+            out = [self._beat_bundle(k, bib, frame, t)
+                   for k, bib, t in self._due_beats(frame, 0.0)]
+            self.beats += len(out)
+            p = predict(frame) if frame.has_beat else None
+            slot = None
+            if p is not None:
+                last = self._announced if self._announced is not None else p.beat - 1
+                period, meter = p.period, max(1, int(frame.meter))
+                j = max(0, last + 1 - p.beat)
+                if j <= 8:  # the next beat not sent yet, at this frame's tempo
+                    t = p.t_beat + j * period
+                    slot = (p.beat + j, wall_of(frame, t), self._beat_bundle(
+                        p.beat + j, (p.beat_in_bar - 1 + j) % meter + 1, frame, t))
+            self._slot = slot
+            self._predicted = self._announced
+            if slot is not None and self._timer is None and not self._closing:
+                self._timer = threading.Thread(target=self._run, name="livedance-osc-beats",
+                                               daemon=True)
+                self._timer.start()
+            self._cond.notify()
+        return out
+
+    def _run(self) -> None:
+        """The timer: send the slot's beat when it is heard (the last ~2 ms slept plainly, the
+        most precise wait)."""
+        c = self._cond
+        while True:
+            with c:
+                if self._closing:
+                    return
+                slot = self._slot
+                if slot is None:
+                    c.wait(0.1)
+                    continue
+                wait = slot[1] - time.time()
+                if wait > 0.003:
+                    c.wait(wait - 0.002)  # re-planned by the next frame, or close to it
+                    continue
+            if wait > 0:
+                time.sleep(wait)
+            with c:
+                if self._slot is not slot or self._closing:
+                    continue  # a newer frame moved it meanwhile
+                k = slot[0]
+                if self._announced is None or k > self._announced:
+                    self._send(slot[2])
+                    self._announced = self._predicted = k
+                    self.beats += 1
+                    self.early += 1
+                    self.on_time += 1
+                self._slot = None
+
+    def beat_bundles(self, frame: Frame) -> list[bytes]:
+        """With ``ahead``: the time-tagged beat bundles to send with ``frame`` — its own beat
+        if it starts here and was not announced, and the next beat once it is due within
+        ``ahead`` of when the frame is sent (``wall_time + lag``)."""
+        out = [self._beat_bundle(k, bib, frame, t)
+               for k, bib, t in self._due_beats(frame, self.ahead)]
+        self.beats += len(out)
         return out
 
     def _beat_bundle(self, k: int, bib: int, frame: Frame, t: float) -> bytes:
@@ -240,14 +360,21 @@ class OscSink(Sink):
                     int(k) + to_down, float(td), Double(wall_of(frame, td))]))
 
     def _send(self, data: bytes) -> None:
-        try:
-            self.sock.sendto(data, self.addr)
-            self.sent += 1
-        except OSError as exc:
-            self.errors += 1
-            self.last_error = exc
+        with self._cond:  # the timer thread sends too
+            try:
+                self.sock.sendto(data, self.addr)
+                self.sent += 1
+            except OSError as exc:
+                self.errors += 1
+                self.last_error = exc
 
     def close(self) -> None:
+        with self._cond:
+            self._closing, self._slot = True, None
+            self._cond.notify()
+        if self._timer is not None:
+            self._timer.join(1.0)
+            self._timer = None
         if self.sock.fileno() >= 0:
             self._send(BUNDLE_HEAD + message_element(f"{self.prefix}/stop", [self._last_time]))
             self.sock.close()
