@@ -50,15 +50,20 @@ OSC_HINT = ("{p}/frame i:index f:time f:beat f:bar_phase | {p}/pose {n}f | "
 
 def add_sink_arguments(p, bvh_help: str = "record the motion as BVH", live: bool = False) -> None:
     """The streaming sinks' options shared by ``play`` and ``live``: ``--osc`` (repeatable),
-    ``--osc-prefix``, ``--osc-ahead``, ``--vmc`` (repeatable), ``--resolume`` (repeatable),
-    ``--midi``, ``--link``, ``--events``, ``--bvh``, ``--force``, ``--window``; with ``live``
-    also ``--link-follow`` and ``--control``."""
+    ``--osc-prefix``, ``--osc-ahead``, ``--latency-offset``, ``--vmc`` (repeatable),
+    ``--resolume`` (repeatable), ``--midi``, ``--link``, ``--events``, ``--bvh``, ``--force``,
+    ``--window``; with ``live`` also ``--link-follow`` and ``--control``."""
     p.add_argument("--osc", action="append", metavar="HOST:PORT", default=[],
                    help="send OSC bundles to HOST:PORT (repeatable)")
     p.add_argument("--osc-prefix", default="/livedance", help="OSC address prefix (/livedance)")
     p.add_argument("--osc-ahead", type=float, default=0.0, metavar="MS",
                    help="send each OSC beat this many ms early in its own bundle, time-tagged "
                         "with the beat's wall-clock time, with P/beat/next (0: off)")
+    p.add_argument("--latency-offset", type=float, default=0.0, metavar="MS",
+                   help="the room hears the music MS ms before what PortAudio reports (a "
+                        "microphone across the hall: ~3 ms per metre; a receiver's own delay): "
+                        "beats and time tags go out MS earlier, negative MS later (0; "
+                        "-1000..1000; docs/live.md)")
     p.add_argument("--vmc", action="append", metavar="HOST[:PORT]", default=[],
                    help="send the VMC protocol to HOST:PORT (port 39539 if omitted; repeatable)")
     p.add_argument("--resolume", action="append", metavar="HOST:PORT", default=[],
@@ -104,12 +109,17 @@ def parse_sinks(args) -> tuple[list[tuple[str, int]], list[tuple[str, int]]]:
 
 def check_sink_options(args) -> dict:
     """Every sink option checked (one-line errors, before any work): the parsed ``osc``,
-    ``vmc`` and ``resolume`` destinations, the OSC ``prefix``, ``ahead`` (s) and ``follow``."""
+    ``vmc`` and ``resolume`` destinations, the OSC ``prefix``, ``ahead`` (s), ``follow`` and
+    ``latency`` (``--latency-offset``, s)."""
     osc, vmc = parse_sinks(args)
     prefix = check_prefix(args.osc_prefix)
     ahead = float(args.osc_ahead)
     if not 0.0 <= ahead <= 2000.0:
         raise LivedanceError(f"--osc-ahead {ahead:g}: must be between 0 and 2000 ms")
+    latency = float(getattr(args, "latency_offset", 0.0))
+    if not -1000.0 <= latency <= 1000.0:  # nan and inf too
+        raise LivedanceError(f"--latency-offset {latency:g}: must be between -1000 and "
+                             "1000 ms")
     if ahead and not osc:
         raise LivedanceError("--osc-ahead needs --osc HOST:PORT")
     follow = bool(getattr(args, "link_follow", False))
@@ -117,7 +127,7 @@ def check_sink_options(args) -> dict:
         raise LivedanceError("--link and --link-follow: choose one (lead or follow the session)")
     resolume = [parse_host_port(v, "--resolume") for v in args.resolume]
     return {"osc": osc, "vmc": vmc, "resolume": resolume, "prefix": prefix,
-            "ahead": ahead / 1000.0, "follow": follow}
+            "ahead": ahead / 1000.0, "follow": follow, "latency": latency / 1000.0}
 
 
 def make_sinks(args, skeleton, fps: float, source: str = "", motions=None,

@@ -27,7 +27,7 @@ from livedance.live.control import (
 from livedance.live.engine import SR, LiveEngine
 from livedance.live.source import EngineSource
 from livedance.sinks.link import LinkFollow
-from livedance.sinks.player import AudioClock, Player, WallClock
+from livedance.sinks.player import AudioClock, InputClock, Player, WallClock
 from livedance.sinks.status import StatusLine
 
 
@@ -49,7 +49,10 @@ def register(sub):
             "instead, and --control takes show-control OSC (docs/sinks.md).  With SONG the song is "
             "heard through the sound card (unless --no-audio) and the analysis reads "
             "--read-ahead seconds ahead of it; several SONGs make a set, played one after the "
-            "other with --pause s of silence between.  Ctrl-C stops cleanly."
+            "other with --pause s of silence between.  From a sound card the frames follow the "
+            "room by the input latency PortAudio reports (the ADC time of each block) and the "
+            "OSC beats are predicted onto the room's time; --latency-offset adds what it "
+            "cannot see.  Ctrl-C stops cleanly."
         ),
     )
     p.add_argument("song", nargs="*",
@@ -110,7 +113,7 @@ def run(args) -> int:
     if args.read_ahead is not None and (args.read_ahead < 0 or not args.song):
         raise LivedanceError("--read-ahead must be >= 0 and needs SONG (a room cannot be "
                              "heard ahead)")
-    check_sink_options(args)
+    offset = check_sink_options(args)["latency"]
     control = parse_control_address(args.control) if args.control is not None else None
     prefix = args.osc_prefix
     check_distinct([("--bvh", args.bvh), ("--events", args.events)],
@@ -153,20 +156,24 @@ def run(args) -> int:
         names = args.song[0] if len(args.song) == 1 else \
             f"{len(args.song)} songs ({args.pause:g} s between)"
         what = f"{names} (played as live, {read_ahead:g} s read-ahead)"
+        # --latency-offset: the clock reads the offset ahead, so every frame (its beats too)
+        # goes out that much before it is heard
         if args.no_audio:
-            clock = WallClock(0.0)
+            clock = WallClock(offset)
         else:
             dev = args.output_device
             dev = int(dev) if dev and dev.isdigit() else dev
             y, sr = src.audio(duration=args.duration)
-            clock = AudioClock(y, sr, 0.0, device=dev)
+            clock = AudioClock(y, sr, offset, device=dev)
     else:
         dev = int(args.device) if args.device and args.device.isdigit() else args.device
         src = LiveInput(dev, SR, args.block)
         src.start()
         blocks = src.blocks(duration=args.duration)
         what = f"live input {args.device or '(default)'}"
-        clock = WallClock(-2.0 * args.block / SR)  # frames are due once their audio is in
+        # the frames follow the room by the input's latency (the ADC time of each block) and a
+        # block's analysis; their wall times, and so the beats, are the room's
+        clock = InputClock(src.timeline, offset=offset, margin=args.block / SR)
     source = EngineSource(engine, blocks)
     print(f"livedance live: {what} → {', '.join(s.describe() for s in sinks) or 'no sink'}; "
           f"style {args.style or f'from the first {args.style_seconds:g} s'}, "
@@ -196,6 +203,18 @@ def run(args) -> int:
             server.stop()
         src.stop()
         engine.close()
+    if isinstance(clock, InputClock):
+        tl = src.timeline
+        print(f"input: {tl.latency() * 1000:.0f} ms from the converter to the callback "
+              f"(median, p95 {tl.latency(95) * 1000:.0f} ms; "
+              + ("reported by PortAudio" if tl.reported else "PortAudio reports no ADC time: "
+                 "assumed one block") + f"; nominal {src.latency * 1000:.0f} ms)"
+              + (f", {offset * 1000:+g} ms offset" if offset else "")
+              + f"; frames sent {clock.lag * 1000:.0f} ms after the room heard them, beats "
+              f"predicted onto the room's time; {src.dropped} blocks dropped")
+    if source.costs:
+        print(f"per block: {source.cost(50) * 1000:.1f} ms median, "
+              f"{source.cost(99) * 1000:.1f} ms p99 of its {source.block_seconds * 1000:.1f} ms")
     figs = engine.state.figures
     bpm = 60.0 / np.median(np.diff(engine.beats[-16:])) if len(engine.beats) > 2 else float("nan")
     how = {"end": "", "interrupted": " (interrupted)", "sink": "", "audio": " (audio ended)",

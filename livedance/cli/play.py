@@ -75,7 +75,7 @@ def report_sinks(sinks, st, fps: float) -> int:
 
 def run(args) -> int:
     check_motion_args(args, 240)
-    check_sink_options(args)
+    offset = check_sink_options(args)["latency"]
     check_distinct([("--bvh", args.bvh), ("--events", args.events)],
                    [("SONG", args.song), ("--model", args.model)])
     check_readable_file(args.song)
@@ -98,12 +98,14 @@ def run(args) -> int:
                 "dance": 0}) for g in figures]
     source = MotionSource.from_song(motion, song, model)
     t_end = motion.t0 + len(motion.angles) / motion.fps
+    # --latency-offset: the clock reads the offset ahead, so every frame (its beats too) goes
+    # out that much before it is heard
     if args.no_audio:
-        clock = WallClock(args.start)
+        clock = WallClock(args.start + offset)
     else:
         device = int(args.device) if args.device and args.device.isdigit() else args.device
         y, sr = load_audio(args.song, sr=None, offset=args.start, duration=t_end - args.start)
-        clock = AudioClock(y, sr, args.start, device=device)
+        clock = AudioClock(y, sr, args.start + offset, device=device)
     n = len(motion.angles)
     print(f"{args.song}: style {song.style} ({song.confidence:.0%}), "
           f"{60.0 / np.median(np.diff(song.beats)):.0f} BPM, {len(figures)} figures; playing "
