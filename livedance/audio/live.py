@@ -248,7 +248,10 @@ class TimedPlayback:
     sink is heard from its monitor, and :meth:`sounded` says when any moment of the signal
     actually sounded, from PortAudio's ``outputBufferDacTime`` of the block that carried it
     (put on the wall clock as :class:`InputTimeline` does).  Every callback is recorded (a
-    measuring tool: its memory grows with the signal, ~40 bytes per block).
+    measuring tool: its memory grows with the signal, ~40 bytes per block).  Through
+    PulseAudio's ALSA plugin the DAC reports settle over the stream's first seconds (seen
+    drifting by 8 ms over the first 4 s, then within ±0.7 ms of a monitor's ADC times):
+    measure from 3 s on.
 
     Parameters
     ----------
@@ -259,13 +262,15 @@ class TimedPlayback:
     device : int or str, optional
         The output device (default: PortAudio's default output).
     latency : str or float
-        PortAudio's output latency setting, s (0.2: no underflows on a busy machine; the DAC
-        time is reported either way).  Blocks that underflowed are counted in
-        :attr:`underflows` and their wall times kept in :attr:`gaps` (the signal sounded with
-        a gap there).
+        PortAudio's output latency setting (``"high"``: on PulseAudio's ALSA plugin the DAC
+        times then agree with a monitor's ADC times within ±1.6 ms, against 5–7 ms with a
+        0.1-s buffer, and a busy machine rarely underflows).  Blocks PortAudio flags as
+        underflowed are counted in :attr:`underflows`; :meth:`gaps` says where the signal
+        sounded with a gap (those, and every jump of the DAC timeline: ALSA recovers some
+        underruns without a flag).
     """
 
-    def __init__(self, y: np.ndarray, sr: int, device=None, latency: str | float = 0.2):
+    def __init__(self, y: np.ndarray, sr: int, device=None, latency: str | float = "high"):
         self.y = np.ascontiguousarray(y, dtype=np.float32).reshape(-1)
         self.sr, self.device, self.latency = int(sr), device, latency
         self._pos = 0
@@ -274,13 +279,13 @@ class TimedPlayback:
         self._stream = None
         self._latency = 0.0
         self.underflows = 0
-        self.gaps: list[float] = []
+        self._flagged: list[float] = []
 
     def _callback(self, outdata, frames, time_info, status) -> None:
         arrival = time.time()
         if status and status.output_underflow:
             self.underflows += 1
-            self.gaps.append(arrival)
+            self._flagged.append(arrival)
         pos = self._pos
         n = max(0, min(frames, len(self.y) - pos))
         outdata[:n, 0] = self.y[pos:pos + n]
@@ -329,23 +334,48 @@ class TimedPlayback:
         before the first block)."""
         return float(self.sounded(np.zeros(1))[0]) if self._log else float("nan")
 
-    def sounded(self, t: np.ndarray) -> np.ndarray:
-        """Wall-clock times (``time.time()`` s) at which signal times ``t (m,)`` (s) reached
-        the DAC (``nan`` for those not played yet).
-
-        The block that carried each sample gives it: its DAC time plus the sample's place in
-        it; a block without a reported DAC time is taken to reach the DAC the stream's output
-        latency after its callback.
-        """
-        t = np.atleast_1d(np.asarray(t, dtype=float))
-        if not self._log:
-            return np.full(len(t), np.nan)
+    def _dac_wall(self, smooth: int = 33) -> tuple[np.ndarray, ...]:
+        """``(pos, frames, DAC wall time)`` of every block played: the stream clock put on the
+        wall clock by the smallest ``arrival - currentTime``, and each block's place on the
+        DAC line (its DAC time less its position) the median of the ``smooth`` blocks around
+        it.  Under load PulseAudio's ALSA plugin reports the DAC times of a block or a few
+        off and then back (measured: excursions of 4–24 ms over 1–3 blocks): they do not
+        move the samples, while a real step (a gap: the line does not come back) does."""
         log = np.array(self._log, dtype=float)
         pos, frames, dac, cur, arr = log.T
         ok = cur > 0
         off = float(np.min(arr[ok] - cur[ok])) if ok.any() else 0.0
         dac_wall = np.where(ok & (dac >= cur), dac + off,
                             np.where(ok, cur + off, arr) + self._latency)
+        line = dac_wall - pos / self.sr
+        h = smooth // 2
+        if len(line) > smooth:
+            padded = np.concatenate([np.full(h, line[0]), line, np.full(h, line[-1])])
+            line = np.median(np.lib.stride_tricks.sliding_window_view(padded, smooth), axis=1)
+        return pos, frames, line + pos / self.sr
+
+    def gaps(self, jump: float = 0.003) -> np.ndarray:
+        """Wall times (``time.time()`` s) at which the signal sounded with a gap: the blocks
+        flagged as underflowed, and the steps of the DAC line by more than ``jump`` s."""
+        if len(self._log) < 2:
+            return np.asarray(self._flagged, dtype=float)
+        pos, _, dac_wall = self._dac_wall()
+        line = dac_wall - pos / self.sr
+        at = dac_wall[1:][np.abs(np.diff(line)) > jump]
+        return np.sort(np.concatenate([at, np.asarray(self._flagged, dtype=float)]))
+
+    def sounded(self, t: np.ndarray) -> np.ndarray:
+        """Wall-clock times (``time.time()`` s) at which signal times ``t (m,)`` (s) reached
+        the DAC (``nan`` for those not played yet).
+
+        The block that carried each sample gives it: its place on the DAC line (the median
+        around it) plus the sample's place in it; a block without a reported DAC time is
+        taken to reach the DAC the stream's output latency after its callback.
+        """
+        t = np.atleast_1d(np.asarray(t, dtype=float))
+        if not self._log:
+            return np.full(len(t), np.nan)
+        pos, frames, dac_wall = self._dac_wall()
         s = t * self.sr
         k = np.searchsorted(pos, s, side="right") - 1
         inside = (k >= 0) & (s < pos[np.maximum(k, 0)] + frames[np.maximum(k, 0)])
@@ -432,3 +462,51 @@ class ReplayAsLive:
         if duration is not None:
             y = y[: int(round(duration * rate))]
         return y, rate
+
+
+def play_timed(path: str | os.PathLike, times, device=None, timeout: float | None = None,
+               nice: int = 0) -> dict:
+    """Play an audio file through :class:`TimedPlayback` and say when given moments sounded.
+
+    Parameters
+    ----------
+    path : path-like
+        The file (played mono at its own rate).
+    times : sequence of float
+        Moments of the file, s (its beats).
+    device : int or str, optional
+        The output device.
+    timeout : float, optional
+        Seconds to wait for the end (default: the file's length + 10 s).
+    nice : int
+        Added to this process's niceness first where permitted (negative: a higher
+        priority; on a loaded machine a starved output underflows and PulseAudio's ALSA
+        plugin then reports DAC times off by tens of ms).
+
+    Returns
+    -------
+    dict
+        ``started`` (wall time its first sample sounded, ``time.time()`` s), ``sounded``
+        (each of ``times`` on the wall clock, s; ``None`` where not played), ``gaps``
+        (:meth:`TimedPlayback.gaps`) and ``underflows``.
+
+    Meant to run in a process of its own (``python -c``), as ``tests/test_latency.py`` and
+    ``bench/latency.py`` do: an output callback in a busy process (a receiver parsing 60
+    bundles a second) waits for the GIL and the output underflows.  Measured under a load of
+    5 on 2 cores: at the usual priority two underflows in 28 s (the DAC line jumped by 25 and
+    65 ms), at ``nice=-10`` none (the line within ±1.2 ms).
+    """
+    if nice:
+        try:
+            os.nice(nice)
+        except OSError:  # not permitted: play at the usual priority
+            pass
+    y, sr = load_audio(path)
+    y = y.mean(axis=1) if y.ndim > 1 else y
+    with TimedPlayback(y, sr, device=device) as pb:
+        if not pb.wait(len(y) / sr + 10.0 if timeout is None else timeout):
+            raise LivedanceError(f"{path}: the output did not finish playing")
+    s = pb.sounded(np.asarray(times, dtype=float))
+    return {"started": pb.started, "sounded": [None if not np.isfinite(v) else float(v)
+                                               for v in s],
+            "gaps": [float(g) for g in pb.gaps()], "underflows": int(pb.underflows)}
