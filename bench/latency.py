@@ -17,7 +17,8 @@ Per clip, after the tracker has locked (beats sounded 10 s on, gaps of the playb
 * sounded beat → OSC arrival: the signed median and the |error| p95 of each ``/beat``
   message against the annotated beat nearest it (within half a beat) — compensated (what
   the receiver got) and uncompensated (the same beats on the frames that carry them, when
-  they reached the sinks: the event log's ``emitted_at``);
+  they reached the sinks: the event log's ``emitted_at`` of the same beat index, the one
+  nearest in time, as a piece counts its beats afresh);
 * CPU share of the whole process (``wait4``: user + system over its wall time, the model
   load included) and while the music played (``/proc``);
 * the same clip through ``livedance live CLIP --no-audio --read-ahead 0`` (the same blocks,
@@ -168,9 +169,14 @@ def device_run(clip: Path, ref: np.ndarray, block: int, tmp: Path) -> dict:
     near, e = match(arr, sounded, period)
     use = (near >= 0) & ok[np.maximum(near, 0)]
     log = events_of(ev) if ev.exists() else []
-    on_frame = {x["index"]: x["emitted_at"] for x in log if x["event"] == "beat"}
-    unc = np.array([on_frame[k] - sounded[n] for k, n, u in zip(idx, near, use, strict=True)
-                    if u and k in on_frame])
+    unc = []
+    for k, w, n, u in zip(idx, arr, near, use, strict=True):
+        # the same beat on its frame: its index (counted afresh in each piece) nearest in time
+        t = [x["emitted_at"] for x in log if x["event"] == "beat" and x["index"] == k
+             and abs(x["emitted_at"] - w) < 1.0]
+        if u and t:
+            unc.append(min(t, key=lambda v: abs(v - w)) - sounded[n])
+    unc = np.array(unc)
     return {**summary_numbers(r["out"]), "rc": r["rc"], "comp": e[use], "uncomp": unc,
             "n_ref": int(ok.sum()), "cpu_whole": r["cpu_whole"], "cpu_music": r["cpu_music"],
             "gaps": len([g for g in played["gaps"] if g > played["started"] + 3.0]),

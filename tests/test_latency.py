@@ -370,9 +370,10 @@ def test_live_accents_land_on_the_sounded_beats_through_a_real_sound_device(
     logged = [x for x in log if x["event"] == "beat"]
     # the same beats on the frames that carry them (the event log's, uncompensated) reached
     # the sinks the input path later than the messages
-    on_frame = {x["index"]: x["emitted_at"] for x in logged}
-    sent = {int(p[0]): w for (w, _, p), m in zip(beats, mine, strict=True) if m}
-    later = np.array([on_frame[k] - w for k, w in sent.items() if k in on_frame])
+    sent = [(int(p[0]), w) for (w, _, p), m in zip(beats, mine, strict=True) if m]
+    later = np.array([min((x["emitted_at"] - w for x in logged if x["index"] == k),
+                          key=abs, default=np.inf) for k, w in sent])
+    later = later[np.abs(later) < 1.0]  # a piece counts its beats afresh: the nearest in time
     assert len(later) >= 0.8 * len(sent) and np.median(later) > 0.03, np.round(later * 1e3)
     # figures: decided (stream time) before they start, and out to the sinks before the room
     # hears their first beat
