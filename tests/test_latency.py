@@ -79,8 +79,11 @@ def test_the_timeline_maps_stream_time_through_each_blocks_adc_time():
         s = tl.samples
         tl.add(512, s / SR + lost, s / SR + lost + 0.03, s / SR + lost + 0.03)
     assert tl.wall_of(0.0) == pytest.approx(lost, abs=1e-9)
-    # the histories are bounded
-    assert len(tl._bases) == 4 and len(tl._delays) <= 256  # noqa: SLF001 - the bound itself
+    # the histories are bounded: a night's early blocks no longer count
+    tl = InputTimeline(SR, offset_window=256)
+    _feed(tl, 1000, t0=0.0, delay=0.2)
+    _feed(tl, 256, t0=0.0, delay=0.03)
+    assert tl.latency(100) == pytest.approx(0.03) and tl.blocks == 1256
 
 
 def test_without_an_adc_time_a_block_is_taken_to_start_one_block_before_its_callback():
