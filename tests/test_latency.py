@@ -107,17 +107,17 @@ def test_the_input_clock_follows_the_room_by_the_reported_latency_and_never_runs
     assert clock.wall_of(t) == pytest.approx(tl.wall_of(t) - 0.02)
     assert time.time() - clock.wall_of(t) == pytest.approx(clock.lag, abs=0.005)
     # the input gets later: the lag grows at once; it shrinks slowly, the time never goes back
-    for _ in range(256):
+    for _ in range(64):
         s = tl.samples
         tl.add(512, tl.base + s / SR, tl.base + s / SR + 0.2, tl.base + s / SR + 0.2)
     t1 = clock.time()
     assert clock.lag == pytest.approx(0.2 + 0.043) and t1 >= t
-    for _ in range(256):
+    for _ in range(64):
         s = tl.samples
         tl.add(512, tl.base + s / SR, tl.base + s / SR + 0.03, tl.base + s / SR + 0.03)
     time.sleep(0.1)
     assert clock.time() >= t1
-    assert 0.243 - 0.02 * 0.5 < clock.lag < 0.243  # 0.02 s per s at most
+    assert 0.243 - 0.05 * 0.5 < clock.lag < 0.243  # 0.05 s per s at most
     # a negative offset larger than the latency: the frames wait for the room (lag 0)
     c = InputClock(tl, offset=-0.5).start()
     c.time()

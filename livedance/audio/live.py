@@ -142,11 +142,14 @@ class InputTimeline:
         converter (``nan`` before the first block)."""
         return self.base + t
 
-    def latency(self, q: float = 50.0) -> float:
-        """The input latency as reported: the ``q``-th percentile, over the recent blocks, of
-        the time from a block's first sample at the converter to its callback (s; ``nan``
-        before the first block)."""
-        return float(np.percentile(self._delays, q)) if self._delays else float("nan")
+    def latency(self, q: float = 50.0, last: int | None = None) -> float:
+        """The input latency as reported: the ``q``-th percentile, over the recent blocks (the
+        ``last`` ones if given), of the time from a block's first sample at the converter to
+        its callback (s; ``nan`` before the first block)."""
+        if not self._delays:
+            return float("nan")
+        d = self._delays if last is None else list(self._delays)[-int(last):]
+        return float(np.percentile(d, q))
 
 
 class LiveInput:

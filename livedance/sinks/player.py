@@ -176,10 +176,12 @@ class InputClock:
     :meth:`wall_of` is ``timeline.wall_of(t) - offset``.  Its frame can only be sent once the
     block is in and analysed: :meth:`time` is the song time heard :attr:`lag` s ago, with
     ``lag = latency + margin + offset`` (at least 0) where ``latency`` is the high percentile
-    (``q``) of the input latency PortAudio reports over the recent blocks (its first sample
-    at the converter → its callback) and ``margin`` the time allowed to analyse it.  ``lag``
-    grows at once when the input gets later (else the frames would not be there) and shrinks
-    by at most ``slew`` s per s (the frames do not jump ahead).  The time never runs
+    (``q``) of the input latency PortAudio reports over the last ``window`` blocks (its first
+    sample at the converter → its callback) and ``margin`` the time allowed to analyse it.
+    ``lag`` grows at once when the input gets later (else the frames would not be there) and
+    shrinks by at most ``slew`` s per s (the frames do not jump ahead; PulseAudio's first
+    blocks are reported a few hundred ms late: measured on a GTZAN clip over 256 blocks at
+    20 ms/s, 470 ms at the start and back to 69 ms only 20 s later).  The time never runs
     backwards.  A block later than that (a stall) holds its frames back until it is in: the
     beats do not wait for frames (:class:`~livedance.sinks.osc.OscSink` sends them on a timer).
 
@@ -194,14 +196,16 @@ class InputClock:
         Seconds allowed for a block's analysis after its callback.
     q : float
         Percentile of the reported input latency that the frames wait for.
+    window : int
+        Blocks over which that percentile is taken.
     slew : float
         Largest rate at which :attr:`lag` shrinks, s per s.
     """
 
     def __init__(self, timeline: InputTimeline, offset: float = 0.0, margin: float = 0.025,
-                 q: float = 90.0, slew: float = 0.02):
+                 q: float = 90.0, window: int = 64, slew: float = 0.05):
         self.timeline, self.offset, self.margin = timeline, float(offset), float(margin)
-        self.q, self.slew = float(q), float(slew)
+        self.q, self.slew, self.window = float(q), float(slew), int(window)
         self.lag = float("nan")
         self._last = -math.inf
         self._t_prev: float | None = None
@@ -212,7 +216,7 @@ class InputClock:
         tl = self.timeline
         if tl.blocks != self._n_seen:  # a percentile per block, not per call
             self._n_seen = tl.blocks
-            self._need = max(0.0, tl.latency(self.q) + self.margin + self.offset)
+            self._need = max(0.0, tl.latency(self.q, self.window) + self.margin + self.offset)
         return self._need
 
     def start(self) -> InputClock:
