@@ -1,7 +1,8 @@
 """When things happen, for the sinks that schedule ahead: beat predictions, clocks, time tags.
 
-A :class:`~livedance.frames.Frame` is due at ``wall_time`` (``time.time()`` s, set by the
-player) and shows song time ``time_s``, so any song time ``t`` is heard at
+A :class:`~livedance.frames.Frame` shows song time ``time_s``, heard at ``wall_time``
+(``time.time()`` s, set by the player: for a live input the room's time, from the input's
+ADC time, the frame itself being sent ``lag`` s later), so any song time ``t`` is heard at
 ``wall_time + (t - time_s)``.  Its current beat began at ``beat_time``; at the frame's tempo the
 next beat is due one period later and the next downbeat ``meter - beat_in_bar + 1`` periods
 later (:func:`predict`).  Sinks that run their own threads (the MIDI clock) sleep on the
