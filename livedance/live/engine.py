@@ -129,6 +129,11 @@ class LiveEngine(Stage):
     #: what is decided by ``T`` does not depend on how the stream was cut into blocks
     DECIDE_MARGIN = 0.5
     GENERATE_S = 0.35  #: seconds allowed to decide a figure and generate its motion
+    #: the style and measure features are computed on at least this many samples at once
+    #: (93 ms: a quarter of their per-call cost at 512-sample blocks); the measure frame of
+    #: a beat is then ready 0.35 s after it, within :attr:`DECIDE_MARGIN`, so no decision
+    #: waits for it and the frames are the same (``tests/test_live_engine.py``)
+    FEATURE_BLOCK = 2048
 
     def __init__(self, model, fps: float = 60.0, style: str | None = None,
                  scenario: str = "best", seed: int = 0, read_ahead: float = 0.0,
@@ -188,6 +193,8 @@ class LiveEngine(Stage):
         self.log.clear()
         self.samples = 0  # samples analysed
         self._unjudged = np.zeros(0, dtype=np.float32)  # samples of the level's partial hop
+        self._unfeatured: list[np.ndarray] = []  # analysed samples the features wait for
+        self._n_unfeatured = 0
         self._origin = 0.0  # where the analysis last started afresh (a section after a pause)
         self._sec = 0  # the section the decisions are at
         self._n_out = 0  # output frames emitted
@@ -284,6 +291,7 @@ class LiveEngine(Stage):
             c = min(max(sample - base, 0), len(block))
             self._analyse(block[a:c])
             self._pending += self.gate.release(sample / SR)
+            self._features()  # all of it, before the decisions and the fresh start
             self._decisions(final=False)  # what ended before it, on what was heard
             self._restart(sample)
             a = c
@@ -297,6 +305,7 @@ class LiveEngine(Stage):
         F = self.tracker.onset.finish()
         self._heard(self.tracker.process_frames(F),
                     self.musicgate.process_frames(F, self.tracker.last_activation))
+        self._features()
         if self.fixed_style is None:
             self.watch.add(self.mfcc_ext.finish())
         self.measure.process_online(self.cscc_ext.finish())
@@ -312,11 +321,23 @@ class LiveEngine(Stage):
         music = self.musicgate.process_frames(F, self.tracker.last_activation)
         self.samples += len(piece)
         self._heard(beats, music)
+        self._unfeatured.append(piece.copy())  # the caller may reuse its buffer
+        self._n_unfeatured += len(piece)
+        if self._n_unfeatured >= self.FEATURE_BLOCK:
+            self._features()
+
+    def _features(self) -> None:
+        """The style and measure features of the analysed samples waiting for them."""
+        if not self._n_unfeatured:
+            return
+        x = self._unfeatured[0] if len(self._unfeatured) == 1 else \
+            np.concatenate(self._unfeatured)
+        self._unfeatured, self._n_unfeatured = [], 0
         if self.fixed_style is None:  # MFCCs serve only the style windows
-            m = self.mfcc_ext.process_online(piece)
+            m = self.mfcc_ext.process_online(x)
             if len(m):
                 self.watch.add(m)
-        self.measure.process_online(self.cscc_ext.process_online(piece))
+        self.measure.process_online(self.cscc_ext.process_online(x))
 
     def _heard(self, beats: list, music: np.ndarray) -> None:
         """Keep the tracker's new beats and apply the music gate's decisions (stream times)."""
