@@ -16,10 +16,14 @@ engine's own first hour, in the same run.
 Then the piece that starts near the last hour's start is fed alone to a fresh engine, after
 the same pause (8.5 s: the piece is placed so that the long run's level hops and output frames
 fall where the fresh engine's do, :data:`GRID`; the pause before the piece ahead of it is
-longer): its frames are matched by time with the long run's, and the figures, styles, bar
-positions, beat positions (up to the night's beat count) and the joint angles are compared —
-all but the root's place and heading on the floor, which a long run carries over from the
-dances before.
+longer): its frames from the piece's start (in the pause the long run still dances out the
+piece ahead) are matched by time with the long run's, and the figures, styles, bar positions,
+beat positions (up to the night's beat count) and the joint angles are compared — all but the
+root's place and heading on the floor, which a long run carries over from the dances before.
+
+The cost per second of audio moves with the load of a shared machine (other jobs, the
+caches they share); ``--reference`` times a fresh engine on the first seconds of the first
+song at every row, and the night's cost relative to it is the figure that load does not move.
 """
 
 from __future__ import annotations
@@ -113,13 +117,26 @@ def light(f) -> Light:
     return Light(f.time_s, f.label, f.style, f.beat_in_bar, f.has_beat, f.beat, f.angles.copy())
 
 
+def reference(eng: LiveEngine, y: np.ndarray, block: int) -> float:
+    """CPU seconds of a fresh engine (``eng`` reset) over ``y``: the machine's speed now."""
+    eng.reset()
+    c = time.process_time()
+    for i in range(0, len(y), block):
+        eng.process_online(y[i:i + block])
+    return time.process_time() - c
+
+
 def feed(eng: LiveEngine, tracks, plan, total: int, block: int, report: float,
-         keep: tuple[float, float] = (0.0, 0.0)):
+         keep: tuple[float, float] = (0.0, 0.0), ref: LiveEngine | None = None,
+         ref_y: np.ndarray | None = None):
     """Feed the programme block by block; every ``report`` s of audio print a row.
 
-    Returns the rows ``(audio s, engine CPU s over the row, resident MB, rows the engine
-    keeps)`` and the frames whose times lie in ``keep = (from, to)`` s (only those: the
-    frames of a night would be the largest thing in memory)."""
+    Returns the rows ``(audio s, engine CPU s over the row, resident MB, values the engine
+    keeps, CPU s of the reference)`` and the frames whose times lie in ``keep = (from, to)``
+    s (only those: the frames of a night would be the largest thing in memory).  With
+    ``ref``, each row also times that engine, reset, over ``ref_y`` (:func:`reference`): a
+    shared machine's speed changes over hours, and the night's cost relative to it does
+    not."""
     rows, frames = [], []
     per = int(report * SR)
     pos, nxt, blocks = 0, per, 0
@@ -141,25 +158,32 @@ def feed(eng: LiveEngine, tracks, plan, total: int, block: int, report: float,
                     c = time.process_time()
                     held = footprint(eng, skip=(eng.model, eng.generator))
                     kept = sum(h.size for h in held.values())
-                    rows.append((pos / SR, c - c_last, rss_mb(), kept))
+                    r = reference(ref, ref_y, block) if ref is not None else float("nan")
+                    rows.append((pos / SR, c - c_last, rss_mb(), kept, r))
                     nxt += per
                     speed = report / max(rows[-1][1], 1e-9)
+                    rel = "" if ref is None else \
+                        f"  reference {len(ref_y) / SR / r:5.1f} x: relative cost " \
+                        f"{(rows[-1][1] / report) / (r * SR / len(ref_y)):.3f}"
                     print(f"{pos / SR / 60:6.0f} min  {speed:6.1f} x real time  "
-                          f"{rows[-1][2]:7.1f} MB  {kept:8d} values kept  ({blocks} blocks)",
-                          flush=True)
-                    c_last = time.process_time()  # the footprint walk is not the engine's
+                          f"{rows[-1][2]:7.1f} MB  {kept:8d} values kept{rel}  "
+                          f"({blocks} blocks)", flush=True)
+                    c_last = time.process_time()  # the walk and the reference are not its
         cursor = start + (len(tracks[k]) if k is not None else 0)
     frames += [light(f) for f in eng.finish() if keep[0] <= f.time_s < keep[1]]
     return rows, frames
 
 
-def compare(long: list, ref: list, off: float) -> dict:
+def compare(long: list, ref: list, off: float, start: float = 0.0) -> dict:
     """The long run's frames of a piece against a fresh engine's (times shifted by
-    ``off``): frames matched by time, the share with the same figure, style and bar
-    position, the beat offset (the long run counts beats from the night's start: a whole
-    number) and how far the beat positions and the joint angles (all but the root's place
-    and heading on the floor, which a long run carries over from the dances before) differ."""
+    ``off``), from the fresh engine's time ``start`` (the piece's: in the pause before it
+    the long run is still dancing out the piece ahead of it): frames matched by time, the
+    share with the same figure, style and bar position, the beat offset (the long run counts
+    beats from the night's start: a whole number) and how far the beat positions and the
+    joint angles (all but the root's place and heading on the floor, which a long run carries
+    over from the dances before) differ."""
     by_t = {round((f.time_s - off) * 1e3): f for f in long}
+    ref = [r for r in ref if r.time_s >= start]
     pairs = [(by_t[round(r.time_s * 1e3)], r) for r in ref if round(r.time_s * 1e3) in by_t]
     del by_t
     n = len(pairs)
@@ -169,10 +193,10 @@ def compare(long: list, ref: list, off: float) -> dict:
     shift = float(np.median([a - b for a, b in both])) if both else 0.0
     dbeat = max((abs(a - b - shift) for a, b in both), default=0.0)
     body = np.r_[1, 4:len(ref[0].angles)] if ref else np.zeros(0, int)  # root height, joints
-    dang = max((float(np.max(np.abs(x.angles[body] - r.angles[body]))) for x, r in pairs),
-               default=0.0)
+    d = [float(np.max(np.abs(x.angles[body] - r.angles[body]))) for x, r in pairs]
     return {"frames": n, "of": len(ref), "same": same, "shift": shift, "dbeat": dbeat,
-            "dang": dang, "danced": sum(bool(r.label) for r in ref)}
+            "dang": max(d, default=0.0), "nbody": sum(v <= 1e-6 for v in d),
+            "danced": sum(bool(r.label) for r in ref)}
 
 
 def main() -> int:
@@ -184,6 +208,9 @@ def main() -> int:
     ap.add_argument("--report", type=float, default=600.0, help="seconds of audio per row")
     ap.add_argument("--pause", type=float, default=2.0)
     ap.add_argument("--style", help="dance this style (default: classified, re-checked)")
+    ap.add_argument("--reference", type=float, default=10.0,
+                    help="seconds of the first song a fresh engine is timed on at every row "
+                         "(the machine's speed then; 0: none)")
     a = ap.parse_args()
     data = Path(a.data)
     if not (data / "choreonet" / "music").is_dir():
@@ -200,8 +227,10 @@ def main() -> int:
     eng = LiveEngine(model, fps=60.0, style=a.style)
     y = np.concatenate([np.zeros(GRID, np.float32), tracks[k_cmp]])
     off = (s_cmp - GRID) / SR  # the pause before the compared piece starts here
+    ref_eng = LiveEngine(model, fps=60.0, style=a.style) if a.reference > 0 else None
+    ref_y = tracks[0][: int(a.reference * SR)]
     rows, frames = feed(eng, tracks, plan, total, a.block, a.report,
-                        keep=(off, off + len(y) / SR))
+                        keep=(off, off + len(y) / SR), ref=ref_eng, ref_y=ref_y)
     t = np.array([r[0] for r in rows])
     cpu = np.array([r[1] for r in rows])
     mem = np.array([r[2] for r in rows])
@@ -211,24 +240,37 @@ def main() -> int:
     print(f"\ncost: first hour {a.report * first.sum() / cpu[first].sum():.1f} x real time, "
           f"last hour {a.report * last.sum() / cpu[last].sum():.1f} x; last/first CPU per "
           f"second of audio = {ratio:.3f} (target <= 1.1)")
+    if ref_eng is not None:  # the same against the machine's speed at each row
+        rel = cpu / np.array([r[4] for r in rows])
+        print(f"cost relative to the reference (a fresh engine on {a.reference:g} s, timed at "
+              f"every row): last/first hour = {rel[last].mean() / rel[first].mean():.3f}")
     print(f"memory: {mem[0]:.1f} MB after the first {a.report / 60:.0f} min, {mem[-1]:.1f} MB "
           f"at the end (peak of the rows {mem.max():.1f} MB): growth {mem[-1] - mem[0]:+.1f} MB "
           f"(target <= 20 MB)")
     print(f"values the engine keeps: {kept[0]} after the first {a.report / 60:.0f} min, "
           f"{kept[first].max()} at most in the first hour, {kept[last].max()} in the last")
-    # the same piece after the same pause, fed alone to a fresh engine
-    fresh = LiveEngine(model, fps=60.0, style=a.style)
-    ref = []
-    for i in range(0, len(y), a.block):
-        ref += fresh.process_online(y[i:i + a.block])
-    ref += fresh.finish()
-    c = compare(frames, ref, off)
-    print(f"the piece at {s_cmp / SR / 60:.1f} min ({len(y) / SR:.0f} s with its pause) "
-          f"against a fresh engine: {c['frames']} of {c['of']} frames matched by time "
-          f"({c['danced']} danced), {c['same']} with the same figure, style and bar position "
-          f"({100 * c['same'] / max(c['frames'], 1):.1f} %); beats counted {c['shift']:.0f} "
-          f"further, beat positions within {c['dbeat']:.1e}; largest joint-angle difference "
-          f"{c['dang']:.1e} rad (root place and heading excepted)")
+    # the same piece after the same pause, fed alone to a fresh engine: in the blocks the
+    # night cut it into (its start falls mid-block when GRID is an odd number of blocks),
+    # then in blocks from its own start
+    off_n = s_cmp - GRID
+    phase = (-off_n) % a.block
+    for cut in ([phase, 0] if phase else [0]):
+        fresh = LiveEngine(model, fps=60.0, style=a.style)
+        edges = [0] + list(range(cut or a.block, len(y), a.block)) + [len(y)]
+        ref = []
+        for i, j in zip(edges[:-1], edges[1:]):
+            ref += fresh.process_online(y[i:j])
+        ref += fresh.finish()
+        c = compare(frames, ref, off, GRID / SR)
+        how = "in the night's blocks" if cut == phase else \
+            f"in blocks from its own start ({phase} samples off the night's)"
+        print(f"the piece at {s_cmp / SR / 60:.1f} min ({len(tracks[k_cmp]) / SR:.0f} s) "
+              f"against a fresh engine {how}: {c['frames']} of {c['of']} frames matched by "
+              f"time ({c['danced']} danced), {c['same']} with the same figure, style and bar "
+              f"position ({100 * c['same'] / max(c['frames'], 1):.1f} %), {c['nbody']} with "
+              f"the same joint angles (within 1e-6 rad); beats counted {c['shift']:.0f} "
+              f"further, beat positions within {c['dbeat']:.1e}; largest joint-angle "
+              f"difference {c['dang']:.1e} rad (root place and heading excepted)")
     return 0
 
 
