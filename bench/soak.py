@@ -102,7 +102,7 @@ def programme(tracks: list[np.ndarray], seconds: float, pause: float, at_s: floa
 
 class Light(NamedTuple):
     """What :func:`compare` reads of a frame (a whole frame, with its joints' world
-    rotations, is 4 kB: a piece's worth would show as memory growth)."""
+    rotations, is 4 kB)."""
 
     time_s: float
     label: str
@@ -113,8 +113,32 @@ class Light(NamedTuple):
     angles: np.ndarray
 
 
-def light(f) -> Light:
-    return Light(f.time_s, f.label, f.style, f.beat_in_bar, f.has_beat, f.beat, f.angles.copy())
+class Kept:
+    """The frames of ``(t0, t1)`` s at ``fps``, in arrays made (and written) before the night
+    starts, so that keeping them does not show as the night's memory growth."""
+
+    def __init__(self, t0: float, t1: float, fps: float, n_dof: int):
+        self.t0, self.fps = t0, fps
+        n = int(np.ceil((t1 - t0) * fps)) + 2
+        self.t = np.full(n, np.nan)
+        self.angles = np.full((n, n_dof), np.nan)
+        self.beat = np.full(n, np.nan)
+        self.bib = np.zeros(n, dtype=np.int64)
+        self.has_beat = np.zeros(n, dtype=bool)
+        self.label = np.full(n, "", dtype=object)
+        self.style = np.full(n, "", dtype=object)
+
+    def add(self, f) -> None:
+        i = int(round((f.time_s - self.t0) * self.fps))
+        if 0 <= i < len(self.t):
+            self.t[i], self.angles[i], self.beat[i] = f.time_s, f.angles, f.beat
+            self.bib[i], self.has_beat[i] = f.beat_in_bar, f.has_beat
+            self.label[i], self.style[i] = f.label, f.style
+
+    def frames(self) -> list[Light]:
+        return [Light(float(self.t[i]), self.label[i], self.style[i], int(self.bib[i]),
+                      bool(self.has_beat[i]), float(self.beat[i]), self.angles[i])
+                for i in np.flatnonzero(np.isfinite(self.t))]
 
 
 def reference(eng: LiveEngine, y: np.ndarray, block: int) -> float:
@@ -137,7 +161,8 @@ def feed(eng: LiveEngine, tracks, plan, total: int, block: int, report: float,
     ``ref``, each row also times that engine, reset, over ``ref_y`` (:func:`reference`): a
     shared machine's speed changes over hours, and the night's cost relative to it does
     not."""
-    rows, frames = [], []
+    rows = []
+    kept_frames = Kept(keep[0], keep[1], eng.fps, eng.skeleton.n_dof)
     per = int(report * SR)
     pos, nxt, blocks = 0, per, 0
     c_last = time.process_time()
@@ -152,7 +177,9 @@ def feed(eng: LiveEngine, tracks, plan, total: int, block: int, report: float,
                 out = eng.process_online(b)
                 blocks += 1
                 if out and out[-1].time_s >= keep[0] and out[0].time_s < keep[1]:
-                    frames += [light(f) for f in out if keep[0] <= f.time_s < keep[1]]
+                    for f in out:
+                        if keep[0] <= f.time_s < keep[1]:
+                            kept_frames.add(f)
                 pos += len(b)
                 if pos >= nxt:
                     c = time.process_time()
@@ -170,8 +197,10 @@ def feed(eng: LiveEngine, tracks, plan, total: int, block: int, report: float,
                           f"({blocks} blocks)", flush=True)
                     c_last = time.process_time()  # the walk and the reference are not its
         cursor = start + (len(tracks[k]) if k is not None else 0)
-    frames += [light(f) for f in eng.finish() if keep[0] <= f.time_s < keep[1]]
-    return rows, frames
+    for f in eng.finish():
+        if keep[0] <= f.time_s < keep[1]:
+            kept_frames.add(f)
+    return rows, kept_frames.frames()
 
 
 def compare(long: list, ref: list, off: float, start: float = 0.0) -> dict:
