@@ -1,7 +1,7 @@
 """CPU share of the whole ``livedance live`` process, measured with ``/usr/bin/time``.
 
     OPENBLAS_NUM_THREADS=1 python bench/live_cpu.py [--song FILE] [--seconds 120]
-        [--block 512] [--read-ahead 0] [--repeat 1]
+        [--block 512] [--read-ahead 0] [--repeat 1] [--against DIR]
 
 Runs, one after the other in the same run, each under ``/usr/bin/time -v``:
 
@@ -16,7 +16,8 @@ Runs, one after the other in the same run, each under ``/usr/bin/time -v``:
 Each line gives user + system CPU over the wall time (the share of one core); ``live``
 also without its startup (``(cpu - cpu_startup) / (wall - wall_startup)``: what a night
 costs per second once running).  The checkout's own package is run (``python -m livedance``
-from the repository root).
+from the repository root); ``--against DIR`` runs ``startup`` and ``live`` with another
+checkout's package too (e.g. ``git worktree add /tmp/before main``), in the same run.
 """
 
 from __future__ import annotations
@@ -39,10 +40,11 @@ for b in src.blocks(duration=float(sys.argv[3])):
 """
 
 
-def timed(cmd: list[str]) -> dict:
-    """Run ``cmd`` under ``/usr/bin/time -v``: user, sys and wall seconds, peak RSS MB."""
-    env = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
-    r = subprocess.run(["/usr/bin/time", "-v", *cmd], cwd=ROOT, env=env, capture_output=True,
+def timed(cmd: list[str], root: Path = ROOT) -> dict:
+    """Run ``cmd`` in checkout ``root`` under ``/usr/bin/time -v``: user, sys and wall
+    seconds, peak RSS MB."""
+    env = dict(os.environ, PYTHONPATH=str(root) + os.pathsep + os.environ.get("PYTHONPATH", ""))
+    r = subprocess.run(["/usr/bin/time", "-v", *cmd], cwd=root, env=env, capture_output=True,
                        text=True)
     if r.returncode != 0:
         raise SystemExit(f"{' '.join(cmd)} failed:\n{r.stderr[-2000:]}")
@@ -68,6 +70,7 @@ def main() -> int:
     ap.add_argument("--block", type=int, default=512)
     ap.add_argument("--read-ahead", type=float, default=0.0)
     ap.add_argument("--repeat", type=int, default=1)
+    ap.add_argument("--against", help="another checkout, run the same way (e.g. main's)")
     a = ap.parse_args()
     if not Path(a.song).exists():
         print(f"skip: {a.song} not found")
@@ -77,19 +80,23 @@ def main() -> int:
             "--block", str(a.block)]
     print(f"{a.song}, {a.block}-sample blocks, {a.seconds:g} s, read-ahead {a.read_ahead:g} s; "
           f"share of one core = (user + sys) / wall")
+    roots = [("this checkout", ROOT)] + ([(a.against, Path(a.against))] if a.against else [])
     for _ in range(a.repeat):
-        st = timed(live + ["--duration", "0.05"])
-        pc = timed([py, "-c", PACED, a.song, str(a.block), str(a.seconds)])
-        lv = timed(live + ["--read-ahead", str(a.read_ahead), "--duration", str(a.seconds)])
-        for name, r in (("startup", st), ("paced input", pc), ("live", lv)):
-            cpu = r["user"] + r["sys"]
-            print(f"  {name:12s} user {r['user']:6.2f} s  sys {r['sys']:5.2f} s  wall "
-                  f"{r['wall']:6.2f} s  {100 * cpu / r['wall']:5.1f} % of a core  "
-                  f"(peak {r['rss']:.0f} MB)")
-        run = (lv["user"] + lv["sys"] - st["user"] - st["sys"]) / (lv["wall"] - st["wall"])
-        print(f"  live without its startup: {100 * run:.1f} % of a core; the paced input "
-              f"alone {100 * (pc['user'] + pc['sys']) / pc['wall']:.1f} %  (target <= 10 %)")
-        print("  " + next((ln for ln in lv["out"] if ln.startswith("danced")), ""))
+        for label, root in roots:
+            st = timed(live + ["--duration", "0.05"], root)
+            pc = timed([py, "-c", PACED, a.song, str(a.block), str(a.seconds)], root)
+            lv = timed(live + ["--read-ahead", str(a.read_ahead), "--duration", str(a.seconds)],
+                       root)
+            print(f"{label}:")
+            for name, r in (("startup", st), ("paced input", pc), ("live", lv)):
+                cpu = r["user"] + r["sys"]
+                print(f"  {name:12s} user {r['user']:6.2f} s  sys {r['sys']:5.2f} s  wall "
+                      f"{r['wall']:6.2f} s  {100 * cpu / r['wall']:5.1f} % of a core  "
+                      f"(peak {r['rss']:.0f} MB)")
+            run = (lv["user"] + lv["sys"] - st["user"] - st["sys"]) / (lv["wall"] - st["wall"])
+            print(f"  live without its startup: {100 * run:.1f} % of a core; the paced input "
+                  f"alone {100 * (pc['user'] + pc['sys']) / pc['wall']:.1f} %  (target <= 10 %)")
+            print("  " + next((ln for ln in lv["out"] if ln.startswith("danced")), ""))
     return 0
 
 
