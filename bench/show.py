@@ -173,7 +173,7 @@ def link_worker(args) -> None:
     """Inside the namespace: play the saved frames through Link and MIDI, record."""
     from _show import Record
 
-    from livedance.frames import Frame
+    from livedance.frames import Frame, Kinematics
     from livedance.sinks.link import LinkSink
     from livedance.sinks.midiclock import MidiClockSink
     from livedance.sinks.player import Player, WallClock
@@ -181,7 +181,8 @@ def link_worker(args) -> None:
     z = np.load(args.frames)
     n = len(z["time_s"])
     I3 = np.zeros((24, 3, 3))
-    frames = [Frame(i, float(z["time_s"][i]), np.zeros(60), np.zeros((24, 3)), I3, I3, "",
+    kin = Kinematics.given(np.zeros((24, 3)), I3, I3)
+    frames = [Frame(i, float(z["time_s"][i]), np.zeros(60), kin, 0, "",
                     float(z["beat"][i]), int(z["bib"][i]), float(z["phase"][i]),
                     int(z["meter"][i]), float(z["bpm"][i]), float(z["beat_time"][i]), "C", 60.0,
                     None if z["start"][i] < 0 else int(z["start"][i])) for i in range(n)]

@@ -6,7 +6,8 @@ the window, …) only packs what it needs of them.  What a frame carries is comp
 dance is known and nowhere else:
 
 * the pose: angles, and the joint world positions and world/local rotations from one forward
-  kinematics call per block of frames (:func:`fast_fk`);
+  kinematics call per block of frames (:class:`Kinematics`, :func:`fast_fk`), made when a
+  sink first asks for them (a run without a sink that needs them never pays for them);
 * the beat: fractional beat index, beat in bar, meter, tempo, bar phase and the current beat's
   time (:func:`beat_fields`, the one derivation of bar phase and beat time);
 * the events: ``beat_start`` — the beat that falls on this frame: beat ``k >= 0`` is given to
@@ -33,7 +34,8 @@ import numpy as np
 
 from livedance.motion.skeleton import Skeleton
 
-__all__ = ["Event", "Frame", "FrameBuilder", "FrameSource", "MotionSource", "StopPlayback",
+__all__ = ["Event", "Frame", "FrameBuilder", "FrameSource", "Kinematics", "MotionSource",
+           "StopPlayback",
            "beat_fields", "beat_starts", "fast_fk", "figure_starts", "half_frame"]
 
 
@@ -52,6 +54,51 @@ class Event:
     data: dict
 
 
+class Kinematics:
+    """The forward kinematics of a block of poses, computed once, when first asked for.
+
+    Parameters
+    ----------
+    skeleton : Skeleton or None
+    angles : ndarray, shape (n, n_dof)
+        The block's poses.
+    fk : tuple of ndarray, optional
+        Kinematics already known: positions ``(n, J, 3)`` m, world and local rotations
+        ``(n, J, 3, 3)`` (:meth:`given`).
+
+    The frames of one block share it (:attr:`Frame.kinematics`, :attr:`Frame.row`); the first
+    sink that reads a frame's :attr:`~Frame.positions`, :attr:`~Frame.rotations` or
+    :attr:`~Frame.local` pays for the whole block (:func:`fast_fk`, one vectorised call), the
+    others read it.  Two threads asking at once may both compute it; they get equal arrays.
+    """
+
+    __slots__ = ("skeleton", "angles", "_fk")
+
+    def __init__(self, skeleton: Skeleton | None, angles: np.ndarray, fk: tuple | None = None):
+        self.skeleton, self.angles, self._fk = skeleton, angles, fk
+
+    @classmethod
+    def given(cls, positions: np.ndarray, rotations: np.ndarray,
+              local: np.ndarray) -> Kinematics:
+        """One frame's kinematics as known: positions ``(J, 3)``, world and local rotations
+        ``(J, 3, 3)`` (a frame made by hand, e.g. in a test or a bench)."""
+        return cls(None, np.zeros((1, 0)),
+                   (np.asarray(positions)[None], np.asarray(rotations)[None],
+                    np.asarray(local)[None]))
+
+    def get(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Positions ``(n, J, 3)`` m, world rotations and local rotations ``(n, J, 3, 3)``."""
+        fk = self._fk
+        if fk is None:
+            fk = self._fk = fast_fk(self.skeleton, self.angles)
+        return fk
+
+    @property
+    def computed(self) -> bool:
+        """Whether the kinematics have been made (or were given)."""
+        return self._fk is not None
+
+
 @dataclass
 class Frame:
     """One output frame of the dance.
@@ -65,12 +112,10 @@ class Frame:
     angles : ndarray, shape (n_dof,)
         The pose: root translation (m), then Euler angles (rad), in the
         :class:`~livedance.motion.skeleton.Skeleton` channel layout.
-    positions : ndarray, shape (J, 3)
-        Joint world positions (m; Y up, facing +Z, left = +X).
-    rotations : ndarray, shape (J, 3, 3)
-        Joint world rotations.
-    local : ndarray, shape (J, 3, 3)
-        Parent-relative rotations (identity for end sites).
+    kinematics : Kinematics
+        The forward kinematics of the frame's block (made when first read).
+    row : int
+        This frame's row in ``kinematics``.
     label : str
         The figure (model key, e.g. ``"C-3"``; ``""`` while standing).
     beat : float
@@ -118,9 +163,8 @@ class Frame:
     index: int
     time_s: float
     angles: np.ndarray
-    positions: np.ndarray
-    rotations: np.ndarray
-    local: np.ndarray
+    kinematics: Kinematics
+    row: int
     label: str
     beat: float
     beat_in_bar: int
@@ -137,6 +181,21 @@ class Frame:
     beat_start_time: float = float("nan")
     beat_start_bib: int = 0
     lag: float = 0.0
+
+    @property
+    def positions(self) -> np.ndarray:
+        """Joint world positions ``(J, 3)`` (m; Y up, facing +Z, left = +X)."""
+        return self.kinematics.get()[0][self.row]
+
+    @property
+    def rotations(self) -> np.ndarray:
+        """Joint world rotations ``(J, 3, 3)``."""
+        return self.kinematics.get()[1][self.row]
+
+    @property
+    def local(self) -> np.ndarray:
+        """Parent-relative rotations ``(J, 3, 3)`` (identity for end sites)."""
+        return self.kinematics.get()[2][self.row]
 
     @property
     def has_beat(self) -> bool:
@@ -338,7 +397,7 @@ class FrameBuilder:
         if n == 0:
             return []
         A = np.asarray(angles, dtype=float)
-        pos, world, local = fast_fk(self.skeleton, A)
+        kin = Kinematics(self.skeleton, A)
         t = np.asarray(time_s, dtype=float)
         b = np.asarray(beat, dtype=float)
         bib = np.asarray(beat_in_bar, dtype=np.int64)
@@ -360,7 +419,7 @@ class FrameBuilder:
         i0 = self.next_index
         self.next_index += n
         ev = events if events is not None else [()] * n
-        return [Frame(i0 + i, float(t[i]), A[i], pos[i], world[i], local[i], str(labels[i]),
+        return [Frame(i0 + i, float(t[i]), A[i], kin, i, str(labels[i]),
                       float(b[i]), int(bib[i]), float(phase[i]), int(mt[i]), float(bpm[i]),
                       float(bt[i]), str(style[i]), self.fps,
                       int(starts[i]) if starts[i] >= 0 else None, bool(figs[i]), tuple(ev[i]),
@@ -427,7 +486,7 @@ class MotionSource:
         self.beat_start_bib = np.where(self.beat_start >= 0,
                                        (bib[kr] - 1 + (ks - kr)) % self.meter + 1, 0)
         self.figure_start = figure_starts(self.labels)
-        self._cache: tuple[int, tuple] | None = None
+        self._cache: tuple[int, Kinematics] | None = None
 
     @classmethod
     def from_song(cls, motion, song, model) -> MotionSource:
@@ -435,20 +494,19 @@ class MotionSource:
         meter = model.meters.get(song.style) or int(np.max(song.beat_in_bar))
         return cls(motion, model.skeleton(), song.beats, song.beat_in_bar, song.style, meter)
 
-    def _block(self, b: int) -> tuple:
+    def _block(self, b: int) -> Kinematics:
         if self._cache is None or self._cache[0] != b:
-            self._cache = (b, fast_fk(self.skeleton,
-                                      self.angles[b * self.block:(b + 1) * self.block]))
+            self._cache = (b, Kinematics(self.skeleton,
+                                         self.angles[b * self.block:(b + 1) * self.block]))
         return self._cache[1]
 
     def frame(self, i: int) -> Frame:
         i = int(i)
         if not 0 <= i < len(self.angles):
             raise IndexError(f"frame {i} outside 0..{len(self.angles) - 1}")
-        pos, world, local = self._block(i // self.block)
-        r = i % self.block
+        kin = self._block(i // self.block)
         k = int(self.beat_start[i])
-        return Frame(i, self.t0 + i / self.fps, self.angles[i], pos[r], world[r], local[r],
+        return Frame(i, self.t0 + i / self.fps, self.angles[i], kin, i % self.block,
                      str(self.labels[i]), float(self.motion.beat[i]), int(self.beat_in_bar[i]),
                      float(self.bar_phase[i]), self.meter, float(self.bpm[i]),
                      float(self.beat_time[i]), self.style, self.fps,

@@ -3,13 +3,14 @@
 from __future__ import annotations
 
 import time
+from dataclasses import replace
 
 import numpy as np
 import pytest
 from _udp import Receiver, decode
 
 from livedance.errors import LivedanceError
-from livedance.frames import Frame, FrameBuilder, MotionSource, StopPlayback, fast_fk
+from livedance.frames import Frame, FrameBuilder, Kinematics, MotionSource, StopPlayback, fast_fk
 from livedance.motion.skeleton import canonical_skeleton
 from livedance.motion.synthesize import Motion
 from livedance.sinks.base import Sink, parse_host_port
@@ -413,6 +414,30 @@ def test_fast_fk_equals_skeleton_fk_and_frame_builder_equals_motion_source():
     assert FrameBuilder(sk, FPS).build([], [], [], [], [], [], []) == []
 
 
+def test_a_frames_kinematics_are_made_once_per_block_when_a_sink_first_reads_them():
+    sk = canonical_skeleton()
+    a = np.random.default_rng(5).uniform(-1.0, 1.0, (5, sk.n_dof))
+    n = [0]
+
+    class Counting(type(sk)):
+        def fk_matrices(self, *args, **kw):
+            n[0] += 1
+            return super().fk_matrices(*args, **kw)
+
+    csk = Counting(sk.names, sk.parents, sk.offsets, sk.orders)
+    frames = FrameBuilder(csk, FPS).build(np.arange(5) / FPS, a, ["C-0"] * 5, np.zeros(5),
+                                          np.ones(5), np.full(5, 120.0), ["C"] * 5)
+    assert n[0] == 0 and not frames[0].kinematics.computed  # nobody asked yet
+    P, W = sk.fk(a, return_rotations=True)
+    np.testing.assert_allclose(frames[3].positions, P[3], atol=1e-12)
+    np.testing.assert_allclose(frames[1].rotations, W[1], atol=1e-12)
+    np.testing.assert_allclose(frames[4].local, sk.split(a)[1][4], atol=1e-12)
+    assert n[0] == 1  # the whole block at once, read by every frame of it
+    moved = replace(frames[2], wall_time=1.0)  # a copy made by the player keeps its pose
+    np.testing.assert_allclose(moved.positions, P[2], atol=1e-12)
+    assert n[0] == 1
+
+
 def test_a_late_player_carries_the_skipped_frames_beat_and_figure_onto_the_next_frame():
     """A sink that holds the player up makes it skip frames; the frame it then sends says that
     a beat and a figure started meanwhile, so a beat-driven receiver misses none."""
@@ -437,7 +462,8 @@ def test_a_late_player_carries_the_skipped_frames_beat_and_figure_onto_the_next_
 
 def _status_frame(t, beat, bpm, style, label="", bib=1):
     z = np.zeros((1, 3))
-    return Frame(0, t, np.zeros(3), z, np.zeros((1, 3, 3)), np.zeros((1, 3, 3)), label, beat,
+    return Frame(0, t, np.zeros(3), Kinematics.given(z, np.zeros((1, 3, 3)),
+                                                     np.zeros((1, 3, 3))), 0, label, beat,
                  bib, 0.0, 4, bpm, t, style, 10.0)
 
 
