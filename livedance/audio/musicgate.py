@@ -36,7 +36,10 @@ and decides with hysteresis:
   previous hop) that also repeats (``r_W(2 l) >= repeat_salience``; two claps that happen to
   fall a beat apart do not), or ``comb >= open_comb``;
 * **close** after ``close_hops`` consecutive hops where neither holds and the held salience is
-  below ``hold_salience`` (or there is no activity).
+  below ``hold_salience`` and the *long* held salience — ``r`` at the held lag over the last
+  ``long_window`` s (3 s: more than three periods at 70 BPM, where the 1.5-s window holds
+  fewer than two and its correlation wanders) — below ``long_salience`` (or there is no
+  activity).  Speech or noise after music brings the long one down within ~2 s as well.
 
 The windows reach ``W + l`` frames back (``Wc + 2 l`` for the comb), ~2 s at 120 BPM: the gate
 opens ~2–3 s after music starts and closes ~1.5–2 s after it stops (``bench/music_gate.py``
@@ -113,6 +116,9 @@ class MusicGate(Stage):
         ``r`` at twice the salience's lag needed to open by the salience.
     hold_salience : float
         Correlation at the held beat lag that keeps the gate open.
+    long_window, long_salience : float
+        The long hold: its window (s) and the correlation at the held lag over it that keeps
+        the gate open too.
     open_hops, close_hops : int
         Consecutive hops (0.1 s) to open, to close.
     lag_tolerance : int
@@ -142,7 +148,8 @@ class MusicGate(Stage):
     def __init__(self, sr: int = ANALYSIS_SR, min_bpm: float = 55.0, max_bpm: float = 215.0,
                  window: float = 1.5, comb_window: float = 2.0, open_salience: float = 0.55,
                  open_comb: float = 0.4, repeat_salience: float = 0.4,
-                 hold_salience: float = 0.2, open_hops: int = 3, close_hops: int = 5,
+                 hold_salience: float = 0.2, long_window: float = 3.0,
+                 long_salience: float = 0.3, open_hops: int = 3, close_hops: int = 5,
                  lag_tolerance: int = 2, min_flux: float = 0.8, fast_ratio: float = 0.9,
                  slow_margin: float = 0.2, warmup: float = 0.2,
                  activation: str | BeatActivation = "default"):
@@ -151,6 +158,7 @@ class MusicGate(Stage):
         self.window, self.comb_window = float(window), float(comb_window)
         self.open_salience, self.open_comb = float(open_salience), float(open_comb)
         self.repeat_salience, self.hold_salience = float(repeat_salience), float(hold_salience)
+        self.long_window, self.long_salience = float(long_window), float(long_salience)
         self.open_hops, self.close_hops = int(open_hops), int(close_hops)
         self.lag_tolerance = int(lag_tolerance)
         self.min_flux = float(min_flux)
@@ -178,6 +186,9 @@ class MusicGate(Stage):
             raise ValueError("comb_window must be at least window")
         self.L_ = 2 * self.lag_max_  # the comb needs r at twice the longest period
         self.n_hist_ = self.Wc_ + self.L_
+        # the long hold's window, as far as the history reaches at the longest period
+        self.Wl_ = min(max(self.W_, int(round(self.long_window * fps))),
+                       self.n_hist_ - self.lag_max_ - self.lag_tolerance)
         self.n_flux_ = int(round(fps))  # activity: the last second
         self.warmup_frames_ = int(round(self.warmup * fps))
         # the own front end is fed in fixed chunks of 0.1 s of input samples (the blocking of
@@ -315,6 +326,22 @@ class MusicGate(Stage):
         r /= np.sqrt(np.maximum(vx * vy, self._floor))
         return r
 
+    def _long_held(self, lo: int, hi: int, avail: int) -> float:
+        """The best ``r(l)``, ``lo <= l <= hi``, over the long window (:attr:`Wl_` frames),
+        from the history alone (``-inf`` where the lagged window reaches before the stream)."""
+        h, n, W = self._hh[0], self.n_hist_, self.Wl_
+        x = h[n - W:]
+        xm = x - np.add.reduce(x) / W
+        sxx = float(np.add.reduce(xm * xm))
+        best = -math.inf
+        for lag in range(lo, min(hi, avail - W) + 1):
+            y = h[n - W - lag:n - lag]
+            ym = y - np.add.reduce(y) / W
+            den = math.sqrt(sxx * float(np.add.reduce(ym * ym)))
+            if den > self._floor:
+                best = max(best, float(np.add.reduce(xm * ym)) / den)
+        return best
+
     def _slow(self, r: np.ndarray, lag: int) -> bool:
         """Whether the period ``lag`` is explained by a pulse slower than ``min_bpm``: ``r`` at
         twice the lag, beyond the beat range, well above ``r`` at the lag (30-BPM clicks read
@@ -372,7 +399,12 @@ class MusicGate(Stage):
                 self._lag = comb_arg
             elif held >= self.hold_salience:
                 self._lag = lo + seg.index(held)
-            good = ok and (cond_a or cond_b or held >= self.hold_salience)
+            # once open, a pulse faster than the range (the eighth notes of a cha-cha) does
+            # not close it while the held beat goes on: such clicks never opened it
+            good = (ok and (cond_a or cond_b)) or (active and (
+                held >= self.hold_salience or
+                self._long_held(lo, min(self._lag + tol, self.lag_max_), avail)
+                >= self.long_salience))
             self._count_off = 0 if good else self._count_off + 1
             if self._count_off >= self.close_hops:
                 self._open, self._count_off = False, 0
