@@ -39,10 +39,11 @@ and decides with hysteresis:
   below ``hold_salience`` and the *long* held salience — ``r`` at the held lag over the last
   ``long_window`` s (3 s: more than three periods at 70 BPM, where the 1.5-s window holds
   fewer than two and its correlation wanders) — below ``long_salience`` (or there is no
-  activity).  Speech or noise after music brings the long one down within ~2 s as well.
+  activity).  While the gate is open a pulse faster than the range does not close it (a
+  cha-cha's eighth notes; such clicks never open it).
 
 The windows reach ``W + l`` frames back (``Wc + 2 l`` for the comb), ~2 s at 120 BPM: the gate
-opens ~2–3 s after music starts and closes ~1.5–2 s after it stops (``bench/music_gate.py``
+opens ~2–3 s after music starts and closes ~2–3 s after it stops (``bench/music_gate.py``
 measures it); shorter windows open sooner but let more applause through.  The state is the last
 ``n_hist_`` frames and a few counters: after a pause the gate is exactly as a fresh one.
 
