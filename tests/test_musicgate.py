@@ -224,3 +224,19 @@ def test_shared_clips_are_gated_as_music(shared_data, gate):
     for c in clips:
         y, _ = load_audio(c, sr=SR, allow_truncated=True)
         assert music_share(gate.process(y[:30 * SR]), skip=5.0) > 0.8, c.name
+
+
+def test_an_open_gate_stays_open_through_a_cha_chas_busy_eighth_notes(shared_data):
+    """C/1 from 24 s: in its quieter bars the eighth notes make ``r`` at a lag below the beat
+    range reach 0.9 x the salience; that closed the gate for 6 s (58 % open) before the open
+    gate ignored a faster pulse while the held beat goes on (94 %)."""
+    import warnings
+
+    from livedance.audio.io import load_audio
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        y, _ = load_audio(shared_data / "choreonet" / "music" / "C" / "1.mp3", sr=SR,
+                          offset=24.0, duration=20.0)
+    dec = MusicGate(SR).process(y)
+    assert music_share(dec, skip=5.0) > 0.85
