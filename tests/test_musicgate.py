@@ -7,13 +7,14 @@ noise at -40 dBFS, a sine tone, synthetic tunes, and a tune with speech 10 dB be
 from __future__ import annotations
 
 import shutil
+import warnings
 
 import numpy as np
 import pytest
 
 from livedance.audio import soundscape as ss
 from livedance.audio.beats import OnlineBeatTracker
-from livedance.audio.io import write_audio
+from livedance.audio.io import load_audio, write_audio
 from livedance.audio.musicgate import DECISION, MusicGate, beat_note, music_share
 from livedance.audio.synth import click_track, make_tune
 from livedance.cli import main
@@ -230,10 +231,6 @@ def test_an_open_gate_stays_open_through_a_cha_chas_busy_eighth_notes(shared_dat
     """C/1 from 24 s: in its quieter bars the eighth notes make ``r`` at a lag below the beat
     range reach 0.9 x the salience; that closed the gate for 6 s (58 % open) before the open
     gate ignored a faster pulse while the held beat goes on (94 %)."""
-    import warnings
-
-    from livedance.audio.io import load_audio
-
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         y, _ = load_audio(shared_data / "choreonet" / "music" / "C" / "1.mp3", sr=SR,
