@@ -8,7 +8,8 @@ projections of the markers visible then, clicked with +-1.5 px error).  Printed 
 
 * RMSE (mm) of the tracked 3D positions against the true trajectories over the frames the
   tracker saw (state tracked), its 95th percentile, and the RMSE over predicted frames;
-* % of marker-frames lost (no position), % predicted, the longest predicted gap (s);
+* % of marker-frames lost (no position), % predicted, the longest predicted gap (s), % flagged
+  (placed by the views but set aside by the segment-length check);
 * frames/s of N views at 640x480 on one core (CPU time: decode + track), and the baseline
   measured in the same run on the same videos: decoding them and converting every whole frame
   to YCrCb (what tracking a colour would cost without search windows), as a ratio.
@@ -18,8 +19,12 @@ C-2-2, R-10-1, R-11-1); the figures are on six held-out takes (tango T-4-1, T-12
 two captures, cha-cha C-18-1, C-20-1 and rumba R-20-1 of another performer).
 
 Run: ``python bench/capture.py [--data ../shared/data] [--out out/capture] [--conditions clean,..]
-[--tune]``.  Videos and the recovered C3D takes stay in ``--out`` (bench/capture_corpus.py
-builds a corpus from them).
+[--tune] [--no-segments]``.  Videos and the recovered C3D takes stay in ``--out``
+(bench/capture_corpus.py builds a corpus from them); renders already there are reused (delete
+them or pass ``--rerender`` after changing the renderer).  Each take's directory also gets
+``per_marker.json`` (per marker: tracked RMSE, tracked frames more than 5 cm off, lost,
+predicted and flagged frames).  ``--no-segments`` tracks without the segment-length check
+(:mod:`livedance.capture.segments`), the tracker before it, for a comparison in one run.
 """
 
 from __future__ import annotations
@@ -212,7 +217,24 @@ def metrics(res, truth: np.ndarray, f0: int) -> dict:
             runs.append(cur)
     return {"err_tracked": err[tr], "err_predicted": err[pr], "n": s.size,
             "lost": int((s == LOST).sum()), "predicted": int(pr.sum()),
-            "longest_pred_frames": max(runs), "frames": len(s)}
+            "longest_pred_frames": max(runs), "frames": len(s),
+            "flagged": int(res.flagged[f0:].sum()),
+            "per_marker": per_marker(res, err, f0)}
+
+
+def per_marker(res, err: np.ndarray, f0: int) -> dict:
+    """Per marker: tracked RMSE (mm), tracked frames more than 5 cm off, lost, predicted and
+    flagged frames (for finding which markers make the figures)."""
+    s = res.state[f0:]
+    out = {}
+    for m, name in enumerate(res.names):
+        e = err[:, m][s[:, m] == TRACKED]
+        out[name] = {"rmse_mm": round(float(np.sqrt(np.mean(e ** 2))) * 1000, 1) if len(e)
+                     else None, "off_5cm": int(np.sum(e > 0.05)),
+                     "lost": int(np.sum(s[:, m] == LOST)),
+                     "predicted": int(np.sum(s[:, m] == PREDICTED)),
+                     "flagged": int(res.flagged[f0:, m].sum())}
+    return out
 
 
 def summarise(parts: list[dict]) -> dict:
@@ -227,6 +249,7 @@ def summarise(parts: list[dict]) -> dict:
         "pred_pct": 100.0 * sum(p["predicted"] for p in parts) / n,
         "longest_pred_s": max(p["longest_pred_frames"] for p in parts) / FPS,
         "frames": sum(p["frames"] for p in parts),
+        "flagged_pct": 100.0 * sum(p["flagged"] for p in parts) / n,
     }
 
 
@@ -239,6 +262,9 @@ def main() -> int:
     ap.add_argument("--tune", action="store_true", help="run on the tuning take instead")
     ap.add_argument("--takes", help="comma-separated take names (default: the test takes)")
     ap.add_argument("--rerender", action="store_true", help="render videos even if present")
+    ap.add_argument("--no-segments", action="store_true",
+                    help="track without the segment-length check (the tracker before it), to "
+                         "compare in the same run")
     args = ap.parse_args()
     root = Path(args.data) / "choreonet"
     if not (root / "movement_interval.csv").exists():
@@ -286,12 +312,14 @@ def main() -> int:
                 np.save(d / "truth.npy", truth)
             labels = read_labels(d / "labels.json")
             take = open_take([str(p) for p in vids], calib)
-            res, sec = track(take, calib, labels)
+            res, sec = track(take, calib, labels, **({"segments": ()} if args.no_segments
+                                                     else {}))
             write_take_c3d(d / f"{name}.c3d", res, calib)
             base_cpu += baseline_seconds(take)
             cpu += sec
             frames += res.n_frames
             parts.append(metrics(res, truth, labels.initial.frame))
+            (d / "per_marker.json").write_text(json.dumps(parts[-1]["per_marker"], indent=1))
         t_render = time.time() - t_render
         s = summarise(parts)
         s.update({"condition": cond, "views": len(calib), "fps": frames / cpu,
@@ -301,17 +329,19 @@ def main() -> int:
         print(f"{cond:15s} views {s['views']}  RMSE {s['rmse_mm']:5.2f} mm (p95 "
               f"{s['p95_mm']:5.1f})  predicted {s['pred_pct']:4.1f} % (RMSE "
               f"{s['rmse_pred_mm']:5.1f} mm)  lost {s['lost_pct']:4.2f} %  longest predicted "
-              f"gap {s['longest_pred_s']:.2f} s  {s['fps']:5.1f} fps vs baseline "
+              f"gap {s['longest_pred_s']:.2f} s  flagged {s['flagged_pct']:.2f} %  "
+              f"{s['fps']:5.1f} fps vs baseline "
               f"{s['baseline_fps']:5.1f} fps ({s['fps'] / s['baseline_fps']:.2f}x)", flush=True)
     print()
     print("| condition | views | RMSE tracked (mm) | p95 (mm) | lost (%) | predicted (%) | "
-          "RMSE predicted (mm) | longest predicted gap (s) | fps (1 core) | baseline fps | "
-          "ratio |")
-    print("|---|---|---|---|---|---|---|---|---|---|---|")
+          "RMSE predicted (mm) | longest predicted gap (s) | flagged (%) | fps (1 core) | "
+          "baseline fps | ratio |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|")
     for s in rows:
         print(f"| {s['condition']} | {s['views']} | {s['rmse_mm']:.2f} | {s['p95_mm']:.1f} | "
               f"{s['lost_pct']:.2f} | {s['pred_pct']:.1f} | {s['rmse_pred_mm']:.1f} | "
-              f"{s['longest_pred_s']:.2f} | {s['fps']:.1f} | {s['baseline_fps']:.1f} | "
+              f"{s['longest_pred_s']:.2f} | {s['flagged_pct']:.2f} | {s['fps']:.1f} | "
+              f"{s['baseline_fps']:.1f} | "
               f"{s['fps'] / s['baseline_fps']:.2f} |")
     print(f"\n{sum(r['frames'] for r in rows[:1])} frames x 17 markers per condition "
           f"({', '.join(names)}); load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} "

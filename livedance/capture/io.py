@@ -7,7 +7,10 @@ the per-marker, per-frame visibility and residual report.
 * positions CSV (wide): ``frame, time_s, <marker>_x, <marker>_y, <marker>_z, ...`` in metres in
   the calibration's world frame, empty cells where lost.
 * report CSV (long): ``frame, time_s, marker, state, n_views, views, residual_px, x_m, y_m,
-  z_m`` with ``state`` tracked / predicted / lost and ``views`` the cameras used, e.g. ``0 2 3``.
+  z_m, flagged`` with ``state`` tracked / predicted / lost, ``views`` the cameras used, e.g.
+  ``0 2 3``, and ``flagged`` 1 where the views placed the marker but the segment-length check
+  set it aside (it broke its distances to its body-segment neighbours; its state is then
+  predicted or lost).
 
 A marker map file (JSON ``{"label name": "C3D name", ...}``) renames the markers in the outputs,
 e.g. to the joint-marker names of :mod:`livedance.capture.markers`.
@@ -92,7 +95,7 @@ def report_csv(result: TrackResult, names: list[str] | None = None) -> str:
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
     w.writerow(["frame", "time_s", "marker", "state", "n_views", "views", "residual_px",
-                "x_m", "y_m", "z_m"])
+                "x_m", "y_m", "z_m", "flagged"])
     for k in range(result.n_frames):
         t = f"{k / result.fps:.4f}"
         for m, n in enumerate(names):
@@ -101,7 +104,8 @@ def report_csv(result: TrackResult, names: list[str] | None = None) -> str:
             views = " ".join(str(v) for v in np.nonzero(result.used[k, m])[0])
             w.writerow([k, t, n, STATE_NAMES[int(result.state[k, m])], int(result.n_views[k, m]),
                         views, "" if not np.isfinite(r) else f"{r:.3f}"]
-                       + ["" if not np.isfinite(c) else f"{c:.5f}" for c in x])
+                       + ["" if not np.isfinite(c) else f"{c:.5f}" for c in x]
+                       + [int(result.flagged[k, m])])
     return buf.getvalue()
 
 
@@ -123,7 +127,8 @@ def write_report_csv(path: str | os.PathLike, result: TrackResult,
 
 def read_report_csv(path: str | os.PathLike) -> dict[str, np.ndarray]:
     """Read a report CSV back: ``{"state": (T, M) int8, "n_views": (T, M), "residual_px":
-    (T, M), "xyz": (T, M, 3), "names": [...]}`` (for scripts and the tests)."""
+    (T, M), "xyz": (T, M, 3), "flagged": (T, M) bool, "names": [...]}`` (for scripts and the
+    tests; a report without the ``flagged`` column reads as none flagged)."""
     p = check_readable_file(path)
     rows = list(csv.DictReader(p.read_text().splitlines()))
     names = list(dict.fromkeys(r["marker"] for r in rows))
@@ -133,6 +138,7 @@ def read_report_csv(path: str | os.PathLike) -> dict[str, np.ndarray]:
     nv = np.zeros((T, len(names)), int)
     res = np.full((T, len(names)), np.nan)
     xyz = np.full((T, len(names), 3), np.nan)
+    flagged = np.zeros((T, len(names)), bool)
     for r in rows:
         k, m = int(r["frame"]), names.index(r["marker"])
         state[k, m] = inv[r["state"]]
@@ -141,7 +147,9 @@ def read_report_csv(path: str | os.PathLike) -> dict[str, np.ndarray]:
             res[k, m] = float(r["residual_px"])
         if r["x_m"]:
             xyz[k, m] = [float(r["x_m"]), float(r["y_m"]), float(r["z_m"])]
-    return {"names": names, "state": state, "n_views": nv, "residual_px": res, "xyz": xyz}
+        flagged[k, m] = r.get("flagged") == "1"
+    return {"names": names, "state": state, "n_views": nv, "residual_px": res, "xyz": xyz,
+            "flagged": flagged}
 
 
 def summary_table(result: TrackResult, names: list[str] | None = None) -> str:
@@ -149,10 +157,11 @@ def summary_table(result: TrackResult, names: list[str] | None = None) -> str:
     names = names or result.names
     rows = result.summary()
     w = max(6, *(len(n) for n in names))
-    lines = [f"{'marker':<{w}}  tracked  predicted   lost  longest gap  views  residual"]
+    lines = [f"{'marker':<{w}}  tracked  predicted   lost  longest gap  views  residual"
+             "  flagged"]
     for n, r in zip(names, rows):
         res = "-" if r["median_residual_px"] is None else f"{r['median_residual_px']:.2f} px"
         lines.append(f"{n:<{w}}  {r['tracked_pct']:6.1f}%  {r['predicted_pct']:8.1f}%  "
                      f"{r['lost_pct']:5.1f}%  {r['longest_gap_s']:9.2f} s  {r['mean_views']:5.2f}"
-                     f"  {res:>8}")
+                     f"  {res:>8}  {r['flagged']:7d}")
     return "\n".join(lines)

@@ -24,4 +24,21 @@ JOINT_MARKERS = {
 }
 JOINT_SET = tuple(JOINT_MARKERS)
 
-__all__ = ["JOINT_MARKERS", "JOINT_SET"]
+#: Pairs of joint-set markers on one body segment, whose distance stays nearly constant through
+#: a dance, with how far it may move (m): skin-mounted markers on one bone (forearm, shank,
+#: foot, the pelvis triangle, head to neck) move by 1-3.5 cm against each other; across the
+#: shoulder girdle (C7 to an acromion, an acromion to the elbow) by up to 5-7.5 cm (the ranges
+#: in the tuning takes of bench/capture.py).  The tolerances add about 1 cm of triangulation
+#: error.  (Hip and knee markers are not paired:
+#: the hip's flexion moves the front of the pelvis against the knee by 10 cm and more.)
+JOINT_SEGMENTS = (
+    ("HEAD", "C7", 0.04),
+    ("C7", "LSHO", 0.07), ("C7", "RSHO", 0.07),
+    ("LSHO", "LELB", 0.08), ("RSHO", "RELB", 0.08),
+    ("LELB", "LWRA", 0.045), ("RELB", "RWRA", 0.045),
+    ("LFWT", "RFWT", 0.03), ("LFWT", "SACR", 0.03), ("RFWT", "SACR", 0.03),
+    ("LKNE", "LANK", 0.03), ("RKNE", "RANK", 0.03),
+    ("LANK", "LTOE", 0.04), ("RANK", "RTOE", 0.04),
+)
+
+__all__ = ["JOINT_MARKERS", "JOINT_SEGMENTS", "JOINT_SET"]

@@ -12,6 +12,11 @@ Per frame (a set of N synchronised images):
    reprojection error, outlier views dropped, :mod:`livedance.capture.triangulate`) and, if the
    point is consistent with the prediction (within ``gate_sigmas``) and not on top of another
    marker (two markers cannot be in one place), it updates the filter, which smooths it;
+   before that, the placed markers are checked against the learnt lengths of their body
+   segments (:mod:`livedance.capture.segments`): a marker whose distances to its segment
+   neighbours break them is tried again without each of its views (a view's detection may be
+   the wrong blob) and, if no subset of views places it consistently, it is *flagged* and
+   treated as not seen; a lost marker is taken back only where it keeps its segments;
 4. a marker seen in fewer than two views is carried by the prediction, flagged
    :data:`PREDICTED`, its velocity fading (``gap_tau``), for at most ``max_gap`` seconds; then
    it is :data:`LOST` (no position) until two views see it again, its windows staying at the
@@ -29,8 +34,9 @@ process_online` takes one time step's N images and returns that frame's
 
 from __future__ import annotations
 
-from collections.abc import Iterable
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
+from itertools import combinations
 
 import numpy as np
 
@@ -38,6 +44,8 @@ from livedance.capture.calib import Calibration
 from livedance.capture.colour import ColourModel, detect_crcb, learn_colours, to_crcb
 from livedance.capture.kalman import KalmanBank
 from livedance.capture.labels import Labels, check_labels
+from livedance.capture.markers import JOINT_SEGMENTS
+from livedance.capture.segments import SegmentCheck
 from livedance.capture.triangulate import Rig, triangulate, triangulate_many
 from livedance.errors import LivedanceError
 
@@ -65,6 +73,8 @@ class FrameResult:
     predicted : ndarray, shape (M, 3), metres, the prediction that placed the windows
     measured : ndarray, shape (M, 3), metres, the triangulated position before the filter
         smoothed it (NaN where the marker was not triangulated)
+    flagged : ndarray of bool, shape (M,), markers placed by their views but set aside by the
+        segment-length check (their state is then predicted or lost)
     masks : list of M lists of N candidate masks (window-sized uint8), only with
         ``keep_masks=True`` (for the review drawing)
     """
@@ -80,6 +90,7 @@ class FrameResult:
     windows: np.ndarray
     predicted: np.ndarray
     measured: np.ndarray
+    flagged: np.ndarray
     masks: list | None = None
 
 
@@ -100,6 +111,7 @@ class TrackResult:
     windows: np.ndarray
     predicted: np.ndarray
     measured: np.ndarray
+    flagged: np.ndarray
     info: dict = field(default_factory=dict)
 
     @property
@@ -125,7 +137,8 @@ class TrackResult:
 
     def summary(self) -> list[dict]:
         """Per marker: % of frames tracked / predicted / lost, the longest predicted run (s),
-        the mean number of views and the median reprojection residual (px)."""
+        the mean number of views, the median reprojection residual (px) and the frames the
+        segment-length check set aside (``flagged``, count)."""
         rows = []
         T = max(self.n_frames, 1)
         for m, name in enumerate(self.names):
@@ -148,6 +161,7 @@ class TrackResult:
                 "mean_views": round(float(np.mean(self.n_views[:, m])), 2) if T else 0.0,
                 "median_residual_px": (round(float(np.nanmedian(r)), 3)
                                        if np.any(np.isfinite(r)) else None),
+                "flagged": int(np.count_nonzero(self.flagged[:, m])),
             })
         return rows
 
@@ -160,9 +174,9 @@ def _stack(frames: list[FrameResult], names: list[str], fps: float, n_views: int
         return TrackResult(names, fps, z((0, m, 3)), z((0, m), np.int8), z((0, m), int),
                            z((0, m)), z((0, m, n_views, 2)), z((0, m, n_views), int),
                            z((0, m, n_views), bool), z((0, m, n_views, 4), int),
-                           z((0, m, 3)), z((0, m, 3)))
+                           z((0, m, 3)), z((0, m, 3)), z((0, m), bool))
     keys = ("xyz", "state", "n_views", "residual_px", "obs", "counts", "used", "windows",
-            "predicted", "measured")
+            "predicted", "measured", "flagged")
     return TrackResult(names, fps, *(np.stack([getattr(f, k) for f in frames]) for k in keys))
 
 
@@ -198,6 +212,13 @@ class MarkerTracker:
         within this distance of each other
     normalise : float, chrominance divided by luma when > 0 (the darkest luma divided by; see
         :func:`~livedance.capture.colour.to_crcb`); 0 is the thesis' plain (Cr, Cb)
+    segments : sequence of ``(name_a, name_b, tolerance_m)``, marker pairs on one body segment
+        whose distance is checked (:class:`~livedance.capture.segments.SegmentCheck`); None is
+        :data:`~livedance.capture.markers.JOINT_SEGMENTS` (its pairs among the labelled
+        names), ``()`` turns the check off
+    segment_tol : float, the tolerances of ``segments`` are multiplied by this
+    segment_frames : int, a pair's length is learnt as the median over its first this many
+        frames with both markers seen in three or more views
     keep_masks : bool, return candidate masks with each frame (for the review drawing)
 
     Attributes
@@ -215,6 +236,8 @@ class MarkerTracker:
                  gate2_sigmas: float = 6.0, two_view_noise: float = 3.0, max_gap: float = 0.5,
                  accel_std: float = 25.0, meas_std: float = 0.003, gap_tau: float = 0.15,
                  disc: float = 1.5, confirm_m: float = 0.15, normalise: float = 0.0,
+                 segments: Sequence[tuple[str, str, float]] | None = None,
+                 segment_tol: float = 1.0, segment_frames: int = 15,
                  keep_masks: bool = False):
         self.calibration = calibration
         self.labels = labels
@@ -245,6 +268,9 @@ class MarkerTracker:
         check_labels(labels, [c.image_size for c in calibration])
         self.names_ = list(labels.names)
         self.rig = Rig.from_calibration(calibration)
+        self.segments_ = SegmentCheck(self.names_,
+                                      JOINT_SEGMENTS if segments is None else segments,
+                                      segment_tol, segment_frames)
         self.reset()
 
     # -----------------------------------------------------------------------------------------
@@ -257,6 +283,7 @@ class MarkerTracker:
         self.lost = np.zeros(m, bool)
         self.pending = np.full((m, 3), np.nan)
         self.colours_: ColourModel | None = None
+        self.segments_.reset()
         self._frames: list[FrameResult] = []
 
     @property
@@ -349,7 +376,8 @@ class MarkerTracker:
             fr = FrameResult(k, nanM, np.full(M, LOST, np.int8), np.zeros(M, int),
                              np.full(M, np.nan), np.full((M, N, 2), np.nan),
                              np.zeros((M, N), int), np.zeros((M, N), bool),
-                             np.zeros((M, N, 4), int), nanM.copy(), nanM.copy())
+                             np.zeros((M, N, 4), int), nanM.copy(), nanM.copy(),
+                             np.zeros(M, bool))
             self._frames.append(fr)
             return fr
         restart = np.zeros(M, bool)
@@ -409,7 +437,9 @@ class MarkerTracker:
                 if masks is not None:
                     masks[i][v] = d.mask
         # --- triangulation, gating, filtering -----------------------------------------------
-        Xm, used, resid = triangulate_many(self.rig, self._normalise(obs), self.max_residual_px)
+        xn = self._normalise(obs)
+        Xm, used, resid = triangulate_many(self.rig, xn, self.max_residual_px)
+        flagged = np.zeros(M, bool)
         seen = np.all(np.isfinite(Xm), axis=1)
         score = np.where(seen & (self.lost | restart), np.inf, 0.0)
         if k > f0:
@@ -436,6 +466,8 @@ class MarkerTracker:
                     seen[i] = False
                     here[i] = np.nan if self.lost[i] else pred[i]
                     Xm[i], used[i], resid[i] = np.nan, False, np.nan
+            if len(self.segments_):
+                flagged = self._check_segments(seen, Xm, used, resid, xn, score, restart)
         # a lost marker comes back only when two frames in a row place it consistently (a
         # single consistent pair of views may be another marker of its colour passing by); a
         # user's correction is taken at once
@@ -448,6 +480,8 @@ class MarkerTracker:
         back = np.nonzero(seen & self.lost)[0]
         if len(back):
             self.kf.start(back, Xm[back])
+        confident = seen & (used.sum(axis=1) >= 3) & ~self.lost & ~restart
+        self.segments_.learn(Xm, confident)
         upd = np.nonzero(seen & ~self.lost)[0]
         # two views cannot show an error along their epipolar line: their point is trusted less
         r = np.where(used[upd].sum(axis=1) >= 3, 1.0, self.two_view_noise) * self.meas_std
@@ -469,10 +503,80 @@ class MarkerTracker:
         xyz = self.kf.position
         xyz[state == LOST] = np.nan
         fr = FrameResult(k, xyz, state, used.sum(axis=1), resid, obs, counts, used, windows,
-                         pred, Xm, masks)
+                         pred, Xm, flagged, masks)
         self._frames.append(FrameResult(k, xyz, state, fr.n_views, resid, obs, counts, used,
-                                        windows, pred, Xm))
+                                        windows, pred, Xm, flagged))
         return fr
+
+    def _check_segments(self, seen: np.ndarray, Xm: np.ndarray, used: np.ndarray,
+                        resid: np.ndarray, xn: np.ndarray, score: np.ndarray,
+                        restart: np.ndarray) -> np.ndarray:
+        """Set aside the placed markers that break their segments' lengths (in place).
+
+        Parameters
+        ----------
+        seen : ndarray of bool, shape (M,), markers placed this frame (cleared where flagged)
+        Xm : ndarray, shape (M, 3), m, their triangulated positions (NaN where flagged)
+        used : ndarray of bool, shape (M, N), views kept (updated for a marker placed again)
+        resid : ndarray, shape (M,), px, RMS reprojection residuals (updated likewise)
+        xn : ndarray, shape (M, N, 2), the detections in normalised image coordinates
+        score : ndarray, shape (M,), squared Mahalanobis distance of each point from its
+            prediction (inf for a lost marker coming back, -1 at a user's correction)
+        restart : ndarray of bool, shape (M,), markers restarted by a correction (never flagged)
+
+        Returns
+        -------
+        flagged : ndarray of bool, shape (M,), markers placed by their views but set aside
+
+        A blamed marker (:meth:`~livedance.capture.segments.SegmentCheck.blame`) is first
+        triangulated again from subsets of its views (all but one; or pairs, with up to five
+        views): a subset that places it within its gate and consistently with its segment
+        neighbours is taken instead, with the most views and then the smallest residual.
+        """
+        flagged = self.segments_.blame(Xm, seen, score) & ~restart
+        if not flagged.any():
+            return flagged
+        ok = seen & ~flagged
+        for i in np.nonzero(flagged)[0]:
+            alt = self._replace_views(i, xn[i], Xm, ok)
+            if alt is not None:
+                Xm[i], used[i], resid[i] = alt.X, alt.used, alt.residual_px
+                flagged[i] = False
+                ok[i] = True
+        seen[flagged] = False
+        Xm[flagged], used[flagged], resid[flagged] = np.nan, False, np.nan
+        return flagged
+
+    def _replace_views(self, i: int, x: np.ndarray, X: np.ndarray, ok: np.ndarray):
+        """Marker ``i`` triangulated from a subset of its detections ``x`` (N, 2) normalised
+        that keeps its segments with the ``ok`` markers at ``X`` (M, 3) m and its gate, or
+        None."""
+        have = np.nonzero(np.all(np.isfinite(x), axis=1))[0]
+        subsets = list(combinations(have, len(have) - 1)) if len(have) >= 3 else []
+        if 4 <= len(have) <= 5:
+            subsets += list(combinations(have, 2))
+        best, best_key = None, None
+        others = [j for j in range(len(X)) if ok[j] and j != i]
+        for sub in subsets:
+            xs = np.full_like(x, np.nan)
+            xs[list(sub)] = x[list(sub)]
+            tr = triangulate(self.rig, xs, self.max_residual_px)
+            if not np.all(np.isfinite(tr.X)):
+                continue
+            if not self.lost[i]:
+                nv = int(tr.used.sum())
+                lim = (self.gate_sigmas if nv >= 3 else self.gate2_sigmas) ** 2
+                if self.kf.gate([i], tr.X[None])[0] > lim:
+                    continue
+            if others and np.min(np.linalg.norm(X[others] - tr.X, axis=1)) < (
+                    1.6 * self.marker_radius):
+                continue
+            if not self.segments_.consistent(i, tr.X, X, ok):
+                continue
+            key = (int(tr.used.sum()), -tr.residual_px)
+            if best_key is None or key > best_key:
+                best, best_key = tr, key
+        return best
 
     def finish(self) -> TrackResult:
         """End the take: the :class:`TrackResult` of every frame processed since :meth:`reset`
