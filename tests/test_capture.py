@@ -242,7 +242,7 @@ def test_frame_by_frame_tracking_equals_the_whole_take():
     online = [tr.process_online(f) for f in frames]
     res = tr.finish()
     for key in ("xyz", "state", "n_views", "residual_px", "obs", "counts", "used", "windows",
-                "predicted", "measured"):
+                "predicted", "measured", "flagged"):
         a, b = getattr(whole, key), getattr(res, key)
         assert np.array_equal(a, b, equal_nan=True), key
         assert np.array_equal(np.stack([getattr(o, key) for o in online]), a, equal_nan=True)
