@@ -19,12 +19,13 @@ C-2-2, R-10-1, R-11-1); the figures are on six held-out takes (tango T-4-1, T-12
 two captures, cha-cha C-18-1, C-20-1 and rumba R-20-1 of another performer).
 
 Run: ``python bench/capture.py [--data ../shared/data] [--out out/capture] [--conditions clean,..]
-[--tune] [--no-segments]``.  Videos and the recovered C3D takes stay in ``--out``
+[--tune] [--no-checks]``.  Videos and the recovered C3D takes stay in ``--out``
 (bench/capture_corpus.py builds a corpus from them); renders already there are reused (delete
 them or pass ``--rerender`` after changing the renderer).  Each take's directory also gets
 ``per_marker.json`` (per marker: tracked RMSE, tracked frames more than 5 cm off, lost,
-predicted and flagged frames).  ``--no-segments`` tracks without the segment-length check
-(:mod:`livedance.capture.segments`), the tracker before it, for a comparison in one run.
+predicted and flagged frames).  ``--no-checks`` tracks without the segment-length check
+(:mod:`livedance.capture.segments`) and the check of the labels' colours against their
+surroundings (``max_surround``), the tracker before them, for a comparison in one run.
 """
 
 from __future__ import annotations
@@ -73,6 +74,9 @@ TEST_TAKES = ["T-4-1", "T-12-1", "T-16-2", "C-18-1", "C-20-1", "R-20-1"]
 #: cha-cha and rumba ones).
 TUNE_TAKES = ["R-1-1", "C-1-1", "C-1-2", "C-2-1", "C-2-2", "R-10-1", "R-11-1"]
 OCCLUDER_TAKE = "T-3-1"
+#: ``--no-checks``: the tracker without the segment-length check and without the check of the
+#: labels' colours against their surroundings.
+BEFORE = {"segments": (), "max_surround": 1.0}
 
 CONDITIONS = {
     "clean": Trouble(),
@@ -262,9 +266,9 @@ def main() -> int:
     ap.add_argument("--tune", action="store_true", help="run on the tuning take instead")
     ap.add_argument("--takes", help="comma-separated take names (default: the test takes)")
     ap.add_argument("--rerender", action="store_true", help="render videos even if present")
-    ap.add_argument("--no-segments", action="store_true",
-                    help="track without the segment-length check (the tracker before it), to "
-                         "compare in the same run")
+    ap.add_argument("--no-checks", action="store_true",
+                    help="track without the segment-length check and the labels' colour "
+                         "check (the tracker before them), to compare in the same run")
     args = ap.parse_args()
     root = Path(args.data) / "choreonet"
     if not (root / "movement_interval.csv").exists():
@@ -312,8 +316,7 @@ def main() -> int:
                 np.save(d / "truth.npy", truth)
             labels = read_labels(d / "labels.json")
             take = open_take([str(p) for p in vids], calib)
-            res, sec = track(take, calib, labels, **({"segments": ()} if args.no_segments
-                                                     else {}))
+            res, sec = track(take, calib, labels, **(BEFORE if args.no_checks else {}))
             write_take_c3d(d / f"{name}.c3d", res, calib)
             base_cpu += baseline_seconds(take)
             cpu += sec

@@ -1,11 +1,13 @@
-"""The segment-length check of the capture tracker: a marker must keep its distance to the
-markers on its body segment, so a blob of its paint elsewhere is not taken for it."""
+"""The capture tracker's consistency checks: a marker must keep its distance to the markers on
+its body segment, so a blob of its paint elsewhere is not taken for it; a colour learnt at a
+label that is the label's surroundings is not used."""
 
 from __future__ import annotations
 
 import numpy as np
 from _capture_scene import COLOURS, labels_for, render, ring_rig
 
+from livedance.capture.colour import learn_colours
 from livedance.capture.io import read_report_csv, write_report_csv
 from livedance.capture.segments import SegmentCheck
 from livedance.capture.tracker import LOST, TRACKED, MarkerTracker
@@ -105,3 +107,24 @@ def test_flagged_frames_are_in_the_report(tmp_path):
     back = read_report_csv(p)
     assert np.array_equal(back["flagged"], res.flagged)
     assert back["flagged"].any()
+
+
+def test_a_colour_learnt_off_the_marker_is_not_used_in_that_view():
+    calib = ring_rig(3)
+    X = np.array([[0.0, 0.0, 1.0], [0.3, 0.2, 1.1]])
+    cols = [COLOURS["magenta"], COLOURS["green"]]
+    imgs = render(calib, X, cols)
+    uv = np.stack([[cam.project(X[m][None])[0] for cam in calib] for m in range(2)])
+    uv[0, 1] += [9.0, 0.0]                       # a click beside the small ball in view 1
+    kept = learn_colours(imgs, uv, max_surround=1.0)
+    assert kept.learnt_[0].all()
+    assert np.linalg.norm(kept.mean_[0, 1] - 128.0) < 5      # it learnt the grey background
+    checked = learn_colours(imgs, uv, max_surround=0.15)
+    assert checked.learnt_[0].tolist() == [True, False, True]
+    assert checked.learnt_[1].all()
+    assert np.allclose(checked.mean_[0, 1], checked.mean_[0, [0, 2]].mean(axis=0))
+    assert np.linalg.norm(checked.mean_[0, 1] - checked.mean_[0, 0]) < 5
+    # every view's label off its ball: the least bad one is kept, the others take its colour
+    uv[0, :] += [9.0, 0.0]
+    worst = learn_colours(imgs, uv, max_surround=0.15)
+    assert worst.learnt_[0].sum() == 1

@@ -88,9 +88,24 @@ def fit_gaussian(c: np.ndarray, surround: np.ndarray | None = None, min_std: flo
     return mu, cov + np.eye(2) * min_std ** 2
 
 
+def surround_match(crcb: np.ndarray, xy: np.ndarray, mean: np.ndarray, icov: np.ndarray,
+                   inner: float, threshold: float = 3.0) -> float:
+    """Fraction of the pixels in the ring from ``inner`` to 2 ``inner`` px around ``xy`` (x, y)
+    whose (Cr, Cb) is within Mahalanobis distance ``threshold`` of the Gaussian ``(mean (2,),
+    icov (2, 2))``: near 0 for a marker's colour, large for a model of the background."""
+    ring = neighbourhood_colours(crcb, xy, 2 * inner, inner)
+    if not len(ring):
+        return 0.0
+    c = ring - mean
+    d2 = np.einsum("ki,ij,kj->k", c, icov, c)
+    return float(np.mean(d2 < threshold * threshold))
+
+
 def learn_colours(images: list[np.ndarray], pixels: np.ndarray, radius: float = 3.0,
                   min_std: float = 2.0, names: list[str] | None = None,
-                  normalise: float = 0.0) -> ColourModel:
+                  normalise: float = 0.0, max_surround: float = 1.0,
+                  threshold: float = 3.0, apparent_radius: np.ndarray | None = None
+                  ) -> ColourModel:
     """Learn the Gaussians from the labelled frame.
 
     Parameters
@@ -100,6 +115,15 @@ def learn_colours(images: list[np.ndarray], pixels: np.ndarray, radius: float = 
     radius : neighbourhood radius around each labelled pixel, px; the ring from 2 to 3 times
         it is the surroundings the marker must stand out from (:func:`fit_gaussian`)
     normalise : luma normalisation of the chrominance (:func:`to_crcb`)
+    max_surround : a view's Gaussian that takes in more than this fraction of a ring around
+        its label just outside the marker (:func:`surround_match`, at ``threshold``) learnt the
+        background, not the marker (a label on a ball a few pixels wide or half hidden): it is
+        treated as unlabelled, unless every view's is (then the one that matches least is
+        kept); 1 keeps every view's
+    threshold : Mahalanobis distance of a marker pixel (the detection's)
+    apparent_radius : ndarray, shape (n_markers, n_views), px, the marker's radius in each
+        view (NaN where unknown); the ring starts at 1.5 times it plus 2 px, and at least at
+        2 ``radius``
     """
     m, n = pixels.shape[:2]
     mean = np.zeros((m, n, 2))
@@ -114,6 +138,18 @@ def learn_colours(images: list[np.ndarray], pixels: np.ndarray, radius: float = 
                 if len(c):
                     mean[i, v], cov[i, v] = fit_gaussian(c, ring, min_std)
                     learnt[i, v] = True
+        if max_surround < 1.0 and learnt[i].any():
+            frac = np.full(n, np.inf)
+            for v in np.nonzero(learnt[i])[0]:
+                inner = 2.0 * radius
+                if apparent_radius is not None and np.isfinite(apparent_radius[i, v]):
+                    inner = max(inner, 1.5 * float(apparent_radius[i, v]) + 2.0)
+                frac[v] = surround_match(crcb[v], pixels[i, v], mean[i, v],
+                                         np.linalg.inv(cov[i, v]), inner, threshold)
+            bad = learnt[i] & (frac > max_surround)
+            if not (learnt[i] & ~bad).any():
+                bad[int(np.argmin(frac))] = False
+            learnt[i] &= ~bad
         if not learnt[i].any():
             nm = names[i] if names else str(i)
             raise LivedanceError(f"labels: marker {nm} has no labelled pixel to learn its colour")

@@ -193,6 +193,9 @@ class MarkerTracker:
     max_area : float, a blob larger than this many times a marker's expected area is not the
         marker (clothing or background of its colour; motion blur spreads a marker ~2-3x)
     label_radius : float, px, neighbourhood of a labelled pixel the colour is learnt from
+    max_surround : float, a view's colour learnt at a label that also takes in more than this
+        fraction of the label's surroundings is not used (that view gets the mean of the other
+        views' colours; see :func:`~livedance.capture.colour.learn_colours`); 1 uses every one
     min_colour_std : float, floor on the colour standard deviation (Cr/Cb units)
     marker_radius : float, m, physical radius of a marker (sizes the windows and blobs)
     window_sigmas : float, search windows cover this many predicted standard deviations
@@ -229,7 +232,7 @@ class MarkerTracker:
 
     def __init__(self, calibration: Calibration, labels: Labels, fps: float,
                  threshold: float = 3.0, min_pixels: int = 4, max_area: float = 6.0,
-                 label_radius: float = 3.0,
+                 label_radius: float = 3.0, max_surround: float = 0.15,
                  min_colour_std: float = 2.0, marker_radius: float = 0.02,
                  window_sigmas: float = 3.0, min_window: int = 6, max_window: int = 48,
                  max_residual_px: float = 3.0, gate_sigmas: float = 6.0,
@@ -246,6 +249,7 @@ class MarkerTracker:
         self.min_pixels = min_pixels
         self.max_area = max_area
         self.label_radius = label_radius
+        self.max_surround = max_surround
         self.min_colour_std = min_colour_std
         self.marker_radius = marker_radius
         self.window_sigmas = window_sigmas
@@ -326,9 +330,13 @@ class MarkerTracker:
 
     def _start(self, images: list[np.ndarray]) -> None:
         lab = self.labels.initial_array()
-        self.colours_ = learn_colours(images, lab, self.label_radius, self.min_colour_std,
-                                      self.names_, self.normalise)
         X0 = self._triangulate_labels(lab, self.labels.initial.frame, strict=True)
+        r_px = np.stack([cam.focal * self.marker_radius
+                         / np.maximum(cam.to_camera(X0)[:, 2], 0.05)
+                         for cam in self.calibration], axis=1)
+        self.colours_ = learn_colours(images, lab, self.label_radius, self.min_colour_std,
+                                      self.names_, self.normalise, self.max_surround,
+                                      self.threshold, r_px)
         self.kf.start(np.arange(len(self.names_)), X0)
 
     def _triangulate_labels(self, pix: np.ndarray, frame: int, strict: bool) -> np.ndarray:

@@ -89,6 +89,9 @@ def _tracking_arguments(p) -> None:
                    help="longest gap (s) a marker is carried by the prediction (0.5)")
     p.add_argument("--accel", type=float, default=25.0,
                    help="Kalman process noise: white acceleration, m/s² (25)")
+    p.add_argument("--segment-tol", type=float, default=1.0,
+                   help="scale of the joint set's segment-length tolerances (1; 0 turns the "
+                        "segment-length check off)")
 
 
 def _register_track(csub):
@@ -200,8 +203,8 @@ def _check_tracking_options(args) -> None:
                     ("--max-residual", args.max_residual), ("--accel", args.accel)):
         if not v > 0:
             raise LivedanceError(f"{name} must be positive, got {v:g}")
-    if args.min_pixels < 1 or args.max_gap < 0:
-        raise LivedanceError("--min-pixels must be >= 1 and --max-gap >= 0")
+    if args.min_pixels < 1 or args.max_gap < 0 or args.segment_tol < 0:
+        raise LivedanceError("--min-pixels must be >= 1, --max-gap and --segment-tol >= 0")
 
 
 def _inputs(args) -> list[tuple[str, str | None]]:
@@ -216,7 +219,9 @@ def _tracker(args, calib, labels, fps, keep_masks=False):
     return MarkerTracker(calib, labels, fps, threshold=args.threshold,
                          min_pixels=args.min_pixels, marker_radius=args.marker_radius / 1000.0,
                          max_residual_px=args.max_residual, max_gap=args.max_gap,
-                         accel_std=args.accel, keep_masks=keep_masks)
+                         accel_std=args.accel,
+                         segments=None if args.segment_tol > 0 else (),
+                         segment_tol=args.segment_tol or 1.0, keep_masks=keep_masks)
 
 
 def _frames_at(take, k: int):
