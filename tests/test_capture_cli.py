@@ -70,6 +70,7 @@ def test_capture_track_writes_a_c3d_the_corpus_reader_reads_and_a_report(take, t
     assert (rep["state"] == TRACKED).all() and (rep["n_views"] >= 2).all()
     assert np.nanmax(rep["residual_px"]) < 3.0
     assert np.allclose(rep["xyz"], take["X"], atol=0.03)
+    assert "flagged" in r.stdout and not rep["flagged"].any()
     rows = (tmp_path / "take.csv").read_text().splitlines()
     assert rows[0].startswith("frame,time_s,LKNE_x") and len(rows) == T + 1
     r = _run(*args)
@@ -168,6 +169,15 @@ def test_bad_input_gives_one_line_naming_the_problem_and_exit_2(take, tmp_path, 
                  "-o", str(out)])
     _one_line_error(capsys, code, *needles)
     assert not out.exists() and not (tmp_path / "take.report.csv").exists()
+
+
+def test_a_negative_segment_tolerance_is_an_error(take, tmp_path, capsys):
+    d = take["dir"]
+    out = tmp_path / "take.c3d"
+    code = main(["capture", "track", *take["videos"], "--calib", str(d / "cams.yaml"),
+                 "--labels", str(d / "labels.json"), "-o", str(out), "--segment-tol", "-1"])
+    _one_line_error(capsys, code, "--segment-tol")
+    assert not out.exists()
 
 
 def test_a_marker_never_seen_in_two_views_is_an_error_and_writes_nothing(take, tmp_path, capsys):
