@@ -10,7 +10,7 @@ from _capture_scene import COLOURS, labels_for, render, ring_rig
 from livedance.capture.colour import learn_colours
 from livedance.capture.io import read_report_csv, write_report_csv
 from livedance.capture.segments import SegmentCheck
-from livedance.capture.tracker import LOST, TRACKED, MarkerTracker
+from livedance.capture.tracker import LOST, PREDICTED, TRACKED, MarkerTracker
 
 NAMES = ["elbow", "wrist", "knee", "ankle"]
 SEGMENTS = [("elbow", "wrist", 0.04), ("knee", "ankle", 0.03)]
@@ -128,3 +128,29 @@ def test_a_colour_learnt_off_the_marker_is_not_used_in_that_view():
     uv[0, :] += [9.0, 0.0]
     worst = learn_colours(imgs, uv, max_surround=0.15)
     assert worst.learnt_[0].sum() == 1
+
+
+def test_a_hidden_marker_is_carried_at_its_segment_length_from_a_seen_neighbour():
+    calib = ring_rig(3)
+    n = 40
+    t = np.arange(n) / 30.0
+    elbow = np.stack([0.1 * np.cos(t), 0.1 * np.sin(t), 1.1 + 0.0 * t], 1)
+    a = 7.0 * t                                  # a fast swing: 1.75 m/s at the wrist
+    wrist = elbow + 0.25 * np.stack([np.cos(a), np.sin(a), np.zeros(n)], 1)
+    knee = np.stack([-0.1 + 0.05 * t, -0.2 + 0.0 * t, 0.5 + 0.0 * t], 1)
+    ankle = knee + np.array([0.0, 0.03, -0.38])
+    X = np.stack([elbow, wrist, knee, ankle], 1)
+    cols = [COLOURS["red"], COLOURS["magenta"], COLOURS["green"], COLOURS["cyan"]]
+    frames = [render(calib, X[k], cols, noise=2.0, hide={1: {0, 1, 2}} if k >= 10 else None,
+                     rng=np.random.default_rng(k)) for k in range(n)]
+    lab = labels_for(calib, X[0], NAMES)
+    out = {}
+    for pull in (False, True):
+        tr = MarkerTracker(calib, lab, 30.0, max_gap=0.5, segments=SEGMENTS, segment_pull=pull)
+        res = tr.process(frames)
+        assert (res.state[10:25, 1] == PREDICTED).all()
+        forearm = np.linalg.norm(res.xyz[10:25, 1] - res.xyz[10:25, 0], axis=-1)
+        out[pull] = (forearm, np.linalg.norm(res.xyz[10:25, 1] - X[10:25, 1], axis=-1))
+    assert np.abs(out[False][0] - 0.25).max() > 0.1          # straight on, off the arm
+    assert np.abs(out[True][0] - 0.25).max() < 0.05           # on the arm
+    assert out[True][1].mean() < 0.9 * out[False][1].mean()   # and nearer the wrist

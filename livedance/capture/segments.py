@@ -113,6 +113,28 @@ class SegmentCheck:
         _, bad = self.violated(Xi, oki)
         return not np.any(bad & mine)
 
+    def pull(self, X: np.ndarray, ok: np.ndarray, which: np.ndarray) -> np.ndarray:
+        """Positions ``(M, 3)`` m with the markers ``which`` (M,) bool moved onto the spheres
+        their pairs with the ``ok`` (M,) bool markers allow.
+
+        A marker carried by its prediction, whose distance to a placed segment neighbour has
+        left the tolerance, is moved radially to the nearest point at the learnt length (pair
+        by pair, in the table's order): a wrist's prediction stays a forearm from the elbow that
+        is seen, so its search windows stay where the wrist can be.
+        """
+        Y = X.copy()
+        for s, (a, b) in enumerate(self.pairs):
+            if not np.isfinite(self.length[s]):
+                continue
+            for i, j in ((a, b), (b, a)):
+                if not (which[i] and ok[j]) or not np.all(np.isfinite(Y[[i, j]])):
+                    continue
+                d = Y[i] - Y[j]
+                n = float(np.linalg.norm(d))
+                if n > 1e-9 and abs(n - self.length[s]) > self.tol[s]:
+                    Y[i] = Y[j] + d * (self.length[s] / n)
+        return Y
+
     def blame(self, X: np.ndarray, ok: np.ndarray, score: np.ndarray | None = None
               ) -> np.ndarray:
         """The markers to set aside so that no checked pair is violated.

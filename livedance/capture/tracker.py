@@ -222,6 +222,10 @@ class MarkerTracker:
     segment_tol : float, the tolerances of ``segments`` are multiplied by this
     segment_frames : int, a pair's length is learnt as the median over its first this many
         frames with both markers seen in three or more views
+    segment_pull : bool, a marker carried by its prediction (or lost) whose distance to a seen
+        segment neighbour leaves the tolerance is moved onto the learnt length
+        (:meth:`~livedance.capture.segments.SegmentCheck.pull`), which keeps its windows where
+        it can be
     keep_masks : bool, return candidate masks with each frame (for the review drawing)
 
     Attributes
@@ -241,6 +245,7 @@ class MarkerTracker:
                  disc: float = 1.5, confirm_m: float = 0.15, normalise: float = 0.0,
                  segments: Sequence[tuple[str, str, float]] | None = None,
                  segment_tol: float = 1.0, segment_frames: int = 15,
+                 segment_pull: bool = True,
                  keep_masks: bool = False):
         self.calibration = calibration
         self.labels = labels
@@ -266,6 +271,7 @@ class MarkerTracker:
         self.disc = disc
         self.confirm_m = confirm_m
         self.normalise = normalise
+        self.segment_pull = segment_pull
         self.keep_masks = keep_masks
         if not fps > 0:
             raise LivedanceError(f"frame rate must be positive, got {fps}")
@@ -507,6 +513,11 @@ class MarkerTracker:
             # with the covariance until two views find it again
             self.kf.freeze(newly_lost)
             self.lost |= newly_lost
+        if self.segment_pull and len(self.segments_) and (~seen).any():
+            # a marker not seen stays where its seen segment neighbours allow
+            X = self.kf.position
+            self.kf.x[:, :3] = self.segments_.pull(X, seen & np.all(np.isfinite(Xm), axis=1),
+                                                   ~seen)
         state = np.where(seen, TRACKED, np.where(self.lost, LOST, PREDICTED)).astype(np.int8)
         xyz = self.kf.position
         xyz[state == LOST] = np.nan
