@@ -16,7 +16,8 @@ Per frame (a set of N synchronised images):
    segments (:mod:`livedance.capture.segments`): a marker whose distances to its segment
    neighbours break them is tried again without each of its views (a view's detection may be
    the wrong blob) and, if no subset of views places it consistently, it is *flagged* and
-   treated as not seen; a lost marker is taken back only where it keeps its segments;
+   treated as not seen; a lost marker is taken back only where it keeps its segments, and a
+   marker not seen is kept at its segment lengths from its seen neighbours;
 4. a marker seen in fewer than two views is carried by the prediction, flagged
    :data:`PREDICTED`, its velocity fading (``gap_tau``), for at most ``max_gap`` seconds; then
    it is :data:`LOST` (no position) until two views see it again, its windows staying at the
@@ -46,7 +47,7 @@ from livedance.capture.kalman import KalmanBank
 from livedance.capture.labels import Labels, check_labels
 from livedance.capture.markers import JOINT_SEGMENTS
 from livedance.capture.segments import SegmentCheck
-from livedance.capture.triangulate import Rig, triangulate, triangulate_many
+from livedance.capture.triangulate import Rig, Triangulated, triangulate, triangulate_many
 from livedance.errors import LivedanceError
 
 #: Marker states per frame.
@@ -566,7 +567,8 @@ class MarkerTracker:
         Xm[flagged], used[flagged], resid[flagged] = np.nan, False, np.nan
         return flagged
 
-    def _replace_views(self, i: int, x: np.ndarray, X: np.ndarray, ok: np.ndarray):
+    def _replace_views(self, i: int, x: np.ndarray, X: np.ndarray, ok: np.ndarray
+                       ) -> Triangulated | None:
         """Marker ``i`` triangulated from a subset of its detections ``x`` (N, 2) normalised
         that keeps its segments with the ``ok`` markers at ``X`` (M, 3) m and its gate, or
         None."""
