@@ -9,6 +9,8 @@ import threading
 
 import numpy as np
 import pytest
+from pythonosc.osc_bundle import OscBundle
+from pythonosc.osc_message import OscMessage
 
 from livedance.audio.io import write_audio
 from livedance.audio.synth import make_tune
@@ -23,15 +25,32 @@ def _shipped():
 
 
 def _osc_listener():
-    """A UDP socket on a free port and a thread collecting the OSC addresses it receives."""
-    from pythonosc.osc_bundle import OscBundle
-    from pythonosc.osc_message import OscMessage
-
+    """A UDP socket on a free port and a thread collecting the datagrams it receives."""
     sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    # a large buffer, and the datagrams kept raw (parsed by :func:`_parse` after the run): the
+    # command runs in this process and holds the GIL for long stretches on a loaded machine,
+    # and a receiver that parsed as it went lost most of them
+    sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 22)
     sock.bind(("127.0.0.1", 0))
     sock.settimeout(0.2)
-    got: list[tuple[str, list]] = []
+    raw: list[bytes] = []
     stop = threading.Event()
+
+    def loop():
+        while not stop.is_set():
+            try:
+                raw.append(sock.recv(65536))
+            except OSError:
+                continue
+
+    th = threading.Thread(target=loop, daemon=True)
+    th.start()
+    return sock, raw, stop, th
+
+
+def _parse(raw: list[bytes]) -> list[tuple[str, list]]:
+    """The messages of the datagrams, bundles unpacked: ``(address, params)``."""
+    got: list[tuple[str, list]] = []
 
     def walk(item):
         if isinstance(item, OscBundle):
@@ -40,24 +59,16 @@ def _osc_listener():
         else:
             got.append((item.address, list(item.params)))
 
-    def loop():
-        while not stop.is_set():
-            try:
-                data = sock.recv(65536)
-            except OSError:
-                continue
-            walk(OscBundle(data) if OscBundle.dgram_is_bundle(data) else OscMessage(data))
-
-    th = threading.Thread(target=loop, daemon=True)
-    th.start()
-    return sock, got, stop, th
+    for data in raw:
+        walk(OscBundle(data) if OscBundle.dgram_is_bundle(data) else OscMessage(data))
+    return got
 
 
 def test_live_song_streams_the_dance_over_osc_and_bvh(tmp_path, capsys):
     _shipped()
     tune = make_tune(bpm=150, meter=4, bars=9, sr=22050, seed=4)
     write_audio(tmp_path / "t.wav", tune.y, tune.sr)
-    sock, got, stop, th = _osc_listener()
+    sock, raw, stop, th = _osc_listener()
     port = sock.getsockname()[1]
     try:
         rc = main(["live", str(tmp_path / "t.wav"), "--no-audio", "--style", "C", "--fps", "30",
@@ -73,6 +84,7 @@ def test_live_song_streams_the_dance_over_osc_and_bvh(tmp_path, capsys):
     n_bvh = int(re.search(r"Frames:\s*(\d+)", (tmp_path / "t.bvh").read_text()).group(1))
     dur = len(tune.y) / tune.sr
     assert abs(n_bvh - dur * 30) <= 2
+    got = _parse(raw)
     addrs = [a for a, _ in got]
     assert addrs.count("/livedance/pose") >= 0.8 * n_bvh
     figs = [p[0] for a, p in got if a == "/livedance/figure"]
