@@ -211,13 +211,15 @@ class Dances:
         j0 = b0 + int(np.searchsorted(b, s.start, side="left"))
         meter = int(self.model.meters.get(style, 4))
         # a section's first dance starts on the first bar line the motion can be ready for,
-        # from its third beat and the last beat the decision could use on (the tracker's bar
-        # position as it stands); a later one (a change of style) a bar after the last beat
-        # by the decision, so that it has settled
+        # from the third beat of its music and the last beat the decision could use on (the
+        # tracker's bar position as it stands); a later one (a change of style) a bar after
+        # the last beat by the decision, so that it has settled
         quick = not (self.dances and self.dances[-1].section == sec)
         if quick:
             ref = self.usable(t_ref) - 1  # the data at the decision, whatever the blocks
-            i0 = max(j0 + 2, ref)
+            # the third beat of its music (a section the music gate started heard it from
+            # before the opening: Section.heard_from)
+            i0 = max(b0 + int(np.searchsorted(b, s.heard_from, side="left")) + 2, ref)
         else:
             ref = b0 + int(np.searchsorted(b, t_ref, side="right")) - 1  # the last beat by then
             i0 = max(j0 + 3, ref) + meter
@@ -234,12 +236,15 @@ class Dances:
         since = max(t_ref, t_i0 + self.decide_margin)  # when the data placing it are in
         if quick:
             # the first figure is decided when the dance is placed: its motion is ready
-            # ``generate_s`` later, so the dance may start on the first beat predicted (on
-            # the tracker's tempo) after that; the later figures keep ``lead`` beats
-            first = i0 + max(1, int(math.ceil((since + self.generate_s - t_i0) / period)))
+            # ``generate_s`` later, so the dance may start on the first beat predicted after
+            # that (on the tracker's tempo or the last beat interval, whichever is faster: its
+            # first seconds' tempo is often half); the later figures keep ``lead`` beats
+            step = min(period, t_i0 - float(b[i0 - b0 - 1])) if i0 - b0 >= 1 else period
+            first = i0 + max(1, int(math.ceil((since + self.generate_s - t_i0)
+                                              / max(step, 0.1))))
         else:
             first = i0 + lead + 1
-        start = max(first, int(math.ceil(earliest - 1e-9)))
+        start = max(first, j0, int(math.ceil(earliest - 1e-9)))
         start += (-(pos + start - i0)) % meter  # onto a bar line
         la = int(np.floor(self.read_ahead / period)) - lead
         k = len(self.dances)
