@@ -11,6 +11,11 @@ The baseline, in the same run: the same engine without the provisional style (it
 as before.  Ratios: now / baseline.
 
     python bench/live_start.py [--data ../shared/data] [--seconds 25] [--every N]
+        [--corpus-only] [--detail] [--no-baseline]
+
+``--detail`` prints, per clip, where the first step's time went: the music gate's opening,
+the first beats, the provisional style, the beat the dance was placed from and its first
+beat.
 """
 
 from __future__ import annotations
@@ -43,7 +48,29 @@ def clips(data: Path, limit: int | None, only_corpus: bool = False
     return out[::limit] if limit else out
 
 
-def first_step(model, y: np.ndarray, baseline: bool, style: str = ""
+def where(eng: LiveEngine) -> str:
+    """Where the first step's time went (s from the music's onset): the music gate's opening,
+    the section's first and ``provisional_beats``-th beat, the provisional style, the beat the
+    dance was placed from, its first beat, and the beats between them."""
+    secs = [s for s in eng.sections if np.isfinite(s.music_from)]
+    if not secs or not eng.dances:
+        return "no dance"
+    s, d = secs[0], eng.dances[0]
+    b = eng.beats[(eng.beats >= s.heard_from) & (eng.beats <= s.end)]
+    k = eng.watch.provisional_beats
+    prov = [t for t, _ in eng.watch.switches]
+    t_ref = float(eng.beats[d.ref_beat - eng.log.first])
+    t_start = float(eng.beats[d.start_beat - eng.log.first]) \
+        if d.start_beat - eng.log.first < len(eng.beats) else float("nan")
+    return (f"gate {s.music_from - SILENCE:4.1f}  beat1 {b[0] - SILENCE:4.1f}  "
+            f"beat{k} {b[k - 1] - SILENCE if len(b) >= k else np.nan:4.1f}  "
+            f"style {prov[0] - SILENCE if prov else np.nan:4.1f}  "
+            f"ref {t_ref - SILENCE:4.1f}  start {t_start - SILENCE:4.1f}  "
+            f"(+{d.start_beat - d.ref_beat} beats, meter {d.meter}, "
+            f"{float(eng.log.bpm[d.ref_beat - eng.log.first]):.0f} BPM)")
+
+
+def first_step(model, y: np.ndarray, baseline: bool, style: str = "", detail: bool = False
                ) -> tuple[float, str, str, float]:
     eng = LiveEngine(model, fps=30)
     if baseline:
@@ -55,6 +82,8 @@ def first_step(model, y: np.ndarray, baseline: bool, style: str = ""
     on = [f for f in frames if f.label]
     music = [f for f in frames if f.time_s >= SILENCE]
     right = sum(bool(f.label) and f.style == style for f in music) / max(len(music), 1)
+    if detail:
+        print("   ", where(eng), flush=True)
     if not on:
         return float("inf"), "", "", right
     t0 = on[0].time_s - SILENCE
@@ -69,6 +98,10 @@ def main() -> int:
     ap.add_argument("--every", dest="limit", type=int, default=None,
                     help="every N-th clip only (a quicker sample)")
     ap.add_argument("--corpus-only", action="store_true", help="the ChoreoNet songs only")
+    ap.add_argument("--detail", action="store_true",
+                    help="where each clip's first step went (gate, beats, style, bar line)")
+    ap.add_argument("--no-baseline", action="store_true",
+                    help="skip the engine without the provisional style (quicker)")
     a = ap.parse_args()
     if not a.data.is_dir():
         print(f"skip: {a.data} not found")
@@ -79,8 +112,8 @@ def main() -> int:
     for name, path, style in clips(a.data, a.limit, a.corpus_only):
         x, _ = load_audio(path, sr=SR, duration=a.seconds)
         y = np.concatenate([np.zeros(int(SILENCE * SR), np.float32), x])
-        now = first_step(model, y, baseline=False, style=style)
-        base = first_step(model, y, baseline=True, style=style)
+        now = first_step(model, y, baseline=False, style=style, detail=a.detail)
+        base = now if a.no_baseline else first_step(model, y, baseline=True, style=style)
         rows.append((name, style, now, base))
         print(f"{name:28s} now {now[0]:5.1f} s ({now[1] or '-'}/{now[2] or '-'})   "
               f"baseline {base[0]:5.1f} s ({base[1] or '-'}/{base[2] or '-'})", flush=True)

@@ -241,7 +241,7 @@ class _ScriptedStyles:
     def __getattr__(self, name):
         return getattr(self._m, name)
 
-    def classify(self, mfcc, beats=None, beat_in_bar=None, rhythm_weight=None):
+    def classify(self, mfcc, beats=None, beat_in_bar=None, rhythm_weight=None, rhythm=None):
         st = self.script[min(self.calls, len(self.script) - 1)]
         if rhythm_weight == 8.0:  # a section's provisional style, from its first beats
             self.provisional = getattr(self, "provisional", 0) + 1

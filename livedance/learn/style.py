@@ -125,11 +125,18 @@ class StyleClassifier:
         return self
 
     def rhythm_scores(self, beats: np.ndarray, beat_in_bar: np.ndarray) -> np.ndarray:
-        """``log P(meter | style) + log N(log BPM | style)`` per style ``(n_styles,)``."""
+        """``log P(meter | style) + log N(log BPM | style)`` per style ``(n_styles,)``, of the
+        meter and tempo of a beat sequence (:func:`rhythm_of`; zeros with fewer than 4
+        beats)."""
         r = rhythm_of(beats, beat_in_bar)
-        if r is None or not np.all(np.isfinite(self.tempo_[:, 1])):
+        return np.zeros(len(self.styles_)) if r is None else self.tempo_meter_scores(*r)
+
+    def tempo_meter_scores(self, meter: int, bpm: float) -> np.ndarray:
+        """``log P(meter | style) + log N(log BPM | style)`` per style ``(n_styles,)`` of a
+        given meter and tempo (BPM): the style prior over tempo and meter."""
+        if not np.all(np.isfinite(self.tempo_[:, 1])) or not bpm > 0:
             return np.zeros(len(self.styles_))
-        m, bpm = r
+        m = int(meter)
         mu, sd = self.tempo_[:, 0], self.tempo_[:, 1]
         lt = -0.5 * ((np.log(bpm) - mu) / sd) ** 2 - np.log(sd) - 0.5 * np.log(2 * np.pi)
         lm = self.meter_logp_[:, m - 2] if 2 <= m <= 4 else np.zeros(len(self.styles_))
@@ -170,20 +177,24 @@ class StyleClassifier:
         return float(np.mean(self._familiar_loglik(self._segment_stats(mfcc)) >= self.floor_))
 
     def predict(self, mfcc: np.ndarray, beats: np.ndarray | None = None,
-                beat_in_bar: np.ndarray | None = None, rhythm_weight: float | None = None
-                ) -> tuple[str, float, np.ndarray]:
+                beat_in_bar: np.ndarray | None = None, rhythm_weight: float | None = None,
+                rhythm: tuple[int, float] | None = None) -> tuple[str, float, np.ndarray]:
         """Style of a window ``(n, 39)``: ``(style, confidence in [0, 1], scores)``.
 
         ``beats``/``beat_in_bar`` of the window add the rhythm term (``rhythm_weight``, or the
-        fitted one; short windows gain from a larger one: ``livedance.live.engine``).  The
+        fitted one; short windows gain from a larger one: ``livedance.live.engine``);
+        ``rhythm``, a ``(meter, BPM)`` known otherwise (the live tracker's), gives it instead
+        (:meth:`tempo_meter_scores`).  The
         confidence is the share of segments voting for the winner, times the share that sound
         like training music (:meth:`familiarity`).
         """
         sc = self.segment_scores(mfcc)
         sc = np.where(np.isfinite(sc), sc, -1e12) / self.seg_frames  # nats per frame
-        rhythm = np.zeros(len(self.styles_))
+        given, rhythm = rhythm, np.zeros(len(self.styles_))
         rw = self.rhythm_weight if rhythm_weight is None else float(rhythm_weight)
-        if beats is not None and beat_in_bar is not None and rw > 0:
+        if given is not None and rw > 0:
+            rhythm = rw * self.tempo_meter_scores(*given)
+        elif beats is not None and beat_in_bar is not None and rw > 0:
             rhythm = rw * self.rhythm_scores(beats, beat_in_bar)
         total = sc.mean(axis=0) + rhythm
         best = int(np.argmax(total))

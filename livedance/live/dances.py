@@ -67,6 +67,9 @@ class Dance:
         times its choreographer reads count from there.
     keep_tau : float
         Decisions stamped before it are no longer read (but the last of them).
+    since : float
+        Stream time (s) by which the data that placed it were in: no decision of it is
+        stamped earlier (its first figure may be decided from beats before that).
     """
 
     style: str
@@ -85,6 +88,7 @@ class Dance:
     id: int = 0
     keep_tau: float = -math.inf
     origin: float = 0.0
+    since: float = -math.inf
 
 
 class Dances:
@@ -181,9 +185,14 @@ class Dances:
 
     # ------------------------------------------------------------------------------------
     def maybe_start(self, t: float | None, sec: int, s: Section) -> None:
-        """Create section ``s``'s (index ``sec``) dance: it starts on the first bar line at
-        least ``lead + 1`` beats after the beat one bar past the style decision (so that the
-        tracker's bar position has settled a little), and after the previous dance's end."""
+        """Create section ``s``'s (index ``sec``) dance, never before the previous dance's end.
+
+        A section's first dance starts on the first bar line after the beat its first figure's
+        motion can be ready for: the figure is decided when the dance is placed (from the last
+        beat usable at the style decision) and made within ``generate_s``, and that beat is
+        predicted on the tracker's tempo.  A later one (a change of style) starts on the first
+        bar line at least ``lead + 1`` beats after the beat one bar past the decision (so that
+        the tracker's bar position has settled a little)."""
         if self.current is not None:
             return
         style = self.fixed_style or s.style
@@ -201,12 +210,19 @@ class Dances:
         b, b0 = self.beats.upto(n)
         j0 = b0 + int(np.searchsorted(b, s.start, side="left"))
         meter = int(self.model.meters.get(style, 4))
-        ref = b0 + int(np.searchsorted(b, t_ref, side="right")) - 1  # the last beat by then
         # a section's first dance starts on the first bar line the motion can be ready for,
-        # from its third beat and the decision on (the tracker's bar position as it stands);
-        # a later one (a change of style) a bar after the decision, so that it has settled
+        # from the third beat of its music and the last beat the decision could use on (the
+        # tracker's bar position as it stands); a later one (a change of style) a bar after
+        # the last beat by the decision, so that it has settled
         quick = not (self.dances and self.dances[-1].section == sec)
-        i0 = max(j0 + 2, ref) if quick else max(j0 + 3, ref) + meter
+        if quick:
+            ref = self.usable(t_ref) - 1  # the data at the decision, whatever the blocks
+            # the third beat of its music (a section the music gate started heard it from
+            # before the opening: Section.heard_from)
+            i0 = max(b0 + int(np.searchsorted(b, s.heard_from, side="left")) + 2, ref)
+        else:
+            ref = b0 + int(np.searchsorted(b, t_ref, side="right")) - 1  # the last beat by then
+            i0 = max(j0 + 3, ref) + meter
         if n <= i0:
             return
         bib, meters, bpm = self.beats.beat_in_bar, self.beats.meters, self.beats.bpm
@@ -216,7 +232,19 @@ class Dances:
         # tail and the time to generate a figure (~0.1 s) must fit before it starts
         ready = int(math.ceil((self.decide_margin + self.generate_s) / period)) + 1
         lead = ready if quick else max(self.lead, ready)
-        start = max(i0 + lead + (0 if quick else 1), int(math.ceil(earliest - 1e-9)))
+        t_i0 = float(b[i0 - b0])
+        since = max(t_ref, t_i0 + self.decide_margin)  # when the data placing it are in
+        if quick:
+            # the first figure is decided when the dance is placed: its motion is ready
+            # ``generate_s`` later, so the dance may start on the first beat predicted after
+            # that (on the tracker's tempo or the last beat interval, whichever is faster: its
+            # first seconds' tempo is often half); the later figures keep ``lead`` beats
+            step = min(period, t_i0 - float(b[i0 - b0 - 1])) if i0 - b0 >= 1 else period
+            first = i0 + max(1, int(math.ceil((since + self.generate_s - t_i0)
+                                              / max(step, 0.1))))
+        else:
+            first = i0 + lead + 1
+        start = max(first, j0, int(math.ceil(earliest - 1e-9)))
         start += (-(pos + start - i0)) % meter  # onto a bar line
         la = int(np.floor(self.read_ahead / period)) - lead
         k = len(self.dances)
@@ -231,7 +259,7 @@ class Dances:
         if self.dances:  # go on from where the last dance left the dancer on the floor
             motion.continue_from(self.dances[-1].motion)
         d = Dance(style, meter, sec, start, i0, choreo, motion, fed_frames=ff, fed_beats=fb,
-                  id=k, origin=s.origin)
+                  id=k, origin=s.origin, since=since)
         self.dances.append(d)
         self.current = d
         self.pending_from = None
@@ -256,6 +284,7 @@ class Dances:
             d.motion.push(seg.label, seg.start_beat, seg.n_beats)
             h = max(0, seg.start_beat + la)
             tau = min(float(beats[h - b0]) + self.decide_margin, t) if h < n else t
+            tau = max(tau, d.since)  # nothing of a dance is readable before it was placed
             pushes = d.pushes + [(tau, d.motion.readable_beat)]
             j = int(np.searchsorted([p[0] for p in pushes], d.keep_tau, side="right")) - 1
             d.pushes = pushes[j:] if j > 0 else pushes  # those frames will still read

@@ -377,7 +377,7 @@ class LiveEngine(Stage):
                     and t_prov < s.end:
                 self._catch_up(t_prov)
                 s.tried = True
-                if self.watch.provisional(s, t_prov, self.beats, self.beat_in_bar):
+                if self.watch.provisional(s, t_prov, self.beats, self.log.meters.view()):
                     s.note_style(t_prov)
                     self._pending.append(Event("style", t_prov, {
                         "section": self._sec, "style": s.style,

@@ -31,7 +31,7 @@ class StyleWatch:
     Parameters
     ----------
     model : DanceModel
-        Its ``classify(mfcc, beats, beat_in_bar, rhythm_weight)`` judges a window.
+        Its ``classify(mfcc, beats, beat_in_bar, rhythm_weight, rhythm)`` judges a window.
     fps : float
         MFCC frames per second (the extractor's real rate: 99.77 at 22.05 kHz).
     style_seconds, recheck_seconds : float
@@ -45,7 +45,8 @@ class StyleWatch:
     settle_seconds : float
         A section's first seconds of beats (the tracker still locking on) stay out of it.
     provisional_beats : int
-        Beats of a section heard (after the music gate opened) before its provisional style.
+        Beats of a section heard before its provisional style (>= 2: the tempo needs an
+        interval; not before the music gate opened).
     provisional_weight : float
         Weight of the rhythm term in the provisional style (tempo and meter lead).
 
@@ -110,18 +111,20 @@ class StyleWatch:
             return None
         return max(float(b[self.provisional_beats - 1]) + margin, s.music_from)
 
-    def provisional(self, s: Section, t: float, beats: np.ndarray, beat_in_bar: np.ndarray
+    def provisional(self, s: Section, t: float, beats: np.ndarray, meters: np.ndarray
                     ) -> bool:
-        """Give section ``s`` its provisional style at stream time ``t``: the tempo and meter
-        of its beats up to ``t - 0.25 s`` (weighed ``provisional_weight``) with the MFCC
-        frames from its start (from when its music began, :attr:`Section.heard_from`).
-        Returns whether a style was set."""
-        m = (beats >= s.heard_from) & (beats <= t - 0.25)
+        """Give section ``s`` its provisional style at stream time ``t``: the style prior over
+        the tempo (the median interval of its beats up to ``t - 0.25 s``) and the tracker's
+        meter at the last of them (``meters``, one per beat), weighed ``provisional_weight``,
+        with the MFCC frames from its start (from when its music began,
+        :attr:`Section.heard_from`).  Returns whether a style was set."""
+        m = np.flatnonzero((beats >= s.heard_from) & (beats <= t - 0.25))
         M = self._frames(max(s.heard_from, self.origin), t - 0.25)
-        if m.sum() < self.provisional_beats or len(M) < 10:
+        if len(m) < max(self.provisional_beats, 2) or len(M) < 10:
             return False
-        st, conf = self.model.classify(M, beats[m], np.asarray(beat_in_bar[: len(beats)])[m],
-                                       self.provisional_weight)
+        bpm = 60.0 / max(float(np.median(np.diff(beats[m]))), 1e-3)
+        st, conf = self.model.classify(M, rhythm_weight=self.provisional_weight,
+                                       rhythm=(int(meters[m[-1]]), bpm))
         s.style, s.confidence, s.provisional = st, conf, True
         self.style, self.confidence = st, conf
         self.switches.append((t, st))
