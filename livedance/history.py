@@ -201,11 +201,14 @@ class Record(Sequence):
 
 
 class Held(NamedTuple):
-    """One path of :func:`footprint`: the values held there, and the most it can hold by
-    construction (``None``: no bound of its own)."""
+    """One path of :func:`footprint`: the values held there (a :class:`History`'s buffer,
+    room for more included), the most it can hold by construction (``None``: no bound of its
+    own), and the values kept in it (a :class:`History`'s rows alone: its buffer may be up to
+    four times larger, by how it grew and shrank, for the same rows)."""
 
     size: int
     cap: int | None
+    kept: int = 0
 
 
 def footprint(root, skip=()) -> dict[str, Held]:
@@ -245,12 +248,13 @@ def footprint(root, skip=()) -> dict[str, Held]:
 def _walk(todo: list, seen: set, out: dict) -> None:
     """:func:`footprint`'s walk (breadth first) from ``todo`` (``(path, object)`` pairs),
     past the objects ``seen``."""
-    def note(path: str, n: int, cap: int | None = None) -> None:
+    def note(path: str, n: int, cap: int | None = None, kept: int | None = None) -> None:
+        kept = n if kept is None else kept
         old = out.get(path)
         if old is not None:
-            n = max(n, old.size)
+            n, kept = max(n, old.size), max(kept, old.kept)
             cap = None if cap is None or old.cap is None else max(cap, old.cap)
-        out[path] = Held(int(n), cap)
+        out[path] = Held(int(n), cap, int(kept))
 
     queue = deque(todo)
     while queue:
@@ -261,7 +265,7 @@ def _walk(todo: list, seen: set, out: dict) -> None:
         if isinstance(obj, History):
             row = int(np.prod(obj.row_shape, dtype=np.int64))
             cap = None if obj.keep is None else max(obj.capacity, 4 * obj.keep + 2) * row
-            note(path, obj._buf.size, cap)
+            note(path, obj._buf.size, cap, len(obj) * row)
             seen.add(id(obj._buf))  # its views count nothing more
             rows = obj.view()
             if rows.dtype == object:

@@ -121,9 +121,11 @@ def test_a_night_in_short_keeps_every_history_bounded_and_the_cost_flat(model):
         for path, h in fp.items():
             if h.cap is not None:
                 continue
-            was = max((b[path].size for b in before if path in b), default=None)
-            if was is not None and h.size > 1.25 * was + 8:
-                grown[path] = (was, h.size)
+            # the values kept (a history's buffer may be up to four times its rows, by how
+            # it grew and shrank, for the same rows)
+            was = max((b[path].kept for b in before if path in b), default=None)
+            if was is not None and h.kept > 1.25 * was + 8:
+                grown[path] = (was, h.kept)
     assert not grown, f"grows with the stream: {grown}"
 
     # the cost per block: flat, loosely (see the module docstring)
