@@ -21,6 +21,25 @@ def shared_data() -> Path:
     return SHARED
 
 
+@pytest.fixture(scope="session")
+def shipped() -> Path:
+    """The shipped model's path (``models/default.ldm``), or skip where it is absent."""
+    from livedance.learn.modelfile import default_model_path
+
+    p = default_model_path()
+    if not p.exists():
+        pytest.skip(f"no shipped model at {p}")
+    return p
+
+
+@pytest.fixture(scope="module")
+def model(shipped):
+    """The shipped model, loaded once per test module (a module may change it)."""
+    from livedance.learn.modelfile import load_model
+
+    return load_model(shipped)
+
+
 def _pulse():
     """A running PulseAudio with a fresh null sink, or skip with the reason."""
     if not shutil.which("pactl") or not shutil.which("paplay"):

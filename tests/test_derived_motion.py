@@ -31,7 +31,6 @@ from livedance.learn.derive import (
 from livedance.learn.model import train_model
 from livedance.learn.modelfile import (
     archive_checksum,
-    default_model_path,
     load_model,
     save_model,
 )
@@ -321,8 +320,7 @@ def test_a_manifest_with_waltz_capture_trains_captured_waltz_figures_without_cod
 
 
 @pytest.mark.shared
-def test_the_shipped_model_dances_every_waltz_figure_and_names_its_capture(shared_data):
-    model = load_model(default_model_path())
+def test_the_shipped_model_dances_every_waltz_figure_and_names_its_capture(shared_data, model):
     motions = model.motions()
     labels = model.style_labels("W")
     assert len(labels) >= 20 and set(labels) <= set(motions)

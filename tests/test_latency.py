@@ -243,13 +243,6 @@ PLAY = ("import json, sys; from livedance.audio.live import play_timed; "
         "print(json.dumps(play_timed(sys.argv[1], json.load(open(sys.argv[2])), nice=-10)))")
 
 
-def _shipped():
-    from livedance.learn.modelfile import default_model_path
-
-    if not default_model_path().exists():
-        pytest.skip(f"no shipped model at {default_model_path()}")
-
-
 class _Arrivals:
     """A python-osc server on 127.0.0.1 recording, for every message, ``(time.time() when its
     handler ran, its bundle's time tag or None, address, params)``.  python-osc holds a
@@ -292,7 +285,7 @@ def _nearest(times: np.ndarray, ref: np.ndarray) -> np.ndarray:
 
 
 def test_live_accents_land_on_the_sounded_beats_through_a_real_sound_device(
-        tmp_path, null_sink, monkeypatch):
+        tmp_path, null_sink, monkeypatch, shipped):
     """A click track played into a null sink (the DAC time of every block recorded), danced
     to by ``livedance live --device pulse`` from its monitor: the beat messages arrive at a
     python-osc server on the sounded beats, the figures are decided before they start, and
@@ -307,7 +300,6 @@ def test_live_accents_land_on_the_sounded_beats_through_a_real_sound_device(
     compensation's own parts strictly: each message against the time the engine meant (its
     time tag), and the same beats on their frames, uncompensated, at least 30 ms later.
     ``bench/latency.py`` prints the real figures on real music."""
-    _shipped()
     from livedance.audio.io import write_audio
 
     tune = click_track(bpm=120, meter=4, duration=24.0, sr=44100, start=0.5)

@@ -54,13 +54,10 @@ def test_classify_prints_style(setup, capsys, monkeypatch):
     assert "confidence" in line and ("cha-cha" in line or "waltz" in line)
 
 
-def test_classify_a_steady_tone_with_the_shipped_model_is_a_guess(tmp_path, capsys):
+def test_classify_a_steady_tone_with_the_shipped_model_is_a_guess(tmp_path, capsys, shipped):
     """The shipped model's style classifier says so when the sound is nothing like dance
     music (a 440 Hz tone): confidence near 0 and a note, not "cha-cha, confidence 1.00"."""
-    from livedance.learn.modelfile import default_model_path
 
-    if not default_model_path().exists():
-        pytest.skip(f"no shipped model at {default_model_path()}")
     sr = 22050
     t = np.arange(12 * sr) / sr
     write_audio(tmp_path / "tone.wav", (0.3 * np.sin(2 * np.pi * 440 * t)).astype(np.float32), sr)

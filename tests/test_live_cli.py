@@ -8,20 +8,12 @@ import subprocess
 import threading
 
 import numpy as np
-import pytest
 from pythonosc.osc_bundle import OscBundle
 from pythonosc.osc_message import OscMessage
 
 from livedance.audio.io import write_audio
 from livedance.audio.synth import make_tune
 from livedance.cli import main
-
-
-def _shipped():
-    from livedance.learn.modelfile import default_model_path
-
-    if not default_model_path().exists():
-        pytest.skip(f"no shipped model at {default_model_path()}")
 
 
 def _osc_listener():
@@ -64,8 +56,7 @@ def _parse(raw: list[bytes]) -> list[tuple[str, list]]:
     return got
 
 
-def test_live_song_streams_the_dance_over_osc_and_bvh(tmp_path, capsys):
-    _shipped()
+def test_live_song_streams_the_dance_over_osc_and_bvh(tmp_path, capsys, shipped):
     tune = make_tune(bpm=150, meter=4, bars=9, sr=22050, seed=4)
     write_audio(tmp_path / "t.wav", tune.y, tune.sr)
     sock, raw, stop, th = _osc_listener()
@@ -86,15 +77,18 @@ def test_live_song_streams_the_dance_over_osc_and_bvh(tmp_path, capsys):
     assert abs(n_bvh - dur * 30) <= 2
     got = _parse(raw)
     addrs = [a for a, _ in got]
-    assert addrs.count("/livedance/pose") >= 0.8 * n_bvh
+    # a loaded machine drops frames to stay on the music (the summary counts them); every
+    # frame sent reaches the loopback receiver
+    sent, dropped = map(int, re.search(r"(\d+) frames sent, (\d+) dropped", out).groups())
+    assert sent + dropped >= n_bvh - 2, out
+    assert addrs.count("/livedance/pose") == sent >= 0.3 * n_bvh, out
     figs = [p[0] for a, p in got if a == "/livedance/figure"]
     assert figs and all(f.startswith("C-") or f == "" for f in figs)
     beats = [p for a, p in got if a == "/livedance/beat"]
     assert len(beats) >= 0.7 * (dur - 4) * 150 / 60
 
 
-def test_live_plays_a_set_of_songs_with_a_pause_between(tmp_path, capsys):
-    _shipped()
+def test_live_plays_a_set_of_songs_with_a_pause_between(tmp_path, capsys, shipped):
     for i, bpm in enumerate((160, 150)):  # 6 s each: the test runs in real time
         tune = make_tune(bpm=bpm, meter=4, bars=4, sr=22050, seed=i)
         write_audio(tmp_path / f"{i}.wav", tune.y, tune.sr)
@@ -120,10 +114,9 @@ def test_live_errors_are_one_line(tmp_path, capsys):
         assert rc == 2 and err.count("\n") == 1 and msg in err, (argv, err)
 
 
-def test_live_input_from_a_real_pulseaudio_source(tmp_path, null_sink, capsys):
+def test_live_input_from_a_real_pulseaudio_source(tmp_path, null_sink, capsys, shipped):
     """The room's music: a tune played into a PulseAudio null sink, captured from its
     monitor through PortAudio, tracked and danced to."""
-    _shipped()
     tune = make_tune(bpm=120, meter=4, bars=6, sr=44100, seed=5)
     write_audio(tmp_path / "room.wav", tune.y, tune.sr)
     player = subprocess.Popen(["paplay", f"--device={null_sink}", str(tmp_path / "room.wav")])

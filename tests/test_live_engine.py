@@ -10,16 +10,6 @@ from livedance.live.engine import SR, LiveEngine
 
 
 @pytest.fixture(scope="module")
-def model():
-    from livedance.learn.modelfile import default_model_path, load_model
-
-    p = default_model_path()
-    if not p.exists():
-        pytest.skip(f"no shipped model at {p}")
-    return load_model(p)
-
-
-@pytest.fixture(scope="module")
 def tune():
     return make_tune(bpm=120, meter=4, bars=14, sr=SR, seed=3)
 

@@ -37,7 +37,6 @@ import resource
 import time
 
 import numpy as np
-import pytest
 
 from livedance.audio.synth import make_tune
 from livedance.history import footprint
@@ -48,16 +47,6 @@ MID_MINUTES = 2.0  #: then a piece of 2 min
 LONG_MINUTES = 5.0  #: and one of 5 min
 EVERY = 30.0  #: seconds of audio between two looks at the engine
 BLOCK = 16384
-
-
-@pytest.fixture(scope="module")
-def model():
-    from livedance.learn.modelfile import default_model_path, load_model
-
-    p = default_model_path()
-    if not p.exists():
-        pytest.skip(f"no shipped model at {p}")
-    return load_model(p)
 
 
 def _rss_mb() -> float:

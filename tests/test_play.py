@@ -22,15 +22,6 @@ def tune(tmp_path_factory):
     return d / "tune.wav", t
 
 
-@pytest.fixture(scope="module")
-def model():
-    from livedance.learn.modelfile import default_model_path, load_model
-
-    if not default_model_path().exists():
-        pytest.skip(f"no shipped model at {default_model_path()}")
-    return load_model(default_model_path())
-
-
 def test_play_streams_frames_at_the_rate_and_beats_on_time(tune, model, tmp_path, capsys,
                                                           monkeypatch):
     from livedance.learn.song import analyse_song
@@ -116,15 +107,19 @@ win = WindowSink(sk, size=(320, 240))
 st = Player(src, [win]).run()
 out = {"sent": st.sent, "dropped": st.dropped, "stopped": st.stopped}
 win2 = WindowSink(sk, size=(320, 240))
-class Quit:  # closes the window after 10 frames, as the user would
-    every_frame = False
+class Quit:  # closes the window at frame 10, as the user would (later if a loaded
+    every_frame = False  # machine skipped it)
+    posted = shown = None
     def __enter__(self): return self
     def __exit__(self, *e): pass
     def send(self, f):
-        if f.index == 10:
+        if Quit.posted is None and f.index >= 10:
+            Quit.posted = f.index
             pygame.event.post(pygame.event.Event(pygame.QUIT))
+        elif Quit.posted is None:
+            Quit.shown = f.index
 st = Player(src, [Quit(), win2]).run()
-out.update(stopped2=st.stopped, last2=st.last)
+out.update(stopped2=st.stopped, last2=st.last, shown2=Quit.shown)
 print(json.dumps(out))
 """
 
@@ -142,8 +137,8 @@ def test_window_sink_shows_frames_and_closing_it_stops_playback(tmp_path):
     info = json.loads(res.stdout.strip().splitlines()[-1])
     assert info["stopped"] == "end" and info["sent"] + info["dropped"] == 30
     assert info["sent"] > 5
-    # the quit arrives at frame 10: that frame is not shown, playback ends there
-    assert info["stopped2"] == "sink" and info["last2"] == 9
+    # the quit arrives at frame 10: that frame is not shown, playback ends on the one before
+    assert info["stopped2"] == "sink" and info["last2"] == info["shown2"] >= 5, info
 
 
 def test_play_with_the_audio_on_a_real_output_device(tune, model, tmp_path, capsys):

@@ -166,15 +166,6 @@ def test_three_taps_give_the_tempo_and_a_pause_starts_a_new_sequence():
 # the engine's side
 # --------------------------------------------------------------------------------------------
 @pytest.fixture(scope="module")
-def model():
-    from livedance.learn.modelfile import default_model_path, load_model
-
-    if not default_model_path().exists():
-        pytest.skip("no shipped model")
-    return load_model(default_model_path())
-
-
-@pytest.fixture(scope="module")
 def tune():
     from livedance.audio.synth import make_tune
     from livedance.live.engine import SR

@@ -124,11 +124,8 @@ def test_a_second_link_peer_sees_livedance_tempo_and_bar_phase(tmp_path):
     assert np.all(corr[held] <= np.maximum(own[: len(corr)][held], 1e-3) + 1e-9)
 
 
-def test_link_follow_dances_on_the_session_leaders_tempo_and_beats(tmp_path):
-    from livedance.learn.modelfile import default_model_path
+def test_link_follow_dances_on_the_session_leaders_tempo_and_beats(tmp_path, shipped):
 
-    if not default_model_path().exists():
-        pytest.skip("no shipped model")
     from livedance.audio.io import write_audio
     from livedance.audio.synth import make_tune
 

@@ -367,11 +367,8 @@ def test_event_log_refuses_to_overwrite_and_bad_logs_are_one_line_errors(tmp_pat
     assert rc == 2 and "no such file" in capsys.readouterr().err
 
 
-def test_events_summary_command_prints_what_a_play_run_did(tmp_path, capsys):
-    from livedance.learn.modelfile import default_model_path
+def test_events_summary_command_prints_what_a_play_run_did(tmp_path, capsys, shipped):
 
-    if not default_model_path().exists():
-        pytest.skip("no shipped model")
     from livedance.audio.io import write_audio
     from livedance.audio.synth import make_tune
 
@@ -397,12 +394,9 @@ def test_events_summary_command_prints_what_a_play_run_did(tmp_path, capsys):
     (["--resolume", "127.0.0.1:0"], "1..65535"),
     (["--events", "/nonexistent/dir/e.jsonl"], "does not exist"),
 ])
-def test_bad_show_options_are_one_line_errors(tmp_path, capsys, args, needle):
+def test_bad_show_options_are_one_line_errors(tmp_path, capsys, args, needle, shipped):
     from livedance.audio.io import write_audio
-    from livedance.learn.modelfile import default_model_path
 
-    if not default_model_path().exists():
-        pytest.skip("no shipped model")
     write_audio(tmp_path / "t.wav", np.zeros(22050, np.float32), 22050)
     rc = main(["play", str(tmp_path / "t.wav"), "--no-audio", *args])
     err = capsys.readouterr().err
@@ -413,12 +407,9 @@ def test_bad_show_options_are_one_line_errors(tmp_path, capsys, args, needle):
     (["--control", "abc"], "--control 'abc'"),
     (["--link", "--link-follow"], "choose one"),
 ])
-def test_bad_live_show_options_are_one_line_errors(tmp_path, capsys, args, needle):
+def test_bad_live_show_options_are_one_line_errors(tmp_path, capsys, args, needle, shipped):
     from livedance.audio.io import write_audio
-    from livedance.learn.modelfile import default_model_path
 
-    if not default_model_path().exists():
-        pytest.skip("no shipped model")
     write_audio(tmp_path / "t.wav", np.zeros(22050, np.float32), 22050)
     rc = main(["live", str(tmp_path / "t.wav"), "--no-audio", *args])
     err = capsys.readouterr().err
