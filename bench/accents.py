@@ -14,7 +14,11 @@ locked (from 10 s on), per style:
   percentile of its absolute value, and the signed median;
 * accent F-measure (mir_eval, ±70 ms) of the messages against the reference beats;
 * the same for the tracker's own beats (the baseline, same run): what the engine could reach
-  if it emitted exactly the tracked beats.
+  if it emitted exactly the tracked beats;
+* the floor of the annotations themselves (:func:`annotation_floor`): each reference beat
+  predicted from the four annotated beats before it, as an online accent must be predicted;
+  no causal predictor, however good its beats, does better than the annotations' own
+  irregularity allows.
 
 ``--realtime SONG …`` also plays songs in real time with the wall clock through a real OSC
 sink into a python-osc server, and measures arrival at the receiver (a check that the offline
@@ -62,6 +66,23 @@ def score(times: np.ndarray, ref: np.ndarray, t_end: float) -> dict:
     err = errors(e, r)
     f = mir_eval.beat.f_measure(r, e, 0.07) if len(r) and len(e) else 0.0
     return {"err": err, "f": 100.0 * f}
+
+
+def annotation_floor(ref: np.ndarray, t_end: float, n: int = 4) -> np.ndarray:
+    """Signed error (s) of each reference beat's prediction from the ``n`` annotated beats
+    before it (the least-squares line through them, extrapolated one beat), from
+    :data:`LOCKED_S` on: what a causal predictor that knew every past beat exactly would
+    score against these annotations — the floor their own irregularity (and their 10-ms
+    grid) puts under any online accent."""
+    r = ref[ref < t_end]
+    if len(r) <= n:
+        return np.zeros(0)
+    win = np.lib.stride_tricks.sliding_window_view(r[:-1], n)  # (m, n) beats before each
+    x = np.arange(n) - (n - 1) / 2.0
+    slope = (win * x).sum(axis=1) / (x * x).sum()
+    pred = win.mean(axis=1) + slope * (n - (n - 1) / 2.0)
+    err = r[n:] - pred
+    return err[r[n:] >= LOCKED_S]
 
 
 def offline(model, path: Path, ref: np.ndarray, read_ahead: float, block: int) -> tuple:
@@ -145,10 +166,11 @@ def main() -> int:
         print(f"\nread-ahead {ra:g} s, {a.block}-sample blocks, 60 fps; errors after "
               f"{LOCKED_S:g} s")
         print(f"{'style':6s}{'songs':>6s}{'|err| med':>11s}{'p95':>7s}{'signed':>8s}{'F':>7s}"
-              f"   tracker: {'|err| med':>9s}{'p95':>7s}{'F':>7s}")
-        allm, allt, fm, ft = [], [], [], []
+              f"   tracker: {'|err| med':>9s}{'p95':>7s}{'F':>7s}"
+              f"   floor: {'|err| med':>9s}{'p95':>7s}")
+        allm, allt, fm, ft, allf = [], [], [], [], []
         for st in a.styles:
-            errs, terrs, fs, tfs = [], [], [], []
+            errs, terrs, fs, tfs, floors = [], [], [], [], []
             for p in sorted((root / "music" / st).glob("*.mp3")):
                 bp = root / "beats" / st / f"{p.stem}.beats"
                 if not bp.is_file():
@@ -158,24 +180,29 @@ def main() -> int:
                 m, t = score(sent, ref, dur), score(tracked, ref, dur)
                 errs.append(m["err"])
                 terrs.append(t["err"])
+                floors.append(annotation_floor(ref, dur))
                 fs.append(m["f"])
                 tfs.append(t["f"])
             if not errs:
                 continue
-            e, te = np.concatenate(errs), np.concatenate(terrs)
+            e, te, fe = np.concatenate(errs), np.concatenate(terrs), np.concatenate(floors)
             allm.append(e)
             allt.append(te)
+            allf.append(fe)
             fm += fs
             ft += tfs
             print(f"{st:6s}{len(fs):6d}{1e3 * np.median(np.abs(e)):9.1f}ms"
                   f"{1e3 * np.percentile(np.abs(e), 95):7.0f}{1e3 * np.median(e):+8.1f}"
                   f"{np.mean(fs):7.1f}   {1e3 * np.median(np.abs(te)):16.1f}"
-                  f"{1e3 * np.percentile(np.abs(te), 95):7.0f}{np.mean(tfs):7.1f}", flush=True)
-        e, te = np.concatenate(allm), np.concatenate(allt)
+                  f"{1e3 * np.percentile(np.abs(te), 95):7.0f}{np.mean(tfs):7.1f}"
+                  f"   {1e3 * np.median(np.abs(fe)):14.1f}"
+                  f"{1e3 * np.percentile(np.abs(fe), 95):7.0f}", flush=True)
+        e, te, fe = np.concatenate(allm), np.concatenate(allt), np.concatenate(allf)
         print(f"{'all':6s}{len(fm):6d}{1e3 * np.median(np.abs(e)):9.1f}ms"
               f"{1e3 * np.percentile(np.abs(e), 95):7.0f}{1e3 * np.median(e):+8.1f}"
               f"{np.mean(fm):7.1f}   {1e3 * np.median(np.abs(te)):16.1f}"
-              f"{1e3 * np.percentile(np.abs(te), 95):7.0f}{np.mean(ft):7.1f}")
+              f"{1e3 * np.percentile(np.abs(te), 95):7.0f}{np.mean(ft):7.1f}"
+              f"   {1e3 * np.median(np.abs(fe)):14.1f}{1e3 * np.percentile(np.abs(fe), 95):7.0f}")
         print(f"messages/tracker |err| median ratio: "
               f"{np.median(np.abs(e)) / max(np.median(np.abs(te)), 1e-9):.2f}")
     for song in a.realtime:

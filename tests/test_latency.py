@@ -30,6 +30,7 @@ from _udp import Receiver
 from livedance.audio.live import InputTimeline
 from livedance.audio.synth import click_track
 from livedance.cli import main
+from livedance.errors import LivedanceError
 from livedance.sinks.osc import OscSink
 from livedance.sinks.player import InputClock, Player
 
@@ -215,14 +216,25 @@ def test_the_input_timeline_puts_each_played_click_on_its_dac_time(null_sink, mo
     # the clicks from 3 s on: the output's DAC reports settle over its first seconds (seen
     # drifting by 8 ms over the first 4 s; within ±0.7 ms from 3 s on, 6 runs)
     tr = click_track(bpm=120, duration=7.0, sr=44100, start=3.0)
-    blocks = []
-    with LiveInput("pulse", SR, 512) as inp:
-        it = inp.blocks()
-        for _ in range(15):  # the input runs before the music starts, as in a room
-            blocks.append(next(it))
-        with TimedPlayback(tr.y, tr.sr) as pb:
-            while not pb.wait(0) and len(blocks) < 15 + 10 * SR // 512:
+
+    def capture():
+        blocks = []
+        with LiveInput("pulse", SR, 512) as inp:
+            it = inp.blocks()
+            for _ in range(15):  # the input runs before the music starts, as in a room
                 blocks.append(next(it))
+            with TimedPlayback(tr.y, tr.sr) as pb:
+                while not pb.wait(0) and len(blocks) < 15 + 10 * SR // 512:
+                    blocks.append(next(it))
+        return inp, pb, blocks
+
+    try:
+        inp, pb, blocks = capture()
+    except LivedanceError as exc:
+        # a loaded machine's PulseAudio sometimes stalls a fresh capture stream for seconds
+        # (seen once in ~20 runs, never twice in a row): the device's fault, not the timeline's
+        assert "stalled" in str(exc), exc
+        inp, pb, blocks = capture()
     x = np.concatenate(blocks)
     heard = inp.timeline.wall_of(_onsets(x, SR) / SR)
     sounded = pb.sounded(tr.beats)
