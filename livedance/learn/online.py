@@ -55,7 +55,10 @@ class OnlineChoreographer(Stage):
     Streaming (:class:`~livedance.stream.Stage`): :meth:`process_online` with the next measure
     frames (``X (k, d)`` at ``model.fps``) and beat times returns the newly committed
     :class:`Segment` s; :meth:`finish` marks the end of the song; :meth:`process` is the
-    whole-song form.  ``segments_`` holds every committed figure.
+    whole-song form.  ``segments_`` holds every committed figure; ``waits`` counts the figures
+    whose decision had to wait for measure frames after its horizon beat had come (the music
+    up to that beat is measure frame ``beat time * model.fps``): a live engine's never do, its
+    frames of a beat are ready within its decision margin (``tests/test_live_engine.py``).
     """
 
     def __init__(self, model, style: str, lookahead: int | None = 8, scenario: str = "best",
@@ -92,6 +95,8 @@ class OnlineChoreographer(Stage):
         self.cursor = start
         self.prev: int | None = None
         self.segments_: Record = Record(1024)  # the committed figures (the last 1024+)
+        self.waits = 0  # figures whose decision waited for frames after its horizon beat
+        self._waiting: int | None = None  # the cursor of the decision waiting for frames
         self.rng = np.random.default_rng(self.seed)
         self._groups = (self.model.groups(self.labels) if self.scenario == "exchangeable"
                         else None)
@@ -242,8 +247,11 @@ class OnlineChoreographer(Stage):
         else:
             known = int(round(heard[-1] * m.fps))
             if known > f0 + len(X):
-                if stop is None:
-                    return None  # the features lag the beats: wait
+                if stop is None:  # the features lag the beats: wait
+                    if self._waiting != c:
+                        self._waiting = c
+                        self.waits += 1
+                    return None
                 known = f0 + len(X)
         win_end = c + max(self.lookahead or 0, 0) + self.max_beats
         if stop is not None:
