@@ -1,6 +1,6 @@
 """Cross-validated choreography and style evaluation on the shared ChoreoNet corpus (§6.4).
 
-    python bench/learn_eval.py [--folds 5] [--data ../shared/data]
+    python bench/learn_eval.py [--folds 5] [--data ../shared/data] [--jobs 2]
 
 Prints the L0–L3 table per scenario for (a) the full pipeline (classified style), (b) the
 true style and (c) the true style with the expert's figure boundaries given (the thesis'
@@ -34,26 +34,27 @@ def main() -> int:
     ap.add_argument("--data", default=str(ROOT.parent / "shared" / "data"))
     ap.add_argument("--folds", type=int, default=5)
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--jobs", type=int, default=2, help="processes (2)")
     a = ap.parse_args()
     songs = choreonet_songs(a.data, music_only=True)  # as `livedance evaluate`
     if songs is None:
         return 0
     t = time.time()
-    full = cross_validate(songs, a.folds, a.seed, n_jobs=2)
+    full = cross_validate(songs, a.folds, a.seed, n_jobs=a.jobs)
     print("== pipeline (style from the classifier) ==")
     print(format_report(full))
     print("penalty / only-transition penalty:", ratios(full))
-    oracle = cross_validate(songs, a.folds, a.seed, oracle_style=True, n_jobs=2)
+    oracle = cross_validate(songs, a.folds, a.seed, oracle_style=True, n_jobs=a.jobs)
     print("\n== true style (figure models alone) ==")
     print(format_report(oracle))
     print("penalty / only-transition penalty:", ratios(oracle))
-    given = cross_validate(songs, a.folds, a.seed, oracle_style=True, n_jobs=2,
+    given = cross_validate(songs, a.folds, a.seed, oracle_style=True, n_jobs=a.jobs,
                            segmentation="reference")
     print("\n== true style, expert's figure boundaries given (thesis setting) ==")
     print(format_report(given))
     print("penalty / only-transition penalty:", ratios(given))
     mfcc_only = cross_validate(songs, a.folds, a.seed, scenarios=("best",),
-                               config={"style_rhythm_weight": 0.0}, n_jobs=2)
+                               config={"style_rhythm_weight": 0.0}, n_jobs=a.jobs)
     styles = [s.perf.style for s in songs]
     majority = max(styles.count(x) for x in set(styles)) / len(styles)
     print(f"\nstyle accuracy: MFCC+rhythm {100 * full['style']['accuracy']:.1f} %, "
