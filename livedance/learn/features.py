@@ -21,6 +21,10 @@ from livedance.pool import imap as pool_imap
 
 #: Analysis sample rate of every learned model (Hz).
 SR = 22050
+#: Samples between two CSCC (or MFCC) frames at :data:`SR`: their 10-ms hop, rounded (221).
+HOP = int(0.010 * SR + 0.5)
+#: CSCC and MFCC frames per second at :data:`SR`: 22050 / 221 = 99.77 (not 100).
+FEATURE_FPS = SR / HOP
 _VERSION = 2  # 2: .npz entries of the shared cache (were bare .npy files)
 
 
@@ -39,7 +43,8 @@ def _key(path: Path, kind: str, sr: int) -> str:
 
 def compute_features(y: np.ndarray, sr: int, kinds: tuple[str, ...] = ("cscc", "mfcc")
                      ) -> dict[str, np.ndarray]:
-    """CSCC ``(n, 36)`` and/or MFCC ``(n, 39)`` float32 frames at 100 fps of a mono signal."""
+    """CSCC ``(n, 36)`` and/or MFCC ``(n, 39)`` float32 frames at :data:`FEATURE_FPS` (99.77
+    at :data:`SR`; ``sr / hop`` else) of a mono signal."""
     from livedance.audio.features import CSCC, MFCC
 
     out = {}
@@ -104,6 +109,13 @@ def many_song_features(paths: list[Path], kinds: tuple[str, ...] = ("cscc", "mfc
         if progress:
             progress(1)
     return res
+
+
+def model_fps(pool: int) -> float:
+    """Measure frames per second of CSCC frames pooled by ``pool``: ``FEATURE_FPS / pool``
+    (19.955 for 5).  Measure frame ``k`` is CSCC frames ``[k*pool, (k+1)*pool)``: the music at
+    song time ``t`` s is measure frame ``t * model_fps(pool)``, in training and live alike."""
+    return FEATURE_FPS / int(pool)
 
 
 def pool_frames(X: np.ndarray, k: int) -> np.ndarray:

@@ -17,15 +17,15 @@ from livedance.learn.choreo import ChoreographyModel
 from livedance.learn.dance import DanceFigureModels
 from livedance.learn.decode import SCENARIOS, Segment, beat_frames, build_lattice
 from livedance.learn.exchange import ExchangeableFigures
-from livedance.learn.features import pool_frames, standardise
+from livedance.learn.features import model_fps, pool_frames, standardise
 from livedance.learn.measure import MeasureModels
 from livedance.learn.style import StyleClassifier
 from livedance.pool import imap as pool_imap
 
 #: Default hyper-parameters (saved in every model file).
 DEFAULT_CONFIG = {
-    "pool": 5,  # CSCC frames averaged per model frame: 100 fps → 20 fps
-    "acoustic_weight": 0.05,  # = 1/20 fps: acoustic log-likelihoods in nats per second
+    "pool": 5,  # CSCC frames averaged per model frame: 99.77 fps → 19.955 fps (model_fps)
+    "acoustic_weight": 0.05,  # ≈ 1/20 fps: acoustic log-likelihoods in nats per second
     "position_share": 0.05,  # in-bar positions where ≥ 5 % of training figures start are nodes
     "min_beats": 2,
     "max_beats": 16,
@@ -78,7 +78,9 @@ def dance_training_data(takes: dict, skeleton, subjects: dict | None = None
 class SongData:
     """A performance with its model-ready features.
 
-    ``X (T, 36)``: CSCC pooled to ``fps`` and standardised per song; ``mfcc (n, 39)`` at 100 fps.
+    ``X (T, 36)``: CSCC pooled to ``fps`` (:func:`~livedance.learn.features.model_fps`) and
+    standardised per song; ``mfcc (n, 39)`` at 99.77 fps
+    (:data:`~livedance.learn.features.FEATURE_FPS`).
     """
 
     perf: Performance
@@ -93,7 +95,7 @@ def song_labels(perf: Performance) -> list[tuple[str, int, int]]:
 
 
 def song_matrix(cscc: np.ndarray, pool: int) -> np.ndarray:
-    """Model frames of a song's CSCC ``(n, 36)`` at 100 fps: pooled, then z-scored per song."""
+    """Model frames of a song's CSCC ``(n, 36)`` at 99.77 fps: pooled, then z-scored per song."""
     return standardise(pool_frames(cscc, pool))
 
 
@@ -105,7 +107,7 @@ def prepare_songs(performances: list[Performance], pool: int = DEFAULT_CONFIG["p
 
     perfs = [p for p in performances if p.audio is not None]
     feats = many_song_features([p.audio for p in perfs], n_jobs=n_jobs, progress=progress)
-    return [SongData(p, song_matrix(f["cscc"], pool), f["mfcc"], 100.0 / pool)
+    return [SongData(p, song_matrix(f["cscc"], pool), f["mfcc"], model_fps(pool))
             for p, f in zip(perfs, feats, strict=False)]
 
 
@@ -150,7 +152,9 @@ class DanceModel:
 
     @property
     def fps(self) -> float:
-        return 100.0 / self.config["pool"]
+        """Measure frames per second (19.955 for ``pool`` 5): the music at song time ``t`` s is
+        measure frame ``t * fps`` (:func:`~livedance.learn.features.model_fps`)."""
+        return model_fps(self.config["pool"])
 
     def style_labels(self, style: str) -> list[str]:
         return [lab for lab in self.choreo.style_labels(style) if lab in self.measure.labels_]

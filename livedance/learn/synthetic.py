@@ -11,20 +11,23 @@ from __future__ import annotations
 import numpy as np
 
 from livedance.data.corpus import FigureSpan, Performance
-from livedance.learn.model import SongData
+from livedance.learn.features import FEATURE_FPS, model_fps
+from livedance.learn.model import DEFAULT_CONFIG, SongData
 
 STYLE_METER = {"C": 4, "W": 3}
 
 
 def synthetic_songs(n_songs: int = 6, styles: tuple[str, ...] = ("C", "W"), n_figures: int = 4,
                     figures_per_song: int = 16, noise: float = 0.6, bpm: float = 120.0,
-                    fps: float = 20.0, follow: float = 0.8, seed: int = 0) -> list[SongData]:
+                    fps: float | None = None, follow: float = 0.8, seed: int = 0) -> list[SongData]:
     """``n_songs`` songs per style as :class:`SongData` (``X`` and ``mfcc`` synthetic).
 
     Figure ``k`` of a style lasts ``meter × (1 + k % 2)`` beats and is followed by figure
-    ``k+1`` with probability ``follow`` (else a random one).  ``X`` has 36 columns at ``fps``;
-    ``mfcc`` 39 columns at 100 fps.
+    ``k+1`` with probability ``follow`` (else a random one).  ``X`` has 36 columns at ``fps``
+    (default the model rate of the default ``pool``, 19.955); ``mfcc`` 39 columns at 99.77 fps.
     """
+    if fps is None:
+        fps = model_fps(DEFAULT_CONFIG["pool"])
     rng = np.random.default_rng(seed)
     tmpl_rng = np.random.default_rng(1234)  # templates are the same whatever the seed
     songs = []
@@ -53,7 +56,7 @@ def synthetic_songs(n_songs: int = 6, styles: tuple[str, ...] = ("C", "W"), n_fi
                 pos = np.minimum(((np.arange(a, b) - a) / (b - a) * f.n_beats).astype(int),
                                  len(templates[k]) - 1)
                 X[a:b] += templates[k][pos]
-            n_mfcc = int(T * 100 / fps)
+            n_mfcc = int(T * FEATURE_FPS / fps)
             mfcc = style_mean + rng.standard_normal((n_mfcc, 39))
             perf = Performance(f"{st}{s}", st, None, beats, beat_in_bar, figs, meter=meter)
             songs.append(SongData(perf, X, mfcc.astype(np.float32), fps))

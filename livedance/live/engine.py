@@ -132,7 +132,9 @@ class LiveEngine(Stage):
     #: the style and measure features are computed on at least this many samples at once
     #: (93 ms: a quarter of their per-call cost at 512-sample blocks); the measure frame of
     #: a beat is then ready 0.35 s after it, within :attr:`DECIDE_MARGIN`, so no decision
-    #: waits for it and the frames are the same (``tests/test_live_engine.py``)
+    #: waits for it and the frames are the same (``tests/test_live_engine.py``) — at any
+    #: time of a piece, since the model reads the frames at their own rate
+    #: (:func:`~livedance.learn.features.model_fps`, 99.77 / 5 fps)
     FEATURE_BLOCK = 2048
 
     def __init__(self, model, fps: float = 60.0, style: str | None = None,

@@ -26,11 +26,13 @@ class CausalStandardiser(Stage):
     n_features : int
         Values per frame (36 for CSCC).
     keep : int
-        Measure frames kept at least (60 s at 20 fps: a new dance reads the last seconds).
+        Measure frames kept at least (60 s at 19.955 fps: a new dance reads the last seconds).
 
-    :meth:`process_online` takes CSCC frames ``(k, n_features)`` at 100 fps and returns the
-    new measure frames ``(m, n_features)`` at ``100 / pool`` fps; :attr:`frames` keeps the
-    last ``keep`` of them (indexed from the stream's first).
+    :meth:`process_online` takes CSCC frames ``(k, n_features)`` at 99.77 fps
+    (:data:`~livedance.learn.features.FEATURE_FPS`) and returns the new measure frames
+    ``(m, n_features)`` at the model rate, ``99.77 / pool`` fps
+    (:func:`~livedance.learn.features.model_fps`, the rate the model reads them at);
+    :attr:`frames` keeps the last ``keep`` of them (indexed from the stream's first).
     """
 
     def __init__(self, pool: int, n_features: int = 36, keep: int = 1200):
