@@ -4,8 +4,9 @@
         [--style C] [--songs C/1.mp3,C/2.mp3] [--model F.ldm]
 
 The corpus songs given (default: cha-cha songs in turn) are joined back to back without a
-pause into one piece of at least ``--seconds`` (the level gate sees one section, the tracker
-one stream), then fed to :meth:`livedance.live.engine.LiveEngine.process_online` in 512-sample
+pause into one piece of at least ``--seconds`` (no pause: the tracker and the features run on
+without starting afresh; the music gate may still end a dance in a quiet passage and start
+another), then fed to :meth:`livedance.live.engine.LiveEngine.process_online` in 512-sample
 blocks, in 512-sample blocks after a first one of 256 (every cut moved by 256 samples) and in
 2048-sample blocks.  Prints, for each pair against the 512-sample run, the frames whose figure
 differs, the frames whose joint angles differ (> 1e-9 rad) and the largest difference, and the
@@ -69,7 +70,10 @@ def run(model, y: np.ndarray, first: int, block: int, style: str | None):
     out += eng.finish()
     cpu = time.process_time() - c0
     waits = sum(getattr(d.choreo, "waits", -1) for d in eng.dances)  # -1 a dance: not counted
-    assert len(eng.sections) == 1, f"{len(eng.sections)} sections: not one piece"
+    secs = [eng.sections[i] for i in range(eng.sections.start, len(eng.sections))]
+    # one piece: the analysis never started afresh (the music gate may end a dance in a quiet
+    # passage and start another, on the same analysis)
+    assert all(s.origin == 0.0 for s in secs), [(s.start, s.origin) for s in secs]
     return (np.array([f.time_s for f in out]), np.array([f.label for f in out]),
             np.array([f.angles for f in out]), cpu, waits)
 
