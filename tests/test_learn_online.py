@@ -35,8 +35,10 @@ def test_streamed_equals_whole_song_for_any_feeding(trained, lookahead):
     p = s.perf
     whole = OnlineChoreographer(model, p.style, lookahead=lookahead).process(
         s.X, p.beats, p.beat_in_bar)
-    # the stream does not know where the song ends: the last figure may run past it
-    assert whole[0].start_beat == 0 and whole[-1].start_beat < len(p.beats) <= whole[-1].end_beat
+    # the stream does not know where the song ends: the last figure may run past it (decided
+    # -lookahead beats before its start, it may even start up to that many beats after it)
+    assert whole[0].start_beat == 0 and \
+        whole[-1].start_beat + min(lookahead, 0) < len(p.beats) <= whole[-1].end_beat
     for a, b in zip(whole[:-1], whole[1:], strict=False):
         assert a.end_beat == b.start_beat
     rng = np.random.default_rng(abs(lookahead))

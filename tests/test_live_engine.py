@@ -122,6 +122,27 @@ def test_threaded_engine_gives_the_same_frames(model, tune, whole):
     _same(out, ref)
 
 
+def test_a_long_piece_gives_the_same_frames_however_it_is_cut(model):
+    """A 150-s piece (one section): the measure frames are read at their own rate (99.77 / 5
+    fps), so the frame of a beat late in the piece is ready within the decision margin as
+    early in it — no figure's decision waits for it, and cuts 256 samples apart and 2048-sample
+    blocks give the same frames.  (Read as 20 fps, the frame a beat at song time ``t`` needs
+    is ready at ``1.00227 t`` + 0.3 s: from ~85 s on decisions waited for blocks, and frames
+    depended on where the blocks were cut.)"""
+    tune = make_tune(bpm=120, meter=4, bars=75, sr=SR, seed=11)  # 151 s
+    runs = []
+    for first, block in ((256, 512), (0, 2048)):
+        eng = LiveEngine(model, fps=30, style="C")
+        out = eng.process_online(tune.y[:first]) if first else []
+        for i in range(first, len(tune.y), block):
+            out += eng.process_online(tune.y[i:i + block])
+        out += eng.finish()
+        assert sum(d.choreo.waits for d in eng.dances) == 0
+        runs.append(out)
+    assert runs[0][-1].time_s > 145.0 and sum(bool(f.label) for f in runs[0]) > 0.9 * len(runs[0])
+    _same(runs[0], runs[1])
+
+
 def test_dance_clock_follows_a_tempo_step(model):
     """110 → 132 BPM halfway: from two bars after the step the dance clock reads a whole beat
     at every beat of the tune again (within 0.15 beat), and the dance goes on."""
