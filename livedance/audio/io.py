@@ -383,6 +383,10 @@ def resample(y: np.ndarray, sr_in: int, sr_out: int) -> np.ndarray:
     )
 
 
+#: the fewest frames :func:`stream_audio` asks the decoder for at a time (93 ms at 44.1 kHz)
+READ_FRAMES = 4096
+
+
 def stream_audio(
     path: str | os.PathLike,
     sr: int | None = None,
@@ -392,7 +396,8 @@ def stream_audio(
     """Yield mono float32 blocks of ``block_size`` samples at ``sr`` Hz (the last may be shorter).
 
     Memory stays constant whatever the file length: the file is decoded and resampled
-    incrementally.  Concatenating the blocks equals :func:`load_audio` up to resampler edge
+    incrementally (:data:`READ_FRAMES` or a block's worth of frames a read, the larger).
+    Concatenating the blocks equals :func:`load_audio` up to resampler edge
     effects (identical when no resampling is needed).  A cut file: as :func:`load_audio` (the
     warning comes when the cut is seen: at the start for mp3, WAV and Ogg, where the decoder
     stops otherwise).
@@ -408,7 +413,10 @@ def stream_audio(
         rs = None
         if sr is not None and sr != native:
             rs = soxr.ResampleStream(native, sr, 1, dtype="float32", quality="VHQ")
-        read = max(256, int(block_size * native / (sr or native)))
+        # at least READ_FRAMES a read: a decoder call, a stderr redirect and a resampler call
+        # per 512-sample block cost a live night 1 % of a core, and the blocks are the same
+        # (the resampler's output does not depend on how its input is cut)
+        read = max(READ_FRAMES, int(block_size * native / (sr or native)))
         pending = np.zeros(0, dtype=np.float32)
         got_any = False
         decoded = 0
