@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+from threadpoolctl import threadpool_limits
 
 from livedance.audio.live import LiveInput, ReplayAsLive
 from livedance.cli import add_command
@@ -90,6 +91,16 @@ def register(sub):
 
 
 def run(args) -> int:
+    """``livedance live``, with one BLAS thread: the engine's matrices are small, and on a
+    two-core machine OpenBLAS's own thread busy-waits between its calls (measured over 30 s
+    at 512-sample blocks without ``OPENBLAS_NUM_THREADS=1``: that thread 36 % of a core, the
+    whole process 64 %, against 18 % with one thread)."""
+    with threadpool_limits(limits=1, user_api="blas"):
+        return dance_live(args)
+
+
+def dance_live(args) -> int:
+    """The body of :func:`run` (``args``: the parsed ``livedance live`` options)."""
     if args.duration is not None and args.duration <= 0:
         raise LivedanceError("--duration must be > 0")
     if not 10 <= args.fps <= 240:
