@@ -412,3 +412,44 @@ def test_gate_and_provisional_start_block_by_block_equal_the_whole_signal(
     # all come with the first)
     ev = sorted((e.kind, round(e.t, 6)) for f in out for e in f.events)  # to 1 us
     assert ev == sorted((e.kind, round(e.t, 6)) for f in ref for e in f.events)
+
+
+def test_a_player_far_behind_a_live_engine_catches_up_without_losing_a_recorded_frame(
+        model, tune):
+    """The machine stalls for a second (the engine is fed nothing): the player, now ~60 frames
+    behind a source that keeps only its last 20, skips to the due frame, and its recorder
+    still gets every frame in order (a catch-up that first made the due frame asked the
+    source for frames it had already dropped: an IndexError in the middle of a show)."""
+    import time
+
+    from livedance.live.source import EngineSource
+    from livedance.sinks.player import Player, WallClock
+
+    def blocks():
+        for k, i in enumerate(range(0, len(tune.y), 512)):
+            if k == 60:
+                time.sleep(1.0)
+            yield tune.y[i:i + 512]
+
+    class Recorder:
+        every_frame, name = True, "recorder"
+
+        def __init__(self):
+            self.got = []
+
+        def __enter__(self):
+            return self
+
+        def __exit__(self, *exc):
+            pass
+
+        def send(self, frame):
+            self.got.append(frame.index)
+
+    eng = LiveEngine(model, fps=60.0, style="C")
+    src = EngineSource(eng, blocks(), keep=20)
+    src.frame(0)
+    rec = Recorder()
+    st = Player(src, [rec], WallClock(0.0)).run(max_frames=240)
+    assert st.dropped >= 40, st
+    assert rec.got == list(range(len(rec.got))) and len(rec.got) >= st.sent + st.dropped - 1

@@ -399,12 +399,20 @@ class Player:
                         continue
                     if n is not None:
                         due = min(due, n - 1)
+                    # the skipped frames first, in order: a live source keeps only its last
+                    # frames, and a machine far behind would otherwise ask it for frames it
+                    # made and dropped while making the due one
+                    skipped = []
                     try:
+                        for j in range(nxt, due):
+                            skipped.append(src.frame(j))
                         f = src.frame(due)
                     except StopPlayback:  # a live source ended before the clock's frame
-                        _drain(src, nxt, every)
+                        for fj in skipped:
+                            for s in every:
+                                s.send(fj)
+                        _drain(src, nxt + len(skipped), every)
                         raise
-                    skipped = [src.frame(j) for j in range(nxt, due)]
                     for fj in skipped:  # late: recorders catch up, the rest skip
                         for s in every:
                             s.send(fj)
