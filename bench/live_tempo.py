@@ -2,7 +2,7 @@
 and see whether the live dancer keeps the beat.
 
     python bench/live_tempo.py [--data ../shared/data] [--pieces C/1 C/5 R/3 T/2]
-                               [--fit-beats K] [--ease S]
+                               [--fit-beats K] [--ease S] [--no-lock]
 
 Each piece is played as a turntable would: at its own speed for 40 s, slowed to 0.85 over 10 s,
 held there 30 s, sped to 1.12 over 10 s and held to the end (tempo and pitch change together).
@@ -58,10 +58,12 @@ def warp(y: np.ndarray, sr: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 
 def clock_errors(y: np.ndarray, ref: np.ndarray, model, style: str, ease: float | None,
-                 fit_beats: int, block: int = 2048):
+                 fit_beats: int, block: int = 2048, no_lock: bool = False):
     """Dance-clock error (beats, signed) and local beat period (s) at each reference beat, and
     per output frame its time and the clock's rate relative to the reference tempo."""
     kw = {"fit_beats": fit_beats} if ease is None else {"ease": ease, "fit_beats": fit_beats}
+    if no_lock:
+        kw["lock"] = None
     eng = LiveEngine(model, fps=60, style=style, read_ahead=0.0, **kw)
     frames = []
     for k in range(0, len(y), block):
@@ -86,9 +88,13 @@ def main() -> int:
     ap.add_argument("--pieces", nargs="*", default=["C/1", "C/5", "R/3", "T/2"])
     ap.add_argument("--fit-beats", type=int, help="beats in the clock's line fit")
     ap.add_argument("--ease", type=float, help="seconds the clock takes to catch up")
+    ap.add_argument("--no-lock", action="store_true",
+                    help="the clock on the line through the last beats, not the engine's loop")
     a = ap.parse_args()
     fit = a.fit_beats or inspect.signature(LiveEngine).parameters["fit_beats"].default
-    print(f"dance clock: line through the last {fit} beats, ease "
+    lock = None if a.no_lock else inspect.signature(LiveEngine).parameters["lock"].default
+    print(f"dance clock: {f'phase-locked loop {lock}' if lock else 'line'}"
+          f" (past the last beat without a loop: the line through the last {fit} beats), ease "
           f"{a.ease if a.ease is not None else 'default'}")
     root = Path(a.data) / "choreonet"
     if not root.is_dir():
@@ -109,8 +115,9 @@ def main() -> int:
         yw, t_out, t_src = warp(y, SR)
         ref_w = np.interp(beats, t_src, t_out, right=np.nan)
         ref_w = ref_w[np.isfinite(ref_w)]
-        err_w, per_w, tf_w, rel_w = clock_errors(yw, ref_w, model, style, a.ease, fit)
-        err_o, per_o, tf_o, rel_o = clock_errors(y, beats, model, style, a.ease, fit)
+        nl = a.no_lock
+        err_w, per_w, tf_w, rel_w = clock_errors(yw, ref_w, model, style, a.ease, fit, no_lock=nl)
+        err_o, per_o, tf_o, rel_o = clock_errors(y, beats, model, style, a.ease, fit, no_lock=nl)
         src_of_w = np.interp(ref_w, t_out, t_src)
         for name, lo, hi in STRETCHES:
             on = (ref_w >= lo) & (ref_w < min(hi, t_out[-1] - 5))

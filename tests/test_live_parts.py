@@ -120,6 +120,38 @@ def test_the_dance_clock_eases_onto_a_beat_that_comes_early_without_jumping():
     assert abs(pos[k] - (10 + (t[k] - 4.9) / 0.5)) < 0.05
 
 
+def test_the_dance_clocks_loop_steadies_jittery_beats_and_follows_a_ramp_and_a_jump():
+    """The engine's phase-locked loop (``LiveEngine``'s ``lock``) against the line through the
+    last two beats: on beats put a 20-ms frame off at random (the tracker's grid) the clock
+    is steadier at the true beats; through a 100 → 130 BPM ramp and after a 120-ms phase jump
+    it is back on the beats as the line is."""
+    import inspect
+
+    from livedance.live.engine import LiveEngine
+
+    lock = inspect.signature(LiveEngine).parameters["lock"].default
+    rng = np.random.default_rng(0)
+    true = np.arange(60) * 0.5 + 0.25
+    heard = np.round((true + rng.uniform(-0.01, 0.01, len(true))) * 50) / 50  # 20-ms frames
+    t = np.arange(0, 30.0, 0.01)
+
+    def errors(beats, at, **kw):
+        pos = _clock(beats, **kw).advance(t)[0]
+        c = np.interp(at, t, pos)
+        return np.abs(c - np.round(c))
+
+    line, loop = errors(heard, true[8:]), errors(heard, true[8:], lock=lock)
+    assert np.percentile(loop, 95) < 0.7 * np.percentile(line, 95), (loop, line)
+    assert np.median(loop) < np.median(line)
+    bpm = np.concatenate([np.full(16, 100.0), np.linspace(100, 130, 24), np.full(20, 130.0)])
+    ramp = np.concatenate([[0.3], 0.3 + np.cumsum(60.0 / bpm)])
+    on = errors(ramp, ramp[18:][ramp[18:] < 29.0], lock=lock)
+    assert on.max() < 0.08, on
+    jump = np.r_[true[:20], true[20:] + 0.12]
+    after = errors(jump, jump[23:-3], lock=lock)
+    assert after.max() < 0.05, after
+
+
 def test_least_squares_lines_of_beat_index_against_time():
     times = np.array([0.0, 0.5, 1.0, 1.5, 2.0])
     win = np.array([[0, 1], [1, 2], [2, 4]])

@@ -115,7 +115,17 @@ class LiveEngine(Stage):
         enter the rhythm term.
     fit_beats : int
         Beats in the dance clock's line past the last beat (2: the last beat interval;
-        ``bench/live_tempo.py``).
+        ``bench/live_tempo.py``), where ``lock`` is ``None``.
+    lock : tuple of (float, float, float, int) or None
+        The dance clock follows the beats through a phase-locked loop
+        (:class:`~livedance.live.clock.DanceClock`'s ``lock``: phase gain, tempo gain,
+        tolerance in periods, beats that must agree on a new phase).  The default (0.7, 0.1,
+        0.15, 1) takes 80 % of a beat's offset from its prediction into the phase and 25 %
+        into the period, so one beat the tracker put a frame or two off moves the next beats
+        less than the line through the last two beats did, and a tempo ramp is followed
+        within 0.05 beat; a beat more than 15 % of a period off is followed at once.
+        ``None``: the line (``fit_beats``).  ``bench/accents.py``, ``bench/live_tempo.py``
+        (docs/live.md, "Accents on the beat").
 
     ``process_online(block)`` → the new :class:`~livedance.frames.Frame` s (output times up to
     the analysed time minus ``read_ahead``); ``finish()`` → the remaining frames;
@@ -143,7 +153,8 @@ class LiveEngine(Stage):
                  lead: int = 3, ease: float = 0.4, threaded: bool = False,
                  recheck_seconds: float = 16.0, switch_confidence: float = 0.8,
                  switch_windows: int = 2, silence_db: float = -50.0, gap_seconds: float = 2.0,
-                 rhythm_weight: float = 2.0, settle_seconds: float = 5.0, fit_beats: int = 2):
+                 rhythm_weight: float = 2.0, settle_seconds: float = 5.0, fit_beats: int = 2,
+                 lock: tuple[float, float, float, int] | None = (0.8, 0.25, 0.15, 1)):
         if model.dance is None:
             raise ValueError("the model has no motion models (H^d): train it with captures")
         if style is not None and style not in model.style.styles_:
@@ -172,7 +183,7 @@ class LiveEngine(Stage):
                                 switch_confidence, switch_windows, rhythm_weight,
                                 settle_seconds)
         self.clock = DanceClock(self.log.times, self.gate.starts, self.fps, self.read_ahead,
-                                ease, fit_beats)
+                                ease, fit_beats, lock=lock)
         self.choreography = Dances(model, self.generator, self.log, self.measure, self.clock,
                                    style, scenario, seed, self.read_ahead, lead,
                                    self.DECIDE_MARGIN, self.GENERATE_S, threaded)
