@@ -1,7 +1,7 @@
 """Where the dancer's accents land: the OSC beat messages against the music's beats.
 
     python bench/accents.py [--data ../shared/data] [--read-ahead 0 4] [--styles C R T W]
-                            [--realtime SONG ...]
+                            [--realtime SONG ...] [--no-lock | --lock A,B,TOL,HOLD]
 
 Each corpus song is played as live through :class:`livedance.live.engine.LiveEngine` (style
 classified, 60 fps) and its frames through the OSC sink, as ``livedance live`` does.  A beat
@@ -28,6 +28,7 @@ figure is what a receiver sees).
 from __future__ import annotations
 
 import argparse
+import inspect
 import sys
 import threading
 import time
@@ -85,13 +86,14 @@ def annotation_floor(ref: np.ndarray, t_end: float, n: int = 4) -> np.ndarray:
     return err[r[n:] >= LOCKED_S]
 
 
-def offline(model, path: Path, ref: np.ndarray, read_ahead: float, block: int) -> tuple:
+def offline(model, path: Path, ref: np.ndarray, read_ahead: float, block: int,
+            clock: dict | None = None) -> tuple:
     """Beat-message arrival times (the frame times that carry a beat start) and the tracker's
     beats for one song played as live."""
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         y, _ = load_audio(path, sr=SR, allow_truncated=True)
-    eng = LiveEngine(model, fps=60.0, read_ahead=read_ahead)
+    eng = LiveEngine(model, fps=60.0, read_ahead=read_ahead, **(clock or {}))
     frames = []
     for i in range(0, len(y), block):
         frames += eng.process_online(y[i:i + block])
@@ -156,15 +158,25 @@ def main() -> int:
     ap.add_argument("--styles", nargs="*", default=["C", "R", "T", "W"])
     ap.add_argument("--block", type=int, default=512)
     ap.add_argument("--realtime", nargs="*", default=[], help="songs (e.g. C/1) to play live")
+    ap.add_argument("--no-lock", action="store_true",
+                    help="the dance clock on the line through the last beats, not its loop")
+    ap.add_argument("--lock", help="the clock's loop: phase gain,tempo gain,tolerance,hold")
     a = ap.parse_args()
+    clock: dict = {}
+    if a.no_lock:
+        clock["lock"] = None
+    elif a.lock:
+        g = a.lock.split(",")
+        clock["lock"] = (float(g[0]), float(g[1]), float(g[2]), int(g[3]))
     root = Path(a.data) / "choreonet"
     if not root.is_dir():
         print(f"skip: {root} not found")
         return 0
     model = load_model(default_model_path())
     for ra in a.read_ahead:
-        print(f"\nread-ahead {ra:g} s, {a.block}-sample blocks, 60 fps; errors after "
-              f"{LOCKED_S:g} s")
+        lock = clock.get("lock", inspect.signature(LiveEngine).parameters["lock"].default)
+        print(f"\nread-ahead {ra:g} s, {a.block}-sample blocks, 60 fps, dance clock "
+              f"{f'loop {lock}' if lock else 'line'}; errors after {LOCKED_S:g} s")
         print(f"{'style':6s}{'songs':>6s}{'|err| med':>11s}{'p95':>7s}{'signed':>8s}{'F':>7s}"
               f"   tracker: {'|err| med':>9s}{'p95':>7s}{'F':>7s}"
               f"   floor: {'|err| med':>9s}{'p95':>7s}")
@@ -176,7 +188,7 @@ def main() -> int:
                 if not bp.is_file():
                     continue
                 ref, _ = read_beats(bp)
-                sent, tracked, dur = offline(model, p, ref, ra, a.block)
+                sent, tracked, dur = offline(model, p, ref, ra, a.block, clock)
                 m, t = score(sent, ref, dur), score(tracked, ref, dur)
                 errs.append(m["err"])
                 terrs.append(t["err"])

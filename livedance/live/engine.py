@@ -119,11 +119,12 @@ class LiveEngine(Stage):
     lock : tuple of (float, float, float, int) or None
         The dance clock follows the beats through a phase-locked loop
         (:class:`~livedance.live.clock.DanceClock`'s ``lock``: phase gain, tempo gain,
-        tolerance in periods, beats that must agree on a new phase).  The default (0.7, 0.1,
-        0.15, 1) takes 80 % of a beat's offset from its prediction into the phase and 25 %
+        tolerance in periods, beats that must agree on a new phase).  The default (0.8, 0.6,
+        0.15, 1) takes 80 % of a beat's offset from its prediction into the phase and 60 %
         into the period, so one beat the tracker put a frame or two off moves the next beats
-        less than the line through the last two beats did, and a tempo ramp is followed
-        within 0.05 beat; a beat more than 15 % of a period off is followed at once.
+        less than the line through the last two beats did, while a turntable's speed-up is
+        still followed (with 25 % the period lagged it: 25 % of its beats within 0.1 beat,
+        against 95 %); a beat more than 15 % of a period off is followed at once.
         ``None``: the line (``fit_beats``).  ``bench/accents.py``, ``bench/live_tempo.py``
         (docs/live.md, "Accents on the beat").
 
@@ -154,7 +155,7 @@ class LiveEngine(Stage):
                  recheck_seconds: float = 16.0, switch_confidence: float = 0.8,
                  switch_windows: int = 2, silence_db: float = -50.0, gap_seconds: float = 2.0,
                  rhythm_weight: float = 2.0, settle_seconds: float = 5.0, fit_beats: int = 2,
-                 lock: tuple[float, float, float, int] | None = (0.8, 0.25, 0.15, 1)):
+                 lock: tuple[float, float, float, int] | None = (0.8, 0.6, 0.15, 1)):
         if model.dance is None:
             raise ValueError("the model has no motion models (H^d): train it with captures")
         if style is not None and style not in model.style.styles_:
