@@ -147,6 +147,13 @@ class LiveEngine(Stage):
     #: time of a piece, since the model reads the frames at their own rate
     #: (:func:`~livedance.learn.features.model_fps`, 99.77 / 5 fps)
     FEATURE_BLOCK = 2048
+    #: the level is judged on every block, but the beats and the music gate are analysed on
+    #: at least this many samples at once (a section's start, show control and a Link session
+    #: analyse at once): the frames are still made on every block, from the received time,
+    #: and the analysis is at most this far behind them — the dance clock uses only the beats
+    #: :attr:`~livedance.live.clock.DanceClock.BEAT_MARGIN` behind a frame (reported
+    #: 50 ms after them), the decisions those :attr:`DECIDE_MARGIN` behind
+    ANALYSIS_BLOCK = 2048
 
     def __init__(self, model, fps: float = 60.0, style: str | None = None,
                  scenario: str = "best", seed: int = 0, read_ahead: float = 0.0,
@@ -206,6 +213,9 @@ class LiveEngine(Stage):
             part.reset()
         self.log.clear()
         self.samples = 0  # samples analysed
+        self.received = 0  # samples received whose level was judged (whole hops)
+        self._unanalysed: list[np.ndarray] = []  # received samples the analysis waits for
+        self._n_unanalysed = 0
         self._unjudged = np.zeros(0, dtype=np.float32)  # samples of the level's partial hop
         self._unfeatured: list[np.ndarray] = []  # analysed samples the features wait for
         self._n_unfeatured = 0
@@ -288,16 +298,38 @@ class LiveEngine(Stage):
     def process_online(self, block: np.ndarray) -> list[Frame]:
         """Feed a block of mono samples at :data:`SR`; return the frames now due."""
         block = np.ascontiguousarray(block, dtype=np.float32).ravel()
-        if self.inbox is not None or self.show.forced is not None:
-            self.apply_control(self.inbox.take() if self.inbox is not None else [])
+        commands = self.inbox.take() if self.inbox is not None else []
+        if commands or self.show.forced is not None:
+            # commands act at the time the blocks before them were analysed up to
+            if self._analyse_received():
+                self._decide(final=False)
+            self.apply_control(commands)
         # the level first; its changes are applied in time order with the music gate's
         # decisions (held until the analysis reaches them), so no block size changes them;
         # the analysis goes as far as the level was judged (whole hops), so that a section's
         # start is known before any sample of it is analysed
         self.gate.process_online(block)
         x = np.concatenate([self._unjudged, block]) if len(self._unjudged) else block
-        n = self.gate.heard - self.samples
-        block, self._unjudged = x[:n], x[n:].copy()
+        n = self.gate.heard - self.received
+        if n:
+            self._unanalysed.append(x[:n].copy())  # the caller may reuse its buffer
+            self._n_unanalysed += n
+        self._unjudged = x[n:].copy()
+        self.received = self.gate.heard
+        # the analysis runs on at least ANALYSIS_BLOCK samples at once (at once when a
+        # section starts, when show control or a Link session steers)
+        if self._n_unanalysed >= self.ANALYSIS_BLOCK or self.gate.held_starts() or \
+                self.follow is not None or self.show.forced is not None:
+            self._analyse_received()
+        return self._advance(final=False)
+
+    def _analyse_received(self) -> bool:
+        """Analyse the samples received and not analysed yet (``True``: there were some)."""
+        if not self._n_unanalysed:
+            return False
+        block = self._unanalysed[0] if len(self._unanalysed) == 1 else \
+            np.concatenate(self._unanalysed)
+        self._unanalysed, self._n_unanalysed = [], 0
         # after a pause the analysis starts afresh where the music does, so a piece is heard
         # as by a fresh engine however long the night has been
         a, base = 0, self.samples
@@ -310,10 +342,11 @@ class LiveEngine(Stage):
             self._restart(sample)
             a = c
         self._analyse(block[a:])
-        return self._advance(final=False)
+        return True
 
     def finish(self) -> list[Frame]:
         """End of stream: decide and emit what is left (up to the last analysed time)."""
+        self._analyse_received()
         self._analyse(self._unjudged)  # the last partial hop: no section can start in it
         self._unjudged = self._unjudged[:0]
         F = self.tracker.onset.finish()
@@ -335,7 +368,7 @@ class LiveEngine(Stage):
         music = self.musicgate.process_frames(F, self.tracker.last_activation)
         self.samples += len(piece)
         self._heard(beats, music)
-        self._unfeatured.append(piece.copy())  # the caller may reuse its buffer
+        self._unfeatured.append(piece)
         self._n_unfeatured += len(piece)
         if self._n_unfeatured >= self.FEATURE_BLOCK:
             self._features()
@@ -436,13 +469,17 @@ class LiveEngine(Stage):
         """Start a dance and commit figures as far as the data at stream time ``t`` allow."""
         self.choreography.catch_up(t, self.time, self._sec, self.sections)
 
-    def _advance(self, final: bool) -> list[Frame]:
+    def _decide(self, final: bool) -> None:
+        """The decisions, the dance's start and its figures up to the analysed time."""
         self._decisions(final)
         t_dec = None if final else self.time
         if self._sec < len(self.sections):
             self.choreography.maybe_start(t_dec, self._sec, self.sections[self._sec])
         self.choreography.step(t_dec, self.time)
-        t_out = self.time - (0.0 if final else self.read_ahead)
+
+    def _advance(self, final: bool) -> list[Frame]:
+        self._decide(final)
+        t_out = self.time if final else self.received / SR - self.read_ahead
         n_due = int(np.floor(t_out * self.fps + 1e-9)) + (1 if final else 0)
         if n_due <= self._n_out:
             return []
