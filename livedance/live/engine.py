@@ -147,12 +147,17 @@ class LiveEngine(Stage):
     #: time of a piece, since the model reads the frames at their own rate
     #: (:func:`~livedance.learn.features.model_fps`, 99.77 / 5 fps)
     FEATURE_BLOCK = 2048
-    #: the level is judged on every block, but the beats and the music gate are analysed on
-    #: at least this many samples at once (a section's start, show control and a Link session
-    #: analyse at once): the frames are still made on every block, from the received time,
-    #: and the analysis is at most this far behind them — the dance clock uses only the beats
-    #: :attr:`~livedance.live.clock.DanceClock.BEAT_MARGIN` behind a frame (reported
-    #: 50 ms after them), the decisions those :attr:`DECIDE_MARGIN` behind
+    #: while the music goes on (:attr:`~livedance.live.sections.LevelGate.steady`: the music
+    #: gate open in a section, nothing held) the level is judged on every block but the beats
+    #: and the music gate are analysed on at least this many samples at once; the frames are
+    #: still made on every block, from the samples received, with the analysis at most this
+    #: far behind them: the dance clock uses only the beats
+    #: :attr:`~livedance.live.clock.DanceClock.BEAT_MARGIN` behind a frame (reported within
+    #: 50 ms), the decisions those :attr:`DECIDE_MARGIN` behind.  Everything that may open the
+    #: gate, start or end a section (the gate closed or its close held, a level change held),
+    #: show control and a Link session's beats are analysed on every block, as received.  What
+    #: the music gate's close and the figures decided meanwhile bring (their events) comes
+    #: with the frames of the block that analysed it, at most this much later
     ANALYSIS_BLOCK = 2048
 
     def __init__(self, model, fps: float = 60.0, style: str | None = None,
@@ -214,6 +219,7 @@ class LiveEngine(Stage):
         self.log.clear()
         self.samples = 0  # samples analysed
         self.received = 0  # samples received whose level was judged (whole hops)
+        self._ended = False  # finish() has analysed the last samples
         self._unanalysed: list[np.ndarray] = []  # received samples the analysis waits for
         self._n_unanalysed = 0
         self._unjudged = np.zeros(0, dtype=np.float32)  # samples of the level's partial hop
@@ -316,9 +322,9 @@ class LiveEngine(Stage):
             self._n_unanalysed += n
         self._unjudged = x[n:].copy()
         self.received = self.gate.heard
-        # the analysis runs on at least ANALYSIS_BLOCK samples at once (at once when a
-        # section starts, when show control or a Link session steers)
-        if self._n_unanalysed >= self.ANALYSIS_BLOCK or self.gate.held_starts() or \
+        # while the music goes on, the analysis runs on at least ANALYSIS_BLOCK samples at
+        # once; on every block when the music gate may open or a section start or end
+        if self._n_unanalysed >= self.ANALYSIS_BLOCK or not self.gate.steady or \
                 self.follow is not None or self.show.forced is not None:
             self._analyse_received()
         return self._advance(final=False)
@@ -338,7 +344,7 @@ class LiveEngine(Stage):
             self._analyse(block[a:c])
             self._pending += self.gate.release(sample / SR)
             self._features()  # all of it, before the decisions and the fresh start
-            self._decisions(final=False)  # what ended before it, on what was heard
+            self._decisions(self.time)  # what ended before it, on what was heard
             self._restart(sample)
             a = c
         self._analyse(block[a:])
@@ -349,6 +355,7 @@ class LiveEngine(Stage):
         self._analyse_received()
         self._analyse(self._unjudged)  # the last partial hop: no section can start in it
         self._unjudged = self._unjudged[:0]
+        self._ended = True
         F = self.tracker.onset.finish()
         self._heard(self.tracker.process_frames(F),
                     self.musicgate.process_frames(F, self.tracker.last_activation))
@@ -409,10 +416,9 @@ class LiveEngine(Stage):
         self.watch.restart(self._origin)
 
     # ------------------------------------------------------------------------------------
-    def _decisions(self, final: bool) -> None:
+    def _decisions(self, T: float, final: bool = False) -> None:
         """The provisional style, the style windows and section ends, in stream-time order, up
-        to the analysed time."""
-        T = self.time
+        to stream time ``T`` (s)."""
         auto = self.fixed_style is None and self.show.forced is None
         while self._sec < len(self.sections):
             s = self.sections[self._sec]
@@ -422,7 +428,7 @@ class LiveEngine(Stage):
                 if auto and not s.tried else None
             if t_prov is not None and t_prov <= T and (t_check is None or t_prov < t_check) \
                     and t_prov < s.end:
-                self._catch_up(t_prov)
+                self._catch_up(t_prov, T)
                 s.tried = True
                 if self.watch.provisional(s, t_prov, self.beats, self.log.meters.view()):
                     s.note_style(t_prov)
@@ -432,18 +438,18 @@ class LiveEngine(Stage):
                         "danced": s.style, "votes": 0}))
                     self.choreography.pending_from = (t_prov, 0.0)
             elif t_check is not None and t_check <= T:
-                self._catch_up(t_check)
+                self._catch_up(t_check, T)
                 self._style_window(s, w, t_check)
                 s.note_style(t_check)
             elif s.end <= T:
-                self._catch_up(s.end)
+                self._catch_up(s.end, T)
                 self.choreography.end(s.end, s)
                 self._sec += 1
             else:
                 break
         if not final and self.fixed_style is None:
             cur = self.sections[self._sec] if self._sec < len(self.sections) else None
-            self.watch.trim(self.time, cur)
+            self.watch.trim(T, cur)
 
     def _style_window(self, s: Section, w: float, t: float) -> None:
         """The style window ending at ``w`` (judged at stream time ``t``): the first sets the
@@ -465,21 +471,31 @@ class LiveEngine(Stage):
             prev = self.dances[-1].end_beat if self.dances else 0.0
             ch.pending_from = (w, prev or 0.0)
 
-    def _catch_up(self, t: float | None) -> None:
-        """Start a dance and commit figures as far as the data at stream time ``t`` allow."""
-        self.choreography.catch_up(t, self.time, self._sec, self.sections)
+    def _catch_up(self, t: float, now: float) -> None:
+        """Start a dance and commit figures as far as the data at stream time ``t`` allow
+        (``now``: the stream time of the decisions)."""
+        self.choreography.catch_up(t, now, self._sec, self.sections)
+
+    @property
+    def now(self) -> float:
+        """Stream time of the decisions and the frames (s): the samples received (the
+        analysis may be up to :attr:`ANALYSIS_BLOCK` behind; all at the end)."""
+        return self.time if self._ended else self.received / SR
 
     def _decide(self, final: bool) -> None:
-        """The decisions, the dance's start and its figures up to the analysed time."""
-        self._decisions(final)
-        t_dec = None if final else self.time
+        """The decisions, the dance's start and its figures up to :attr:`now`: what they use
+        (the beats :attr:`DECIDE_MARGIN` before, the features and style windows of those) is
+        analysed by then, so they are taken as if the analysis had kept up."""
+        now = self.now
+        self._decisions(now, final)
+        t_dec = None if final else now
         if self._sec < len(self.sections):
             self.choreography.maybe_start(t_dec, self._sec, self.sections[self._sec])
-        self.choreography.step(t_dec, self.time)
+        self.choreography.step(t_dec, now)
 
     def _advance(self, final: bool) -> list[Frame]:
         self._decide(final)
-        t_out = self.time if final else self.received / SR - self.read_ahead
+        t_out = self.now - (0.0 if final else self.read_ahead)
         n_due = int(np.floor(t_out * self.fps + 1e-9)) + (1 if final else 0)
         if n_due <= self._n_out:
             return []
@@ -490,7 +506,7 @@ class LiveEngine(Stage):
     def _frames(self, t: np.ndarray) -> list[Frame]:
         """The frames at output times ``t (n,)`` s."""
         clock, tempo, sec = self.clock.advance(t)
-        self.choreography.ensure(clock, self.time)
+        self.choreography.ensure(clock, self.now)
         ta = t + self.read_ahead  # the analysis time each frame may use
         dpose, dlift, did, labels, style, meter, bib = self.choreography.poses(
             clock, sec, ta, self.skeleton.n_dof, self.meter)

@@ -210,6 +210,17 @@ class LevelGate(Stage):
         next block)."""
         return self._hops * self.HOP
 
+    @property
+    def steady(self) -> bool:
+        """The music gate is open in a section danced from its music, no close of it is being
+        held, and no level change is held: what more audio can change is only that the gate
+        closes (a section neither starts nor ends with it)."""
+        if not self.beat or self._held or math.isfinite(self._closed_at) or \
+                not len(self.sections):
+            return False
+        s = self.sections[-1]
+        return math.isfinite(s.music_from) and not math.isfinite(s.end)
+
     def held_starts(self) -> list[int]:
         """Stream samples of the level starts held (not applied yet), in order."""
         return [int(round(t * self.sr)) for t, kind, _, _ in self._held if kind == "start"]
