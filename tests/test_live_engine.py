@@ -77,6 +77,38 @@ def test_block_by_block_equals_the_whole_signal(model, tune, whole, block):
     _same(out, ref)
 
 
+def test_the_analysis_runs_in_chunks_while_the_music_goes_on_and_frames_every_block(
+        model, tune, whole):
+    """512-sample blocks: in steady music the beats and the music gate are analysed once per
+    ANALYSIS_BLOCK samples, never further behind the received samples than that, while every
+    block still brings the frames due at the time received; the frames equal the whole
+    signal's."""
+    eng = LiveEngine(model, fps=30, style="C")
+    calls = []
+    onset = eng.tracker.onset
+    real = onset.process_online
+
+    def counted(x):
+        calls.append(len(x))
+        return real(x)
+
+    onset.process_online = counted
+    out, lag, steady = [], [], 0
+    for i in range(0, len(tune.y), 512):
+        new = eng.process_online(tune.y[i:i + 512])
+        steady += eng.gate.steady
+        lag.append(eng.received - eng.samples)
+        # every frame up to the time received is out (no added pose lag)
+        assert len(out) + len(new) == int(np.floor(eng.now * 30 + 1e-9))
+        assert eng.now == eng.received / SR and eng.received > len(tune.y[:i + 512]) - 512
+        out += new
+    out += eng.finish()
+    n_blocks = -(-len(tune.y) // 512)
+    assert steady > 0.8 * n_blocks and max(lag) < LiveEngine.ANALYSIS_BLOCK
+    assert len(calls) < 0.5 * n_blocks
+    _same(out, whole[1])
+
+
 def test_read_ahead_and_auto_style(model, tune):
     """With read-ahead the output trails the analysis by it; without --style the classifier
     picks one of the model's styles from the first seconds and the dance follows."""

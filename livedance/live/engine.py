@@ -15,11 +15,18 @@ Per audio block (mono, at :data:`SR`), each job in its own part:
    decided ``lead`` beats before it starts, from the music heard up to then (``read_ahead``
    seconds of it after the output clock when the source can be read ahead, e.g. a file; 0
    for a room), its motion made on the beat grid at once;
-6. the output: frames at ``fps`` for the times ``read_ahead`` behind the analysis, each read
+6. the output: frames at ``fps`` for the times ``read_ahead`` behind the audio, each read
    at its position on the beat (:class:`~livedance.live.clock.DanceClock`), blended between
    dances and the rest pose (:class:`~livedance.live.pose.PoseBlender`), feet planted
    (:class:`~livedance.motion.stream.FootPlanter`), and built with their beat and figure
    events (:class:`~livedance.frames.FrameBuilder`).
+
+While the music goes on (the music gate open in a section, no level change held:
+:attr:`~livedance.live.sections.LevelGate.steady`), the beats, the music gate's decisions and
+the features (2., 3.) are computed on at least :attr:`LiveEngine.ANALYSIS_BLOCK` samples at
+once; the decisions and the frames still follow every block, at the time received
+(:attr:`LiveEngine.now`), since what they use is analysed by then.  Where the gate may open
+or a section start or end, every block is analysed as it comes.
 
 Before a section's first figure the dancer stands; when the music stops it dances out the
 figures already decided on the last tempo and steps into the rest pose; a new dance blends in
