@@ -15,11 +15,18 @@ Per audio block (mono, at :data:`SR`), each job in its own part:
    decided ``lead`` beats before it starts, from the music heard up to then (``read_ahead``
    seconds of it after the output clock when the source can be read ahead, e.g. a file; 0
    for a room), its motion made on the beat grid at once;
-6. the output: frames at ``fps`` for the times ``read_ahead`` behind the analysis, each read
+6. the output: frames at ``fps`` for the times ``read_ahead`` behind the audio, each read
    at its position on the beat (:class:`~livedance.live.clock.DanceClock`), blended between
    dances and the rest pose (:class:`~livedance.live.pose.PoseBlender`), feet planted
    (:class:`~livedance.motion.stream.FootPlanter`), and built with their beat and figure
    events (:class:`~livedance.frames.FrameBuilder`).
+
+While the music goes on (the music gate open in a section, no level change held:
+:attr:`~livedance.live.sections.LevelGate.steady`), the beats, the music gate's decisions and
+the features (2., 3.) are computed on at least :attr:`LiveEngine.ANALYSIS_BLOCK` samples at
+once; the decisions and the frames still follow every block, at the time received
+(:attr:`LiveEngine.now`), since what they use is analysed by then.  Where the gate may open
+or a section start or end, every block is analysed as it comes.
 
 Before a section's first figure the dancer stands; when the music stops it dances out the
 figures already decided on the last tempo and steps into the rest pose; a new dance blends in
@@ -147,6 +154,18 @@ class LiveEngine(Stage):
     #: time of a piece, since the model reads the frames at their own rate
     #: (:func:`~livedance.learn.features.model_fps`, 99.77 / 5 fps)
     FEATURE_BLOCK = 2048
+    #: while the music goes on (:attr:`~livedance.live.sections.LevelGate.steady`: the music
+    #: gate open in a section, nothing held) the level is judged on every block but the beats
+    #: and the music gate are analysed on at least this many samples at once; the frames are
+    #: still made on every block, from the samples received, with the analysis at most this
+    #: far behind them: the dance clock uses only the beats
+    #: :attr:`~livedance.live.clock.DanceClock.BEAT_MARGIN` behind a frame (reported within
+    #: 50 ms), the decisions those :attr:`DECIDE_MARGIN` behind.  Everything that may open the
+    #: gate, start or end a section (the gate closed or its close held, a level change held),
+    #: show control and a Link session's beats are analysed on every block, as received.  What
+    #: the music gate's close and the figures decided meanwhile bring (their events) comes
+    #: with the frames of the block that analysed it, at most this much later
+    ANALYSIS_BLOCK = 2048
 
     def __init__(self, model, fps: float = 60.0, style: str | None = None,
                  scenario: str = "best", seed: int = 0, read_ahead: float = 0.0,
@@ -206,6 +225,10 @@ class LiveEngine(Stage):
             part.reset()
         self.log.clear()
         self.samples = 0  # samples analysed
+        self.received = 0  # samples received whose level was judged (whole hops)
+        self._ended = False  # finish() has analysed the last samples
+        self._unanalysed: list[np.ndarray] = []  # received samples the analysis waits for
+        self._n_unanalysed = 0
         self._unjudged = np.zeros(0, dtype=np.float32)  # samples of the level's partial hop
         self._unfeatured: list[np.ndarray] = []  # analysed samples the features wait for
         self._n_unfeatured = 0
@@ -288,16 +311,38 @@ class LiveEngine(Stage):
     def process_online(self, block: np.ndarray) -> list[Frame]:
         """Feed a block of mono samples at :data:`SR`; return the frames now due."""
         block = np.ascontiguousarray(block, dtype=np.float32).ravel()
-        if self.inbox is not None or self.show.forced is not None:
-            self.apply_control(self.inbox.take() if self.inbox is not None else [])
+        commands = self.inbox.take() if self.inbox is not None else []
+        if commands or self.show.forced is not None:
+            # commands act at the time the blocks before them were analysed up to
+            if self._analyse_received():
+                self._decide(final=False)
+            self.apply_control(commands)
         # the level first; its changes are applied in time order with the music gate's
         # decisions (held until the analysis reaches them), so no block size changes them;
         # the analysis goes as far as the level was judged (whole hops), so that a section's
         # start is known before any sample of it is analysed
         self.gate.process_online(block)
         x = np.concatenate([self._unjudged, block]) if len(self._unjudged) else block
-        n = self.gate.heard - self.samples
-        block, self._unjudged = x[:n], x[n:].copy()
+        n = self.gate.heard - self.received
+        if n:
+            self._unanalysed.append(x[:n].copy())  # the caller may reuse its buffer
+            self._n_unanalysed += n
+        self._unjudged = x[n:].copy()
+        self.received = self.gate.heard
+        # while the music goes on, the analysis runs on at least ANALYSIS_BLOCK samples at
+        # once; on every block when the music gate may open or a section start or end
+        if self._n_unanalysed >= self.ANALYSIS_BLOCK or not self.gate.steady or \
+                self.follow is not None or self.show.forced is not None:
+            self._analyse_received()
+        return self._advance(final=False)
+
+    def _analyse_received(self) -> bool:
+        """Analyse the samples received and not analysed yet (``True``: there were some)."""
+        if not self._n_unanalysed:
+            return False
+        block = self._unanalysed[0] if len(self._unanalysed) == 1 else \
+            np.concatenate(self._unanalysed)
+        self._unanalysed, self._n_unanalysed = [], 0
         # after a pause the analysis starts afresh where the music does, so a piece is heard
         # as by a fresh engine however long the night has been
         a, base = 0, self.samples
@@ -306,16 +351,18 @@ class LiveEngine(Stage):
             self._analyse(block[a:c])
             self._pending += self.gate.release(sample / SR)
             self._features()  # all of it, before the decisions and the fresh start
-            self._decisions(final=False)  # what ended before it, on what was heard
+            self._decisions(self.time)  # what ended before it, on what was heard
             self._restart(sample)
             a = c
         self._analyse(block[a:])
-        return self._advance(final=False)
+        return True
 
     def finish(self) -> list[Frame]:
         """End of stream: decide and emit what is left (up to the last analysed time)."""
+        self._analyse_received()
         self._analyse(self._unjudged)  # the last partial hop: no section can start in it
         self._unjudged = self._unjudged[:0]
+        self._ended = True
         F = self.tracker.onset.finish()
         self._heard(self.tracker.process_frames(F),
                     self.musicgate.process_frames(F, self.tracker.last_activation))
@@ -335,7 +382,7 @@ class LiveEngine(Stage):
         music = self.musicgate.process_frames(F, self.tracker.last_activation)
         self.samples += len(piece)
         self._heard(beats, music)
-        self._unfeatured.append(piece.copy())  # the caller may reuse its buffer
+        self._unfeatured.append(piece)
         self._n_unfeatured += len(piece)
         if self._n_unfeatured >= self.FEATURE_BLOCK:
             self._features()
@@ -376,10 +423,9 @@ class LiveEngine(Stage):
         self.watch.restart(self._origin)
 
     # ------------------------------------------------------------------------------------
-    def _decisions(self, final: bool) -> None:
+    def _decisions(self, T: float, final: bool = False) -> None:
         """The provisional style, the style windows and section ends, in stream-time order, up
-        to the analysed time."""
-        T = self.time
+        to stream time ``T`` (s)."""
         auto = self.fixed_style is None and self.show.forced is None
         while self._sec < len(self.sections):
             s = self.sections[self._sec]
@@ -389,7 +435,7 @@ class LiveEngine(Stage):
                 if auto and not s.tried else None
             if t_prov is not None and t_prov <= T and (t_check is None or t_prov < t_check) \
                     and t_prov < s.end:
-                self._catch_up(t_prov)
+                self._catch_up(t_prov, T)
                 s.tried = True
                 if self.watch.provisional(s, t_prov, self.beats, self.log.meters.view()):
                     s.note_style(t_prov)
@@ -399,18 +445,18 @@ class LiveEngine(Stage):
                         "danced": s.style, "votes": 0}))
                     self.choreography.pending_from = (t_prov, 0.0)
             elif t_check is not None and t_check <= T:
-                self._catch_up(t_check)
+                self._catch_up(t_check, T)
                 self._style_window(s, w, t_check)
                 s.note_style(t_check)
             elif s.end <= T:
-                self._catch_up(s.end)
+                self._catch_up(s.end, T)
                 self.choreography.end(s.end, s)
                 self._sec += 1
             else:
                 break
         if not final and self.fixed_style is None:
             cur = self.sections[self._sec] if self._sec < len(self.sections) else None
-            self.watch.trim(self.time, cur)
+            self.watch.trim(T, cur)
 
     def _style_window(self, s: Section, w: float, t: float) -> None:
         """The style window ending at ``w`` (judged at stream time ``t``): the first sets the
@@ -432,17 +478,31 @@ class LiveEngine(Stage):
             prev = self.dances[-1].end_beat if self.dances else 0.0
             ch.pending_from = (w, prev or 0.0)
 
-    def _catch_up(self, t: float | None) -> None:
-        """Start a dance and commit figures as far as the data at stream time ``t`` allow."""
-        self.choreography.catch_up(t, self.time, self._sec, self.sections)
+    def _catch_up(self, t: float, now: float) -> None:
+        """Start a dance and commit figures as far as the data at stream time ``t`` allow
+        (``now``: the stream time of the decisions)."""
+        self.choreography.catch_up(t, now, self._sec, self.sections)
 
-    def _advance(self, final: bool) -> list[Frame]:
-        self._decisions(final)
-        t_dec = None if final else self.time
+    @property
+    def now(self) -> float:
+        """Stream time of the decisions and the frames (s): the samples received (the
+        analysis may be up to :attr:`ANALYSIS_BLOCK` behind; all at the end)."""
+        return self.time if self._ended else self.received / SR
+
+    def _decide(self, final: bool) -> None:
+        """The decisions, the dance's start and its figures up to :attr:`now`: what they use
+        (the beats :attr:`DECIDE_MARGIN` before, the features and style windows of those) is
+        analysed by then, so they are taken as if the analysis had kept up."""
+        now = self.now
+        self._decisions(now, final)
+        t_dec = None if final else now
         if self._sec < len(self.sections):
             self.choreography.maybe_start(t_dec, self._sec, self.sections[self._sec])
-        self.choreography.step(t_dec, self.time)
-        t_out = self.time - (0.0 if final else self.read_ahead)
+        self.choreography.step(t_dec, now)
+
+    def _advance(self, final: bool) -> list[Frame]:
+        self._decide(final)
+        t_out = self.now - (0.0 if final else self.read_ahead)
         n_due = int(np.floor(t_out * self.fps + 1e-9)) + (1 if final else 0)
         if n_due <= self._n_out:
             return []
@@ -453,7 +513,7 @@ class LiveEngine(Stage):
     def _frames(self, t: np.ndarray) -> list[Frame]:
         """The frames at output times ``t (n,)`` s."""
         clock, tempo, sec = self.clock.advance(t)
-        self.choreography.ensure(clock, self.time)
+        self.choreography.ensure(clock, self.now)
         ta = t + self.read_ahead  # the analysis time each frame may use
         dpose, dlift, did, labels, style, meter, bib = self.choreography.poses(
             clock, sec, ta, self.skeleton.n_dof, self.meter)
