@@ -28,7 +28,6 @@ figure is what a receiver sees).
 from __future__ import annotations
 
 import argparse
-import inspect
 import sys
 import threading
 import time
@@ -41,6 +40,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 import mir_eval  # noqa: E402
+from _clock import DEFAULT_LOCK, add_lock_options, describe, lock_of  # noqa: E402
 
 from livedance.audio.io import load_audio  # noqa: E402
 from livedance.data.beatfile import read_beats  # noqa: E402
@@ -87,13 +87,13 @@ def annotation_floor(ref: np.ndarray, t_end: float, n: int = 4) -> np.ndarray:
 
 
 def offline(model, path: Path, ref: np.ndarray, read_ahead: float, block: int,
-            clock: dict | None = None) -> tuple:
+            lock: tuple | None = DEFAULT_LOCK) -> tuple:
     """Beat-message arrival times (the frame times that carry a beat start) and the tracker's
     beats for one song played as live."""
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         y, _ = load_audio(path, sr=SR, allow_truncated=True)
-    eng = LiveEngine(model, fps=60.0, read_ahead=read_ahead, **(clock or {}))
+    eng = LiveEngine(model, fps=60.0, read_ahead=read_ahead, lock=lock)
     frames = []
     for i in range(0, len(y), block):
         frames += eng.process_online(y[i:i + block])
@@ -158,25 +158,17 @@ def main() -> int:
     ap.add_argument("--styles", nargs="*", default=["C", "R", "T", "W"])
     ap.add_argument("--block", type=int, default=512)
     ap.add_argument("--realtime", nargs="*", default=[], help="songs (e.g. C/1) to play live")
-    ap.add_argument("--no-lock", action="store_true",
-                    help="the dance clock on the line through the last beats, not its loop")
-    ap.add_argument("--lock", help="the clock's loop: phase gain,tempo gain,tolerance,hold")
+    add_lock_options(ap)
     a = ap.parse_args()
-    clock: dict = {}
-    if a.no_lock:
-        clock["lock"] = None
-    elif a.lock:
-        g = a.lock.split(",")
-        clock["lock"] = (float(g[0]), float(g[1]), float(g[2]), int(g[3]))
+    lock = lock_of(a)
     root = Path(a.data) / "choreonet"
     if not root.is_dir():
         print(f"skip: {root} not found")
         return 0
     model = load_model(default_model_path())
     for ra in a.read_ahead:
-        lock = clock.get("lock", inspect.signature(LiveEngine).parameters["lock"].default)
-        print(f"\nread-ahead {ra:g} s, {a.block}-sample blocks, 60 fps, dance clock "
-              f"{f'loop {lock}' if lock else 'line'}; errors after {LOCKED_S:g} s")
+        print(f"\nread-ahead {ra:g} s, {a.block}-sample blocks, 60 fps, dance clock: "
+              f"{describe(lock)}; errors after {LOCKED_S:g} s")
         print(f"{'style':6s}{'songs':>6s}{'|err| med':>11s}{'p95':>7s}{'signed':>8s}{'F':>7s}"
               f"   tracker: {'|err| med':>9s}{'p95':>7s}{'F':>7s}"
               f"   floor: {'|err| med':>9s}{'p95':>7s}")
@@ -188,7 +180,7 @@ def main() -> int:
                 if not bp.is_file():
                     continue
                 ref, _ = read_beats(bp)
-                sent, tracked, dur = offline(model, p, ref, ra, a.block, clock)
+                sent, tracked, dur = offline(model, p, ref, ra, a.block, lock)
                 m, t = score(sent, ref, dur), score(tracked, ref, dur)
                 errs.append(m["err"])
                 terrs.append(t["err"])

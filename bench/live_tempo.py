@@ -2,7 +2,7 @@
 and see whether the live dancer keeps the beat.
 
     python bench/live_tempo.py [--data ../shared/data] [--pieces C/1 C/5 R/3 T/2]
-                               [--fit-beats K] [--ease S] [--no-lock]
+                               [--fit-beats K] [--ease S] [--no-lock | --lock A,B,TOL,HOLD]
 
 Each piece is played as a turntable would: at its own speed for 40 s, slowed to 0.85 over 10 s,
 held there 30 s, sped to 1.12 over 10 s and held to the end (tempo and pitch change together).
@@ -28,6 +28,8 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
+
+from _clock import add_lock_options, describe, lock_of  # noqa: E402
 
 from livedance.live.engine import SR, LiveEngine  # noqa: E402
 
@@ -58,15 +60,12 @@ def warp(y: np.ndarray, sr: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 
 def clock_errors(y: np.ndarray, ref: np.ndarray, model, style: str, ease: float | None,
-                 fit_beats: int, block: int = 2048, no_lock: bool = False,
-                 lock: tuple | None = None):
+                 fit_beats: int, lock: tuple | None, block: int = 2048):
     """Dance-clock error (beats, signed) and local beat period (s) at each reference beat, and
     per output frame its time and the clock's rate relative to the reference tempo."""
-    kw = {"fit_beats": fit_beats} if ease is None else {"ease": ease, "fit_beats": fit_beats}
-    if no_lock:
-        kw["lock"] = None
-    elif lock is not None:
-        kw["lock"] = lock
+    kw = {"fit_beats": fit_beats, "lock": lock}
+    if ease is not None:
+        kw["ease"] = ease
     eng = LiveEngine(model, fps=60, style=style, read_ahead=0.0, **kw)
     frames = []
     for k in range(0, len(y), block):
@@ -91,18 +90,11 @@ def main() -> int:
     ap.add_argument("--pieces", nargs="*", default=["C/1", "C/5", "R/3", "T/2"])
     ap.add_argument("--fit-beats", type=int, help="beats in the clock's line fit")
     ap.add_argument("--ease", type=float, help="seconds the clock takes to catch up")
-    ap.add_argument("--no-lock", action="store_true",
-                    help="the clock on the line through the last beats, not the engine's loop")
-    ap.add_argument("--lock", help="the clock's loop: phase gain,tempo gain,tolerance,hold")
+    add_lock_options(ap)
     a = ap.parse_args()
-    user_lock = None
-    if a.lock:
-        g = a.lock.split(",")
-        user_lock = (float(g[0]), float(g[1]), float(g[2]), int(g[3]))
+    lock = lock_of(a)
     fit = a.fit_beats or inspect.signature(LiveEngine).parameters["fit_beats"].default
-    lock = None if a.no_lock else user_lock or \
-        inspect.signature(LiveEngine).parameters["lock"].default
-    print(f"dance clock: {f'phase-locked loop {lock}' if lock else 'line'}"
+    print(f"dance clock: {describe(lock)}"
           f" (past the last beat without a loop: the line through the last {fit} beats), ease "
           f"{a.ease if a.ease is not None else 'default'}")
     root = Path(a.data) / "choreonet"
@@ -124,11 +116,8 @@ def main() -> int:
         yw, t_out, t_src = warp(y, SR)
         ref_w = np.interp(beats, t_src, t_out, right=np.nan)
         ref_w = ref_w[np.isfinite(ref_w)]
-        nl = a.no_lock
-        err_w, per_w, tf_w, rel_w = clock_errors(yw, ref_w, model, style, a.ease, fit, no_lock=nl,
-                                                 lock=user_lock)
-        err_o, per_o, tf_o, rel_o = clock_errors(y, beats, model, style, a.ease, fit, no_lock=nl,
-                                                 lock=user_lock)
+        err_w, per_w, tf_w, rel_w = clock_errors(yw, ref_w, model, style, a.ease, fit, lock)
+        err_o, per_o, tf_o, rel_o = clock_errors(y, beats, model, style, a.ease, fit, lock)
         src_of_w = np.interp(ref_w, t_out, t_src)
         for name, lo, hi in STRETCHES:
             on = (ref_w >= lo) & (ref_w < min(hi, t_out[-1] - 5))
