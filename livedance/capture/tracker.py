@@ -36,7 +36,7 @@ process_online` takes one time step's N images and returns that frame's
 from __future__ import annotations
 
 from collections.abc import Iterable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from itertools import combinations
 
 import numpy as np
@@ -167,6 +167,10 @@ class TrackResult:
         return rows
 
 
+#: the :class:`FrameResult` fields a :class:`TrackResult` holds stacked over its frames
+STACKED = tuple(f.name for f in fields(FrameResult) if f.name not in ("frame", "masks"))
+
+
 def _stack(frames: list[FrameResult], names: list[str], fps: float, n_views: int
            ) -> TrackResult:
     m = len(names)
@@ -176,9 +180,8 @@ def _stack(frames: list[FrameResult], names: list[str], fps: float, n_views: int
                            z((0, m)), z((0, m, n_views, 2)), z((0, m, n_views), int),
                            z((0, m, n_views), bool), z((0, m, n_views, 4), int),
                            z((0, m, 3)), z((0, m, 3)), z((0, m), bool))
-    keys = ("xyz", "state", "n_views", "residual_px", "obs", "counts", "used", "windows",
-            "predicted", "measured", "flagged")
-    return TrackResult(names, fps, *(np.stack([getattr(f, k) for f in frames]) for k in keys))
+    return TrackResult(names, fps, **{k: np.stack([getattr(f, k) for f in frames])
+                                      for k in STACKED})
 
 
 class MarkerTracker:
@@ -624,5 +627,5 @@ def reproject(calibration: Calibration, xyz: np.ndarray) -> np.ndarray:
     return out
 
 
-__all__ = ["FrameResult", "LOST", "MarkerTracker", "PREDICTED", "STATE_NAMES", "TRACKED",
-           "TrackResult", "reproject"]
+__all__ = ["FrameResult", "LOST", "MarkerTracker", "PREDICTED", "STACKED", "STATE_NAMES",
+           "TRACKED", "TrackResult", "reproject"]

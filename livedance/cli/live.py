@@ -94,7 +94,7 @@ def run(args) -> int:
     """``livedance live``, with one BLAS thread: the engine's matrices are small, and on a
     two-core machine OpenBLAS's own thread busy-waits between its calls (measured over 30 s
     at 512-sample blocks without ``OPENBLAS_NUM_THREADS=1``: that thread 36 % of a core, the
-    whole process 64 %, against 18 % with one thread)."""
+    whole process 64 %, against 12.8 % with one thread; docs/live.md)."""
     with threadpool_limits(limits=1, user_api="blas"):
         return dance_live(args)
 
