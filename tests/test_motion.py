@@ -21,12 +21,13 @@ from livedance.motion.features import (
 from livedance.motion.mocap import REQUIRED, solve
 from livedance.motion.rotations import (
     continuous_euler,
+    euler_matrices,
     euler_to_matrix,
     matrix_to_6d,
     matrix_to_expmap,
     sixd_to_matrix,
 )
-from livedance.motion.skeleton import canonical_skeleton
+from livedance.motion.skeleton import Skeleton, canonical_skeleton
 
 
 @pytest.fixture(scope="module")
@@ -69,6 +70,54 @@ def test_continuous_euler_full_turns():
     b2 = continuous_euler(euler_to_matrix(e2, "XZY"), "XZY")
     assert np.abs(np.diff(b2, axis=0)).max() < 0.2
     assert np.allclose(euler_to_matrix(b2, "XZY"), euler_to_matrix(e2, "XZY"), atol=1e-9)
+
+
+def test_euler_matrices_equal_one_order_at_a_time():
+    # every order mixed, any leading shape: the same matrices as euler_to_matrix per joint
+    rng = np.random.default_rng(7)
+    orders = ["XYZ", "XZY", "YXZ", "YZX", "ZXY", "ZYX", "XZY", "yxz"]
+    for shape in [(), (1,), (2,), (5, 3)]:
+        a = rng.uniform(-4, 4, shape + (len(orders), 3))
+        ref = np.stack([euler_to_matrix(a[..., k, :], o) for k, o in enumerate(orders)], -3)
+        got = euler_matrices(a, orders)
+        assert got.shape == shape + (len(orders), 3, 3)
+        assert np.array_equal(got, ref)
+    with pytest.raises(ValueError):
+        euler_matrices(np.zeros((2, 3, 3)), ["XYZ", "XZY"])
+
+
+def _fk_joint_by_joint(sk, a, joints):
+    """World positions of ``joints``, one joint at a time (the straightforward form)."""
+    kof = {int(j): k for k, j in enumerate(sk.rot_joints)}
+    world, pos = {}, {}
+    for j in range(sk.n_joints):
+        p = int(sk.parents[j])
+        R = euler_to_matrix(a[:, 3 + 3 * kof[j]:6 + 3 * kof[j]], sk.orders[j]) \
+            if j in kof else None
+        if p < 0:
+            world[j], pos[j] = R, a[:, :3]
+            continue
+        pos[j] = pos[p] + world[p] @ sk.offsets[j]
+        world[j] = world[p] @ R if R is not None else world[p]
+    return np.stack([pos[j] for j in joints], axis=1)
+
+
+def test_fk_joints_equal_fk_and_the_joint_by_joint_form():
+    rng = np.random.default_rng(3)
+    sk = canonical_skeleton()
+    # a chain with a joint that does not rotate but has a child, and branches of uneven depth
+    odd = Skeleton(["r", "a", "b", "c", "d", "e"], np.array([-1, 0, 1, 2, 0, 4]),
+                   rng.normal(0, 0.3, (6, 3)), ["ZXY", "XZY", "", "YZX", "XYZ", ""])
+    for skel, sets in [(sk, [[3, 4, 7, 8], [4], [17, 3, 22], list(range(24))]),
+                       (odd, [[3], [2, 5], [5, 3, 1]])]:
+        for n in (1, 2, 9):
+            a = rng.uniform(-2, 2, (n, skel.n_dof))
+            full = skel.fk(a)
+            for js in sets:
+                got = skel.fk_joints(a, js)
+                assert got.shape == (n, len(js), 3)
+                assert np.array_equal(got, _fk_joint_by_joint(skel, a, js))
+                assert np.allclose(got, full[:, js], atol=1e-12)
 
 
 def test_rotation_representations():

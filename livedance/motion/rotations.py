@@ -8,6 +8,7 @@ Quaternions are ``(w, x, y, z)``.
 
 from __future__ import annotations
 
+import functools
 import warnings
 
 import numpy as np
@@ -44,6 +45,61 @@ def euler_to_matrix(angles: np.ndarray, order: str) -> np.ndarray:
     o = check_order(order)
     return (_axis_matrix(o[0], a[..., 0]) @ _axis_matrix(o[1], a[..., 1])
             @ _axis_matrix(o[2], a[..., 2]))
+
+
+@functools.lru_cache(maxsize=32)
+def _euler_plan(orders: tuple[str, ...]) -> tuple[np.ndarray, np.ndarray]:
+    """The elementary matrices of ``orders``' joints, flattened ``(3 m · 9,)``, with their
+    ones and zeros set (``template``), and the flat places of their ``c, c, −s, s`` entries
+    (``places (4 · 3 m,)``, in that order, angle slot by angle slot)."""
+    axes = [check_order(o)[r] for o in orders for r in range(3)]
+    template = np.zeros((len(axes), 3, 3))
+    cc1, cc2, ms, ps = [], [], [], []
+    for q, ax in enumerate(axes):
+        i, j = {"X": (1, 2), "Y": (2, 0), "Z": (0, 1)}[ax]
+        k = 3 - i - j
+        template[q, k, k] = 1.0
+        base = 9 * q
+        cc1.append(base + 3 * i + i)
+        cc2.append(base + 3 * j + j)
+        ms.append(base + 3 * i + j)
+        ps.append(base + 3 * j + i)
+    template = template.reshape(-1)
+    places = np.array(cc1 + cc2 + ms + ps)
+    template.flags.writeable = places.flags.writeable = False
+    return template, places
+
+
+def euler_matrices(angles: np.ndarray, orders) -> np.ndarray:
+    """Rotation matrices of joints with different Euler orders, in one go.
+
+    Parameters
+    ----------
+    angles : ndarray, shape (..., m, 3)
+        Each joint's Euler angles, rad, in its order.
+    orders : sequence of str, length m
+        The joints' Euler orders.
+
+    Returns
+    -------
+    ndarray, shape (..., m, 3, 3)
+        Joint ``k``'s matrices are ``euler_to_matrix(angles[..., k, :], orders[k])``, to the
+        bit (the same elementary matrices and the same products), made with one cosine, one
+        sine and two batched products whatever the mix of orders (a live block's few frames
+        cost the numpy calls, not the arithmetic).
+    """
+    a = np.asarray(angles, float)
+    lead, m = a.shape[:-2], a.shape[-2]
+    if len(orders) != m or a.shape[-1] != 3:
+        raise ValueError(f"angles {a.shape} do not match {len(orders)} Euler orders")
+    template, places = _euler_plan(tuple(orders))
+    flat = a.reshape(-1, 3 * m)
+    c, s = np.cos(flat), np.sin(flat)
+    E = np.empty((len(flat), len(template)))
+    E[:] = template
+    E[:, places] = np.concatenate((c, c, -s, s), axis=1)
+    E = E.reshape(*lead, m, 3, 3, 3)
+    return E[..., 0, :, :] @ E[..., 1, :, :] @ E[..., 2, :, :]
 
 
 def matrix_to_euler(m: np.ndarray, order: str) -> np.ndarray:

@@ -24,7 +24,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from livedance.motion.rotations import euler_to_matrix
+from livedance.motion.rotations import euler_matrices, euler_to_matrix
 
 #: (name, parent name or None, canonical rest offset from the parent in m, Euler order or None
 #: for an end site).  Orders keep each joint's middle angle far from gimbal lock: chosen on the
@@ -161,31 +161,38 @@ class Skeleton:
         return self.fk_matrices(root, local, return_rotations)
 
     def fk_joints(self, angles: np.ndarray, joints) -> np.ndarray:
-        """World positions ``(n, len(joints), 3)`` of some joints only (FK along their chains:
-        cheaper than :meth:`fk` when a few joints are needed, e.g. the feet)."""
+        """World positions ``(n, len(joints), 3)`` m of some joints only, for pose frames
+        ``angles (n, n_dof)``: FK along their chains, cheaper than :meth:`fk` when a few joints
+        are needed (e.g. the feet).  The chains' rotations come from one
+        :func:`~livedance.motion.rotations.euler_matrices` call and the chains are walked
+        depth by depth, all joints of a depth in one batched product (the two legs at once),
+        with the same products as joint by joint (the same values, to the bit)."""
         a = np.atleast_2d(np.asarray(angles, float))
         n = len(a)
-        chain, groups, rot_of = self._chain_plan(tuple(int(j) for j in joints))
-        R = {}
-        for order, cols, js in groups:  # one vectorised Euler conversion per order
-            M = euler_to_matrix(a[:, cols].reshape(n, len(js), 3), order)
-            for i, j in enumerate(js):
-                R[j] = M[:, i]
-        world: dict[int, np.ndarray] = {}
-        pos: dict[int, np.ndarray] = {}
-        for j in chain:
-            p = int(self.parents[j])
-            Rj = R.get(j) if rot_of[j] else None
-            if p < 0:
-                world[j], pos[j] = Rj, a[:, :3]
-                continue
-            pos[j] = pos[p] + world[p] @ self.offsets[j]
-            world[j] = world[p] @ Rj if Rj is not None else world[p]
-        return np.stack([pos[int(j)] for j in joints], axis=1).reshape(n, len(joints), 3)
+        cols, orders, n_slots, levels, out = self._chain_plan(tuple(int(j) for j in joints))
+        R = euler_matrices(a[:, cols].reshape(n, len(orders), 3), orders)
+        world = np.empty((n, n_slots, 3, 3))
+        pos = np.empty((n, n_slots, 3))
+        world[:, 0] = R[:, 0]  # the root's rotation comes first
+        pos[:, 0] = a[:, :3]
+        for js, ps, off, wr, pr, kr, ws, pst in levels:
+            pos[:, js] = pos[:, ps] + (world[:, ps] @ off)[..., 0]
+            if wr is not None:  # the rotating joints with children on the chains
+                world[:, wr] = world[:, pr] @ R[:, kr]
+            if ws is not None:  # joints without rotation with children on the chains
+                world[:, ws] = world[:, pst]
+        return pos[:, out]
 
     def _chain_plan(self, joints: tuple[int, ...]):
-        """Joints on the chains to ``joints`` (parents first), their rotating ones grouped by
-        Euler order ``(order, channel columns, joints)``, and which of them rotate (cached)."""
+        """How :meth:`fk_joints` walks the chains to ``joints`` (cached per tuple of joints).
+
+        The chains' joints get slots in the working arrays, depth by depth (the root in slot
+        0), rotating joints first in each depth; the plan is the channel columns and Euler
+        orders of the rotating joints (in slot order, so the root's is first), the number of
+        slots, per depth below the root ``(slots, parent slots, offsets (k, 3, 1), slots,
+        parent slots and rotation places of the rotating joints with children, slots and
+        parent slots of the other joints with children)`` (slices where they are contiguous,
+        ``None`` where there are none), and the slots of ``joints``."""
         cache = self.__dict__.setdefault("_chain_plans", {})
         if joints not in cache:
             need: set[int] = set()
@@ -195,13 +202,30 @@ class Skeleton:
                     j = int(self.parents[j])
             chain = sorted(need)
             kof = {int(j): k for k, j in enumerate(self.rot_joints)}
-            groups: dict[str, list[int]] = {}
-            for j in chain:
-                if j in kof:
-                    groups.setdefault(self.orders[j], []).append(j)
-            plan = [(o, np.concatenate([np.arange(3 + 3 * kof[j], 6 + 3 * kof[j]) for j in js]),
-                     js) for o, js in groups.items()]
-            cache[joints] = (chain, plan, {j: j in kof for j in chain})
+            depth = {0: 0}
+            for j in chain[1:]:
+                depth[j] = depth[int(self.parents[j])] + 1
+            by_depth = [sorted((j for j in chain if depth[j] == d), key=lambda j: j not in kof)
+                        for d in range(max(depth.values()) + 1)]
+            order = [j for js in by_depth for j in js]  # joints in slot order
+            slot = {j: i for i, j in enumerate(order)}
+            rot = [j for j in order if j in kof]
+            cols = np.concatenate([np.arange(3 + 3 * kof[j], 6 + 3 * kof[j]) for j in rot])
+            parent_of = {int(self.parents[j]) for j in chain}
+            levels = []
+            for js in by_depth[1:]:
+                par = [slot[int(self.parents[j])] for j in js]
+                wr = [j for j in js if j in kof and j in parent_of]
+                ws = [j for j in js if j not in kof and j in parent_of]
+                pr = [slot[int(self.parents[j])] for j in wr]
+                pst = [slot[int(self.parents[j])] for j in ws]
+                levels.append((_index([slot[j] for j in js]), _index(par),
+                               self.offsets[js][:, :, None].copy(),
+                               _index([slot[j] for j in wr]), _index(pr),
+                               _index([rot.index(j) for j in wr]),
+                               _index([slot[j] for j in ws]), _index(pst)))
+            cache[joints] = (cols, tuple(self.orders[j] for j in rot), len(order), levels,
+                             _index([slot[j] for j in joints]))
         return cache[joints]
 
     def fk_matrices(self, root: np.ndarray, local: np.ndarray, return_rotations: bool = False):
@@ -286,3 +310,16 @@ def canonical_skeleton() -> Skeleton:
     parents = [-1 if j[1] is None else names.index(j[1]) for j in JOINTS]
     return Skeleton(names, np.array(parents), np.array([j[2] for j in JOINTS]),
                     [j[3] or "" for j in JOINTS])
+
+
+def _index(ix: list[int]):
+    """An index over the slots of :meth:`Skeleton.fk_joints`: ``None`` for none, a slice
+    when contiguous (a view, no copy), a length-1 slice that broadcasts when all are the same
+    slot, else an index array."""
+    if not ix:
+        return None
+    if all(i == ix[0] for i in ix):
+        return slice(ix[0], ix[0] + 1)
+    if ix == list(range(ix[0], ix[0] + len(ix))):
+        return slice(ix[0], ix[0] + len(ix))
+    return np.array(ix)
