@@ -379,22 +379,25 @@ class FootPlanter(Stage):
         n = len(a)
         if n == 0:
             return a
-        lift = np.broadcast_to(np.asarray(lift, dtype=float), (n,))
-        nf = len(self.feet[0])
-        pos = self.skeleton.fk_joints(a, self._fj).reshape(n, 2, nf, 3)  # the feet only
-        heights = pos[..., 1]  # (n, 2, k)
-        k_low = np.argmin(heights, axis=2)  # (n, 2)
-        low = np.take_along_axis(heights, k_low[:, :, None], axis=2)[:, :, 0] + lift[:, None]
+        lift = np.asarray(lift, dtype=float)  # () or (n,): broadcast as a column below
+        pos = self.skeleton.fk_joints(a, self._fj).reshape(n, 2, -1, 3)  # the feet only
+        rows, sides = _rows(n)
+        # each foot's lowest joint (n, 2, 3): the ball of the foot on a pivot, the heel…
+        lowest = pos[rows, sides, np.argmin(pos[..., 1], axis=2)]
+        low = lowest[..., 1] + lift.reshape(-1, 1)
         # never let the lowest foot sink below half the clearance
-        sink = np.maximum(0.0, FOOT_CLEARANCE * 0.5 - low.min(axis=1))
+        sink = np.maximum(0.0, FOOT_CLEARANCE * 0.5 - np.minimum(low[:, 0], low[:, 1]))
         a[:, 1] += lift + sink
         low = low + sink[:, None]
-        lowxz = np.take_along_axis(pos[..., [0, 2]], k_low[:, :, None, None], axis=2)[:, :, 0]
-        prev = lowxz[:1] if self._prev_low is None else self._prev_low[None]
-        vel = np.diff(np.concatenate([prev, lowxz]), axis=0)  # backward difference, m/frame
-        self._prev_low = lowxz[-1].copy()
-        speed = np.sqrt(np.sum(vel * vel, axis=2)) * self.fps
-        t = np.arange(n)
+        lowxz = lowest[..., ::2]  # (n, 2, 2) x, z
+        xz = np.empty((n + 1, 2, 2))
+        xz[0] = lowxz[0] if self._prev_low is None else self._prev_low
+        xz[1:] = lowxz
+        vel = xz[1:] - xz[:-1]  # backward difference, m/frame
+        self._prev_low = xz[-1].copy()
+        v2 = vel * vel
+        speed = np.sqrt(v2[..., 0] + v2[..., 1]) * self.fps
+        t = rows[:, 0]
         support = np.argmin(low + 0.01 * speed, axis=1)
         planted = (low[t, support] < FOOT_CLEARANCE + self.contact_margin) & \
             (speed[t, support] < self.contact_speed)
@@ -403,10 +406,10 @@ class FootPlanter(Stage):
         corr, self._corr = _one_pole(raw, self.alpha, self._corr)
         off = self._offset + np.cumsum(corr, axis=0)
         self._offset = off[-1].copy()
-        root = a[:, [0, 2]] + off
+        root = a[:, 0:3:2] + off  # the root's x, z
         if self.floor_radius:
             root = self._keep_on_floor(root)
-        a[:, [0, 2]] = root
+        a[:, 0:3:2] = root
         return a
 
     def _keep_on_floor(self, root: np.ndarray) -> np.ndarray:
@@ -418,6 +421,15 @@ class FootPlanter(Stage):
                         0.0)[:, None] * root
         pull, self._pull = _one_pole(over, self.beta, self._pull)
         return root - pull
+
+
+@functools.lru_cache(maxsize=64)
+def _rows(n: int) -> tuple[np.ndarray, np.ndarray]:
+    """Index columns ``(n, 1)`` of frames and ``(1, 2)`` of the two feet (made once per block
+    size)."""
+    rows, sides = np.arange(n)[:, None], np.arange(2)[None, :]
+    rows.flags.writeable = sides.flags.writeable = False
+    return rows, sides
 
 
 @functools.lru_cache(maxsize=64)
