@@ -55,6 +55,9 @@ from livedance.stream import Stage
 
 __all__ = ["FootPlanter", "MotionStream"]
 
+#: the B-spline's control points around grid frame ``i``: ``i - 1 .. i + 2`` (as a column)
+_SPLINE_STEPS = np.arange(-1, 3)[:, None]
+
 
 class MotionStream(Stage):
     """The beat grid of a choreography, one figure at a time, with a fixed lag.
@@ -106,8 +109,9 @@ class MotionStream(Stage):
         self._finished = False
         self.keep_from: float | None = None
         # what readers in other threads see, replaced whole (never changed in place):
-        # (Euler frames kept, index of the first, figures, their lifts)
-        self._pub = (self._euler.view(), 0, self.spans_, self.lifts_)
+        # (Euler frames kept, index of the first, the figures' first grid frames from g0_,
+        # their lifts, their labels)
+        self._pub = self._published()
 
     @property
     def grid_(self) -> np.ndarray:
@@ -205,30 +209,29 @@ class MotionStream(Stage):
 
         Safe to call from another thread than :meth:`push`: it reads one consistent state
         (published whole by the writer).  Beats before :attr:`keep_from` may be forgotten."""
-        E, e0, spans, lifts = self._pub  # read once
+        E, e0, starts, lifts, names = self._pub  # read once
         G = e0 + len(E)  # grid frames made final (the first e0 forgotten)
         if len(E) == 0:
             raise ValueError("no final grid frames yet")
-        spans, lifts = spans, np.asarray(lifts)
         gpos = np.minimum(np.maximum(np.asarray(beat, dtype=float) * FRAMES_PER_BEAT - self.g0_,
                                      0), G - 1)
         i = np.minimum(np.floor(gpos).astype(int), G - 1)
         t = (gpos - i)[:, None]
-        p0, p1 = E[np.maximum(i - 1 - e0, 0)], E[np.maximum(i - e0, 0)]
-        p2, p3 = E[np.minimum(i + 1, G - 1) - e0], E[np.minimum(i + 2, G - 1) - e0]
+        # the four control points of each frame, (4, n, D), in one gather
+        p0, p1, p2, p3 = E[np.maximum(np.minimum(i + _SPLINE_STEPS, G - 1) - e0, 0)]
         # uniform cubic B-spline through the grid's control points: C2 (continuous
         # acceleration, so no jerk spikes at grid frames), smoothing a grid frame by
         # (1, 4, 1) / 6 — 0.2° on a knee bending once per beat at 24 frames per beat
         u = 1.0 - t
-        angles = (u ** 3 * p0 + (3 * t ** 3 - 6 * t ** 2 + 4) * p1
-                  + (-3 * t ** 3 + 3 * t ** 2 + 3 * t + 1) * p2 + t ** 3 * p3) / 6.0
-        starts = np.array([g for _, g, _ in spans]) - self.g0_
+        t2, t3 = t ** 2, t ** 3
+        angles = (u ** 3 * p0 + (3 * t3 - 6 * t2 + 4) * p1
+                  + (-3 * t3 + 3 * t2 + 3 * t + 1) * p2 + t3 * p3) / 6.0
         k = np.minimum(np.maximum(np.searchsorted(starts, gpos, side="right") - 1, 0),
                        len(starts) - 1)
         prev = lifts[np.maximum(k - 1, 0)]
         ramp = np.minimum(np.maximum((gpos - starts[k]) / (FRAMES_PER_BEAT / 2), 0.0), 1.0)
         lift = prev + (lifts[k] - prev) * ramp
-        labels = np.array([lab for lab, _, _ in spans])[k]
+        labels = names[k]
         return angles, lift, labels
 
     # ------------------------------------------------------------------------------------
@@ -276,7 +279,14 @@ class MotionStream(Stage):
                 cut = max(0, (first[0] if first else len(self.spans_)) - 1)
                 if cut:
                     self.spans_, self.lifts_ = self.spans_[cut:], self.lifts_[cut:]
-        self._pub = (self._euler.view(), self._euler.start, self.spans_, self.lifts_)
+        self._pub = self._published()
+
+    def _published(self) -> tuple:
+        """The state :meth:`frames` reads, made once per change (not per read)."""
+        spans = self.spans_
+        return (self._euler.view(), self._euler.start,
+                np.array([g for _, g, _ in spans], dtype=int) - self.g0_,
+                np.array(self.lifts_, dtype=float), np.array([lab for lab, _, _ in spans]))
 
     def release(self) -> None:
         """No frame will be read again: forget all but what another stream's
@@ -353,7 +363,7 @@ class FootPlanter(Stage):
         self.feet = [np.array(j) for j in foot_joints(skeleton).values()]
         if len(self.feet) != 2 or len(self.feet[0]) != len(self.feet[1]):
             raise ValueError("the skeleton needs two feet with the same joints")
-        self._fj = np.concatenate(self.feet)
+        self._fj = tuple(int(j) for j in np.concatenate(self.feet))  # a key of fk_joints' plans
         self.reset()
 
     def reset(self) -> None:
