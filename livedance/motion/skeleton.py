@@ -97,7 +97,8 @@ class Skeleton:
 
     @property
     def n_dof(self) -> int:
-        return 3 + 3 * len(self.rot_joints)
+        """Values per pose frame: the root translation and 3 angles per rotating joint."""
+        return 3 + 3 * sum(1 for o in self.orders if o)
 
     def index(self, name: str) -> int:
         return self.names.index(name)
@@ -169,7 +170,8 @@ class Skeleton:
         with the same products as joint by joint (the same values, to the bit)."""
         a = np.atleast_2d(np.asarray(angles, float))
         n = len(a)
-        cols, orders, n_slots, levels, out = self._chain_plan(tuple(int(j) for j in joints))
+        key = joints if type(joints) is tuple else tuple(int(j) for j in joints)
+        cols, orders, n_slots, levels, out = self._chain_plan(key)
         R = euler_matrices(a[:, cols].reshape(n, len(orders), 3), orders)
         world = np.empty((n, n_slots, 3, 3))
         pos = np.empty((n, n_slots, 3))
