@@ -411,30 +411,35 @@ class Dances:
             holds = nxt is not None and nxt.section == dn.section  # a dance follows: hold
             if holds:
                 on &= clock < nxt.start_beat
-            if not on.any() or not dn.pushes:
+            pushes = dn.pushes  # read once (replaced whole by the writer)
+            if not pushes or not on.any():
                 continue
-            taus = np.array([p[0] for p in dn.pushes])
-            tops = np.array([p[1] for p in dn.pushes])
-            idx = np.searchsorted(taus, ta[on], side="right") - 1
-            rows = np.flatnonzero(on)[idx >= 0]
-            if not len(rows):
-                continue
-            c, top = clock[rows], tops[idx[idx >= 0]]  # top: readable at that time
+            taus, tops = np.array(pushes).T
+            rows = np.flatnonzero(on)
+            idx = np.searchsorted(taus, ta[rows], side="right") - 1
+            if idx.min() < 0:  # rows before its first decision read none
+                rows, idx = rows[idx >= 0], idx[idx >= 0]
+                if not len(rows):
+                    continue
+            c, top, tr = clock[rows], tops[idx], ta[rows]  # top: readable at that time
             end = np.inf if dn.end_beat is None else dn.end_beat
-            past = (dn.t_end <= ta[rows]) & (c >= np.minimum(top, end))  # after its figures
+            past = (dn.t_end <= tr) & (c >= np.minimum(top, end))  # after its figures
             read = np.minimum(c, top)
             a, li, lab = dn.motion.frames(read)
             # later frames read no earlier (the clock and what is readable only go forward)
             dn.motion.keep_from = max(dn.motion.keep_from or -np.inf, float(read.min()) - 1.0)
-            dn.keep_tau = max(dn.keep_tau, float(ta[rows].min()))
-            keep = ~past | holds
-            r = rows[keep]
-            dpose[r], dlift[r], did[r] = a[keep], li[keep], k
-            labels[r] = np.where(past[keep], "", lab[keep])
-            style[r], meter[r] = dn.style, dn.meter
-            bib[r] = (np.floor(c[keep]).astype(int) - dn.start_beat) % dn.meter + 1
+            dn.keep_tau = max(dn.keep_tau, float(tr.min()))
+            if not holds and past.any():
+                keep = ~past
+                rows, a, li, lab, c, past = rows[keep], a[keep], li[keep], lab[keep], c[keep], \
+                    past[keep]
+            dpose[rows], dlift[rows], did[rows] = a, li, k
+            labels[rows] = np.where(past, "", lab) if holds else lab
+            style[rows], meter[rows] = dn.style, dn.meter
+            bib[rows] = (np.floor(c).astype(int) - dn.start_beat) % dn.meter + 1
         if fin.any():
-            self._retire(int(sec[fin].min()), clock[fin & (sec == sec[fin].min())].min())
+            s0 = sec[fin].min()
+            self._retire(int(s0), clock[fin & (sec == s0)].min())
         return dpose, dlift, did, labels, style, meter, bib
 
     def _retire(self, sec: int, clock: float) -> None:
