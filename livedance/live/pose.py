@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 
 from livedance.motion.skeleton import Skeleton
-from livedance.motion.synthesize import FOOT_CLEARANCE, ROOT_XZ, YAW, rot_y
+from livedance.motion.synthesize import FOOT_CLEARANCE, ROOT_XZ, YAW
 
 __all__ = ["PoseBlender"]
 
@@ -73,8 +73,9 @@ class PoseBlender:
                 self._src, self._src_lift = self._pose, self._lift
                 if k >= 0 and k not in self._anchors:
                     src, p = self._src, dpose[i]
-                    self._anchors[k] = (src[YAW] - p[YAW], p[ROOT_XZ].copy(),
-                                        src[ROOT_XZ].copy())
+                    dyaw = src[YAW] - p[YAW]
+                    self._anchors[k] = (dyaw, p[ROOT_XZ].copy(), src[ROOT_XZ].copy(),
+                                        np.cos(dyaw), np.sin(dyaw))
             if k >= 0:
                 tgt, tl = self.anchored(k, dpose[i: i + 1])[0], dlift[i]
             else:
@@ -92,8 +93,12 @@ class PoseBlender:
 
     def anchored(self, k: int, pose: np.ndarray) -> np.ndarray:
         """Dance ``k``'s poses ``(n, n_dof)`` moved by its floor anchor."""
-        dyaw, p0, q0 = self._anchors[k]
+        dyaw, p0, q0, c, s = self._anchors[k]
         out = pose.copy()
-        out[:, ROOT_XZ] = q0 + rot_y(dyaw, pose[:, ROOT_XZ] - p0)
+        # rot_y(dyaw, xz - p0) + q0, its cosine and sine made once per anchor
+        (ix, iz), (px, pz), (qx, qz) = ROOT_XZ, p0, q0
+        x, z = pose[:, ix] - px, pose[:, iz] - pz
+        out[:, ix] = qx + (c * x + s * z)
+        out[:, iz] = qz + (-s * x + c * z)
         out[:, YAW] += dyaw
         return out
