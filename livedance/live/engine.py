@@ -536,8 +536,10 @@ class LiveEngine(Stage):
         angles = self.planter.process_online(angles, lift)
         angles, labels = self._override.apply(t, angles, labels, self.show.frozen,
                                               self.show.resting)
-        clock = np.where(standing, np.nan, clock)
-        tempo = np.where(standing, np.nan, tempo)
+        stand = standing.any()  # (rare: no copies otherwise)
+        if stand:
+            clock = np.where(standing, np.nan, clock)
+            tempo = np.where(standing, np.nan, tempo)
         # outside a dance a beat's place in its bar is the tracker's (it was 1 for every beat),
         # from the beats the clock of each frame could use (the same however the stream was cut)
         k = np.floor(np.where(np.isfinite(clock), clock, -1.0) + 1e-6).astype(np.int64)
@@ -549,7 +551,8 @@ class LiveEngine(Stage):
             m = np.maximum(self.log.meters.view()[last - b0], 1)
             bib[free] = (self.log.beat_in_bar.view()[last - b0] - 1 + (k[free] - last)) % m + 1
             meter[free] = m
-        bib = np.where(standing, 0, bib)
+        if stand:
+            bib = np.where(standing, 0, bib)
         events = [()] * len(t)
         self._pending += self.choreography.take_events()
         if self._pending and len(t):  # what was decided since the last frame, on the next
