@@ -425,10 +425,12 @@ class FootPlanter(Stage):
     def _keep_on_floor(self, root: np.ndarray) -> np.ndarray:
         """Causal slow pull back inside the disc: the overshoot low-passed with ``tau``."""
         r = np.hypot(root[:, 0], root[:, 1])
+        out = r > self.floor_radius
+        if not out.any() and not self._pull.any():  # inside, never pulled: no pull (zero)
+            return root
         # the overshoot of the (already pulled) path is not known before the pull: use the
         # raw path's overshoot, which the pull then follows with a lag of ``tau``
-        over = np.where(r > self.floor_radius, 1.0 - self.floor_radius / np.maximum(r, 1e-9),
-                        0.0)[:, None] * root
+        over = np.where(out, 1.0 - self.floor_radius / np.maximum(r, 1e-9), 0.0)[:, None] * root
         pull, self._pull = _one_pole(over, self.beta, self._pull)
         return root - pull
 
