@@ -407,23 +407,30 @@ class FrameBuilder:
         phase, bt = beat_fields(t, b, bib, mt, bpm, beat_time)
         half = half_frame(bpm, self.fps)
         starts = beat_starts(b, half, self._beat)
-        # the beat given to a frame may be the next one: its time and place in the bar
-        ahead = np.where(starts >= 0, starts - np.floor(b + 1e-6), 0.0)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            st_time = np.where(starts >= 0, bt + ahead * 60.0 / bpm, np.nan)
-        st_bib = np.where(starts >= 0, (np.maximum(bib, 1) - 1 + ahead.astype(np.int64))
-                          % mt + 1, 0)
-        figs = figure_starts(labels, self._label)
+        on = starts >= 0
+        if on.any():
+            # the beat given to a frame may be the next one: its time and place in the bar
+            ahead = np.where(on, starts - np.floor(b + 1e-6), 0.0)
+            with np.errstate(divide="ignore", invalid="ignore"):
+                st_time = np.where(on, bt + ahead * 60.0 / bpm, np.nan)
+            st_bib = np.where(on, (np.maximum(bib, 1) - 1 + ahead.astype(np.int64)) % mt + 1,
+                              0).tolist()
+        else:  # most frames start no beat
+            st_time, st_bib = np.full(n, np.nan), [0] * n
+        figs = figure_starts(labels, self._label).tolist()
         self._beat = int(np.floor(b[-1] + half[-1] + 1e-6))
         self._label = str(labels[-1])
         i0 = self.next_index
         self.next_index += n
         ev = events if events is not None else [()] * n
-        return [Frame(i0 + i, float(t[i]), A[i], kin, i, str(labels[i]),
-                      float(b[i]), int(bib[i]), float(phase[i]), int(mt[i]), float(bpm[i]),
-                      float(bt[i]), str(style[i]), self.fps,
-                      int(starts[i]) if starts[i] >= 0 else None, bool(figs[i]), tuple(ev[i]),
-                      beat_start_time=float(st_time[i]), beat_start_bib=int(st_bib[i]))
+        # one conversion per field (Python scalars, the same values as item by item)
+        tl, bl, bibl, phl, mtl, bpml, btl = (x.tolist() for x in (
+            t, b, bib, phase, mt.astype(np.int64, copy=False), bpm, bt))
+        stl, sttl = starts.tolist(), st_time.tolist()
+        return [Frame(i0 + i, tl[i], A[i], kin, i, str(labels[i]), bl[i], bibl[i], phl[i],
+                      mtl[i], bpml[i], btl[i], str(style[i]), self.fps,
+                      stl[i] if stl[i] >= 0 else None, figs[i], tuple(ev[i]),
+                      beat_start_time=sttl[i], beat_start_bib=st_bib[i])
                 for i in range(n)]
 
 
