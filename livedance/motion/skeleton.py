@@ -24,7 +24,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from livedance.motion.rotations import euler_matrices, euler_to_matrix
+from livedance.motion.rotations import euler_matrices
 
 #: (name, parent name or None, canonical rest offset from the parent in m, Euler order or None
 #: for an end site).  Orders keep each joint's middle angle far from gimbal lock: chosen on the
@@ -131,9 +131,8 @@ class Skeleton:
             raise ValueError(f"expected {self.n_dof} values per frame, got {a.shape[-1]}")
         n = len(a)
         rot = np.broadcast_to(np.eye(3), (n, self.n_joints, 3, 3)).copy()
-        eul = a[:, 3:].reshape(n, -1, 3)
-        for order, ks, js in self._order_groups():  # one vectorised call per Euler order
-            rot[:, js] = euler_to_matrix(eul[:, ks], order)
+        js, orders = self._rotating()
+        rot[:, js] = euler_matrices(a[:, 3:].reshape(n, -1, 3), orders)  # one call
         return a[:, :3], rot
 
     def _structure(self, what: str, make):
@@ -145,15 +144,12 @@ class Skeleton:
             cache[key] = make()
         return cache[key]
 
-    def _order_groups(self) -> list[tuple[str, np.ndarray, np.ndarray]]:
-        """Rotating joints grouped by Euler order: ``(order, channel-triple indices, joints)``."""
+    def _rotating(self) -> tuple[np.ndarray, tuple[str, ...]]:
+        """The rotating joints and their Euler orders (cached)."""
         def make():
-            groups: dict[str, list[tuple[int, int]]] = {}
-            for k, j in enumerate(self.rot_joints):
-                groups.setdefault(self.orders[j], []).append((k, int(j)))
-            return [(o, np.array([k for k, _ in v]), np.array([j for _, j in v]))
-                    for o, v in groups.items()]
-        return self._structure("orders", make)
+            js = self.rot_joints
+            return js, tuple(self.orders[j] for j in js)
+        return self._structure("rotating", make)
 
     def fk(self, angles: np.ndarray, return_rotations: bool = False):
         """Forward kinematics: pose frames ``(n, n_dof)`` → joint world positions
