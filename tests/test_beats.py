@@ -134,6 +134,25 @@ def test_silence_before_the_music():
         assert p > 0.9 and rec > 0.9
 
 
+def test_a_quiet_beat_inside_a_run_is_bridged_but_never_two_in_a_row():
+    # with a strict beat_evidence some of the tune's beats lack it: the run breaks there
+    t = make_tune(120, 4, bars=10, sr=22050, seed=3)
+
+    def beats(evidence, bridge):
+        tr = OnlineBeatTracker(t.sr, beat_evidence=evidence, bridge_confidence=bridge)
+        return np.array([e.time for e in tr.process(t.y)])
+
+    plain, bridged = beats(0.8, None), beats(0.8, 0.95)
+    assert hit_rate(plain, t.beats, 4.0)[1] < 0.95
+    p, rec = hit_rate(bridged, t.beats, 4.0)
+    assert rec == 1.0 and p > 0.95, (p, rec)
+    assert np.isin(np.round(plain, 4), np.round(bridged, 4)).all()  # only beats added
+    assert len(bridged) <= len(plain) + 3
+    # where almost no beat has the evidence, at most one bridged beat follows a heard one
+    rare_plain, rare = beats(0.9, None), beats(0.9, 0.95)
+    assert 0 < len(rare_plain) < len(rare) <= 2 * len(rare_plain)
+
+
 def test_silence_throughout():
     y = np.zeros(22050 * 8, dtype=np.float32)
     for cls in (OnlineBeatTracker, OfflineBeatTracker):

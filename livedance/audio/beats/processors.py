@@ -31,9 +31,16 @@ class _BarPointer:
     first ``interval / obs_lambda`` frames rounded up past a quarter frame (at least
     ``beat_frames``); online, a beat is only emitted if the activation reached
     ``beat_evidence`` since the previous one (no beats extrapolated into silence after the
-    music).  ``bar_activation`` (``"auto"``: the shipped one online, none offline; or a
-    causal :class:`~livedance.audio.activation.BeatActivation` with a ``target_delay`` ``D``,
-    or its path, or ``None``) is the delayed bar-line evidence: at frame ``t`` it judges
+    music).  ``bridge_confidence``: within a run of beats, a beat whose activation stayed
+    below ``beat_evidence`` (a quiet beat: the bar pointer passed it, the network did not hear
+    it) is still emitted when the beat phase is that concentrated (``report.confidence``) and
+    the previous beat was emitted on evidence at most 1.5 beats before, and the music went on
+    between them (their mean onset flux above ``activity_threshold``): the run is not broken by
+    a missed beat, but no more than one beat in a row is bridged, and none into the silence
+    after the music (``None``: never bridge).  ``bar_activation`` (``"auto"``: the shipped
+    one online, none offline; or a causal
+    :class:`~livedance.audio.activation.BeatActivation` with a ``target_delay`` ``D``, or its
+    path, or ``None``) is the delayed bar-line evidence: at frame ``t`` it judges
     frame ``t - D`` having heard ``D`` frames past it, and the states a bar line passed ``D``
     frames ago are weighted by ``(q / pi) ** bar_gain``, ``q`` its downbeat share of the beat
     mass and ``pi`` the prior share (``bar_prior``, default ``1 / meter``).
@@ -81,6 +88,7 @@ class _BarPointer:
                  activation: BeatActivation | str | Path | None = "default",
                  act_gain: float = 1.0, down_act_gain: float | None = None,
                  beat_frames: int | None = None, beat_evidence: float = 0.1,
+                 bridge_confidence: float | None = 0.95,
                  bar_activation: BeatActivation | str | Path | None = "auto",
                  bar_gain: float = 2.0, bar_prior: float | None = None):
         self.sr = sr
@@ -110,6 +118,7 @@ class _BarPointer:
         self.bar_prior = bar_prior
         self.beat_frames = beat_frames
         self.beat_evidence = beat_evidence
+        self.bridge_confidence = bridge_confidence
         self.act_ = self._load_activation(activation)
         defaults = self._LEARNED if self.act_ is not None else self._CUES
         self._fill_defaults(defaults)
@@ -238,7 +247,9 @@ class OnlineBeatTracker(_BarPointer, Stage):
     :class:`BeatResult`, and :meth:`track` is :meth:`process` then :meth:`result`.  A beat is
     reported at the frame where the circular mean of the beat phase over the predicted
     posterior wraps, at least 0.6 beat after the previous one, while music is playing (the 1 s
-    mean of the flux above ``activity_threshold``).  ``report.confidence`` is the
+    mean of the flux above ``activity_threshold``) and, with the learned activation, with
+    ``beat_evidence`` heard since the previous beat or bridged (``bridge_confidence``).
+    ``report.confidence`` is the
     concentration of the beat phase (resultant length in [0, 1], averaged over ~2 s): ~0.4 on
     white noise, > 0.9 on clear beats.
 
@@ -267,6 +278,8 @@ class OnlineBeatTracker(_BarPointer, Stage):
         self._bib: list[int] = []
         self._meters: list[int] = []
         self._last_beat_frame = -10**9
+        self._bridged = False  # the last beat was bridged (emitted without evidence)
+        self._flux_since = 0.0  # onset flux summed since the last beat
         self._evidence = 0.0  # learned activation: its maximum since the last beat
         self._prev_pos = 0.0
         self._activity = 0.0
@@ -336,6 +349,7 @@ class OnlineBeatTracker(_BarPointer, Stage):
         else:
             lk = self._likelihoods(F).tolist()
         ev_min = self.beat_evidence
+        bridge_min = math.inf if self.bridge_confidence is None else self.bridge_confidence
         F = F[:, :3]
         self._onsets.append(F)
         flux = F[:, 0].tolist()
@@ -349,6 +363,7 @@ class OnlineBeatTracker(_BarPointer, Stage):
         two_pi = 2 * np.pi
         for i in range(len(F)):
             self._activity += a * (flux[i] - self._activity)
+            self._flux_since += flux[i]
             new = step(self._a, out=self._spare)
             # beat phase: circular mean of position / interval over the predicted posterior
             # (before this frame's evidence: a steadier cue than after it), and its mass: a
@@ -383,9 +398,17 @@ class OnlineBeatTracker(_BarPointer, Stage):
             if learned and f - self._last_beat_frame > 2:
                 # the strongest activation since the last beat (not its own peak's tail)
                 self._evidence = max(self._evidence, acts[i])
-            if active and wrapped and (not learned or self._evidence >= ev_min):
+            if active and wrapped:
                 n = self._interval_list[int(np.argmax(new))]  # tempo of the most probable state
-                if f - self._last_beat_frame >= 0.6 * n:
+                since = f - self._last_beat_frame
+                heard = not learned or self._evidence >= ev_min
+                # a quiet beat inside a confident run (see the class docstring)
+                bridge = not heard and not self._bridged and since <= 1.5 * n and \
+                    self._conf >= bridge_min and \
+                    self._flux_since >= self.activity_threshold * since
+                if (heard or bridge) and since >= 0.6 * n:
+                    self._bridged = bridge
+                    self._flux_since = 0.0
                     self._evidence = 0.0
                     # label the beat by the most probable (meter, beat in bar) of the states
                     # that have just started a beat
