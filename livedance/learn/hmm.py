@@ -301,17 +301,17 @@ class LeftToRightHMM:
         q += (mu**2 * ivar).sum(-1).reshape(-1)
         comp = -0.5 * (d * _LOG2PI + self._logdet.reshape(-1) + q)
         comp = comp.reshape(len(X), self.n_states, self.n_mix) + self._logw[None]
-        return logsumexp(comp, axis=2)
+        return log_sum_exp(comp, axis=2)
 
     def _forward(self, logB: np.ndarray) -> np.ndarray:
         alpha = self._logpi + logB[0]
         for t in range(1, len(logB)):
-            alpha = logsumexp(alpha[:, None] + self._logA, axis=0) + logB[t]
+            alpha = log_sum_exp(alpha[:, None] + self._logA, axis=0) + logB[t]
         return alpha
 
     def score(self, X: np.ndarray) -> float:
         """log P(X) summed over all final states (hmmlearn's ``score``)."""
-        return float(logsumexp(self._forward(self.frame_loglik(X))))
+        return float(log_sum_exp(self._forward(self.frame_loglik(X)), axis=0))
 
     def score_end(self, X: np.ndarray) -> float:
         """log P(X, chain ends in the last state): the whole model was traversed."""
@@ -390,6 +390,47 @@ def stacked_frame_loglik(models: list[LeftToRightHMM], X: np.ndarray) -> np.ndar
     return out
 
 
+def log_sum_exp(a: np.ndarray, axis: int) -> np.ndarray:
+    """``scipy.special.logsumexp(a, axis=axis)`` of a real float array, bit for bit.
+
+    The same arithmetic in the same order as scipy 1.17's real-input path without weights
+    (the maximum ``a_max`` and the count ``m`` of its occurrences; the other terms
+    ``exp(a - a_max)`` summed over ``axis``, divided by ``m``;
+    ``log1p(s) + log(m) + a_max``), without its array-API dispatch and complex-input
+    handling, and with its fallback for non-finite results (``log(sum(exp(a)))``) reduced to
+    what it gives there: ``a_max`` where that is ``-inf`` or ``+inf``.  A NaN anywhere in
+    ``a`` hands the whole array to scipy (the sign bit of the NaN that comes out depends on
+    its order of operations).
+
+    Parameters
+    ----------
+    a : ndarray, shape ``(..., n, ...)``
+        Real floating-point values (``-inf``, ``+inf`` and NaN allowed).
+    axis : int
+        The axis summed over (length ``n >= 1``).
+
+    Returns
+    -------
+    ndarray, shape of ``a`` without ``axis``
+        ``log(sum(exp(a), axis))``.
+    """
+    a_max = a.max(axis=axis, keepdims=True)
+    if np.isnan(a_max).any():  # which NaN (its sign bit) comes out depends on scipy's order
+        return logsumexp(a, axis=axis)
+    i_max = a == a_max
+    m = i_max.sum(axis=axis, keepdims=True, dtype=a.dtype)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        e = np.exp(a - a_max)
+        np.copyto(e, 0.0, where=i_max)  # the maxima are kept out of the sum (scipy: -inf)
+        s = e.sum(axis=axis, keepdims=True)
+        s /= m
+        out = np.log1p(s)
+        out += np.log(m)
+    out += a_max
+    np.copyto(out, a_max, where=~np.isfinite(a_max))
+    return out.squeeze(axis)
+
+
 def span_logliks(logB: np.ndarray, logA: np.ndarray, logpi: np.ndarray, last: np.ndarray,
                  starts: np.ndarray, max_len: int, any_state: bool = False):
     """log P(frames ``s .. s+k``, end in the last state) for many starts and models at once.
@@ -397,7 +438,7 @@ def span_logliks(logB: np.ndarray, logA: np.ndarray, logpi: np.ndarray, last: np
     ``logB (T, L, P)`` from :func:`stacked_frame_loglik`; ``starts (S,)`` frame indices;
     returns ``(S, L, max_len)`` where entry ``[:, :, k]`` scores the ``k + 1`` frames from
     each start (``-inf`` where the span runs past ``T``).  Vectorised over starts and models:
-    one ``logsumexp`` per frame offset.  ``any_state``: also return, as a second array of the
+    one :func:`log_sum_exp` per frame offset.  ``any_state``: also return, as a second array of the
     same shape, the prefix likelihood log P(frames ``s .. s+k``) ending in *any* state (the
     score of a segment heard only in part).
     """
@@ -413,14 +454,15 @@ def span_logliks(logB: np.ndarray, logA: np.ndarray, logpi: np.ndarray, last: np
     rows, lab = np.arange(S)[:, None], np.arange(L)[None, :]
     out[:, :, 0] = np.where(valid[:, None], alpha[rows, lab, last[None, :]], -np.inf)
     if any_state:
-        anyo[:, :, 0] = np.where(valid[:, None], logsumexp(alpha, axis=2), -np.inf)
+        anyo[:, :, 0] = np.where(valid[:, None], log_sum_exp(alpha, axis=2), -np.inf)
     for k in range(1, max_len):
         t = starts + k
         ok = t < T
         if not ok.any():
             break
-        alpha = logsumexp(alpha[:, :, :, None] + logA[None], axis=2) + logB[np.minimum(t, T - 1)]
+        alpha = (log_sum_exp(alpha[:, :, :, None] + logA[None], axis=2)
+                 + logB[np.minimum(t, T - 1)])
         out[:, :, k] = np.where(ok[:, None], alpha[rows, lab, last[None, :]], -np.inf)
         if any_state:
-            anyo[:, :, k] = np.where(ok[:, None], logsumexp(alpha, axis=2), -np.inf)
+            anyo[:, :, k] = np.where(ok[:, None], log_sum_exp(alpha, axis=2), -np.inf)
     return (out, anyo) if any_state else out
