@@ -103,8 +103,8 @@ def test_hmm_scores_unchanged_by_log_sum_exp():
     comp = -0.5 * (d * np.log(2 * np.pi) + np.log(m.covars_).sum(-1)[None] + q)
     comp = comp + np.log(np.maximum(m.weights_, 1e-300))[None]
     assert np.allclose(m.frame_loglik(X), logsumexp(comp, axis=2), rtol=1e-12)
-    alpha = np.log(m.startprob_) + m.frame_loglik(X)[0]
     with np.errstate(divide="ignore"):
+        alpha = np.log(m.startprob_) + m.frame_loglik(X)[0]
         logA = np.log(m.transmat_)
     for b in m.frame_loglik(X)[1:]:
         alpha = logsumexp(alpha[:, None] + logA, axis=0) + b

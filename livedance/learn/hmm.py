@@ -431,38 +431,108 @@ def log_sum_exp(a: np.ndarray, axis: int) -> np.ndarray:
     return out.squeeze(axis)
 
 
+def _band(logA: np.ndarray) -> np.ndarray | None:
+    """The diagonals of ``logA (L, P, P)`` as ``(D, L, P)``, entry ``[d, l, j]`` being
+    ``logA[l, j - d, j]`` (``-inf`` for ``j < d``), when every finite entry lies on one of
+    ``D <= 3`` diagonals ``j - i = 0 .. D - 1``; otherwise ``None``."""
+    L, P, _ = logA.shape
+    i, j = np.nonzero(np.isfinite(logA).any(axis=0))
+    if len(i) and ((j < i).any() or (j - i).max() > 2):
+        return None
+    D = int((j - i).max()) + 1 if len(i) else 1
+    diag = np.full((D, L, P), -np.inf)
+    for d in range(D):
+        diag[d, :, d:] = logA[:, np.arange(P - d), np.arange(d, P)]
+    return diag
+
+
+def _tame(*arrays: np.ndarray, n_steps: int) -> bool:
+    """No NaN or ``+inf`` in ``arrays`` and finite values too small for ``n_steps`` sums of
+    them to overflow: every forward variable is then finite or ``-inf``."""
+    big = 0.0
+    for x in arrays:
+        if np.isnan(x).any() or np.isposinf(x).any():
+            return False
+        big += float(np.max(np.abs(x), where=np.isfinite(x), initial=0.0))
+    return (big + 2.0) * (n_steps + 1) < 1e300
+
+
 def span_logliks(logB: np.ndarray, logA: np.ndarray, logpi: np.ndarray, last: np.ndarray,
                  starts: np.ndarray, max_len: int, any_state: bool = False):
     """log P(frames ``s .. s+k``, end in the last state) for many starts and models at once.
 
-    ``logB (T, L, P)`` from :func:`stacked_frame_loglik`; ``starts (S,)`` frame indices;
-    returns ``(S, L, max_len)`` where entry ``[:, :, k]`` scores the ``k + 1`` frames from
-    each start (``-inf`` where the span runs past ``T``).  Vectorised over starts and models:
-    one :func:`log_sum_exp` per frame offset.  ``any_state``: also return, as a second array of the
-    same shape, the prefix likelihood log P(frames ``s .. s+k``) ending in *any* state (the
-    score of a segment heard only in part).
+    Parameters
+    ----------
+    logB : ndarray, shape ``(T, L, P)``
+        Emission log-densities from :func:`stacked_frame_loglik` (padding ``-inf``).
+    logA, logpi, last : ndarray, shapes ``(L, P, P)``, ``(L, P)``, ``(L,)``
+        From :func:`stack_models`.
+    starts : ndarray, shape ``(S,)``
+        Frame indices the spans start at.
+    max_len : int
+        Longest span scored.
+    any_state : bool
+        Also return, as a second array of the same shape, the prefix likelihood log
+        P(frames ``s .. s+k``) ending in *any* state (the score of a segment heard only in
+        part).
+
+    Returns
+    -------
+    ndarray, shape ``(S, L, max_len)``
+        Entry ``[:, :, k]`` scores the ``k + 1`` frames from each start (``-inf`` where the
+        span runs past ``T``); with ``any_state`` a pair of such arrays.
+
+    Notes
+    -----
+    The forward recursion runs once per distinct start before ``T`` (the others score
+    ``-inf``), a start dropping out at the offset its spans run past ``T``: vectorised over
+    starts and models, one log-sum-exp (:func:`log_sum_exp`, scipy's arithmetic) per frame
+    offset.  For left-to-right models (every state reached only from itself and at most
+    its two predecessors) the log-sum-exp runs over those diagonals alone: the terms left
+    out are ``exp(-inf) = 0``, and with at most two terms besides the maximum their order
+    cannot change the rounded sum, so the result is the same, bit for bit, as over all
+    ``P`` states (checked: :func:`_tame` inputs only, where no term is NaN).
     """
     T = logB.shape[0]
     starts = np.asarray(starts, dtype=int)
-    S, L = len(starts), logA.shape[0]
+    S, L, P = len(starts), logA.shape[0], logA.shape[1]
     out = np.full((S, L, max_len), -np.inf)
     anyo = np.full((S, L, max_len), -np.inf) if any_state else None
     if S == 0 or max_len == 0:
         return (out, anyo) if any_state else out
-    alpha = logpi[None] + logB[np.clip(starts, 0, T - 1)]  # (S, L, P)
     valid = starts < T
-    rows, lab = np.arange(S)[:, None], np.arange(L)[None, :]
-    out[:, :, 0] = np.where(valid[:, None], alpha[rows, lab, last[None, :]], -np.inf)
-    if any_state:
-        anyo[:, :, 0] = np.where(valid[:, None], log_sum_exp(alpha, axis=2), -np.inf)
-    for k in range(1, max_len):
-        t = starts + k
-        ok = t < T
-        if not ok.any():
-            break
-        alpha = (log_sum_exp(alpha[:, :, :, None] + logA[None], axis=2)
-                 + logB[np.minimum(t, T - 1)])
-        out[:, :, k] = np.where(ok[:, None], alpha[rows, lab, last[None, :]], -np.inf)
+    u, inv = np.unique(starts[valid], return_inverse=True)  # ascending
+    if len(u) == 0:
+        return (out, anyo) if any_state else out
+    n_steps = int(min(max_len, T - u[0]))  # offsets with a span inside the frames
+    diag = _band(logA) if _tame(logB, logA, logpi, n_steps=n_steps) else None
+    res = np.full((len(u), L, n_steps), -np.inf)
+    resa = np.full((len(u), L, n_steps), -np.inf) if any_state else None
+    lab = np.arange(L)[None, :]
+    alpha = logpi[None] + logB[np.clip(u, 0, T - 1)]  # (U, L, P)
+    if diag is not None:
+        D = len(diag)
+        pad = np.full((len(u), L, P + D - 1), -np.inf)  # alpha behind D - 1 unreachable states
+    n = len(u)
+    for k in range(n_steps):
+        n = int(np.searchsorted(u, T - k))  # the starts whose span k + 1 is inside the frames
+        if k:
+            alpha = alpha[:n]
+            if diag is None:
+                a = alpha[:, :, :, None] + logA[None]
+                alpha = log_sum_exp(a, axis=2)
+            else:
+                pad = pad[:n]
+                pad[:, :, D - 1:] = alpha
+                a = np.empty((D, n, L, P))
+                for d in range(D):
+                    np.add(pad[:, :, D - 1 - d: D - 1 - d + P], diag[d], out=a[d])
+                alpha = log_sum_exp(a, axis=0)
+            alpha += logB[np.minimum(u[:n] + k, T - 1)]
+        res[:n, :, k] = alpha[np.arange(n)[:, None], lab, last[None, :]]
         if any_state:
-            anyo[:, :, k] = np.where(ok[:, None], log_sum_exp(alpha, axis=2), -np.inf)
+            resa[:n, :, k] = log_sum_exp(alpha, axis=2)
+    out[valid, :, :n_steps] = res[inv]
+    if any_state:
+        anyo[valid, :, :n_steps] = resa[inv]
     return (out, anyo) if any_state else out
