@@ -24,7 +24,9 @@ from pathlib import Path
 
 import numpy as np
 
-DATA = Path(os.environ.get("LIVEDANCE_SHARED", "/work/shared/data"))
+ROOT = Path(__file__).resolve().parents[1]
+#: the shared data (``LIVEDANCE_SHARED``, as the tests read it; else ``../shared/data``)
+DATA = Path(os.environ.get("LIVEDANCE_SHARED", ROOT.parent / "shared" / "data"))
 SONGS = {"C1": DATA / "choreonet" / "music" / "C" / "1.mp3",
          "R1": DATA / "choreonet" / "music" / "R" / "1.mp3"}
 NUMERIC = ("angles", "index", "row", "time_s", "beat", "beat_in_bar", "meter", "bpm",

@@ -513,7 +513,6 @@ def span_logliks(logB: np.ndarray, logA: np.ndarray, logpi: np.ndarray, last: np
     if diag is not None:
         D = len(diag)
         pad = np.full((len(u), L, P + D - 1), -np.inf)  # alpha behind D - 1 unreachable states
-    n = len(u)
     for k in range(n_steps):
         n = int(np.searchsorted(u, T - k))  # the starts whose span k + 1 is inside the frames
         if k:
