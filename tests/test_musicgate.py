@@ -62,6 +62,19 @@ def test_espeak_speech_in_several_voices_is_not_music(gate, speech):
         assert music_share(gate.process(y), skip=3.0) < 0.05, name
 
 
+@needs_espeak
+def test_speech_that_starts_a_stream_never_opens_the_gate(gate, speech):
+    # each cut is a fresh stream, as after a pause (the engine resets the gate at a section's
+    # start): no window may reach before it into the zeros of the empty history, where speech
+    # starting abruptly correlated by chance and opened the gate at 1.9 s (3 of these 48 cuts)
+    for name, y in speech.items():
+        for room in (False, True):
+            z0 = y + ss.pink_noise(len(y) / SR, -55.0, seed=7)[:len(y)] if room else y
+            for j in range(0, 15, 2):
+                dec = gate.process(z0[j * SR:(j + 6) * SR].astype(np.float32))
+                assert not dec["music"].any(), (name, room, j)
+
+
 def test_applause_like_clap_trains_are_not_music(gate):
     for i, rate in enumerate((4, 15, 60)):
         y = ss.applause(20.0, rate, seed=i)

@@ -152,7 +152,8 @@ class MusicGate(Stage):
                  hold_salience: float = 0.2, long_window: float = 3.0,
                  long_salience: float = 0.3, open_hops: int = 3, close_hops: int = 5,
                  lag_tolerance: int = 2, min_flux: float = 0.8, fast_ratio: float = 0.9,
-                 slow_margin: float = 0.2, warmup: float = 0.2,
+                 slow_margin: float = 0.2, warmup: float = 0.2, young_window: float = 1.0,
+                 young_salience: float = 0.65,
                  activation: str | BeatActivation = "default"):
         self.sr = int(sr)
         self.min_bpm, self.max_bpm = float(min_bpm), float(max_bpm)
@@ -165,6 +166,7 @@ class MusicGate(Stage):
         self.min_flux = float(min_flux)
         self.fast_ratio, self.slow_margin = float(fast_ratio), float(slow_margin)
         self.warmup = float(warmup)
+        self.young_window, self.young_salience = float(young_window), float(young_salience)
         self.activation = activation
         if not 0 < min_bpm < max_bpm:
             raise ValueError(f"need 0 < min_bpm < max_bpm, got {min_bpm}, {max_bpm}")
@@ -190,6 +192,7 @@ class MusicGate(Stage):
         # the long hold's window, as far as the history reaches at the longest period
         self.Wl_ = min(max(self.W_, int(round(self.long_window * fps))),
                        self.n_hist_ - self.lag_max_ - self.lag_tolerance)
+        self.Wy_ = min(self.W_, max(HOP_FRAMES, int(round(self.young_window * fps))))
         self.n_flux_ = int(round(fps))  # activity: the last second
         self.warmup_frames_ = int(round(self.warmup * fps))
         # the own front end is fed in fixed chunks of 0.1 s of input samples (the blocking of
@@ -343,6 +346,26 @@ class MusicGate(Stage):
                 best = max(best, float(np.add.reduce(xm * ym)) / den)
         return best
 
+    def _young(self, R: np.ndarray, avail: int) -> None:
+        """A young stream (its first ``Wc + 2 lag_max`` frames after the warm-up): no window
+        may reach before it, where the history is zeros (speech that starts after a pause
+        then correlates by chance).  In place: the comb row is ``-inf`` wherever its lagged
+        window reaches before the stream; the salience row is ``r`` over the last
+        ``min(W, avail - l)`` frames, ``-inf`` below ``young_window`` s."""
+        R[1, self._reach[1] > avail] = -math.inf
+        h, n, W = self._hh[0], self.n_hist_, self.W_
+        for lag in np.flatnonzero(self._reach[0] > avail).tolist():
+            w = avail - lag
+            if w < self.Wy_:
+                R[0, lag] = -math.inf
+                continue
+            x = h[n - w:]
+            y = h[n - w - lag:n - lag]
+            xm = x - np.add.reduce(x) / w
+            ym = y - np.add.reduce(y) / w
+            den = math.sqrt(float(np.add.reduce(xm * xm)) * float(np.add.reduce(ym * ym)))
+            R[0, lag] = float(np.add.reduce(xm * ym)) / den if den > self._floor else 0.0
+
     def _slow(self, r: np.ndarray, lag: int) -> bool:
         """Whether the period ``lag`` is explained by a pulse slower than ``min_bpm``: ``r`` at
         twice the lag, beyond the beat range, well above ``r`` at the lag (30-BPM clicks read
@@ -363,6 +386,8 @@ class MusicGate(Stage):
         avail = self._frames - self.warmup_frames_  # frames of the stream inside the windows
         tol, lmin = self.lag_tolerance, self.lag_min_
         R = self._acf()
+        if avail < self._reach[1, -1]:
+            self._young(R, avail)
         rr = R[0, self._h0:self.lag_max_ + 1].tolist()
         n_fast = lmin - self._h0
         rl = rr[n_fast:]
@@ -372,15 +397,16 @@ class MusicGate(Stage):
                   * 0.5).tolist()
         comb = max(comb_l)
         comb_arg = lmin + comb_l.index(comb)
-        active = avail >= self.W_ and sum(fl) >= self.min_flux * self.n_flux_
+        active = avail >= self.Wy_ and sum(fl) >= self.min_flux * self.n_flux_
         # a pulse faster than the beat range explains the period (300-BPM clicks, a tone's
         # leakage pattern): r at a lag below the range as high as the salience
         fast = n_fast > 0 and max(rr[:n_fast]) >= self.fast_ratio * best
         ok = active and not fast
         # the pulse repeats at twice its period too (unless the stream is too young to tell):
         # one chance coincidence of two claps does not
-        young = self.W_ + 2 * arg > avail
-        cond_a = ok and best >= self.open_salience and abs(arg - self._prev_lag) <= tol and \
+        young = R[0, 2 * arg] == -math.inf
+        need = self.open_salience if self._reach[0, arg] <= avail else self.young_salience
+        cond_a = ok and best >= need and abs(arg - self._prev_lag) <= tol and \
             (young or float(R[0, 2 * arg]) >= self.repeat_salience) and not self._slow(R[0], arg)
         cond_b = ok and comb >= self.open_comb and not self._slow(R[1], comb_arg)
         self._prev_lag = arg
