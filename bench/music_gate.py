@@ -15,6 +15,8 @@ Printed:
 * per class, the share of time gated as music after the first 5 s of each clip (the windows
   are filling), duration-weighted, with the lowest and highest clip;
 * from silence: when the gate first opens on each music clip (the clip starts the stream);
+* fresh starts: every non-music clip cut into 6-s pieces, each fed as its own stream (as after
+  a pause, when the engine resets the gate): in how many pieces the gate opened at all;
 * transitions: non-music (10 s) → music (the clip's first 30 s) → non-music (10 s), every music
   clip with other non-music either side: time from the music's start to the gate's opening
   and from its end to the gate's closing (median, p90, max);
@@ -52,6 +54,7 @@ from livedance.audio.synth import click_track  # noqa: E402
 
 SR = 22050
 SKIP = 5.0  # s at the start of each clip left out of the shares
+FRESH = 6.0  # s: the pieces of the fresh-start test
 VOICES = [("en-us", 160), ("en-gb+f3", 130), ("de+m3", 190), ("fr+f2", 220), ("es", 150),
           ("it+m7", 175)]
 
@@ -102,6 +105,21 @@ def shares(gate: MusicGate, clips: dict[str, np.ndarray]) -> tuple[dict, dict, d
         op = dec["time"][dec["music"]]
         first[k] = float(op[0]) if len(op) else float("inf")
     return share, dur, first
+
+
+def fresh_starts(gate: MusicGate, clips: dict[str, np.ndarray]) -> tuple[int, int, float]:
+    """Each clip cut into ``FRESH``-s pieces, each fed as a new stream (the engine resets the
+    gate at a section's start): pieces, pieces where the gate opened, seconds open."""
+    n = opened = 0
+    secs = 0.0
+    step = int(FRESH * SR)
+    for y in clips.values():
+        for i in range(0, len(y) - step + 1, step):
+            m = gate.process(y[i:i + step])["music"]
+            n += 1
+            opened += bool(m.any())
+            secs += 0.1 * int(m.sum())
+    return n, opened, secs
 
 
 def weighted(share: dict, dur: dict) -> float:
@@ -238,6 +256,12 @@ def main(argv=None) -> int:
     for name, clips in non.items():
         results[name] = shares(gate, clips)
         print_class(name, *results[name][:2])
+    print(f"\nfresh starts (each non-music clip cut into {FRESH:g}-s pieces, each its own stream, "
+          "as after a pause):")
+    for name, clips in non.items():
+        pieces, opened, secs = fresh_starts(gate, clips)
+        print(f"  {name:22s} opened in {opened:2d} of {pieces:2d} pieces, "
+              f"{secs:5.1f} s open in all")
     clicks = {f"{b} BPM": click_track(b, 4, 30.0, sr=SR).y for b in (30, 120, 300)}
     sh, _, _ = shares(gate, clicks)
     print("  click tracks           " + ", ".join(f"{k} {100 * v:.0f} %" for k, v in sh.items()))

@@ -42,9 +42,13 @@ and decides with hysteresis:
   activity).  While the gate is open a pulse faster than the range does not close it (a
   cha-cha's eighth notes; such clicks never open it).
 
-The windows reach ``W + l`` frames back (``Wc + 2 l`` for the comb), ~2 s at 120 BPM: the gate
-opens ~2–3 s after music starts and closes ~2–3 s after it stops (``bench/music_gate.py``
-measures it); shorter windows open sooner but let more applause through.  The state is the last
+The windows reach ``W + l`` frames back (``Wc + 2 l`` for the comb), ~2 s at 120 BPM, and
+never before the stream (before it the history is zeros, and speech that starts abruptly after
+a pause correlated with them by chance).  While the stream is younger than that, the salience
+at lag ``l`` is taken over the ``avail - l`` frames there are, down to ``young_window`` (1 s),
+with the stricter ``young_salience``; the comb waits for its whole window.  The gate opens
+~2–3 s after music starts and closes ~2–3 s after it stops (``bench/music_gate.py`` measures
+it); shorter windows open sooner but let more applause through.  The state is the last
 ``n_hist_`` frames and a few counters: after a pause the gate is exactly as a fresh one.
 
 Two ways to feed it, with the same arithmetic:
@@ -132,6 +136,12 @@ class MusicGate(Stage):
     warmup : float
         Seconds at the start of the stream counted as silence (the onset of the stream itself
         is no beat).
+    young_window, young_salience : float
+        A young stream, whose history does not yet reach ``window + l`` frames back: the
+        salience at lag ``l`` is taken over the last ``avail - l`` frames down to
+        ``young_window`` s (none below), and opens at ``young_salience`` instead of
+        ``open_salience`` while its window is short.  No window ever reaches before the
+        stream.
     activation : str or BeatActivation
         The beat activation of the own front end (``"default"``: the shipped causal weights,
         the online tracker's).
@@ -353,7 +363,7 @@ class MusicGate(Stage):
         window reaches before the stream; the salience row is ``r`` over the last
         ``min(W, avail - l)`` frames, ``-inf`` below ``young_window`` s."""
         R[1, self._reach[1] > avail] = -math.inf
-        h, n, W = self._hh[0], self.n_hist_, self.W_
+        h, n = self._hh[0], self.n_hist_
         for lag in np.flatnonzero(self._reach[0] > avail).tolist():
             w = avail - lag
             if w < self.Wy_:
