@@ -424,6 +424,25 @@ def test_speech_is_not_danced_and_music_after_it_is_danced_within_seconds(
     assert ("gate", True) in kinds and ("gate", False) in kinds
 
 
+def test_speech_after_a_pause_is_not_danced(model):
+    # each utterance after 2 s of silence starts a section and a fresh music gate; with the
+    # gate's windows reaching into the empty history before it, this one (speech in a quiet
+    # room) opened the gate at 1.9 s and was danced for 3.9 s
+    import shutil
+
+    from livedance.audio import soundscape as ss
+
+    if shutil.which("espeak-ng") is None:
+        pytest.skip("espeak-ng not installed (apt-get install espeak-ng)")
+    talk = ss.speech(30.0, "en-gb+f3", 130, seed=1, sr=SR)[:10 * SR]
+    talk = talk + ss.pink_noise(10.0, -55.0, seed=101, sr=SR)[:len(talk)]
+    y = np.concatenate([np.zeros(2 * SR), talk, np.zeros(3 * SR), talk]).astype(np.float32)
+    frames = LiveEngine(model, fps=30).process(y)
+    assert len(frames) > 30 * 20
+    assert not any(f.label for f in frames)
+    assert not any(f.beat_start is not None for f in frames)
+
+
 @pytest.mark.parametrize("block", [512, 4096])
 def test_gate_and_provisional_start_block_by_block_equal_the_whole_signal(
         model, speech_music_speech, block):
