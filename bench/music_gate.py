@@ -1,6 +1,6 @@
 """The music gate: share of time gated as music per class, time to open and close, and cost.
 
-    python bench/music_gate.py [--data /work/shared/data] [--quick] [--repeat 5]
+    python bench/music_gate.py [--data /work/shared/data] [--quick] [--repeat 5] [--engine]
 
 Music: the 30 GTZAN clips (``beats/gtzan``, 30 s) and the ChoreoNet songs
 (``choreonet/music``, whole).  Non-music, made here (:mod:`livedance.audio.soundscape`): espeak-ng
@@ -16,7 +16,9 @@ Printed:
   are filling), duration-weighted, with the lowest and highest clip;
 * from silence: when the gate first opens on each music clip (the clip starts the stream);
 * fresh starts: every non-music clip cut into 6-s pieces, each fed as its own stream (as after
-  a pause, when the engine resets the gate): in how many pieces the gate opened at all;
+  a pause, when the engine resets the gate): in how many pieces the gate opened at all; with
+  ``--engine`` the live engine on 10-s pieces of the speech and applause after 2 s of silence:
+  how much it danced;
 * transitions: non-music (10 s) → music (the clip's first 30 s) → non-music (10 s), every music
   clip with other non-music either side: time from the music's start to the gate's opening
   and from its end to the gate's closing (median, p90, max);
@@ -120,6 +122,31 @@ def fresh_starts(gate: MusicGate, clips: dict[str, np.ndarray]) -> tuple[int, in
             opened += bool(m.any())
             secs += 0.1 * int(m.sum())
     return n, opened, secs
+
+
+def engine_fresh(clips: dict[str, np.ndarray], pieces: int = 4) -> tuple[int, int, float, int]:
+    """The live engine (shipped model, 30 fps) on the first ``pieces`` 10-s pieces of each
+    clip, each after 2 s of silence (a section of its own): pieces, pieces danced, seconds
+    danced, beat messages."""
+    from livedance.learn.modelfile import default_model_path, load_model
+    from livedance.live.engine import LiveEngine
+
+    model = load_model(default_model_path())
+    n = danced = beats = 0
+    secs = 0.0
+    for y in clips.values():
+        for j in range(pieces):
+            z = y[j * int(FRESH * SR):j * int(FRESH * SR) + 10 * SR]
+            if len(z) < 10 * SR:
+                break
+            frames = LiveEngine(model, fps=30).process(
+                np.concatenate([np.zeros(2 * SR, np.float32), z]))
+            d = sum(bool(f.label) for f in frames) / 30.0
+            n += 1
+            danced += d > 0
+            secs += d
+            beats += sum(f.beat_start is not None for f in frames)
+    return n, danced, secs, beats
 
 
 def weighted(share: dict, dur: dict) -> float:
@@ -227,6 +254,8 @@ def main(argv=None) -> int:
     ap.add_argument("--data", default=os.environ.get("LIVEDANCE_SHARED", "/work/shared/data"))
     ap.add_argument("--quick", action="store_true", help="a fifth of the clips, fewer voices")
     ap.add_argument("--repeat", type=int, default=5, help="repeats of the cost measurement")
+    ap.add_argument("--engine", action="store_true",
+                    help="also run the live engine on the fresh non-music pieces (~2 min)")
     args = ap.parse_args(argv)
     data = Path(args.data)
     gate = MusicGate(SR)
@@ -262,6 +291,12 @@ def main(argv=None) -> int:
         pieces, opened, secs = fresh_starts(gate, clips)
         print(f"  {name:22s} opened in {opened:2d} of {pieces:2d} pieces, "
               f"{secs:5.1f} s open in all")
+    if args.engine:
+        print("the live engine on 10-s pieces of them (every 6 s), each after 2 s of silence:")
+        for name in ("speech", "speech in a room", "applause", "applause in a room"):
+            n, d, secs, beats = engine_fresh(non[name])
+            print(f"  {name:22s} danced in {d:2d} of {n:2d} pieces, {secs:5.1f} s in all, "
+                  f"{beats} beat messages")
     clicks = {f"{b} BPM": click_track(b, 4, 30.0, sr=SR).y for b in (30, 120, 300)}
     sh, _, _ = shares(gate, clicks)
     print("  click tracks           " + ", ".join(f"{k} {100 * v:.0f} %" for k, v in sh.items()))
