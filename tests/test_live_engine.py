@@ -310,8 +310,21 @@ def test_a_confident_change_of_style_changes_the_dance(model):
     # the first dance starts on the tracker's first guess of the bar lines (here, 4 s into
     # the tune, still wrong: its bar position settles at ~10 s); a later one on its settled
     # bar lines: a downbeat of the tune
-    assert d1.start_beat >= d0.end_beat and eng.beat_in_bar[d1.ref_beat] - 1 + (
-        d1.start_beat - d1.ref_beat) % 4 in (0, 4)
+    assert eng.beat_in_bar[d1.ref_beat] - 1 + (d1.start_beat - d1.ref_beat) % 4 in (0, 4)
+    # the change cuts the old dance short: the new one starts on the first bar line its
+    # motion can be ready for after the decision (56 s + the 1 s the window's beats take),
+    # not after the figures the old one had decided (to beat 117 here)
+    t1 = float(eng.beats[d1.start_beat - eng.log.first])
+    assert d1.start_beat < d0.end_beat and 57.0 + 0.35 < t1 <= 57.0 + 0.35 + 5 * 60 / 110
+    t = np.array([f.time_s for f in frames])
+    lab = np.array([f.label[:1] for f in frames])
+    assert set(lab[(t > 56.0) & (t < t1 - 0.05)]) == {"C"}  # the old one up to the cut
+    assert set(lab[(t > t1 + 0.05) & (t < t1 + 4.0)]) == {"R"}
+    # and the dancer goes on from where it was on the floor at the cut (root x, z)
+    root = np.array([[f.angles[0], f.angles[2]] for f in frames])
+    moves = np.hypot(*np.diff(root, axis=0).T)
+    near = (t[1:] > t1 - 0.5) & (t[1:] < t1 + 0.5)
+    assert moves[near].max() <= 1.05 * moves[t[1:] < t1 - 0.5].max()
     first_r = next(g for g in eng.state.figures if g.label.startswith("R"))
     t_r = eng.beats[first_r.start_beat - 1] + 60 / 110  # (the tracker's last beat is before it)
     assert np.min(np.abs(tune.beats[tune.beat_in_bar == 1] - t_r)) < 0.07

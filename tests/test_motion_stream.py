@@ -121,3 +121,23 @@ def test_continue_from_starts_where_the_last_stream_left_the_floor(models):
     assert np.hypot(*from_model(fresh[:1], SK)[0][[0, 2]]) < 0.05  # a fresh one: the centre
     with pytest.raises(ValueError, match="without figures"):
         new.continue_from(old)
+
+
+def test_continue_at_starts_where_the_old_stream_has_the_dancer_at_that_beat(models):
+    """A new dance that cuts the old one short (a change of style) starts at the old one's
+    floor position and heading at the cut, not at the end of its decided figures."""
+    gen = MotionGenerator(SK, models, method="mlpg", variation=0.0, seed=1, floor_radius=0)
+    old = MotionStream(gen)
+    old.process([("A", 0, 4), ("B", 4, 2), ("A", 6, 4)])
+    at = old.frames(np.array([6.0]))[0][0]
+    new = MotionStream(gen)
+    new.continue_at(old, 6.0)
+    new.push("B", 6, 2)
+    new.finish()
+    start_new = from_model(new.grid_[:1], SK)[0]
+    end_old = from_model(old.grid_[-1:], SK)[0]
+    assert np.hypot(*(at[[0, 2]] - start_new[[0, 2]])) < 0.05  # m
+    assert abs(at[3] - start_new[3]) < 0.05  # heading, rad
+    assert np.hypot(*(end_old[[0, 2]] - at[[0, 2]])) > 0.1  # (the end is elsewhere)
+    with pytest.raises(ValueError, match="without figures"):
+        new.continue_at(old, 6.0)

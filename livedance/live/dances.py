@@ -151,6 +151,7 @@ class Dances:
         self.dances: Record = Record(16)
         self.current: Dance | None = None
         self.pending_from: tuple[float, float] | None = None
+        self.cut_pending = False  # the dance pending replaces a style the classifier dropped
         self.figures: Record = Record(4096)
         self._live = 0  # the first dance that can still be shown
         self.events: list[Event] = []
@@ -215,7 +216,11 @@ class Dances:
         # tracker's bar position as it stands); a later one (a change of style) a bar after
         # the last beat by the decision, so that it has settled
         quick = not (self.dances and self.dances[-1].section == sec)
-        if quick:
+        # a change of style the classifier found cuts the dance it replaces: the new one
+        # starts as a section's first does, at a bar line, without waiting for the figures
+        # the old one had decided (the old one is shown up to it, the pose blended over)
+        cut = not quick and self.cut_pending
+        if quick or cut:
             ref = self.usable(t_ref) - 1  # the data at the decision, whatever the blocks
             # the third beat of its music (a section the music gate started heard it from
             # before the opening: Section.heard_from)
@@ -231,10 +236,10 @@ class Dances:
         # decided early enough at fast tempi too: the decision margin, the motion's one-beat
         # tail and the time to generate a figure (~0.1 s) must fit before it starts
         ready = int(math.ceil((self.decide_margin + self.generate_s) / period)) + 1
-        lead = ready if quick else max(self.lead, ready)
+        lead = ready if quick or cut else max(self.lead, ready)
         t_i0 = float(b[i0 - b0])
         since = max(t_ref, t_i0 + self.decide_margin)  # when the data placing it are in
-        if quick:
+        if quick or cut:
             # the first figure is decided when the dance is placed: its motion is ready
             # ``generate_s`` later, so the dance may start on the first beat predicted after
             # that (on the tracker's tempo or the last beat interval, whichever is faster: its
@@ -257,12 +262,17 @@ class Dances:
         choreo.reset(start, frame_offset=ff, beat_offset=fb)
         motion = MotionStream(self.generator)
         if self.dances:  # go on from where the last dance left the dancer on the floor
-            motion.continue_from(self.dances[-1].motion)
+            last = self.dances[-1].motion
+            if cut and last.pushed_beat is not None and start < last.pushed_beat:
+                motion.continue_at(last, start)  # where it is cut
+            else:
+                motion.continue_from(last)
         d = Dance(style, meter, sec, start, i0, choreo, motion, fed_frames=ff, fed_beats=fb,
                   id=k, origin=s.origin, since=since)
         self.dances.append(d)
         self.current = d
         self.pending_from = None
+        self.cut_pending = False
 
     def decide(self, d: Dance, n: int, t: float, end: int | None = None) -> None:
         """Commit the figures the data allow (at stream time ``t``, the first ``n`` beats

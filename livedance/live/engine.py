@@ -475,8 +475,7 @@ class LiveEngine(Stage):
             ch.pending_from = (w, 0.0)
         elif verdict == "switch":
             ch.end(t)
-            prev = self.dances[-1].end_beat if self.dances else 0.0
-            ch.pending_from = (w, prev or 0.0)
+            ch.pending_from, ch.cut_pending = (t, 0.0), True  # placed from the decision
 
     def _catch_up(self, t: float, now: float) -> None:
         """Start a dance and commit figures as far as the data at stream time ``t`` allow

@@ -131,6 +131,16 @@ class MotionStream(Stage):
         self._state["pos"] = np.array(other._state["pos"], dtype=float, copy=True)
         self._state["yaw"] = float(other._state["yaw"])
 
+    def continue_at(self, other: MotionStream, beat: float) -> None:
+        """Start this (empty) stream's first figure where ``other`` has the dancer on the
+        floor at beat ``beat`` (its root's floor position and heading there): a new dance
+        that cuts ``other`` short at that beat."""
+        if self._next_g is not None:
+            raise ValueError("continue_at() needs a stream without figures")
+        a = other.frames(np.array([float(beat)]))[0][0]
+        self._state["pos"] = np.array(a[[0, 2]], dtype=float)
+        self._state["yaw"] = float(a[YAW])
+
     @property
     def g0_(self) -> int:
         return 0 if self.start_beat_ is None else self.start_beat_ * FRAMES_PER_BEAT
