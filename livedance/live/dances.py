@@ -127,6 +127,9 @@ class Dances:
         The dance figures are being decided for.
     pending_from : tuple of (float, float) or None
         ``(stream time, earliest beat)`` a new dance waits for after a style decision.
+    cut_pending : bool
+        The new dance replaces one the classifier changed the style of: it is placed as a
+        section's first dance is and cuts the old one short at its start.
     figures : Record of Segment
         The committed figures (the last 4096+ kept).
     events : list of Event
@@ -191,9 +194,10 @@ class Dances:
         A section's first dance starts on the first bar line after the beat its first figure's
         motion can be ready for: the figure is decided when the dance is placed (from the last
         beat usable at the style decision) and made within ``generate_s``, and that beat is
-        predicted on the tracker's tempo.  A later one (a change of style) starts on the first
-        bar line at least ``lead + 1`` beats after the beat one bar past the decision (so that
-        the tracker's bar position has settled a little)."""
+        predicted on the tracker's tempo.  So does one the classifier's change of style placed
+        (:attr:`cut_pending`), cutting the dance it replaces short there; one show control
+        placed starts on the first bar line at least ``lead + 1`` beats after the beat one bar
+        past the decision and after the old dance's decided figures (``pending_from``)."""
         if self.current is not None:
             return
         style = self.fixed_style or s.style
@@ -213,8 +217,8 @@ class Dances:
         meter = int(self.model.meters.get(style, 4))
         # a section's first dance starts on the first bar line the motion can be ready for,
         # from the third beat of its music and the last beat the decision could use on (the
-        # tracker's bar position as it stands); a later one (a change of style) a bar after
-        # the last beat by the decision, so that it has settled
+        # tracker's bar position as it stands); a later one show control asked for a bar after
+        # the last beat by the decision
         quick = not (self.dances and self.dances[-1].section == sec)
         # a change of style the classifier found cuts the dance it replaces: the new one
         # starts as a section's first does, at a bar line, without waiting for the figures
