@@ -67,7 +67,7 @@ class StyleWatch:
     def __init__(self, model, fps: float, style_seconds: float = 8.0,
                  recheck_seconds: float = 16.0, switch_confidence: float = 0.8,
                  switch_windows: int = 2, rhythm_weight: float = 2.0,
-                 settle_seconds: float = 5.0, provisional_beats: int = 4,
+                 settle_seconds: float = 5.0, provisional_beats: int = 3,
                  provisional_weight: float = 8.0):
         self.model, self.fps = model, float(fps)
         self.style_seconds, self.recheck_seconds = float(style_seconds), float(recheck_seconds)
