@@ -219,6 +219,9 @@ def test_forced_style_freeze_rest_variation_scenario_and_tap_steer_the_live_danc
     first_r = next(f for f in frames if f.style == "R" and f.label)
     assert first_r.time_s > 7.0 and all(f.style == "R" for f in frames
                                         if f.label and f.time_s > first_r.time_s)
+    # on the first bar line the R dance could be ready for (8.0 s): the C one is cut short
+    # there (it had decided figures to 11.0 s, and R came at 12.0 s when it danced them out)
+    assert first_r.time_s < 7.0 + 0.35 + 0.5 + 2.0 + 0.1, first_r.time_s  # + a beat + a bar
     assert eng.show.forced == "R" and eng.dances[-1].style == "R"
     # freeze: the pose held (after the block boundary it took effect at), then blended back
     held = (t > 13.2) & (t < 14.9)

@@ -194,10 +194,11 @@ class Dances:
         A section's first dance starts on the first bar line after the beat its first figure's
         motion can be ready for: the figure is decided when the dance is placed (from the last
         beat usable at the style decision) and made within ``generate_s``, and that beat is
-        predicted on the tracker's tempo.  So does one the classifier's change of style placed
-        (:attr:`cut_pending`), cutting the dance it replaces short there; one show control
-        placed starts on the first bar line at least ``lead + 1`` beats after the beat one bar
-        past the decision and after the old dance's decided figures (``pending_from``)."""
+        predicted on the tracker's tempo.  So does one a change of style placed (the
+        classifier's or show control's: :attr:`cut_pending`), cutting the dance it replaces
+        short there; a restart in the same style (a new scenario) starts on the first bar
+        line at least ``lead + 1`` beats after the beat one bar past the decision and after the
+        old dance's decided figures (``pending_from``)."""
         if self.current is not None:
             return
         style = self.fixed_style or s.style
@@ -217,8 +218,8 @@ class Dances:
         meter = int(self.model.meters.get(style, 4))
         # a section's first dance starts on the first bar line the motion can be ready for,
         # from the third beat of its music and the last beat the decision could use on (the
-        # tracker's bar position as it stands); a later one show control asked for a bar after
-        # the last beat by the decision
+        # tracker's bar position as it stands); a restart (a new scenario) a bar after the
+        # last beat by the decision
         quick = not (self.dances and self.dances[-1].section == sec)
         # a change of style the classifier found cuts the dance it replaces: the new one
         # starts as a section's first does, at a bar line, without waiting for the figures

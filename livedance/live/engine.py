@@ -604,8 +604,9 @@ class LiveEngine(Stage):
                 s.note_style(self.time)
 
     def _force_style(self, style: str | None, restart: bool = False) -> None:
-        """Dance ``style`` from the next bar line after the decided figures (``None``: give
-        the choice back); ``restart``: start a new dance even in the same style."""
+        """Dance ``style`` from the first bar line its dance can be ready for, cutting the
+        current dance of another style short there (``None``: give the choice back);
+        ``restart``: start a new dance even in the same style, after the decided figures."""
         sh, ch = self.show, self.choreography
         if style is None:
             sh.resting = False
@@ -619,8 +620,11 @@ class LiveEngine(Stage):
             s.style, s.votes, s.candidate = style, 0, ""
             s.note_style(self.time)
         d = ch.current
-        if d is not None and (d.style != style or restart):
+        if d is not None and d.style != style:  # cut short at the new dance's first bar line
             ch.end(self.time)
-        if d is None or d.style != style or restart:
+            ch.pending_from, ch.cut_pending = (self.time, 0.0), True
+        elif d is None or restart:  # after the figures decided
+            if d is not None:
+                ch.end(self.time)
             prev = [x.end_beat or 0.0 for x in self.dances if x.section == self._sec]
             ch.pending_from = (self.time, max(prev) if prev else 0.0)
