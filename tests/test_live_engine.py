@@ -517,3 +517,30 @@ def test_a_player_far_behind_a_live_engine_catches_up_without_losing_a_recorded_
     st = Player(src, [rec], WallClock(0.0)).run(max_frames=240)
     assert st.dropped >= 40, st
     assert rec.got == list(range(len(rec.got))) and len(rec.got) >= st.sent + st.dropped - 1
+
+
+@pytest.mark.parametrize("bpm, seed", [(120, 11), (97, 12), (134, 13)])
+def test_a_dance_the_first_window_places_is_placed_from_its_verdict(model, bpm, seed):
+    # no provisional style: the first style window (its end at 8 s) decides, its verdict
+    # comes 1 s later (when its beats are in); the dance may not show before that, and block
+    # by block it is the same as the whole signal (it was placed from the window's end, and
+    # the whole signal showed it up to 0.5 s before the verdict)
+    y = make_tune(bpm=bpm, meter=4, bars=int(20 * bpm / 240), sr=SR, seed=seed).y
+
+    def run(block):
+        eng = LiveEngine(model, fps=30)
+        eng.watch.provisional_beats = 10 ** 9
+        if block is None:
+            return eng, eng.process(y)
+        out = []
+        for i in range(0, len(y), block):
+            out += eng.process_online(y[i:i + block])
+        return eng, out + eng.finish()
+
+    eng, whole = run(None)
+    verdicts = [e.t for f in whole for e in f.events if e.kind == "style"]
+    assert verdicts
+    first = next(f.time_s for f in whole if f.label)
+    assert first >= verdicts[0] + 1.0  # not before the verdict (the window ends at verdicts[0])
+    _, blocks = run(512)
+    _same(blocks, whole, atol=2e-6, beat_atol=1e-6)

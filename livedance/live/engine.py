@@ -471,8 +471,8 @@ class LiveEngine(Stage):
                 "confidence": float(self.watch.confidence), "verdict": verdict or "",
                 "danced": s.style, "votes": s.votes}))
         ch = self.choreography
-        if verdict == "first":
-            ch.pending_from = (w, 0.0)
+        if verdict == "first":  # placed from the verdict's time, as the data allow then
+            ch.pending_from = (t, 0.0)
         elif verdict == "switch":
             ch.end(t)
             ch.pending_from, ch.cut_pending = (t, 0.0), True  # placed from the decision
