@@ -125,11 +125,10 @@ class Dances:
         The dances, indexed from the stream's first (the last 16+ kept).
     current : Dance or None
         The dance figures are being decided for.
-    pending_from : tuple of (float, float) or None
-        ``(stream time, earliest beat)`` a new dance waits for after a style decision.
-    cut_pending : bool
-        The new dance replaces one the classifier changed the style of: it is placed as a
-        section's first dance is and cuts the old one short at its start.
+    pending_from : tuple of (float, float, bool) or None
+        ``(stream time, earliest beat, cut)`` of the new dance a style decision asked for:
+        with ``cut`` (a change of style) it is placed as a section's first dance is and cuts
+        the one it replaces short at its start; else it waits for the earliest beat.
     figures : Record of Segment
         The committed figures (the last 4096+ kept).
     events : list of Event
@@ -153,8 +152,7 @@ class Dances:
         self.wait()
         self.dances: Record = Record(16)
         self.current: Dance | None = None
-        self.pending_from: tuple[float, float] | None = None
-        self.cut_pending = False  # the dance pending replaces a style the classifier dropped
+        self.pending_from: tuple[float, float, bool] | None = None
         self.figures: Record = Record(4096)
         self._live = 0  # the first dance that can still be shown
         self.events: list[Event] = []
@@ -189,16 +187,16 @@ class Dances:
 
     # ------------------------------------------------------------------------------------
     def maybe_start(self, t: float | None, sec: int, s: Section) -> None:
-        """Create section ``s``'s (index ``sec``) dance, never before the previous dance's end.
+        """Create section ``s``'s (index ``sec``) dance.
 
         A section's first dance starts on the first bar line after the beat its first figure's
         motion can be ready for: the figure is decided when the dance is placed (from the last
         beat usable at the style decision) and made within ``generate_s``, and that beat is
         predicted on the tracker's tempo.  So does one a change of style placed (the
-        classifier's or show control's: :attr:`cut_pending`), cutting the dance it replaces
-        short there; a restart in the same style (a new scenario) starts on the first bar
-        line at least ``lead + 1`` beats after the beat one bar past the decision and after the
-        old dance's decided figures (``pending_from``)."""
+        classifier's or show control's: ``cut`` in :attr:`pending_from`), cutting the dance
+        it replaces short there.  A restart in the same style (a new scenario) starts on the
+        first bar line at least ``lead + 1`` beats after the beat one bar past the decision,
+        and not before the previous dance's decided figures end (``pending_from``)."""
         if self.current is not None:
             return
         style = self.fixed_style or s.style
@@ -208,8 +206,8 @@ class Dances:
             return  # only music with a beat is danced
         if not self.model.style_labels(style):
             return  # music-only style: stand
-        t_ref, earliest = (s.start, 0.0) if self.fixed_style is not None else \
-            (self.pending_from or (s.start, 0.0))
+        t_ref, earliest, cut = (s.start, 0.0, False) if self.fixed_style is not None else \
+            (self.pending_from or (s.start, 0.0, False))
         if self.fixed_style is not None and self.dances and self.dances[-1].section == sec:
             return  # a fixed style dances once per section
         n = self.usable(t)
@@ -218,14 +216,14 @@ class Dances:
         meter = int(self.model.meters.get(style, 4))
         # a section's first dance starts on the first bar line the motion can be ready for,
         # from the third beat of its music and the last beat the decision could use on (the
-        # tracker's bar position as it stands); a restart (a new scenario) a bar after the
+        # tracker's bar position as it stands); so does a change of style, which cuts the
+        # dance it replaces short there (shown up to it, the pose blended over) rather than
+        # wait for the figures it had decided; a restart (a new scenario) a bar after the
         # last beat by the decision
         quick = not (self.dances and self.dances[-1].section == sec)
-        # a change of style the classifier found cuts the dance it replaces: the new one
-        # starts as a section's first does, at a bar line, without waiting for the figures
-        # the old one had decided (the old one is shown up to it, the pose blended over)
-        cut = not quick and self.cut_pending
-        if quick or cut:
+        cut = cut and not quick
+        asap = quick or cut
+        if asap:
             ref = self.usable(t_ref) - 1  # the data at the decision, whatever the blocks
             # the third beat of its music (a section the music gate started heard it from
             # before the opening: Section.heard_from)
@@ -241,10 +239,10 @@ class Dances:
         # decided early enough at fast tempi too: the decision margin, the motion's one-beat
         # tail and the time to generate a figure (~0.1 s) must fit before it starts
         ready = int(math.ceil((self.decide_margin + self.generate_s) / period)) + 1
-        lead = ready if quick or cut else max(self.lead, ready)
+        lead = ready if asap else max(self.lead, ready)
         t_i0 = float(b[i0 - b0])
         since = max(t_ref, t_i0 + self.decide_margin)  # when the data placing it are in
-        if quick or cut:
+        if asap:
             # the first figure is decided when the dance is placed: its motion is ready
             # ``generate_s`` later, so the dance may start on the first beat predicted after
             # that (on the tracker's tempo or the last beat interval, whichever is faster: its
@@ -277,7 +275,6 @@ class Dances:
         self.dances.append(d)
         self.current = d
         self.pending_from = None
-        self.cut_pending = False
 
     def decide(self, d: Dance, n: int, t: float, end: int | None = None) -> None:
         """Commit the figures the data allow (at stream time ``t``, the first ``n`` beats

@@ -443,7 +443,7 @@ class LiveEngine(Stage):
                         "section": self._sec, "style": s.style,
                         "confidence": float(s.confidence), "verdict": "provisional",
                         "danced": s.style, "votes": 0}))
-                    self.choreography.pending_from = (t_prov, 0.0)
+                    self.choreography.pending_from = (t_prov, 0.0, False)
             elif t_check is not None and t_check <= T:
                 self._catch_up(t_check, T)
                 self._style_window(s, w, t_check)
@@ -472,10 +472,10 @@ class LiveEngine(Stage):
                 "danced": s.style, "votes": s.votes}))
         ch = self.choreography
         if verdict == "first":  # placed from the verdict's time, as the data allow then
-            ch.pending_from = (t, 0.0)
+            ch.pending_from = (t, 0.0, False)
         elif verdict == "switch":
             ch.end(t)
-            ch.pending_from, ch.cut_pending = (t, 0.0), True  # placed from the decision
+            ch.pending_from = (t, 0.0, True)  # placed from the decision, cutting
 
     def _catch_up(self, t: float, now: float) -> None:
         """Start a dance and commit figures as far as the data at stream time ``t`` allow
@@ -622,9 +622,9 @@ class LiveEngine(Stage):
         d = ch.current
         if d is not None and d.style != style:  # cut short at the new dance's first bar line
             ch.end(self.time)
-            ch.pending_from, ch.cut_pending = (self.time, 0.0), True
+            ch.pending_from = (self.time, 0.0, True)
         elif d is None or restart:  # after the figures decided
             if d is not None:
                 ch.end(self.time)
             prev = [x.end_beat or 0.0 for x in self.dances if x.section == self._sec]
-            ch.pending_from = (self.time, max(prev) if prev else 0.0)
+            ch.pending_from = (self.time, max(prev) if prev else 0.0, False)

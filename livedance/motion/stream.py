@@ -41,6 +41,7 @@ from livedance.motion.generate import mlpg, smooth_boundaries, thesis_generate
 from livedance.motion.synthesize import (
     FOOT_CLEARANCE,
     FRAMES_PER_BEAT,
+    ROOT_XZ,
     YAW,
     Motion,
     MotionGenerator,
@@ -138,7 +139,7 @@ class MotionStream(Stage):
         if self._next_g is not None:
             raise ValueError("continue_at() needs a stream without figures")
         a = other.frames(np.array([float(beat)]))[0][0]
-        self._state["pos"] = np.array(a[[0, 2]], dtype=float)
+        self._state["pos"] = np.array(a[ROOT_XZ], dtype=float)
         self._state["yaw"] = float(a[YAW])
 
     @property
