@@ -59,15 +59,16 @@ def where(eng: LiveEngine) -> str:
     b = eng.beats[(eng.beats >= s.heard_from) & (eng.beats <= s.end)]
     k = eng.watch.provisional_beats
     prov = [t for t, _ in eng.watch.switches]
-    t_ref = float(eng.beats[d.ref_beat - eng.log.first])
-    t_start = float(eng.beats[d.start_beat - eng.log.first]) \
-        if d.start_beat - eng.log.first < len(eng.beats) else float("nan")
+    dl = eng.danced.log  # the beats the dance is placed on
+    t_ref = float(dl.t[d.ref_beat - dl.first])
+    t_start = float(dl.t[d.start_beat - dl.first]) \
+        if d.start_beat - dl.first < len(dl.t) else float("nan")
     return (f"gate {s.music_from - SILENCE:4.1f}  beat1 {b[0] - SILENCE:4.1f}  "
             f"beat{k} {b[k - 1] - SILENCE if len(b) >= k else np.nan:4.1f}  "
             f"style {prov[0] - SILENCE if prov else np.nan:4.1f}  "
             f"ref {t_ref - SILENCE:4.1f}  start {t_start - SILENCE:4.1f}  "
             f"(+{d.start_beat - d.ref_beat} beats, meter {d.meter}, "
-            f"{float(eng.log.bpm[d.ref_beat - eng.log.first]):.0f} BPM)")
+            f"{float(dl.bpm[d.ref_beat]):.0f} BPM)")
 
 
 def first_step(model, y: np.ndarray, baseline: bool, style: str = "", detail: bool = False

@@ -149,6 +149,8 @@ def validate_meta(meta: dict) -> None:
     _num(_get(meta, "style.segment_s"), "style.segment_s", 0.0, 600.0, open_lo=True)
     _int(_get(meta, "style.pool"), "style.pool", 1, 100)
     _num(_get(meta, "style.rhythm_weight"), "style.rhythm_weight", 0.0, 100.0)
+    if isinstance(meta.get("style"), dict) and "octave_error" in meta["style"]:
+        _num(meta["style"]["octave_error"], "style.octave_error", 0.0, 0.49)
     _labels(_get(meta, "hm.labels"), "hm.labels")
     c_labels = _labels(_get(meta, "c.labels"), "c.labels")
     style_of = _get(meta, "c.style_of")
@@ -259,7 +261,7 @@ def model_to_arrays(model) -> tuple[dict[str, np.ndarray], dict]:
         "config": model.config,
         "style": {"styles": st.styles_, "n_states": st.n_states, "n_mix": st.n_mix,
                   "segment_s": st.segment_s, "pool": st.pool,
-                  "rhythm_weight": st.rhythm_weight},
+                  "rhythm_weight": st.rhythm_weight, "octave_error": st.octave_error},
         "hm": {"labels": model.measure.labels_},
         "c": {"labels": c.labels_, "style_of": c.style_of_, "order": c.order,
               "alpha": c.alpha},
@@ -349,7 +351,8 @@ def load_model(path: str | os.PathLike):
         sm = meta["style"]
         style = StyleClassifier(n_states=sm["n_states"], n_mix=sm["n_mix"],
                                 segment_s=sm["segment_s"], pool=sm["pool"],
-                                rhythm_weight=sm["rhythm_weight"])
+                                rhythm_weight=sm["rhythm_weight"],
+                                octave_error=sm.get("octave_error", 0.1))
         style.styles_ = list(sm["styles"])
         style.models_ = [_hmm_from(f"style.{i}", arrays) for i in range(len(style.styles_))]
         style.mean_, style.scale_ = arrays["style.mean"], arrays["style.scale"]

@@ -12,6 +12,13 @@ by tempo and metre (waltz 3/4 at ~87 BPM, rumba ~65–95, cha-cha ~115–125), w
 MFCCs alone do not separate (about 60 % in cross-validation; see ``bench/learn_eval.py``).
 ``rhythm_weight = 0`` is the thesis' MFCC-only classifier.
 
+The tempo a beat tracker reports is sometimes an octave off (a slow rumba at 65 BPM tracked at
+130, every off-beat taken for a beat).  So the tempo term does not take the tempo as given: it
+is ``log Σ_f P(f) N(log(f · BPM) | style)`` over the octave errors ``f`` ∈ {1, ½, 2}, with
+``P(½) = P(2) = octave_error`` (:meth:`tempo_logpdf`).  A rumba tracked at double tempo then
+still scores as a rumba, only ``log octave_error`` lower, instead of as the cha-cha or tango
+its tracked tempo falls on.
+
 Familiarity: the HMMs always name a winner, even for a sine tone or speech, and a steady tone
 can even score *well* under them (constant frames sit near a state mean).  So ``fit`` also
 models what a training segment looks like as a whole — mean and log standard deviation of
@@ -43,6 +50,9 @@ class StyleClassifier:
     familiar_quantile: quantile of the training segments' familiarity log-likelihood kept as
     ``floor_``.
 
+    octave_error: prior probability that the tracked tempo is half, and that it is double,
+    the music's (each; 0: the tempo is taken as given).
+
     Fitted: ``styles_``, ``models_``, ``mean_ (39,)``, ``scale_ (39,)`` (feature standardisation
     from the training songs), ``familiar_ (2, 78)`` (mean and std of the segment statistics)
     and ``floor_`` (``None`` for both in models saved before them).
@@ -53,8 +63,11 @@ class StyleClassifier:
     def __init__(self, n_states: int = 3, n_mix: int = 4, segment_s: float = 2.0, pool: int = 4,
                  max_segments: int = 15, min_covar: float = 1e-2, n_iter: int = 6,
                  rhythm_weight: float = 1.0, familiar_quantile: float = 0.02,
-                 random_state: int = 0):
+                 octave_error: float = 0.1, random_state: int = 0):
+        if not 0.0 <= octave_error < 0.5:
+            raise ValueError("octave_error must be in [0, 0.5)")
         self.rhythm_weight = rhythm_weight
+        self.octave_error = octave_error
         self.familiar_quantile = familiar_quantile
         self.n_states = n_states
         self.n_mix = n_mix
@@ -137,10 +150,41 @@ class StyleClassifier:
         if not np.all(np.isfinite(self.tempo_[:, 1])) or not bpm > 0:
             return np.zeros(len(self.styles_))
         m = int(meter)
-        mu, sd = self.tempo_[:, 0], self.tempo_[:, 1]
-        lt = -0.5 * ((np.log(bpm) - mu) / sd) ** 2 - np.log(sd) - 0.5 * np.log(2 * np.pi)
         lm = self.meter_logp_[:, m - 2] if 2 <= m <= 4 else np.zeros(len(self.styles_))
-        return lm + lt
+        return lm + self.tempo_logpdf(bpm)
+
+    def tempo_logpdf(self, bpm: float, factor: float | None = None) -> np.ndarray:
+        """Log-density of a tracked tempo (BPM) under each style's log-tempo Gaussian
+        ``(n_styles,)``: of the music's tempo being ``factor · bpm`` when ``factor`` is given,
+        else summed over the tracker's octave errors (``factor`` 1, ½, 2 with prior
+        ``1 - 2 · octave_error``, ``octave_error``, ``octave_error``)."""
+        mu, sd = self.tempo_[:, 0], self.tempo_[:, 1]
+
+        def at(f: float) -> np.ndarray:
+            z = (np.log(f * bpm) - mu) / sd
+            return -0.5 * z * z - np.log(sd) - 0.5 * np.log(2 * np.pi)
+
+        if factor is not None:
+            return at(float(factor))
+        e = float(getattr(self, "octave_error", 0.0))
+        if e <= 0:
+            return at(1.0)
+        return np.logaddexp.reduce(np.stack([np.log1p(-2 * e) + at(1.0), np.log(e) + at(0.5),
+                                             np.log(e) + at(2.0)]), axis=0)
+
+    def octave(self, style: str, bpm: float) -> float:
+        """The most probable factor ``f`` (1, ½ or 2) between a tracked tempo ``bpm`` and the
+        tempo ``style`` is danced at, under the style's log-tempo Gaussian and the octave
+        errors' prior (:meth:`tempo_logpdf`); 1 without tempo statistics or octave errors."""
+        e = float(getattr(self, "octave_error", 0.0))
+        if e <= 0 or not bpm > 0 or style not in self.styles_ or \
+                not np.all(np.isfinite(self.tempo_[:, 1])):
+            return 1.0
+        k = self.styles_.index(style)
+        fs = (1.0, 0.5, 2.0)
+        lp = [np.log1p(-2 * e) if f == 1.0 else np.log(e) for f in fs]
+        post = [p + self.tempo_logpdf(bpm, f)[k] for p, f in zip(lp, fs, strict=True)]
+        return fs[int(np.argmax(post))]
 
     def segment_scores(self, mfcc: np.ndarray) -> np.ndarray:
         """log-likelihood of every segment under every style → ``(n_segments, n_styles)``."""

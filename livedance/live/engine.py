@@ -55,6 +55,7 @@ from livedance.live.clock import DanceClock
 from livedance.live.control import PoseOverride, ShowState
 from livedance.live.dances import Dance, Dances
 from livedance.live.measure import CausalStandardiser
+from livedance.live.octave import DancedBeats
 from livedance.live.pose import PoseBlender
 from livedance.live.sections import LevelGate, Section
 from livedance.live.style_watch import StyleWatch
@@ -198,13 +199,15 @@ class LiveEngine(Stage):
         self.gate = LevelGate(SR, silence_db, gap_seconds)
         self.gate.hold = True
         self.log = BeatLog()
+        self.danced = DancedBeats(self.log)
         self.measure = CausalStandardiser(int(model.config["pool"]))
         self.watch = StyleWatch(model, self.mfcc_ext.fps, style_seconds, recheck_seconds,
                                 switch_confidence, switch_windows, rhythm_weight,
                                 settle_seconds)
-        self.clock = DanceClock(self.log.times, self.gate.starts, self.fps, self.read_ahead,
+        self.clock = DanceClock(self.danced.log.times, self.gate.starts, self.fps, self.read_ahead,
                                 ease, fit_beats, lock=lock)
-        self.choreography = Dances(model, self.generator, self.log, self.measure, self.clock,
+        self.choreography = Dances(model, self.generator, self.danced.log, self.measure,
+                                   self.clock,
                                    style, scenario, seed, self.read_ahead, lead,
                                    self.DECIDE_MARGIN, self.GENERATE_S, threaded)
         self.pose = PoseBlender(self.skeleton, self.BLEND_S)
@@ -224,6 +227,7 @@ class LiveEngine(Stage):
                      self.planter, self.builder):
             part.reset()
         self.log.clear()
+        self.danced.reset()
         self.samples = 0  # samples analysed
         self.received = 0  # samples received whose level was judged (whole hops)
         self._ended = False  # finish() has analysed the last samples
@@ -431,13 +435,17 @@ class LiveEngine(Stage):
             s = self.sections[self._sec]
             w = None if self.fixed_style is not None else self.watch.window_end(s)
             t_check = None if w is None else w + 1.0  # beats up to w are reported by then
-            t_prov = self.watch.provisional_time(s, self.beats, self.DECIDE_MARGIN) \
-                if auto and not s.tried else None
+            t_prov = None if s.tried else \
+                self.watch.provisional_time(s, self.beats, self.DECIDE_MARGIN) if auto else \
+                self.watch.first_beats_time(s, self.beats, self.DECIDE_MARGIN)
             if t_prov is not None and t_prov <= T and (t_check is None or t_prov < t_check) \
                     and t_prov < s.end:
                 self._catch_up(t_prov, T)
                 s.tried = True
-                if self.watch.provisional(s, t_prov, self.beats, self.log.meters.view()):
+                if not auto:  # a given or forced style: only its octave
+                    self._octave(s, t_prov)
+                elif self.watch.provisional(s, t_prov, self.beats, self.log.meters.view()):
+                    self._octave(s, t_prov)
                     s.note_style(t_prov)
                     self._pending.append(Event("style", t_prov, {
                         "section": self._sec, "style": s.style,
@@ -448,12 +456,15 @@ class LiveEngine(Stage):
                 self._catch_up(t_check, T)
                 self._style_window(s, w, t_check)
                 s.note_style(t_check)
+                self._octave(s, t_check)
             elif s.end <= T:
                 self._catch_up(s.end, T)
                 self.choreography.end(s.end, s)
+                self.danced.set_stride(1, s.end)  # the next piece is judged afresh
                 self._sec += 1
             else:
                 break
+        self.danced.pass_on(None if final else T)
         if not final and self.fixed_style is None:
             cur = self.sections[self._sec] if self._sec < len(self.sections) else None
             self.watch.trim(T, cur)
@@ -480,7 +491,21 @@ class LiveEngine(Stage):
     def _catch_up(self, t: float, now: float) -> None:
         """Start a dance and commit figures as far as the data at stream time ``t`` allow
         (``now``: the stream time of the decisions)."""
+        self.danced.pass_on(t)
         self.choreography.catch_up(t, now, self._sec, self.sections)
+
+    def _octave(self, s: Section, t: float) -> None:
+        """The octave section ``s``'s style is danced in, from the tracked tempo at stream
+        time ``t`` (the median interval of its last 8 beats up to ``t - DECIDE_MARGIN``):
+        every other tracked beat when half that tempo is the more probable tempo of the style
+        (:meth:`~livedance.learn.style.StyleClassifier.octave`; :mod:`livedance.live.octave`)."""
+        style = self.fixed_style or s.style
+        b = self.beats
+        b = b[(b >= s.heard_from) & (b <= t - self.DECIDE_MARGIN)][-9:]
+        if not style or len(b) < 3:
+            return
+        bpm = 60.0 / max(float(np.median(np.diff(b))), 1e-3)
+        self.danced.set_stride(2 if self.model.style.octave(style, bpm) == 0.5 else 1, t)
 
     @property
     def now(self) -> float:
@@ -542,13 +567,14 @@ class LiveEngine(Stage):
         # outside a dance a beat's place in its bar is the tracker's (it was 1 for every beat),
         # from the beats the clock of each frame could use (the same however the stream was cut)
         k = np.floor(np.where(np.isfinite(clock), clock, -1.0) + 1e-6).astype(np.int64)
-        b0 = self.log.first
-        n_b = b0 + np.searchsorted(self.log.t, ta - self.clock.BEAT_MARGIN, side="right")
+        dl = self.danced.log
+        b0 = dl.first
+        n_b = b0 + np.searchsorted(dl.t, ta - self.clock.BEAT_MARGIN, side="right")
         free = (bib == 0) & (k >= b0) & (n_b > b0)
         if free.any():
             last = np.minimum(k[free], n_b[free] - 1)
-            m = np.maximum(self.log.meters.view()[last - b0], 1)
-            bib[free] = (self.log.beat_in_bar.view()[last - b0] - 1 + (k[free] - last)) % m + 1
+            m = np.maximum(dl.meters.view()[last - b0], 1)
+            bib[free] = (dl.beat_in_bar.view()[last - b0] - 1 + (k[free] - last)) % m + 1
             meter[free] = m
         if stand:
             bib = np.where(standing, 0, bib)
@@ -619,6 +645,8 @@ class LiveEngine(Stage):
         for s in self.sections[self._sec:]:
             s.style, s.votes, s.candidate = style, 0, ""
             s.note_style(self.time)
+        if self._sec < len(self.sections):
+            self._octave(self.sections[self._sec], self.time)
         d = ch.current
         if d is not None and d.style != style:  # cut short at the new dance's first bar line
             ch.end(self.time)

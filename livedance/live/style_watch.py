@@ -104,7 +104,15 @@ class StyleWatch:
         """When section ``s`` may take its provisional style: its ``provisional_beats``-th beat
         plus ``margin`` (beats up to then are reported whatever the blocks), and not before
         the music gate opened; ``None`` while that beat is not heard."""
-        if not np.isfinite(s.music_from) or s.style:
+        if s.style:
+            return None
+        return self.first_beats_time(s, beats, margin)
+
+    def first_beats_time(self, s: Section, beats: np.ndarray, margin: float) -> float | None:
+        """Section ``s``'s ``provisional_beats``-th beat plus ``margin``, not before the music
+        gate opened (``None`` before): when the first beats of its music are known (a given
+        style's octave is decided then)."""
+        if not np.isfinite(s.music_from):
             return None
         b = beats[(beats >= s.heard_from) & (beats <= s.end)]
         if len(b) < self.provisional_beats:
