@@ -544,3 +544,39 @@ def test_a_dance_the_first_window_places_is_placed_from_its_verdict(model, bpm, 
     assert first >= verdicts[0] + 1.0  # not before the verdict (the window ends at verdicts[0])
     _, blocks = run(512)
     _same(blocks, whole, atol=2e-6, beat_atol=1e-6)
+
+
+@pytest.fixture(scope="module")
+def fast_tune():
+    return make_tune(bpm=150, meter=4, bars=16, sr=SR, seed=5)
+
+
+def test_a_rumba_tracked_at_double_tempo_is_danced_at_half_of_it(model, fast_tune):
+    """The corpus' rumba is danced at ~81 BPM: on 150-BPM music the tracker's beats are twice
+    the rumba's, and the dance follows every other one, those on the tune's strong beats (1
+    and 3, the kick); a cha-cha on the same music follows every beat."""
+    y, true_b = fast_tune.y, fast_tune.beats
+    eng = LiveEngine(model, fps=30, style="R")
+    frames = eng.process(y)
+    danced = eng.danced.log.t
+    assert eng.danced.halved > 0 and eng.dances
+    late = danced[(danced > 4.0) & (danced < true_b[-1] + 0.1)]
+    assert np.median(np.diff(late)) == pytest.approx(2 * 60 / 150, rel=0.05)
+    strong = true_b[fast_tune.beat_in_bar % 2 == 1]
+    assert np.all(np.min(np.abs(late[:, None] - strong[None, :]), axis=1) < 0.07)
+    # the beat events and the bar positions are the dance's: a beat message per danced beat
+    on = [f for f in frames if f.label.startswith("R-")]
+    assert on and {f.meter for f in on} == {4}
+    beats = np.array([f.time_s for f in on if f.beat_start is not None])
+    assert np.median(np.diff(beats)) == pytest.approx(2 * 60 / 150, rel=0.1)
+    # block by block, the same
+    for block in (512, 4096):
+        out, eng2 = [], LiveEngine(model, fps=30, style="R")
+        for i in range(0, len(y), block):
+            out += eng2.process_online(y[i:i + block])
+        out += eng2.finish()
+        _same(out, frames)
+    # a cha-cha is danced at the tracked tempo
+    cha = LiveEngine(model, fps=30, style="C")
+    cha.process(y)
+    assert cha.danced.halved == 0 and len(cha.danced.log) == len(cha.beats)

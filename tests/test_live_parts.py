@@ -178,3 +178,73 @@ def test_the_pose_blends_from_rest_into_a_dance_and_anchors_it_where_the_dancer_
     assert np.allclose(angles[-1, [0, 2]], pb.rest[[0, 2]], atol=1e-12)
     w = np.clip((t - t[10]) / 0.5, 0, 1)
     assert np.allclose(angles[10:, 1], pb.rest[1] + w[10:] * (dance[10:, 1] - pb.rest[1]))
+
+
+def _tracked(times, bib, bpm=140.0, meter=4):
+    log = BeatLog()
+    log.add([BeatEvent(float(t), int(b), bpm, meter) for t, b in zip(times, bib, strict=True)])
+    return log
+
+
+def test_danced_beats_pass_on_each_beat_a_margin_after_it_and_halve_on_the_strong_beats():
+    from livedance.live.octave import MARGIN, DancedBeats
+
+    t = 1.0 + 60.0 / 140.0 * np.arange(24)
+    bib = np.arange(24) % 4 + 1
+    tr = _tracked(t, bib)
+    d = DancedBeats(tr)
+    d.pass_on(t[3] + MARGIN - 1e-6)  # beat 3 is not MARGIN old yet
+    assert len(d.log) == 3 and d.stride == 1
+    d.set_stride(2, t[7] + MARGIN)  # beats 3..7 as they were, halved from beat 8 on
+    assert len(d.log) == 8
+    d.pass_on(None)
+    kept = d.log.t[8:]
+    # every other tracked beat, on the odd places of the tracker's bar (1 and 3)
+    assert np.allclose(kept, t[8::2])
+    assert np.allclose(d.log.bpm.view()[8:], 70.0)
+    assert list(d.log.meters.view()[8:]) == [2] * len(kept)
+    assert list(d.log.beat_in_bar.view()[8:]) == [1, 2] * (len(kept) // 2)
+    assert d.halved == len(kept)
+    # a change decided later never takes back a beat already passed on
+    d.set_stride(1, t[-1] + 10.0)
+    assert np.allclose(d.log.t, np.append(t[:8], t[8::2]))
+
+
+def test_halved_beats_resync_on_the_tracker_bar_after_a_missed_beat_and_never_skip_two():
+    from livedance.live.octave import DancedBeats
+
+    period = 60.0 / 140.0
+    t = period * np.arange(20)
+    bib = np.arange(20) % 4 + 1
+    keep = np.ones(20, bool)
+    keep[10] = False  # the tracker misses a strong beat (place 3 of its bar)
+    keep[13] = False  # and a weak one
+    tr = _tracked(t[keep], bib[keep])
+    d = DancedBeats(tr)
+    d.set_stride(2, -1.0)
+    d.pass_on(None)
+    got = d.log.t
+    # only strong beats, never two tracked beats in a row: the missed strong beat is one
+    # danced beat missed, and the next strong beat is danced again
+    assert np.allclose(got, [t[i] for i in range(0, 20, 2) if i != 10])
+
+
+def test_the_octave_of_a_style_follows_its_tempo_statistics(model):
+    st = model.style
+    mu = np.exp(st.tempo_[st.styles_.index("R"), 0])  # the corpus' rumba, ~81 BPM
+    assert st.octave("R", mu) == 1.0 and st.octave("R", 2 * mu) == 0.5
+    assert st.octave("C", 120.0) == 1.0 and st.octave("C", 60.0) == 2.0
+    # the tempo term sums over the octave errors: a rumba tracked at double tempo still
+    # scores as one, log(octave_error) below its own tempo, far above the unsummed term
+    lp = st.tempo_logpdf(2 * mu)
+    k = st.styles_.index("R")
+    assert lp[k] == pytest.approx(np.log(st.octave_error) + st.tempo_logpdf(mu, 1.0)[k],
+                                  abs=0.05)
+    assert lp[k] > st.tempo_logpdf(2 * mu, 1.0)[k] + 5.0
+    e = st.octave_error
+    try:
+        st.octave_error = 0.0
+        assert st.octave("R", 2 * mu) == 1.0
+        assert np.allclose(st.tempo_logpdf(2 * mu), st.tempo_logpdf(2 * mu, 1.0))
+    finally:
+        st.octave_error = e

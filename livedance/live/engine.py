@@ -148,6 +148,9 @@ class LiveEngine(Stage):
     #: what is decided by ``T`` does not depend on how the stream was cut into blocks
     DECIDE_MARGIN = 0.5
     GENERATE_S = 0.35  #: seconds allowed to decide a figure and generate its motion
+    #: a given or forced style's octave (:mod:`livedance.live.octave`) is reviewed this often
+    #: (s); a classified style's at every style window
+    OCTAVE_REVIEW_S = 16.0
     #: the style and measure features are computed on at least this many samples at once
     #: (93 ms: a quarter of their per-call cost at 512-sample blocks); the measure frame of
     #: a beat is then ready 0.35 s after it, within :attr:`DECIDE_MARGIN`, so no decision
@@ -442,8 +445,9 @@ class LiveEngine(Stage):
                     and t_prov < s.end:
                 self._catch_up(t_prov, T)
                 s.tried = True
-                if not auto:  # a given or forced style: only its octave
+                if not auto:  # a given or forced style: only its octave, then reviewed
                     self._octave(s, t_prov)
+                    s.octave_at = t_prov + self.OCTAVE_REVIEW_S
                 elif self.watch.provisional(s, t_prov, self.beats, self.log.meters.view()):
                     self._octave(s, t_prov)
                     s.note_style(t_prov)
@@ -452,6 +456,12 @@ class LiveEngine(Stage):
                         "confidence": float(s.confidence), "verdict": "provisional",
                         "danced": s.style, "votes": 0}))
                     self.choreography.pending_from = (t_prov, 0.0, False)
+            elif s.octave_at <= T and s.octave_at < s.end and \
+                    (t_check is None or s.octave_at < t_check):
+                t = s.octave_at
+                self._catch_up(t, T)
+                self._octave(s, t)
+                s.octave_at = t + self.OCTAVE_REVIEW_S
             elif t_check is not None and t_check <= T:
                 self._catch_up(t_check, T)
                 self._style_window(s, w, t_check)
@@ -496,15 +506,17 @@ class LiveEngine(Stage):
 
     def _octave(self, s: Section, t: float) -> None:
         """The octave section ``s``'s style is danced in, from the tracked tempo at stream
-        time ``t`` (the median interval of its last 8 beats up to ``t - DECIDE_MARGIN``):
-        every other tracked beat when half that tempo is the more probable tempo of the style
-        (:meth:`~livedance.learn.style.StyleClassifier.octave`; :mod:`livedance.live.octave`)."""
+        time ``t`` (the median of the tracker's tempo at its last 8 beats up to
+        ``t - DECIDE_MARGIN``): every other tracked beat when half that tempo is the more
+        probable tempo of the style (:meth:`~livedance.learn.style.StyleClassifier.octave`;
+        :mod:`livedance.live.octave`)."""
         style = self.fixed_style or s.style
-        b = self.beats
-        b = b[(b >= s.heard_from) & (b <= t - self.DECIDE_MARGIN)][-9:]
-        if not style or len(b) < 3:
+        b, b0 = self.log.times.snapshot()
+        lo = b0 + int(np.searchsorted(b, s.heard_from, side="left"))
+        hi = b0 + int(np.searchsorted(b, t - self.DECIDE_MARGIN, side="right"))
+        if not style or hi - lo < 2:
             return
-        bpm = 60.0 / max(float(np.median(np.diff(b))), 1e-3)
+        bpm = float(np.median(self.log.bpm.view()[max(lo, hi - 8) - b0: hi - b0]))
         self.danced.set_stride(2 if self.model.style.octave(style, bpm) == 0.5 else 1, t)
 
     @property
@@ -646,7 +658,9 @@ class LiveEngine(Stage):
             s.style, s.votes, s.candidate = style, 0, ""
             s.note_style(self.time)
         if self._sec < len(self.sections):
-            self._octave(self.sections[self._sec], self.time)
+            s = self.sections[self._sec]
+            self._octave(s, self.time)
+            s.octave_at = self.time + self.OCTAVE_REVIEW_S if s.tried else math.inf
         d = ch.current
         if d is not None and d.style != style:  # cut short at the new dance's first bar line
             ch.end(self.time)

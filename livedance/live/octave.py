@@ -7,7 +7,7 @@ The style's tempo statistics say which octave it is danced in
 (:meth:`~livedance.learn.style.StyleClassifier.octave`): when half the tracked tempo is the
 more probable tempo of the style, the dance follows every other tracked beat — those the
 tracker puts on the odd places of its bar (1 and 3: the strong beats; at double tempo its
-"bar" is half the music's), and never two tracked beats in a row.
+"bar" is half the music's), never two tracked beats in a row.
 
 :class:`DancedBeats` passes the tracker's beats on in stream-time order, each once the
 analysis has passed it by :data:`MARGIN` (when every consumer of the dance may read it:
@@ -65,7 +65,7 @@ class DancedBeats:
         self.stride = 1
         self.halved = 0
         self._next = 0  # the tracked beat to pass on next (index from the stream's start)
-        self._since = 2  # tracked beats since the last one danced (while halved)
+        self._last = -np.inf  # the time of the last beat danced (while halved), s
 
     def pass_on(self, t: float | None) -> None:
         """Pass on the tracked beats up to stream time ``t - MARGIN`` (all for ``None``)."""
@@ -83,11 +83,13 @@ class DancedBeats:
             if self.stride == 1:
                 out.append(BeatEvent(tj, b, r, m))
                 continue
-            self._since += 1
-            # the strong beats of the tracker's bar, never two in a row, never three skipped
-            if not ((self._since >= 2 and b % 2 == 1) or self._since >= 3):
+            # never two tracked beats in a row (by the tracker's tempo); in an even bar only
+            # its strong places (a missed strong beat is a danced beat missed, not an off-beat
+            # danced), in an odd one every other beat
+            gap = (tj - self._last) * r / 60.0 if r > 0 else np.inf
+            if gap < 1.5 or (m % 2 == 0 and b % 2 == 0):
                 continue
-            self._since = 0
+            self._last = tj
             half = max(m // 2, 1)
             out.append(BeatEvent(tj, (b - 1) // 2 % half + 1, 0.5 * r, half))
             self.halved += 1
@@ -102,4 +104,4 @@ class DancedBeats:
         self.pass_on(t)
         if stride != self.stride:
             self.stride = stride
-            self._since = 2  # the next strong beat is danced
+            self._last = -np.inf  # the next strong beat is danced

@@ -52,7 +52,11 @@ class Section:
     origin : float
         Where the analysis (tracker, features) started afresh for it, s (a pause before it).
     tried : bool
-        Its provisional style has been tried.
+        Its provisional style has been tried (a given style: the octave of its first beats
+        decided).
+    octave_at : float
+        When the octave its given or forced style is danced in is next reviewed, s
+        (:mod:`livedance.live.octave`; a classified style's is reviewed at every style window).
     heard_from : float
         When its music began, s: its start, or for a section the music gate started,
         ``open_lag`` before the gate opened (the provisional style hears the beats from there).
@@ -73,6 +77,7 @@ class Section:
     provisional: bool = False
     origin: float = 0.0
     tried: bool = False
+    octave_at: float = math.inf
     heard_from: float = -math.inf
     styled: list = field(default_factory=list)
 
