@@ -560,7 +560,9 @@ def test_a_rumba_tracked_at_double_tempo_is_danced_at_half_of_it(model, fast_tun
     frames = eng.process(y)
     danced = eng.danced.log.t
     assert eng.danced.halved > 0 and eng.dances
-    late = danced[(danced > 4.0) & (danced < true_b[-1] + 0.1)]
+    # (from the first review of the octave on, 4 s after the first beats' decision: the
+    # tracker's first intervals, as it locks on, are not yet its tempo)
+    late = danced[(danced > 7.0) & (danced < true_b[-1] + 0.1)]
     assert np.median(np.diff(late)) == pytest.approx(2 * 60 / 150, rel=0.05)
     strong = true_b[fast_tune.beat_in_bar % 2 == 1]
     assert np.all(np.min(np.abs(late[:, None] - strong[None, :]), axis=1) < 0.07)

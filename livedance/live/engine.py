@@ -148,9 +148,9 @@ class LiveEngine(Stage):
     #: what is decided by ``T`` does not depend on how the stream was cut into blocks
     DECIDE_MARGIN = 0.5
     GENERATE_S = 0.35  #: seconds allowed to decide a figure and generate its motion
-    #: a given or forced style's octave (:mod:`livedance.live.octave`) is reviewed this often
-    #: (s); a classified style's at every style window
-    OCTAVE_REVIEW_S = 16.0
+    #: the octave a section's style is danced in (:mod:`livedance.live.octave`) is reviewed
+    #: this often (s) from its first beats on, and at every style decision
+    OCTAVE_REVIEW_S = 4.0
     #: the style and measure features are computed on at least this many samples at once
     #: (93 ms: a quarter of their per-call cost at 512-sample blocks); the measure frame of
     #: a beat is then ready 0.35 s after it, within :attr:`DECIDE_MARGIN`, so no decision
@@ -445,9 +445,9 @@ class LiveEngine(Stage):
                     and t_prov < s.end:
                 self._catch_up(t_prov, T)
                 s.tried = True
-                if not auto:  # a given or forced style: only its octave, then reviewed
+                s.octave_at = t_prov + self.OCTAVE_REVIEW_S  # reviewed from now on
+                if not auto:  # a given or forced style: only its octave
                     self._octave(s, t_prov)
-                    s.octave_at = t_prov + self.OCTAVE_REVIEW_S
                 elif self.watch.provisional(s, t_prov, self.beats, self.log.meters.view()):
                     self._octave(s, t_prov)
                     s.note_style(t_prov)
@@ -506,17 +506,17 @@ class LiveEngine(Stage):
 
     def _octave(self, s: Section, t: float) -> None:
         """The octave section ``s``'s style is danced in, from the tracked tempo at stream
-        time ``t`` (the median of the tracker's tempo at its last 8 beats up to
-        ``t - DECIDE_MARGIN``): every other tracked beat when half that tempo is the more
-        probable tempo of the style (:meth:`~livedance.learn.style.StyleClassifier.octave`;
-        :mod:`livedance.live.octave`)."""
+        time ``t`` (the median of its last 8 beat intervals up to ``t - DECIDE_MARGIN``; the
+        tracker's own tempo at a beat is that of its most probable state, which while it
+        locks on is often twice what its beats keep): every other tracked beat when half that
+        tempo is the more probable tempo of the style
+        (:meth:`~livedance.learn.style.StyleClassifier.octave`; :mod:`livedance.live.octave`)."""
         style = self.fixed_style or s.style
-        b, b0 = self.log.times.snapshot()
-        lo = b0 + int(np.searchsorted(b, s.heard_from, side="left"))
-        hi = b0 + int(np.searchsorted(b, t - self.DECIDE_MARGIN, side="right"))
-        if not style or hi - lo < 2:
+        b = self.beats
+        b = b[(b >= s.heard_from) & (b <= t - self.DECIDE_MARGIN)][-9:]
+        if not style or len(b) < 3:
             return
-        bpm = float(np.median(self.log.bpm.view()[max(lo, hi - 8) - b0: hi - b0]))
+        bpm = 60.0 / max(float(np.median(np.diff(b))), 1e-3)
         self.danced.set_stride(2 if self.model.style.octave(style, bpm) == 0.5 else 1, t)
 
     @property
@@ -660,7 +660,6 @@ class LiveEngine(Stage):
         if self._sec < len(self.sections):
             s = self.sections[self._sec]
             self._octave(s, self.time)
-            s.octave_at = self.time + self.OCTAVE_REVIEW_S if s.tried else math.inf
         d = ch.current
         if d is not None and d.style != style:  # cut short at the new dance's first bar line
             ch.end(self.time)

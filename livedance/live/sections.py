@@ -52,11 +52,10 @@ class Section:
     origin : float
         Where the analysis (tracker, features) started afresh for it, s (a pause before it).
     tried : bool
-        Its provisional style has been tried (a given style: the octave of its first beats
-        decided).
+        Its provisional style has been tried (with a given style: its first beats' octave).
     octave_at : float
-        When the octave its given or forced style is danced in is next reviewed, s
-        (:mod:`livedance.live.octave`; a classified style's is reviewed at every style window).
+        When the octave its style is danced in is next reviewed, s
+        (:mod:`livedance.live.octave`; also at every style decision).
     heard_from : float
         When its music began, s: its start, or for a section the music gate started,
         ``open_lag`` before the gate opened (the provisional style hears the beats from there).
