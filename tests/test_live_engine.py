@@ -553,8 +553,8 @@ def fast_tune():
 
 def test_a_rumba_tracked_at_double_tempo_is_danced_at_half_of_it(model, fast_tune):
     """The corpus' rumba is danced at ~81 BPM: on 150-BPM music the tracker's beats are twice
-    the rumba's, and the dance follows every other one, those on the tune's strong beats (1
-    and 3, the kick); a cha-cha on the same music follows every beat."""
+    the rumba's, and the dance follows every other one; a cha-cha on the same music follows
+    every beat."""
     y, true_b = fast_tune.y, fast_tune.beats
     eng = LiveEngine(model, fps=30, style="R")
     frames = eng.process(y)
@@ -564,8 +564,11 @@ def test_a_rumba_tracked_at_double_tempo_is_danced_at_half_of_it(model, fast_tun
     # tracker's first intervals, as it locks on, are not yet its tempo)
     late = danced[(danced > 7.0) & (danced < true_b[-1] + 0.1)]
     assert np.median(np.diff(late)) == pytest.approx(2 * 60 / 150, rel=0.05)
-    strong = true_b[fast_tune.beat_in_bar % 2 == 1]
-    assert np.all(np.min(np.abs(late[:, None] - strong[None, :]), axis=1) < 0.07)
+    # on the tune's beats, always the same set of every other one (the more strongly heard:
+    # the snare's back beats here)
+    d = np.abs(late[:, None] - true_b[None, :])
+    assert np.all(d.min(axis=1) < 0.07)
+    assert len(set(np.argmin(d, axis=1) % 2)) == 1
     # the beat events and the bar positions are the dance's: a beat message per danced beat
     on = [f for f in frames if f.label.startswith("R-")]
     assert on and {f.meter for f in on} == {4}

@@ -180,9 +180,11 @@ def test_the_pose_blends_from_rest_into_a_dance_and_anchors_it_where_the_dancer_
     assert np.allclose(angles[10:, 1], pb.rest[1] + w[10:] * (dance[10:, 1] - pb.rest[1]))
 
 
-def _tracked(times, bib, bpm=140.0, meter=4):
+def _tracked(times, bib, bpm=140.0, meter=4, strength=None):
     log = BeatLog()
-    log.add([BeatEvent(float(t), int(b), bpm, meter) for t, b in zip(times, bib, strict=True)])
+    st = np.full(len(times), np.nan) if strength is None else strength
+    log.add([BeatEvent(float(t), int(b), bpm, meter, float(s))
+             for t, b, s in zip(times, bib, st, strict=True)])
     return log
 
 
@@ -195,7 +197,7 @@ def test_danced_beats_pass_on_each_beat_a_margin_after_it_and_halve_on_the_stron
     d = DancedBeats(tr)
     d.pass_on(t[3] + MARGIN - 1e-6)  # beat 3 is not MARGIN old yet
     assert len(d.log) == 3 and d.stride == 1
-    d.set_stride(2, t[7] + MARGIN)  # beats 3..7 as they were, halved from beat 8 on
+    d.set_stride(2, t[7] + MARGIN, 140.0)  # beats 3..7 as they were, halved from 8 on
     assert len(d.log) == 8
     d.pass_on(None)
     kept = d.log.t[8:]
@@ -210,23 +212,31 @@ def test_danced_beats_pass_on_each_beat_a_margin_after_it_and_halve_on_the_stron
     assert np.allclose(d.log.t, np.append(t[:8], t[8::2]))
 
 
-def test_halved_beats_resync_on_the_tracker_bar_after_a_missed_beat_and_never_skip_two():
+def test_halved_beats_follow_the_more_strongly_heard_set_through_missed_beats():
     from livedance.live.octave import DancedBeats
 
     period = 60.0 / 140.0
-    t = period * np.arange(20)
-    bib = np.arange(20) % 4 + 1
-    keep = np.ones(20, bool)
-    keep[10] = False  # the tracker misses a strong beat (place 3 of its bar)
-    keep[13] = False  # and a weak one
-    tr = _tracked(t[keep], bib[keep])
+    t = period * np.arange(28)
+    bib = np.arange(28) % 4 + 1
+    real = np.arange(28) % 2 == 1  # the music's beats are the tracker's odd ones here
+    strength = np.where(real, 0.6, 0.3)
+    keep = np.ones(28, bool)
+    keep[[13, 18]] = False  # the tracker misses a real beat and an off-beat
+    tr = _tracked(t[keep], bib[keep], strength=strength[keep])
     d = DancedBeats(tr)
-    d.set_stride(2, -1.0)
+    d.set_stride(2, -1.0, 140.0)
     d.pass_on(None)
+    # once two beats of each set can be weighed: the real beats, the missed one missed (not
+    # replaced by the off-beat after it), never two tracked beats in a row
+    want = [i for i in range(28) if real[i] and keep[i] and i >= 5]
     got = d.log.t
-    # only strong beats, never two tracked beats in a row: the missed strong beat is one
-    # danced beat missed, and the next strong beat is danced again
-    assert np.allclose(got, [t[i] for i in range(0, 20, 2) if i != 10])
+    assert np.allclose(got[-len(want):], t[want])
+    assert np.all(np.diff(got) > 1.5 * period)
+    # without strengths (the hand-made cues) it keeps the grid it started on
+    d2 = DancedBeats(_tracked(t, bib))
+    d2.set_stride(2, -1.0, 140.0)
+    d2.pass_on(None)
+    assert np.allclose(d2.log.t, t[0::2])
 
 
 def test_the_octave_of_a_style_follows_its_tempo_statistics(model):

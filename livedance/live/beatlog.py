@@ -17,7 +17,7 @@ __all__ = ["BeatLog"]
 
 
 class BeatLog:
-    """Beat times, bar positions, tempi and meters of a stream.
+    """Beat times, bar positions, tempi, meters and strengths of a stream.
 
     Parameters
     ----------
@@ -32,6 +32,8 @@ class BeatLog:
         1-based position in the bar (1 = downbeat) and the meter the tracker gave each beat.
     bpm : History of float
         The tracker's tempo at each beat.
+    strength : History of float
+        How strongly each beat was heard (:attr:`~livedance.audio.beats.BeatEvent.strength`).
     """
 
     def __init__(self, keep: int = 1024) -> None:
@@ -39,9 +41,10 @@ class BeatLog:
         self.beat_in_bar = History(dtype=np.int64, capacity=256, keep=keep)
         self.bpm = History(dtype=np.float64, capacity=256, keep=keep)
         self.meters = History(dtype=np.int64, capacity=256, keep=keep)
+        self.strength = History(dtype=np.float64, capacity=256, keep=keep)
 
     def clear(self) -> None:
-        for h in (self.times, self.beat_in_bar, self.bpm, self.meters):
+        for h in (self.times, self.beat_in_bar, self.bpm, self.meters, self.strength):
             h.clear()
 
     def add(self, events: list[BeatEvent]) -> None:
@@ -51,6 +54,7 @@ class BeatLog:
             self.beat_in_bar.append(ev.beat_in_bar)
             self.bpm.append(ev.bpm)
             self.meters.append(ev.meter)
+            self.strength.append(ev.strength)
 
     def __len__(self) -> int:
         """Beats reported since the stream's start."""

@@ -517,7 +517,7 @@ class LiveEngine(Stage):
         if not style or len(b) < 3:
             return
         bpm = 60.0 / max(float(np.median(np.diff(b))), 1e-3)
-        self.danced.set_stride(2 if self.model.style.octave(style, bpm) == 0.5 else 1, t)
+        self.danced.set_stride(2 if self.model.style.octave(style, bpm) == 0.5 else 1, t, bpm)
 
     @property
     def now(self) -> float:

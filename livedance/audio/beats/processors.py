@@ -409,6 +409,7 @@ class OnlineBeatTracker(_BarPointer, Stage):
                 if (heard or bridge) and since >= 0.6 * n:
                     self._bridged = bridge
                     self._flux_since = 0.0
+                    strength = self._evidence if learned else math.nan
                     self._evidence = 0.0
                     # label the beat by the most probable (meter, beat in bar) of the states
                     # that have just started a beat
@@ -421,7 +422,7 @@ class OnlineBeatTracker(_BarPointer, Stage):
                     self._bib.append(b + 1)
                     self._meters.append(m)
                     self._last_beat_frame = f
-                    events.append(BeatEvent(t, b + 1, 60.0 * self.fps_ / n, m))
+                    events.append(BeatEvent(t, b + 1, 60.0 * self.fps_ / n, m, strength))
             self._frame += 1
         self._started, self._active = True, active
         k = self.keep

@@ -24,12 +24,19 @@ class BeatEvent:
         Tempo of the most probable state when the beat was found (BPM).
     meter : int
         Beats per bar of the most probable (meter, beat in bar).
+    strength : float
+        The strongest beat activation ``P(beat) + P(downbeat)`` since the previous beat (its
+        peak's first frames excepted): how strongly this beat was heard (``nan`` with the
+        hand-made cues).  The activation is computed in float32 batches, so it may differ in
+        the ninth digit with the block size; it is not part of a beat's equality (the beats
+        themselves are identical for any blocks: ``tests/test_beats.py``).
     """
 
     time: float
     beat_in_bar: int
     bpm: float
     meter: int
+    strength: float = field(default=float("nan"), compare=False)
 
 
 @dataclass
