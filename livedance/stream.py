@@ -108,7 +108,7 @@ def streamed(stage: Stage, x: Any, size: int) -> Any:
 def identical(a: Any, b: Any) -> bool:
     """Whether two stage outputs are the same bit for bit: arrays (shape, dtype and bytes;
     NaN equals NaN), floats, lists and tuples element by element, dataclasses field by
-    field, anything else by ``==``."""
+    field (those their equality compares), anything else by ``==``."""
     if isinstance(a, np.ndarray) or isinstance(b, np.ndarray):
         a, b = np.asarray(a), np.asarray(b)
         if a.dtype.kind == "O" or b.dtype.kind == "O":
@@ -121,7 +121,8 @@ def identical(a: Any, b: Any) -> bool:
             all(identical(u, v) for u, v in zip(a, b))
     if dataclasses.is_dataclass(a) and not isinstance(a, type):
         return type(a) is type(b) and all(
-            identical(getattr(a, f.name), getattr(b, f.name)) for f in dataclasses.fields(a))
+            identical(getattr(a, f.name), getattr(b, f.name)) for f in dataclasses.fields(a)
+            if f.compare)
     if isinstance(a, dict) and isinstance(b, dict):
         return a.keys() == b.keys() and all(identical(a[k], b[k]) for k in a)
     return bool(a == b)
