@@ -251,6 +251,8 @@ def test_the_octave_of_a_style_follows_its_tempo_statistics(model):
     assert lp[k] == pytest.approx(np.log(st.octave_error) + st.tempo_logpdf(mu, 1.0)[k],
                                   abs=0.05)
     assert lp[k] > st.tempo_logpdf(2 * mu, 1.0)[k] + 5.0
+    # annotated beats have no octave errors (the evaluation's): the tempo as given
+    assert np.allclose(st.tempo_logpdf(2 * mu, octave_error=0.0), st.tempo_logpdf(2 * mu, 1.0))
     e = st.octave_error
     try:
         st.octave_error = 0.0

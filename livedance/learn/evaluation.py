@@ -125,10 +125,12 @@ def cross_validate(songs: list[SongData], folds: int = 5, seed: int = 0,
         train_times.append(time.time() - t)
         for i, s in test:
             p = s.perf
-            st, conf = model.classify(s.mfcc, p.beats, p.beat_in_bar)
+            # the corpus' beats are annotated: no tracker's octave errors to allow for
+            st, conf = model.classify(s.mfcc, p.beats, p.beat_in_bar, octave_error=0.0)
             if st in styles:
                 style_conf[styles.index(p.style), styles.index(st)] += 1
-            for _, wst, _ in model.style.predict_windows(s.mfcc, 30.0, p.beats, p.beat_in_bar):
+            for _, wst, _ in model.style.predict_windows(s.mfcc, 30.0, p.beats, p.beat_in_bar,
+                                                         octave_error=0.0):
                 if wst in styles:
                     win_conf[styles.index(p.style), styles.index(wst)] += 1
             if not p.figures:

@@ -213,10 +213,13 @@ class DanceModel:
 
     def classify(self, mfcc: np.ndarray, beats: np.ndarray | None = None,
                  beat_in_bar: np.ndarray | None = None, rhythm_weight: float | None = None,
-                 rhythm: tuple[int, float] | None = None) -> tuple[str, float]:
+                 rhythm: tuple[int, float] | None = None, octave_error: float | None = None
+                 ) -> tuple[str, float]:
         """Style code and confidence of MFCC frames (and their beats, or a ``(meter, BPM)``
-        ``rhythm``, for the rhythm term; ``rhythm_weight`` overrides the model's)."""
-        st, conf, _ = self.style.predict(mfcc, beats, beat_in_bar, rhythm_weight, rhythm)
+        ``rhythm``, for the rhythm term; ``rhythm_weight`` and ``octave_error`` override the
+        model's: :meth:`~livedance.learn.style.StyleClassifier.predict`)."""
+        st, conf, _ = self.style.predict(mfcc, beats, beat_in_bar, rhythm_weight, rhythm,
+                                         octave_error)
         return st, conf
 
     def lattice(self, X: np.ndarray, beats: np.ndarray, beat_in_bar: np.ndarray, style: str,

@@ -137,27 +137,33 @@ class StyleClassifier:
             self.tempo_[:, 1] = np.inf
         return self
 
-    def rhythm_scores(self, beats: np.ndarray, beat_in_bar: np.ndarray) -> np.ndarray:
+    def rhythm_scores(self, beats: np.ndarray, beat_in_bar: np.ndarray,
+                      octave_error: float | None = None) -> np.ndarray:
         """``log P(meter | style) + log N(log BPM | style)`` per style ``(n_styles,)``, of the
         meter and tempo of a beat sequence (:func:`rhythm_of`; zeros with fewer than 4
-        beats)."""
+        beats; ``octave_error`` as in :meth:`tempo_logpdf`)."""
         r = rhythm_of(beats, beat_in_bar)
-        return np.zeros(len(self.styles_)) if r is None else self.tempo_meter_scores(*r)
+        return np.zeros(len(self.styles_)) if r is None else \
+            self.tempo_meter_scores(*r, octave_error=octave_error)
 
-    def tempo_meter_scores(self, meter: int, bpm: float) -> np.ndarray:
+    def tempo_meter_scores(self, meter: int, bpm: float, octave_error: float | None = None
+                           ) -> np.ndarray:
         """``log P(meter | style) + log N(log BPM | style)`` per style ``(n_styles,)`` of a
-        given meter and tempo (BPM): the style prior over tempo and meter."""
+        given meter and tempo (BPM): the style prior over tempo and meter (``octave_error`` as
+        in :meth:`tempo_logpdf`)."""
         if not np.all(np.isfinite(self.tempo_[:, 1])) or not bpm > 0:
             return np.zeros(len(self.styles_))
         m = int(meter)
         lm = self.meter_logp_[:, m - 2] if 2 <= m <= 4 else np.zeros(len(self.styles_))
-        return lm + self.tempo_logpdf(bpm)
+        return lm + self.tempo_logpdf(bpm, octave_error=octave_error)
 
-    def tempo_logpdf(self, bpm: float, factor: float | None = None) -> np.ndarray:
+    def tempo_logpdf(self, bpm: float, factor: float | None = None,
+                     octave_error: float | None = None) -> np.ndarray:
         """Log-density of a tracked tempo (BPM) under each style's log-tempo Gaussian
         ``(n_styles,)``: of the music's tempo being ``factor · bpm`` when ``factor`` is given,
         else summed over the tracker's octave errors (``factor`` 1, ½, 2 with prior
-        ``1 - 2 · octave_error``, ``octave_error``, ``octave_error``)."""
+        ``1 - 2 · e``, ``e``, ``e``; ``e`` = ``octave_error``, by default the fitted
+        :attr:`octave_error`; 0 for beats that are annotated, not tracked)."""
         mu, sd = self.tempo_[:, 0], self.tempo_[:, 1]
 
         def at(f: float) -> np.ndarray:
@@ -166,7 +172,7 @@ class StyleClassifier:
 
         if factor is not None:
             return at(float(factor))
-        e = float(getattr(self, "octave_error", 0.0))
+        e = float(getattr(self, "octave_error", 0.0) if octave_error is None else octave_error)
         if e <= 0:
             return at(1.0)
         return np.logaddexp.reduce(np.stack([np.log1p(-2 * e) + at(1.0), np.log(e) + at(0.5),
@@ -222,13 +228,15 @@ class StyleClassifier:
 
     def predict(self, mfcc: np.ndarray, beats: np.ndarray | None = None,
                 beat_in_bar: np.ndarray | None = None, rhythm_weight: float | None = None,
-                rhythm: tuple[int, float] | None = None) -> tuple[str, float, np.ndarray]:
+                rhythm: tuple[int, float] | None = None, octave_error: float | None = None
+                ) -> tuple[str, float, np.ndarray]:
         """Style of a window ``(n, 39)``: ``(style, confidence in [0, 1], scores)``.
 
         ``beats``/``beat_in_bar`` of the window add the rhythm term (``rhythm_weight``, or the
         fitted one; short windows gain from a larger one: ``livedance.live.engine``);
         ``rhythm``, a ``(meter, BPM)`` known otherwise (the live tracker's), gives it instead
-        (:meth:`tempo_meter_scores`).  The
+        (:meth:`tempo_meter_scores`); ``octave_error`` overrides the fitted one (0 for annotated
+        beats, which have no octave errors).  The
         confidence is the share of segments voting for the winner, times the share that sound
         like training music (:meth:`familiarity`).
         """
@@ -237,9 +245,9 @@ class StyleClassifier:
         given, rhythm = rhythm, np.zeros(len(self.styles_))
         rw = self.rhythm_weight if rhythm_weight is None else float(rhythm_weight)
         if given is not None and rw > 0:
-            rhythm = rw * self.tempo_meter_scores(*given)
+            rhythm = rw * self.tempo_meter_scores(*given, octave_error=octave_error)
         elif beats is not None and beat_in_bar is not None and rw > 0:
-            rhythm = rw * self.rhythm_scores(beats, beat_in_bar)
+            rhythm = rw * self.rhythm_scores(beats, beat_in_bar, octave_error)
         total = sc.mean(axis=0) + rhythm
         best = int(np.argmax(total))
         votes = np.argmax(sc + rhythm[None, :], axis=1)
@@ -248,10 +256,10 @@ class StyleClassifier:
         return self.styles_[best], conf, total
 
     def predict_windows(self, mfcc: np.ndarray, window_s: float = 30.0,
-                        beats: np.ndarray | None = None, beat_in_bar: np.ndarray | None = None
-                        ) -> list[tuple[float, str, float]]:
+                        beats: np.ndarray | None = None, beat_in_bar: np.ndarray | None = None,
+                        octave_error: float | None = None) -> list[tuple[float, str, float]]:
         """Classify consecutive windows: ``[(start_s, style, confidence), …]`` (``beats`` in s
-        from the start of ``mfcc``, optional)."""
+        from the start of ``mfcc``, optional; ``octave_error`` as in :meth:`predict`)."""
         w = int(window_s * self.fps)
         out = []
         for a in range(0, max(1, len(mfcc) - w // 2), w):
@@ -262,7 +270,7 @@ class StyleClassifier:
             if beats is not None and beat_in_bar is not None:
                 m = (beats >= a / self.fps) & (beats < (a + w) / self.fps)
                 b, bb = beats[m], np.asarray(beat_in_bar)[m]
-            st, conf, _ = self.predict(seg, b, bb)
+            st, conf, _ = self.predict(seg, b, bb, octave_error=octave_error)
             out.append((a / self.fps, st, conf))
         return out
 
