@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from livedance.errors import LivedanceError
+from livedance.learn.beatsource import halve
 from livedance.learn.choreo import ChoreographyModel
 from livedance.learn.dance import DanceFigureModels, mean_trajectory
 from livedance.learn.decode import SCENARIOS, boundaries
@@ -21,6 +22,7 @@ from livedance.learn.hmm import (
 )
 from livedance.learn.model import train_model
 from livedance.learn.modelfile import load_model, save_model
+from livedance.learn.song import SongAnalysis, with_style
 from livedance.learn.synthetic import synthetic_songs
 
 
@@ -340,3 +342,21 @@ def test_rhythm_weight_can_be_set_per_call(trained):
         np.testing.assert_allclose(tot, mfcc_only + w * rh, atol=1e-9)
     assert model.classify(s.mfcc, p.beats, p.beat_in_bar, 2.5)[0] == \
         clf.styles_[int(np.argmax(mfcc_only + 2.5 * rh))]
+
+
+def test_a_song_tracked_at_double_its_styles_tempo_is_danced_on_every_other_beat(model):
+    """Offline as live (docs/live.md, "The tempo octave"): a rumba on beats tracked at 150
+    BPM is danced on every other one, the set heard more strongly; a cha-cha on all."""
+    t = 0.4 * np.arange(40)
+    bib = np.arange(40) % 4 + 1
+    strength = np.where(np.arange(40) % 2 == 1, 0.9, 0.2)  # the odd beats are the music's
+    song = SongAnalysis("x.wav", np.zeros(22050 * 17, np.float32), 22050, t, bib, "", 0.0, {},
+                        bib, t, strength)
+    r = with_style(song, model, "R")
+    assert np.allclose(r.beats, t[1::2]) and len(r.beat_in_bar) == len(r.beats)
+    assert set(r.beat_in_bar) <= {1, 2, 3, 4}
+    c = with_style(r, model, "C")  # from the tracked beats again, not the halved ones
+    assert np.allclose(c.beats, t)
+    # without strengths: the set of the tracker's first downbeat
+    b, bb = halve(t, np.roll(bib, 1), None)
+    assert np.allclose(b, t[1::2]) and list(bb[:4]) == [1, 2, 1, 2]

@@ -22,7 +22,10 @@ from livedance.motion.synthesize import MotionGenerator
 class SongAnalysis:
     """``y``: mono audio at ``sr`` Hz; ``beats`` (n,) s; ``beat_in_bar`` (n,) 1 = downbeat,
     counted in the style's meter (``tracked_beat_in_bar``: as the beat tracker gave them);
-    ``style``/``confidence`` from the classifier (or forced); ``feats``: ``{"cscc", "mfcc"}``."""
+    ``style``/``confidence`` from the classifier (or forced); ``feats``: ``{"cscc", "mfcc"}``;
+    ``tracked_beats``/``beat_strength``: every beat the tracker found and how strongly each
+    was heard (``beats`` is every other one of them where the style is danced at half the
+    tracked tempo: :func:`with_style`)."""
 
     path: str
     y: np.ndarray
@@ -33,6 +36,8 @@ class SongAnalysis:
     confidence: float
     feats: dict
     tracked_beat_in_bar: np.ndarray | None = None
+    tracked_beats: np.ndarray | None = None
+    beat_strength: np.ndarray | None = None
 
     @property
     def duration(self) -> float:
@@ -48,10 +53,11 @@ def analyse_song(path: str | os.PathLike, model, style: str | None = None) -> So
     y, sr = load_audio(path, sr=SR)
     feats = song_features(path, ("cscc", "mfcc"), SR, y=y)  # cached by file content
     try:
-        beats, beat_in_bar = track_beats(y, sr)
+        beats, beat_in_bar, strength = track_beats(y, sr, strength=True)
     except LivedanceError as exc:
         raise LivedanceError(f"{path}: {exc}") from exc
-    song = SongAnalysis(str(path), y, sr, beats, beat_in_bar, "", 0.0, feats, beat_in_bar)
+    song = SongAnalysis(str(path), y, sr, beats, beat_in_bar, "", 0.0, feats, beat_in_bar,
+                        beats, strength)
     if style:
         return with_style(song, model, style)
     style, conf = model.classify(feats["mfcc"], beats, beat_in_bar)
@@ -59,17 +65,26 @@ def analyse_song(path: str | os.PathLike, model, style: str | None = None) -> So
 
 
 def with_style(song: SongAnalysis, model, style: str, confidence: float = 1.0) -> SongAnalysis:
-    """``song`` danced as ``style``: its bars re-counted in that style's meter (from the
-    tracker's own bar positions).  Raises for a style the model does not know."""
-    from livedance.learn.beatsource import with_meter
+    """``song`` danced as ``style``: on every other tracked beat where half the tracked tempo
+    is the style's more probable tempo (:meth:`~livedance.learn.style.StyleClassifier.octave`:
+    a slow rumba the tracker took at double tempo; the set heard more strongly,
+    :func:`~livedance.learn.beatsource.halve`), as the live engine dances it; its bars
+    re-counted in that style's meter (from the tracker's own bar positions).  Raises for a
+    style the model does not know."""
+    from livedance.learn.beatsource import halve, with_meter
 
     if style not in model.style.styles_:
         raise LivedanceError(f"--style {style}: the model knows "
                              f"{', '.join(model.style.styles_)}")
     tracked = song.tracked_beat_in_bar if song.tracked_beat_in_bar is not None \
         else song.beat_in_bar
+    beats = song.tracked_beats if song.tracked_beats is not None else song.beats
+    if len(beats) == len(tracked) and len(beats) > 2:
+        bpm = 60.0 / max(float(np.median(np.diff(beats))), 1e-3)
+        if model.style.octave(style, bpm) == 0.5:
+            beats, tracked = halve(beats, tracked, song.beat_strength)
     bib = with_meter(tracked, model.meters.get(style, int(tracked.max())))
-    return replace(song, style=style, confidence=confidence, beat_in_bar=bib)
+    return replace(song, style=style, confidence=confidence, beats=beats, beat_in_bar=bib)
 
 
 def choreograph_song(song: SongAnalysis, model, scenario: str = "best", seed: int = 0
