@@ -227,10 +227,15 @@ def dance_live(args) -> int:
         print(f"per block: {source.cost(50) * 1000:.1f} ms median, "
               f"{source.cost(99) * 1000:.1f} ms p99 of its {source.block_seconds * 1000:.1f} ms")
     figs = engine.state.figures
-    bpm = 60.0 / np.median(np.diff(engine.beats[-16:])) if len(engine.beats) > 2 else float("nan")
+    def recent_bpm(b: np.ndarray) -> float:
+        return 60.0 / float(np.median(np.diff(b[-16:]))) if len(b) > 2 else float("nan")
+
+    bpm = recent_bpm(engine.danced.log.t)  # the beats danced (docs/live.md, the tempo octave)
     how = {"end": "", "interrupted": " (interrupted)", "sink": "", "audio": " (audio ended)",
            "stop": " (stopped)"}[st.stopped]
     tempo = f"{bpm:.0f} BPM" if np.isfinite(bpm) else "no steady beat"
+    if engine.danced.stride == 2 and np.isfinite(bpm):
+        tempo += f" (half the tracked {recent_bpm(engine.beats):.0f})"
     print(f"danced {st.span_frames / args.fps:.1f} s{how}: style {engine.style or '-'}, {tempo}, "
           f"{len(engine.beats)} beats, {len(figs)} figures ("
           + " ".join(g.label for g in figs[:12]) + (" …" if len(figs) > 12 else "")
