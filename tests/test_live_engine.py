@@ -585,3 +585,34 @@ def test_a_rumba_tracked_at_double_tempo_is_danced_at_half_of_it(model, fast_tun
     cha = LiveEngine(model, fps=30, style="C")
     cha.process(y)
     assert cha.danced.halved == 0 and len(cha.danced.log) == len(cha.beats)
+
+
+def test_real_rumba_tracked_at_double_tempo_halved_the_same_for_any_blocks(model, shared_data):
+    """ChoreoNet R/7, a 65-BPM rumba, style classified: from ~50 s the tracker takes it at 130
+    BPM, and the dance, a rumba, follows every other tracked beat, on the annotated beats;
+    block by block it is the same as the whole signal (the octave decided at the provisional
+    style, the windows and the 4-s reviews)."""
+    from livedance.audio.io import load_audio
+    from livedance.data.beatfile import read_beats
+
+    root = shared_data / "choreonet"
+    y, _ = load_audio(root / "music" / "R" / "7.mp3", sr=SR, duration=80)
+    ref, _ = read_beats(root / "beats" / "R" / "7.beats")
+    whole = LiveEngine(model, fps=20)
+    frames = whole.process(y)
+    tracked = whole.beats
+    late = tracked[(tracked > 55.0) & (tracked < 78.0)]
+    assert np.median(np.diff(late)) < 0.5  # the tracker at double tempo
+    dl = whole.danced.log.t
+    halved = dl[(dl > 58.0) & (dl < 78.0)]
+    assert whole.danced.halved > 20 and np.median(np.diff(halved)) > 0.8
+    near = np.abs(halved[:, None] - ref[None, :]).min(axis=1)
+    assert np.mean(near < 0.07) > 0.8
+    assert {f.style for f in frames if 58.0 < f.time_s < 78.0} == {"R"}
+    for block in (700, 4096):
+        eng, out = LiveEngine(model, fps=20), []
+        for i in range(0, len(y), block):
+            out += eng.process_online(y[i:i + block])
+        out += eng.finish()
+        assert np.array_equal(eng.danced.log.t, dl)
+        _same(out, frames, atol=2e-6, beat_atol=1e-6)
