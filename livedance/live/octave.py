@@ -39,12 +39,13 @@ import numpy as np
 
 from livedance.audio.beats import BeatEvent
 from livedance.live.beatlog import BeatLog
+from livedance.live.clock import DanceClock
 
 __all__ = ["MARGIN", "DancedBeats"]
 
-#: a tracked beat is passed on once the analysis is this far past it (s); the dance clock and
-#: the decisions read no beat sooner
-MARGIN = 0.25
+#: a tracked beat is passed on once the analysis is this far past it (s): the dance clock's
+#: own margin (the decisions read beats later still)
+MARGIN = DanceClock.BEAT_MARGIN
 
 
 class DancedBeats:
