@@ -12,32 +12,89 @@ temporary file.
 
 Each worker has its own pipe to the parent and no lock is shared (a
 :class:`multiprocessing.pool.Pool` can deadlock in ``terminate()`` when a worker is stopped
-while it holds its task queue's lock).
+while it holds its task queue's lock).  A worker closes the parent's ends of the other
+workers' pipes it inherited (and of its own), so a worker whose parent is gone reads
+end-of-file and exits.
+
+The stop signals are held while a worker is forked (:func:`held_signals`).  A Python signal
+handler that runs inside ``fork()`` runs inside its at-fork hooks (logging's, for one), where
+CPython reports the exception as "ignored" and drops it: the command then finished its work
+and wrote its output after the user had stopped it, and still exited with the signal's code
+and a traceback.  Held, the signal is acted on once the worker is started and known, so every
+started worker is terminated.
 """
 
 from __future__ import annotations
 
 import multiprocessing as mp
 import signal
+import threading
 import traceback
 from collections.abc import Callable, Iterable, Iterator
+from contextlib import contextmanager
 from multiprocessing.connection import wait
+
+#: The signals held while a worker is forked (those a command stops on).
+HELD_SIGNALS = tuple(getattr(signal, n) for n in ("SIGINT", "SIGTERM", "SIGHUP")
+                     if hasattr(signal, n))
 
 
 def worker_init() -> None:
-    """Signals in a worker: ignore SIGINT/SIGHUP (the parent stops the pool), exit on SIGTERM."""
+    """Signals in a worker: ignore SIGINT/SIGHUP (the parent stops the pool), exit on SIGTERM.
+
+    A worker forked under :func:`held_signals` starts with them blocked; they are unblocked
+    here, once its own handlers are in place, so a SIGTERM sent meanwhile ends it now."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     if hasattr(signal, "SIGHUP"):
         signal.signal(signal.SIGHUP, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, _exit_on_term)
+    if hasattr(signal, "pthread_sigmask"):
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, HELD_SIGNALS)
+
+
+@contextmanager
+def held_signals():
+    """Hold :data:`HELD_SIGNALS` for the block (a fork): none of their Python handlers runs
+    inside it, and one that arrived meanwhile is acted on as the block ends, by the handler
+    that was in place before.
+
+    Blocking the signals stops new ones; one whose handler was already due when the block
+    began would still run at the next bytecode, so for the block the Python handlers are
+    replaced by one that only notes the signal.  A forked child inherits the blocked mask
+    (:func:`worker_init` unblocks it).  Outside the main thread, where Python runs no
+    handler, it does nothing."""
+    if (threading.current_thread() is not threading.main_thread()
+            or not hasattr(signal, "pthread_sigmask")):
+        yield
+        return
+    noted: list[int] = []
+    before: dict = {}
+    try:
+        for s in HELD_SIGNALS:
+            h = signal.getsignal(s)
+            if callable(h):
+                before[s] = h
+                signal.signal(s, lambda signum, frame: noted.append(signum))
+        mask = signal.pthread_sigmask(signal.SIG_BLOCK, HELD_SIGNALS)
+        try:
+            yield
+        finally:
+            signal.pthread_sigmask(signal.SIG_SETMASK, mask)
+    finally:
+        for s, h in before.items():
+            signal.signal(s, h)
+    if noted:
+        before[noted[0]](noted[0], None)
 
 
 def _exit_on_term(signum, frame) -> None:
     raise SystemExit(128 + signum)
 
 
-def _serve(fn: Callable, conn) -> None:
+def _serve(fn: Callable, conn, others: list) -> None:
     worker_init()
+    for c in others:  # the parent's ends of this worker's pipe and the earlier ones
+        c.close()
     while True:
         try:
             item = conn.recv()
@@ -68,18 +125,25 @@ def imap(fn: Callable, jobs: Iterable, n_jobs: int, ordered: bool = True) -> Ite
     if not jobs:
         return
     ctx = _context()
-    workers = []
-    for _ in range(max(1, min(n_jobs, len(jobs)))):
-        parent, child = ctx.Pipe()
-        p = ctx.Process(target=_serve, args=(fn, child), daemon=True)
-        p.start()
-        child.close()
-        workers.append((p, parent))
+    workers: list = []
     todo = list(enumerate(jobs))[::-1]
     busy: dict = {}
     done: dict[int, object] = {}
     nxt = 0
     try:
+        for _ in range(max(1, min(n_jobs, len(jobs)))):
+            with held_signals():
+                parent, child = ctx.Pipe()
+                inherited = [parent] + [c for _, c in workers]
+                p = ctx.Process(target=_serve, args=(fn, child, inherited), daemon=True)
+                try:
+                    p.start()
+                    workers.append((p, parent))
+                except BaseException:
+                    parent.close()
+                    raise
+                finally:
+                    child.close()
         for p, conn in workers:
             if todo:
                 conn.send(todo.pop())
