@@ -1,8 +1,8 @@
 """A night in short: the live engine's histories stay bounded and its per-block cost flat.
 
 ``bench/soak.py`` plays six hours of corpus music through the engine; this is its short form.
-A set of synthetic tunes (four tempi, one in 3/4) with pauses between them, then a 2-min piece
-and, after a pause, a 5-min one (a DJ's mix: one section, one dance for minutes) go block by
+A set of synthetic tunes (four tempi, one in 3/4) with pauses between them, then a 4-min piece
+and, after a pause, an 8-min one (a DJ's mix: one section, one dance for minutes) go block by
 block through an engine that classifies and re-checks the style.  Every :data:`EVERY` s of
 audio the test takes :func:`livedance.history.footprint` of the engine (every history's,
 list's and array's size) and the process time of each block.
@@ -10,8 +10,8 @@ list's and array's size) and the process time of each block.
 What it asserts, and why so:
 
 * every history, record or deque with a bound of its own (``keep``, ``maxlen``) is within it;
-* every other container is no larger at the end of the 5-min piece than it was at any time
-  over the set and the 2-min piece (x 1.25, + 8 values; as the engine stands the largest
+* every other container is no larger at the end of the 8-min piece than it was at any time
+  over the set and the 4-min piece (x 1.25, + 8 values; as the engine stands the largest
   such ratio is 1.18, the tracker's onset blocks, which it bounds itself): a history that
   grows with the stream — per beat, per frame, per piece, or within one long dance — grows
   past that, whatever the machine (kept for every beat: x 1.7; every decision of a dance
@@ -21,13 +21,12 @@ What it asserts, and why so:
 * the resident memory grows by at most 30 MB (the night's target is 20 MB over 6 h; the
   allocator's arenas make a few MB of noise).
 
-Shortened to keep the test within seconds: 12 min of audio instead of the issue's 20 (the
-engine, which has to track beats, gate the music and classify the style, runs at ~30 x real
-time on one shared core: 20 min took ~45 s of CPU), in 16384-sample blocks at 10 fps (the
-output is the same for any blocks — ``tests/test_live_engine.py`` — and the per-frame work is
-the same code at any rate).  Every history the engine keeps is bounded in beats, frames,
-seconds or pieces, and 12 min hold 10 pieces, ~1400 beats, ~30 style windows and a 5-min
-dance.
+20 min of audio, as issue 17 asks (the engine, which has to track beats, gate the music and
+classify the style, runs at ~25 x real time on one shared core: ~50 s), in 16384-sample
+blocks at 10 fps to keep it there (the output is the same for any blocks —
+``tests/test_live_engine.py`` — and the per-frame work is the same code at any rate).  Every
+history the engine keeps is bounded in beats, frames, seconds or pieces, and 20 min hold ~14
+pieces, ~2300 beats, ~50 style windows and an 8-min dance.
 """
 
 from __future__ import annotations
@@ -42,9 +41,9 @@ from livedance.audio.synth import make_tune
 from livedance.history import footprint
 from livedance.live.engine import SR, LiveEngine
 
-SET_MINUTES = 5.0  #: the set with pauses
-MID_MINUTES = 2.0  #: then a piece of 2 min
-LONG_MINUTES = 5.0  #: and one of 5 min
+SET_MINUTES = 8.0  #: the set with pauses
+MID_MINUTES = 4.0  #: then a piece of 4 min
+LONG_MINUTES = 8.0  #: and one of 8 min
 EVERY = 30.0  #: seconds of audio between two looks at the engine
 BLOCK = 16384
 
