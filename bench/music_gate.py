@@ -1,6 +1,7 @@
 """The music gate: share of time gated as music per class, time to open and close, and cost.
 
     python bench/music_gate.py [--data /work/shared/data] [--quick] [--repeat 5] [--engine]
+                               [--opening]
 
 Music: the 30 GTZAN clips (``beats/gtzan``, 30 s) and the ChoreoNet songs
 (``choreonet/music``, whole).  Non-music, made here (:mod:`livedance.audio.soundscape`): espeak-ng
@@ -22,6 +23,9 @@ Printed:
 * transitions: non-music (10 s) → music (the clip's first 30 s) → non-music (10 s), every music
   clip with other non-music either side: time from the music's start to the gate's opening
   and from its end to the gate's closing (median, p90, max);
+* with ``--opening`` (only that): from silence, when each of the gate's tests first holds on
+  each music clip — activity, the salience over its threshold, the same at a stable lag that
+  repeats, the comb — and when the gate opens (median, p90, max);
 * cost per 512-sample block at 22050 Hz, CPU time, best of ``--repeat``, one core: the online
   beat tracker's front end (``OnsetFeatures``), the whole online tracker, the gate on the
   tracker's frames and activation (``MusicGate.process_frames``: what the live engine pays) and
@@ -249,6 +253,29 @@ def cost(y: np.ndarray, repeat: int) -> None:
           f"= {us['gate alone'] / us['front end']:.3f} x the front end")
 
 
+def opening(music: dict[str, np.ndarray], seconds: float = 20.0) -> None:
+    """Where the gate's opening time goes, from silence: the first hop (s after the clip's
+    start) at which each of the gate's tests holds (``MusicGate(trace=True)``)."""
+    steps = (("activity (1 s of onset flux)", lambda tr: tr["active"]),
+             ("salience >= its threshold",
+              lambda tr: tr["active"] & (tr["salience"] >= tr["need"])),
+             ("... at a stable lag that repeats", lambda tr: tr["by_salience"]),
+             ("comb >= its threshold", lambda tr: tr["by_comb"]),
+             ("the gate opens", lambda tr: tr["music"]))
+    first = {name: [] for name, _ in steps}
+    for y in music.values():
+        g = MusicGate(SR, trace=True)
+        g.process(y[:int(seconds * SR)])
+        tr = g.traced()
+        for name, test in steps:
+            hit = np.flatnonzero(test(tr))
+            first[name].append(float(tr["time"][hit[0]]) if len(hit) else float("inf"))
+    print(f"where the opening goes, from silence ({len(music)} clips, their first {seconds:g} s; "
+          "first hop each test holds):")
+    for name, v in first.items():
+        print(f"  {name:34s} {stats(v)}")
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--data", default=os.environ.get("LIVEDANCE_SHARED", "/work/shared/data"))
@@ -256,8 +283,16 @@ def main(argv=None) -> int:
     ap.add_argument("--repeat", type=int, default=5, help="repeats of the cost measurement")
     ap.add_argument("--engine", action="store_true",
                     help="also run the live engine on the fresh non-music pieces (~2 min)")
+    ap.add_argument("--opening", action="store_true",
+                    help="only: where the opening time goes on the music clips, from silence")
     args = ap.parse_args(argv)
     data = Path(args.data)
+    if args.opening:
+        if not (data / "beats" / "gtzan").is_dir():
+            print(f"skip: {data} has no beats/gtzan")
+            return 0
+        opening(music_clips(data, args.quick))
+        return 0
     gate = MusicGate(SR)
     print(f"MusicGate: window {gate.window:g} s, comb window {gate.comb_window:g} s, open at "
           f"salience {gate.open_salience:g} or comb {gate.open_comb:g} for {gate.open_hops} "

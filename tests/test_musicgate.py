@@ -15,7 +15,7 @@ import pytest
 from livedance.audio import soundscape as ss
 from livedance.audio.beats import OnlineBeatTracker
 from livedance.audio.io import load_audio, write_audio
-from livedance.audio.musicgate import DECISION, MusicGate, beat_note, music_share
+from livedance.audio.musicgate import DECISION, TRACE, MusicGate, beat_note, music_share
 from livedance.audio.synth import click_track, make_tune
 from livedance.cli import main
 from livedance.stream import check_streaming, identical
@@ -120,6 +120,29 @@ def test_the_gate_opens_within_3_s_of_the_music_and_closes_within_3_s_after(gate
     closed = t[~m & (t >= 30.0)][0]
     assert closed - 30.0 < 3.0  # bench/music_gate.py: median 1.8 s on real music
     assert not m[t > closed].any()
+
+
+def test_the_trace_says_why_the_gate_opened_when_it_did_and_changes_nothing(gate):
+    """``trace=True`` keeps per hop what the decision saw: the same decisions, and the hops
+    before the opening show which test held it back."""
+    y = np.concatenate([ss.pink_noise(3.0, -40.0), tune(120, 4, 8.0, seed=3)])
+    g = MusicGate(SR, trace=True)
+    dec = g.process(y)
+    assert identical(dec, gate.process(y))
+    tr = g.traced()
+    assert tr.dtype == TRACE and len(tr) == len(dec)
+    assert np.array_equal(tr["time"], dec["time"]) and np.array_equal(tr["music"], dec["music"])
+    assert np.array_equal(tr["salience"], dec["salience"])
+    k = int(np.flatnonzero(dec["music"])[0])
+    assert dec["time"][k] > 3.0  # not in the noise
+    # it opened after open_hops hops that passed a way to open, and none of the noise's did
+    ways = tr["by_salience"] | tr["by_comb"]
+    assert ways[k - g.open_hops + 1:k + 1].all()
+    assert not ways[tr["time"] < 3.0].any()
+    assert (tr["need"] >= g.open_salience).all() and tr["active"][k]
+    assert abs(np.log2(np.median(tr["bpm"][k:]) / 120.0)) < 1.05  # the tune, or its octave
+    g.reset()
+    assert len(g.trace_) == 0
 
 
 # ------------------------------------------------------------------ streaming

@@ -76,7 +76,7 @@ from livedance.audio.activation import BeatActivation, default_weights_path
 from livedance.audio.onset import ANALYSIS_SR, OnsetFeatures
 from livedance.stream import Stage
 
-__all__ = ["DECISION", "MusicGate", "beat_note", "music_share"]
+__all__ = ["DECISION", "TRACE", "MusicGate", "beat_note", "music_share"]
 
 #: One decision per hop: ``time`` (s, the end of the audio it heard), ``music`` (the gate is
 #: open), ``salience`` (the best normalised autocorrelation of the activation in the beat
@@ -84,6 +84,13 @@ __all__ = ["DECISION", "MusicGate", "beat_note", "music_share"]
 DECISION = np.dtype([("time", "f8"), ("music", "?"), ("salience", "f4"), ("bpm", "f4")])
 
 HOP_FRAMES = 5  # onset frames per decision (0.1 s at 50 frames/s)
+#: what :attr:`MusicGate.trace_` keeps of each hop: its time and decision (as in
+#: :data:`DECISION`), the salience and the threshold it had to reach, the tempo of its best
+#: lag, and the tests: activity, a pulse faster than the range, and the two ways to open
+TRACE = np.dtype([("time", "f8"), ("music", "?"), ("salience", "f4"), ("need", "f4"),
+                  ("bpm", "f4"), ("active", "?"), ("fast", "?"), ("by_salience", "?"),
+                  ("by_comb", "?")])
+TRACE_HOPS = 36000  #: hops :attr:`MusicGate.trace_` keeps (the last hour)
 TRACKER_HARM_WINDOW = 20  # OnlineBeatTracker's default harm_window
 
 
@@ -145,6 +152,9 @@ class MusicGate(Stage):
     activation : str or BeatActivation
         The beat activation of the own front end (``"default"``: the shipped causal weights,
         the online tracker's).
+    trace : bool
+        Keep, per hop, what the decision saw (:attr:`trace_`): why the gate opened when it
+        did, or did not open (``bench/music_gate.py --opening``).  Off in the live engine.
 
     Attributes
     ----------
@@ -154,6 +164,9 @@ class MusicGate(Stage):
         The beat lags, frames.
     n_hist_ : int
         Frames of activation history kept.
+    trace_ : deque of tuple
+        With ``trace``: per hop since :meth:`reset` (the last :data:`TRACE_HOPS`), the
+        fields of :data:`TRACE` (:meth:`traced` gives them as an array).
     """
 
     def __init__(self, sr: int = ANALYSIS_SR, min_bpm: float = 55.0, max_bpm: float = 215.0,
@@ -164,7 +177,7 @@ class MusicGate(Stage):
                  lag_tolerance: int = 2, min_flux: float = 0.8, fast_ratio: float = 0.9,
                  slow_margin: float = 0.2, warmup: float = 0.2, young_window: float = 1.0,
                  young_salience: float = 0.65,
-                 activation: str | BeatActivation = "default"):
+                 activation: str | BeatActivation = "default", trace: bool = False):
         self.sr = int(sr)
         self.min_bpm, self.max_bpm = float(min_bpm), float(max_bpm)
         self.window, self.comb_window = float(window), float(comb_window)
@@ -178,6 +191,7 @@ class MusicGate(Stage):
         self.warmup = float(warmup)
         self.young_window, self.young_salience = float(young_window), float(young_salience)
         self.activation = activation
+        self.trace = bool(trace)
         if not 0 < min_bpm < max_bpm:
             raise ValueError(f"need 0 < min_bpm < max_bpm, got {min_bpm}, {max_bpm}")
         # the online beat tracker's front end, to the parameter (its harmonic-change window
@@ -234,6 +248,11 @@ class MusicGate(Stage):
         self._count_a = self._count_b = self._count_off = 0
         self._prev_lag = -1  # best lag of the previous hop (for the stability of path A)
         self._lag = 0  # held beat lag while open
+        self.trace_: deque = deque(maxlen=TRACE_HOPS)
+
+    def traced(self) -> np.ndarray:
+        """The hops :attr:`trace_` holds, as a :data:`TRACE` array ``(h,)``."""
+        return np.array(list(self.trace_), dtype=TRACE)
 
     def process_online(self, block: np.ndarray) -> np.ndarray:
         """Feed the next block of audio (mono, at ``sr``, any size); return the decisions that
@@ -448,4 +467,7 @@ class MusicGate(Stage):
         # the time by which the last frame's window has been heard
         t = ((self._frames - 1) * self.onset_.hop + self.onset_.win // 2) / self.onset_.sr
         bpm = 60.0 * self.fps_ / self._lag if self._open else math.nan
+        if self.trace:
+            self.trace_.append((t, self._open, best, need, 60.0 * self.fps_ / arg, active,
+                                fast, cond_a, cond_b))
         return (t, self._open, best, bpm)
