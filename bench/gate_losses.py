@@ -22,7 +22,11 @@ of ``sqrt(P(beat) + P(downbeat))`` with itself at the best beat lag (55–215 BP
 last 3, 6 and 9 s, every 0.5 s — as percentiles (10, 50, 90, 99).  The gate's own hold uses 3 s
 at the held lag; a longer window averages more beats.  Where the closed music and the
 non-music overlap, no threshold on it keeps the gate open on that music without opening it
-on speech or applause.
+on speech or applause.  And a long window is slow: the last lines play 30 s of every song
+(from 30 s in) into 20 s of speech or applause in a room and give how long after the
+music stopped the best-lag periodicity over each window falls below ``--hold`` (0.25) for good
+— how long a hold on it would keep the dancer dancing to the talk (the gate closes a median
+1.6 s after the music, ``bench/music_gate.py``).
 """
 
 from __future__ import annotations
@@ -112,9 +116,10 @@ def song(model, mp3: Path, ref: np.ndarray) -> dict:
             "f_open": f_open, "if_open": min(if_open, 100.0)}
 
 
-def periodicity(y: np.ndarray, spans: list | None = None) -> dict[float, np.ndarray]:
+def periodicity(y: np.ndarray, spans: list | None = None, ends: bool = False) -> dict:
     """The activation's best-lag correlation over each of :data:`WINDOWS_S`, every 0.5 s
-    (inside ``spans`` only, if given, the window ending at least 1 s into the span)."""
+    (inside ``spans`` only, if given, the window ending at least 1 s into the span); with
+    ``ends``, ``(window end times s, correlations)`` per window."""
     g = MusicGate(SR)
     P = g.act_.process(g.onset_.process(y))
     e = np.sqrt(np.maximum(P[:, 0] + P[:, 1], 0.0))
@@ -122,22 +127,22 @@ def periodicity(y: np.ndarray, spans: list | None = None) -> dict[float, np.ndar
     out = {}
     for w in WINDOWS_S:
         W = int(round(w * FPS))
-        ends = np.arange(W + lags.max(), len(e), FPS // 2)
+        stops = np.arange(W + lags.max(), len(e), FPS // 2)
         if spans is not None:
-            t = ends / FPS
-            keep = np.zeros(len(ends), bool)
+            t = stops / FPS
+            keep = np.zeros(len(stops), bool)
             for a, b in spans:
                 keep |= (t >= a + 1.0) & (t < b)
-            ends = ends[keep]
-        best = np.full(len(ends), np.nan)
-        for i, n in enumerate(ends):
+            stops = stops[keep]
+        best = np.full(len(stops), np.nan)
+        for i, n in enumerate(stops):
             x = e[n - W:n] - e[n - W:n].mean()
             Y = np.stack([e[n - W - lag:n - lag] for lag in lags])
             Y -= Y.mean(axis=1, keepdims=True)
             den = np.sqrt((x @ x) * np.einsum("ij,ij->i", Y, Y))
             r = np.where(den > 1e-12, (Y @ x) / np.maximum(den, 1e-12), 0.0)
             best[i] = r.max()
-        out[w] = best
+        out[w] = (stops / FPS, best) if ends else best
     return out
 
 
@@ -155,6 +160,8 @@ def main() -> int:
     ap.add_argument("--songs", nargs="*", help="e.g. R/1 W/14 (default: every corpus song)")
     ap.add_argument("--worst", type=int, default=4,
                     help="songs with the most closed beats whose periodicity is compared")
+    ap.add_argument("--hold", type=float, default=0.25,
+                    help="the periodicity a long hold would keep the gate open at")
     a = ap.parse_args()
     root = Path(a.data) / "choreonet"
     if not root.is_dir():
@@ -192,6 +199,22 @@ def main() -> int:
         ps = [periodicity(y) for y in clips.values()]
         print(f"  {cls:34s}" + " | ".join(pct(np.concatenate([p[w] for p in ps]))
                                           for w in WINDOWS_S), flush=True)
+    talk = [next(iter(nonmusic(quick=True)[c].values())) for c in
+            ("speech in a room", "applause in a room")]
+    after: dict[float, list] = {w: [] for w in WINDOWS_S}
+    for name in res:
+        y = res[name]["y"][30 * SR:60 * SR]
+        for other in talk:
+            x = np.concatenate([y, other[:20 * SR]])
+            for w, v in periodicity(x, ends=True).items():
+                t, r = v
+                late = np.flatnonzero(t > len(y) / SR)
+                k = next((i for i in late if (r[i:] < a.hold).all()), None)
+                after[w].append(t[k] - len(y) / SR if k is not None else np.inf)
+    print(f"\nmusic ({len(res)} songs, 30 s of each) into speech or applause in a room: "
+          f"the periodicity stays < {a.hold:g} from, s after the music stops (median, max):")
+    print("  " + ", ".join(f"{w:g}-s window {np.median(v):.1f} ({np.max(v):.1f})"
+                           for w, v in after.items()))
     return 0
 
 
