@@ -15,6 +15,9 @@ from 10 s on:
 * ``if open``: the messages' F had the closed spans been danced at the tracker's F there (an
   upper bound of what keeping the gate open could give).
 
+The songs' ends: the messages after the last annotated beat (the last chord rings while the
+gate closes and holds), the mean F without them, and with two rules that would hold them back.
+
 Then, for the ``--worst`` songs with the most closed beats, against the non-music of
 ``bench/music_gate.py`` (espeak-ng speech, applause, both as made and in a room, pink
 noise): the periodicity of the beat activation over a long window — the Pearson correlation
@@ -113,7 +116,35 @@ def song(model, mp3: Path, ref: np.ndarray) -> dict:
     # the messages' F had the closed beats been danced at the tracker's F there
     if_open = f_sent + share * (f_closed if np.isfinite(f_closed) else 0.0)
     return {"y": y, "spans": spans, "share": share, "f_sent": f_sent, "f_closed": f_closed,
-            "f_open": f_open, "if_open": min(if_open, 100.0)}
+            "f_open": f_open, "if_open": min(if_open, 100.0), "ref": ref, "sent": sent,
+            "tracked": tracked, "dur": dur}
+
+
+def ends(r: dict) -> dict:
+    """The song's end: the beat messages after its last annotated beat, and the F of the
+    messages without them, or held back by either of two rules a receiver could see: the
+    onset flux of the last 1.5 s below the gate's activity level (``min_flux``), or no tracked
+    beat reported (0.25 s after it) for more than two beat intervals."""
+    ref, sent, tracked, dur = r["ref"], r["sent"], r["tracked"], r["dur"]
+    g = MusicGate(SR)
+    flux = g.onset_.process(r["y"])[:, 0]
+    tf = (np.arange(len(flux)) * g.onset_.hop + g.onset_.win // 2) / SR  # heard by
+    c = np.concatenate([[0.0], np.cumsum(flux)])
+    n = int(round(1.5 * FPS))
+    hi = np.searchsorted(tf, sent, side="right")
+    lo = np.maximum(hi - n, 0)
+    active = (c[hi] - c[lo]) / np.maximum(hi - lo, 1) >= g.min_flux
+    beat_on = np.ones(len(sent), bool)
+    for i, m in enumerate(sent):
+        known = tracked[tracked <= m - 0.25]
+        if len(known) > 2:
+            beat_on[i] = m - known[-1] <= 0.25 + 2.0 * np.median(np.diff(known[-9:]))
+
+    def f(keep):
+        return fmeasure(ref[(ref >= LOCKED_S) & (ref < dur)], sent[keep & (sent >= LOCKED_S - 0.2)])
+
+    tail = sent > ref[-1] + 0.07
+    return {"tail": int(tail.sum()), "no_tail": f(~tail), "flux": f(active), "beats": f(beat_on)}
 
 
 def periodicity(y: np.ndarray, spans: list | None = None, ends: bool = False) -> dict:
@@ -184,8 +215,13 @@ def main() -> int:
               f"{r['f_open']:7.1f}{r['if_open']:9.1f}", flush=True)
     fs = np.array([r["f_sent"] for r in res.values()])
     fo = np.array([r["if_open"] for r in res.values()])
-    print(f"mean F of the messages {np.mean(fs):.1f}; with every closed span danced at the "
-          f"tracker's F there {np.mean(fo):.1f}")
+    print(f"mean F of the messages {np.mean(fs):.2f}; with every closed span danced at the "
+          f"tracker's F there {np.mean(fo):.2f}")
+    en = [ends(r) for r in res.values()]
+    print(f"the songs' ends: {sum(e['tail'] for e in en)} messages after the last annotated "
+          f"beat; mean F without them {np.mean([e['no_tail'] for e in en]):.2f}; held back "
+          f"where the last 1.5 s have little onset flux {np.mean([e['flux'] for e in en]):.2f}, "
+          f"where no beat was tracked for 2 intervals {np.mean([e['beats'] for e in en]):.2f}")
     worst = sorted(res, key=lambda k: -res[k]["share"])[:a.worst]
     print(f"\nbeat activation periodicity, best lag, percentiles 10/50/90/99, every 0.5 s; "
           f"windows {', '.join(f'{w:g}' for w in WINDOWS_S)} s")
