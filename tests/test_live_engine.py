@@ -41,16 +41,17 @@ def test_frames_at_the_clock_and_dancing_on_the_beat(whole, tune):
     assert danced and frames[0].label == "" and danced[-1].style == "C"
     figs = eng.state.figures
     assert len(figs) >= 3 and all(g.label.startswith("C-") for g in figs)
-    # figures start on beats (tracked beats within 70 ms of the tune's) and on the bar lines
-    # the tracker gave when the dance was placed
+    # figures start on beats (danced beats within 70 ms of the tune's) and on the bar lines
+    # the tracker gave when the dance was placed (the dance's beats are the danced ones:
+    # eng.danced.log, which a filled-in or halved beat sets apart from the tracker's)
     true_beats = np.append(tune.beats, tune.beats[-1] + 0.5)
-    tracked = np.asarray(eng.beats)
+    tracked = eng.danced.log.t
     for g in figs:
         if g.start_beat < len(tracked):
             assert np.min(np.abs(true_beats - tracked[g.start_beat])) < 0.07, g
         assert (g.start_beat - eng.start_beat) % 4 == 0
     r = eng.ref_beat
-    assert (eng.beat_in_bar[r] - 1 + eng.start_beat - r) % 4 == 0
+    assert (eng.danced.log.beat_in_bar[r] - 1 + eng.start_beat - r) % 4 == 0
     # the dance clock is on the beat: at the true beats (after the dance starts) it reads a
     # whole beat (within 0.15 beat)
     t_frames = np.array([f.time_s for f in frames])
@@ -241,10 +242,11 @@ def test_a_pause_ends_the_dance_and_the_next_music_starts_a_new_one(model, set_w
     figs2 = [g for g in eng.state.figures if g.start_beat >= d1.start_beat]
     assert len(figs2) >= 2
     for g in figs2:
-        if g.start_beat < len(eng.beats) and eng.beats[g.start_beat] < true_b[-1] + 0.3:
-            assert np.min(np.abs(true_b - eng.beats[g.start_beat])) < 0.07, g
+        danced = eng.danced.log.t
+        if g.start_beat < len(danced) and danced[g.start_beat] < true_b[-1] + 0.3:
+            assert np.min(np.abs(true_b - danced[g.start_beat])) < 0.07, g
         assert (g.start_beat - d1.start_beat) % 4 == 0
-    assert (eng.beat_in_bar[d1.ref_beat] - 1 + d1.start_beat - d1.ref_beat) % 4 == 0
+    assert (eng.danced.log.beat_in_bar[d1.ref_beat] - 1 + d1.start_beat - d1.ref_beat) % 4 == 0
     # the clock reads whole beats on the second tune's beats once its dance is on
     t = np.array([f.time_s for f in frames])
     clock = np.array([f.beat if f.has_beat else np.nan for f in frames])
@@ -310,11 +312,12 @@ def test_a_confident_change_of_style_changes_the_dance(model):
     # the first dance starts on the tracker's first guess of the bar lines (here, 4 s into
     # the tune, still wrong: its bar position settles at ~10 s); a later one on its settled
     # bar lines: a downbeat of the tune
-    assert eng.beat_in_bar[d1.ref_beat] - 1 + (d1.start_beat - d1.ref_beat) % 4 in (0, 4)
+    assert eng.danced.log.beat_in_bar[d1.ref_beat] - 1 + (d1.start_beat - d1.ref_beat) % 4 \
+        in (0, 4)
     # the change cuts the old dance short: the new one starts on the first bar line its
     # motion can be ready for after the decision (56 s + the 1 s the window's beats take),
     # not after the figures the old one had decided (to beat 117 here)
-    t1 = float(eng.beats[d1.start_beat - eng.log.first])
+    t1 = float(eng.danced.log.t[d1.start_beat - eng.danced.log.first])
     assert d1.start_beat < d0.end_beat and 57.0 + 0.35 < t1 <= 57.0 + 0.35 + 5 * 60 / 110
     t = np.array([f.time_s for f in frames])
     lab = np.array([f.label[:1] for f in frames])
@@ -326,7 +329,7 @@ def test_a_confident_change_of_style_changes_the_dance(model):
     near = (t[1:] > t1 - 0.5) & (t[1:] < t1 + 0.5)
     assert moves[near].max() <= 1.05 * moves[t[1:] < t1 - 0.5].max()
     first_r = next(g for g in eng.state.figures if g.label.startswith("R"))
-    t_r = eng.beats[first_r.start_beat - 1] + 60 / 110  # (the tracker's last beat is before it)
+    t_r = eng.danced.log.t[first_r.start_beat - 1] + 60 / 110  # (the last beat is before it)
     assert np.min(np.abs(tune.beats[tune.beat_in_bar == 1] - t_r)) < 0.07
     labels = [g.label for g in eng.state.figures]
     assert {lab[0] for lab in labels} == {"C", "R"}
@@ -584,7 +587,7 @@ def test_a_rumba_tracked_at_double_tempo_is_danced_at_half_of_it(model, fast_tun
     # a cha-cha is danced at the tracked tempo
     cha = LiveEngine(model, fps=30, style="C")
     cha.process(y)
-    assert cha.danced.halved == 0 and len(cha.danced.log) == len(cha.beats)
+    assert cha.danced.halved == 0 and len(cha.danced.log) == len(cha.beats) + cha.danced.filled
 
 
 def test_real_rumba_tracked_at_double_tempo_halved_the_same_for_any_blocks(model, shared_data):

@@ -239,6 +239,106 @@ def test_halved_beats_follow_the_more_strongly_heard_set_through_missed_beats():
     assert np.allclose(d2.log.t, t[0::2])
 
 
+def _pass_on_in_steps(tr, step, end):
+    from livedance.live.octave import DancedBeats
+
+    d = DancedBeats(tr)
+    for x in np.arange(0.0, end, step):
+        d.pass_on(float(x))
+    d.pass_on(None)
+    return d
+
+
+def test_a_beat_the_tracker_missed_is_filled_in_once_it_is_late_and_read_from_then():
+    """120 BPM, the tracker misses beat 10: it is danced at its expected time, with the next
+    place in the bar, known 0.2 s (0.4 periods) after it; the later beats keep their places;
+    the same however the stream is cut."""
+    from livedance.live.octave import FILL_LATE, MARGIN
+
+    t = 1.0 + 0.5 * np.arange(20)
+    bib = np.arange(20) % 4 + 1
+    keep = np.arange(20) != 10
+    tr = _tracked(t[keep], bib[keep], bpm=120.0)
+    d = _pass_on_in_steps(tr, 0.01, 12.0)
+    # (and the beat after the last, at the end of the stream: see the next test)
+    assert d.filled == 2 and len(d.log) == 21
+    assert np.allclose(d.log.t[:20], t)
+    assert list(d.log.beat_in_bar.view()[:20]) == list(bib)
+    late = t[10] + FILL_LATE * 0.5
+    heard = d.log.heard.view()[:20]
+    assert np.isclose(heard[10], late) and np.allclose(np.delete(heard, 10), t[keep])
+    # not before it is late: known only then (passed on MARGIN after that)
+    from livedance.live.octave import DancedBeats
+
+    e = DancedBeats(tr)
+    e.pass_on(late + MARGIN - 1e-6)
+    assert len(e.log) == 10
+    e.pass_on(late + MARGIN + 1e-6)
+    assert len(e.log) == 11 and np.isclose(e.log.t[-1], t[10])
+    # any cut of the stream gives the same beats
+    for step in (0.023, 0.186, 0.5, 3.0):
+        o = _pass_on_in_steps(tr, step, 12.0)
+        assert np.array_equal(o.log.t, d.log.t)
+        assert np.array_equal(o.log.heard.view(), d.log.heard.view())
+
+
+def test_a_late_beat_after_a_filled_one_is_not_danced_twice_and_fills_never_come_in_twos():
+    from livedance.live.octave import DancedBeats
+
+    t = 1.0 + 0.5 * np.arange(20)
+    bib = np.arange(20) % 4 + 1
+    # beat 10 comes 0.3 s late (0.6 periods: after the fill's 0.2 s, less than 0.75 P after it)
+    late = t.copy()
+    late[10] += 0.3
+    d = _pass_on_in_steps(_tracked(late, bib), 0.05, 12.0)
+    assert d.filled == 2 and np.allclose(d.log.t[:20], t)  # the filled beat stands for it
+    # two beats missed in a row: one filled, the gap left after it (the music may have stopped)
+    keep = ~np.isin(np.arange(20), [10, 11])
+    d = _pass_on_in_steps(_tracked(t[keep], bib[keep]), 0.05, 12.0)
+    assert d.filled == 2 and len(d.log) == 20
+    assert np.allclose(d.log.t[:19], np.delete(t, 11))
+    # not where the beats are unsteady (a swung rubato: intervals 0.42 and 0.58 s), nor while
+    # halved
+    u = 1.0 + np.cumsum(np.tile([0.42, 0.58], 10))
+    keep = np.arange(20) != 10
+    assert _pass_on_in_steps(_tracked(u[keep], bib[keep]), 0.05, 14.0).filled == 0
+    h = DancedBeats(_tracked(t[keep], bib[keep]))
+    h.set_stride(2, -1.0, 120.0)
+    h.pass_on(None)
+    assert h.filled == 0
+    # a passage the tracker briefly doubled (ChoreoNet R/9 at 151 s): at most one beat is
+    # filled after it, and none from its own intervals, then the tracked beats again
+    v = np.concatenate([1.0 + 0.66 * np.arange(12), 8.26 + 0.33 * np.arange(1, 5),
+                        9.58 + 0.66 * np.arange(1, 16)])
+    o = _pass_on_in_steps(_tracked(v, np.arange(len(v)) % 4 + 1), 0.05, 21.0)
+    assert o.filled <= 2  # (one at the end of the stream)
+    got = o.log.t[o.log.t <= v[-1]]
+    assert np.allclose(got[got > 10.5], v[v > 10.5])
+    # the end of the stream: the beat after the last, as it would have been by any later time
+    e = DancedBeats(_tracked(t, bib))
+    e.pass_on(None)
+    assert e.filled == 1 and np.isclose(e.log.t[-1], t[-1] + 0.5)
+
+
+def test_the_dance_clock_reads_a_beat_only_once_it_is_heard():
+    """A filled beat is known after its time: the clock of a frame uses it once the analysis
+    has passed its heard time by the margin, not its own time."""
+    times, heard = History(dtype=np.float64), History(dtype=np.float64)
+    beats = 1.0 + 0.5 * np.arange(12)
+    beats[8] += 0.05  # (off the line, so that whether it is used shows)
+    h = beats.copy()
+    h[8] += 0.2  # beat 8 filled in, known 0.2 s after it
+    times.extend(beats)
+    heard.extend(h)
+    c = DanceClock(times, lambda: (np.array([0.0]), 0), fps=100.0, heard=heard)
+    c0 = DanceClock(times, lambda: (np.array([0.0]), 0), fps=100.0)
+    m = DanceClock.BEAT_MARGIN
+    x = np.array([beats[8] + m + 0.1])  # past beat 8's time by the margin, not its heard time
+    assert c.target(x)[0][0] != c0.target(x)[0][0]
+    x = np.array([h[8] + m + 0.01])
+    assert np.allclose(c.target(x)[0], c0.target(x)[0])
+
+
 def test_the_octave_of_a_style_follows_its_tempo_statistics(model):
     st = model.style
     mu = np.exp(st.tempo_[st.styles_.index("R"), 0])  # the corpus' rumba, ~81 BPM

@@ -34,6 +34,11 @@ class BeatLog:
         The tracker's tempo at each beat.
     strength : History of float
         How strongly each beat was heard (:attr:`~livedance.audio.beats.BeatEvent.strength`).
+    heard : History of float
+        The stream time (s) by which each beat was known to be one: its own time for a beat
+        the tracker reported (it reports one within :attr:`DanceClock.BEAT_MARGIN
+        <livedance.live.clock.DanceClock.BEAT_MARGIN>`), later for a beat filled in where
+        the tracker missed one (:mod:`livedance.live.octave`).  Never decreasing.
     """
 
     def __init__(self, keep: int = 1024) -> None:
@@ -42,14 +47,17 @@ class BeatLog:
         self.bpm = History(dtype=np.float64, capacity=256, keep=keep)
         self.meters = History(dtype=np.int64, capacity=256, keep=keep)
         self.strength = History(dtype=np.float64, capacity=256, keep=keep)
+        self.heard = History(dtype=np.float64, capacity=256, keep=keep)
 
     def clear(self) -> None:
-        for h in (self.times, self.beat_in_bar, self.bpm, self.meters, self.strength):
+        for h in (self.times, self.beat_in_bar, self.bpm, self.meters, self.strength,
+                  self.heard):
             h.clear()
 
-    def add(self, events: list[BeatEvent]) -> None:
-        """Record the tracker's new beats."""
-        for ev in events:
+    def add(self, events: list[BeatEvent], heard: list[float] | None = None) -> None:
+        """Record new beats (``heard``: when each was known, s; default its time)."""
+        for i, ev in enumerate(events):
+            self.heard.append(ev.time if heard is None else heard[i])
             self.times.append(ev.time)
             self.beat_in_bar.append(ev.beat_in_bar)
             self.bpm.append(ev.bpm)

@@ -66,6 +66,11 @@ class DanceClock:
     beats : History
         The beat times (s) as they are reported (read, never written), indexed from the
         stream's first beat; old ones may be dropped.
+    heard : History, optional
+        When each of them was known to be a beat (s; kept in step with ``beats``, never
+        decreasing; :attr:`BeatLog.heard <livedance.live.beatlog.BeatLog.heard>`): the clock
+        of output time ``t`` uses a beat once the analysis has passed this by
+        :attr:`BEAT_MARGIN` at ``t + read_ahead``.  Default: the beat times themselves.
     section_starts : callable
         ``() -> (ndarray (m,), int)``: the start times (s) of the sections kept and the index
         of the first of them; a beat belongs to the last section started at or before it.
@@ -103,8 +108,10 @@ class DanceClock:
     def __init__(self, beats: History, section_starts: Callable[[], tuple[np.ndarray, int]],
                  fps: float = 60.0, read_ahead: float = 0.0, ease: float = 0.4,
                  fit_beats: int = 2, keep: int = 1024,
-                 lock: tuple[float, float, float, int] | None = None):
+                 lock: tuple[float, float, float, int] | None = None,
+                 heard: History | None = None):
         self.beats, self.section_starts = beats, section_starts
+        self.heard = heard
         self.fps, self.read_ahead, self.ease = float(fps), float(read_ahead), float(ease)
         self.fit_beats, self.keep = int(fit_beats), int(keep)
         self.lock = None if lock is None else (float(lock[0]), float(lock[1]), float(lock[2]),
@@ -205,7 +212,8 @@ class DanceClock:
         nan = np.full(len(t), np.nan)
         if len(b) < 2:
             return nan, nan, np.full(len(t), -1)
-        k = b0 + np.searchsorted(b, t + self.read_ahead - self.BEAT_MARGIN, side="right")
+        h = b if self.heard is None else self.heard.view()[: len(b)]
+        k = b0 + np.searchsorted(h, t + self.read_ahead - self.BEAT_MARGIN, side="right")
         starts, _ = self.section_starts()
         if len(starts) > 1:  # not the next section's beats (read ahead past its start)
             nxt = np.searchsorted(starts, t, side="right")

@@ -208,7 +208,7 @@ class LiveEngine(Stage):
                                 switch_confidence, switch_windows, rhythm_weight,
                                 settle_seconds)
         self.clock = DanceClock(self.danced.log.times, self.gate.starts, self.fps, self.read_ahead,
-                                ease, fit_beats, lock=lock)
+                                ease, fit_beats, lock=lock, heard=self.danced.log.heard)
         self.choreography = Dances(model, self.generator, self.danced.log, self.measure,
                                    self.clock,
                                    style, scenario, seed, self.read_ahead, lead,
@@ -581,7 +581,8 @@ class LiveEngine(Stage):
         k = np.floor(np.where(np.isfinite(clock), clock, -1.0) + 1e-6).astype(np.int64)
         dl = self.danced.log
         b0 = dl.first
-        n_b = b0 + np.searchsorted(dl.t, ta - self.clock.BEAT_MARGIN, side="right")
+        heard = dl.heard.view()[: len(dl.t)]
+        n_b = b0 + np.searchsorted(heard, ta - self.clock.BEAT_MARGIN, side="right")
         free = (bib == 0) & (k >= b0) & (n_b > b0)
         if free.any():
             last = np.minimum(k[free], n_b[free] - 1)

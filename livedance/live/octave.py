@@ -29,6 +29,23 @@ read is taken back, so the danced beats do not depend on how the stream was cut 
 Doubling (a tango tracked at half its tempo) would need beats between the tracked ones,
 predicted before the next one is heard; it is not done: such a dance stays on the tracked
 beats.
+
+**A missed beat is filled in.**  The online tracker sometimes lets one beat pass unreported
+(a quiet beat; 66 gaps of about two periods in the 29 corpus songs, 40 of them with an
+annotated beat in the middle).  The dance counts beats: without the missing one its clock
+ran a beat ahead and held still for a beat when the next came, and every later figure and
+bar line of the dance fell a beat off the music's bars.  So, every tracked beat being danced
+(stride 1) and the last :data:`FILL_FIT` danced intervals steady (within
+:attr:`DancedBeats.STEADY` of their median ``P``), when no tracked beat has come by
+``FILL_LATE P`` after the beat expected at ``last + P`` (at most :data:`FILL_LATE_S`), that
+beat is danced there, with the next place in the bar.  It is known only then
+(:attr:`BeatLog.heard <livedance.live.beatlog.BeatLog.heard>`), so the clock and the
+frames read it from then on, and the decisions (which read beats later still) always do:
+the danced beats still do not depend on the blocks.  The period comes from tracked beats
+alone (no filled one among the last ``FILL_FIT + 1``: a filled beat would make the intervals
+it leaves look steady, and on a passage the tracker briefly doubled fills then went on at the
+doubled tempo); a tracked beat less than :attr:`DancedBeats.OFF` ``P`` after a filled one is
+the same beat heard late and is not danced again.
 """
 
 from __future__ import annotations
@@ -41,11 +58,18 @@ from livedance.audio.beats import BeatEvent
 from livedance.live.beatlog import BeatLog
 from livedance.live.clock import DanceClock
 
-__all__ = ["MARGIN", "DancedBeats"]
+__all__ = ["FILL_FIT", "FILL_LATE", "FILL_LATE_S", "MARGIN", "DancedBeats"]
 
 #: a tracked beat is passed on once the analysis is this far past it (s): the dance clock's
 #: own margin (the decisions read beats later still)
 MARGIN = DanceClock.BEAT_MARGIN
+#: danced intervals whose median is the period a missed beat is expected at
+FILL_FIT = 4
+#: a beat is missed when none has come this many periods after it was expected
+FILL_LATE = 0.4
+#: ... or this many seconds: a filled beat is known by ``FILL_LATE_S + MARGIN`` after its
+#: time, within the decisions' margin (0.5 s: ``LiveEngine.DECIDE_MARGIN``)
+FILL_LATE_S = 0.25
 
 
 class DancedBeats:
@@ -70,6 +94,8 @@ class DancedBeats:
         The danced period while halved (twice the tracked one when it was decided), s.
     halved : int
         Danced beats that came from a halved stretch (for status and tests).
+    filled : int
+        Danced beats filled in where the tracker missed one.
     """
 
     #: a beat closer than this many danced periods to the last danced one is an off-beat
@@ -78,6 +104,9 @@ class DancedBeats:
     WINDOW = 8
     #: the set danced changes when the other is heard this much more strongly
     SWITCH = 1.2
+    #: danced intervals this close to their median (relative) are steady: a missed beat
+    #: among them is filled in
+    STEADY = 0.12
 
     def __init__(self, tracked: BeatLog, keep: int = 1024) -> None:
         self.tracked = tracked
@@ -89,8 +118,11 @@ class DancedBeats:
         self.stride = 1
         self.period = math.nan  # the danced period while halved, s
         self.halved = 0
+        self.filled = 0
         self._next = 0  # the tracked beat to pass on next (index from the stream's start)
         self._last = -math.inf  # the time of the last beat danced (while halved), s
+        self._fill = None  # the filled beat last danced: (time, danced period), or None
+        self._filled_at = -(FILL_FIT + 2)  # the index of the last filled beat
 
     def pass_on(self, t: float | None) -> None:
         """Pass on the tracked beats up to stream time ``t - MARGIN`` (all for ``None``)."""
@@ -99,14 +131,20 @@ class DancedBeats:
         self._next = max(self._next, start)  # (forgotten ones were passed on long ago)
         end = start + len(times) if t is None else \
             start + int(np.searchsorted(times, t - MARGIN, side="right"))
-        if end <= self._next:
-            return
+        limit = math.inf if t is None else t - MARGIN
         bib, bpm, meters = tr.beat_in_bar, tr.bpm, tr.meters
-        out = []
+        out, heard = [], []
         for j in range(self._next, end):
             tj, b, m, r = float(times[j - start]), int(bib[j]), int(meters[j]), float(bpm[j])
             if self.stride == 1:
+                self._filling(tj, out, heard)
+                if self._fill is not None:
+                    f, P = self._fill
+                    self._fill = None
+                    if tj - f < self.OFF * P:
+                        continue  # the filled beat, heard late
                 out.append(BeatEvent(tj, b, r, m, float(tr.strength[j])))
+                heard.append(tj)
                 continue
             P = self.period
             gap = (tj - self._last) / P
@@ -123,9 +161,42 @@ class DancedBeats:
             half = max(m // 2, 1)
             out.append(BeatEvent(tj, (b - 1) // 2 % half + 1, 0.5 * r, half,
                                  float(tr.strength[j])))
+            heard.append(tj)
             self.halved += 1
-        self._next = end
-        self.log.add(out)
+        self._next = max(self._next, end)
+        if self.stride == 1:  # at the end of the stream: as any time after it
+            self._filling(limit, out, heard)
+        self.log.add(out, heard)
+
+    def _filling(self, until: float, out: list, heard: list) -> None:
+        """Fill in the next beat if it is missed by stream time ``until`` (s): the next
+        tracked beat is later than that, or not reported by then (see the module docstring).
+        ``out`` and ``heard`` are the beats being passed on (appended to)."""
+        if self._fill is not None:
+            return  # never two in a row
+        times, start = self.log.times.snapshot()
+        new = [e.time for e in out]
+        n = len(times) + len(new)
+        if n < FILL_FIT + 1 or start + n - self._filled_at <= FILL_FIT + 1:
+            return  # the period comes from tracked beats alone (a fill would sustain itself)
+        last = np.concatenate([times[max(0, len(times) - FILL_FIT - 1):], new])[-FILL_FIT - 1:]
+        d = np.diff(last)
+        P = float(np.median(d))
+        if not P > 0 or np.abs(d - P).max() > self.STEADY * P:
+            return
+        due = last[-1] + P
+        late = due + min(FILL_LATE * P, FILL_LATE_S)
+        if until < late:
+            return
+        k = start + len(times) - 1  # the last beat in the log
+        prev = out[-1] if out else BeatEvent(float(times[-1]), int(self.log.beat_in_bar[k]),
+                                             float(self.log.bpm[k]), int(self.log.meters[k]))
+        m = max(int(prev.meter), 1)
+        out.append(BeatEvent(float(due), int(prev.beat_in_bar) % m + 1, float(prev.bpm), m))
+        heard.append(float(late))
+        self._fill = (float(due), P)
+        self._filled_at = start + n  # its index
+        self.filled += 1
 
     def _weaker(self, j: int, start: int) -> bool:
         """Whether beat ``j``'s set — the tracked beats of the last :attr:`WINDOW` an even
@@ -154,3 +225,4 @@ class DancedBeats:
         if stride != self.stride:
             self.stride = stride
             self._last = -math.inf  # the next beat of the stronger set is danced
+            self._fill = None
