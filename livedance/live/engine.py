@@ -257,7 +257,10 @@ class LiveEngine(Stage):
 
     @property
     def beats(self) -> np.ndarray:
-        """Beat times tracked so far ``(n,)`` s (a view; never revised)."""
+        """Beat times tracked so far ``(n,)`` s (a view; never revised).  The dance counts the
+        danced beats instead (:attr:`danced` ``.log``: every other one where halved, and the
+        beats filled in where the tracker missed one), and so do :attr:`start_beat`,
+        :attr:`ref_beat` and the figures' beats."""
         return self.log.t
 
     @property
@@ -306,12 +309,12 @@ class LiveEngine(Stage):
 
     @property
     def start_beat(self) -> int | None:
-        """First beat of the latest dance."""
+        """First beat of the latest dance (an index of the danced beats, ``danced.log``)."""
         return self.dances[-1].start_beat if self.dances else None
 
     @property
     def ref_beat(self) -> int | None:
-        """The beat whose bar position placed the latest dance."""
+        """The danced beat whose bar position placed the latest dance."""
         return self.dances[-1].ref_beat if self.dances else None
 
     # ------------------------------------------------------------------------------------
