@@ -15,6 +15,8 @@ locked (from 10 s on), per style:
 * accent F-measure (mir_eval, ±70 ms) of the messages against the reference beats;
 * the same for the tracker's own beats (the baseline, same run): what the engine could reach
   if it emitted exactly the tracked beats;
+* the gaps of about two beats in the tracker's beats (:func:`missed`: a beat let pass), and
+  how many have an annotated beat at their middle;
 * the floor of the annotations themselves (:func:`annotation_floor`): each reference beat
   predicted from the four annotated beats before it, as an online accent must be predicted;
   no causal predictor, however good its beats, does better than the annotations' own
@@ -84,6 +86,20 @@ def annotation_floor(ref: np.ndarray, t_end: float, n: int = 4) -> np.ndarray:
     pred = win.mean(axis=1) + slope * (n - (n - 1) / 2.0)
     err = r[n:] - pred
     return err[r[n:] >= LOCKED_S]
+
+
+def missed(tracked: np.ndarray, ref: np.ndarray) -> tuple[int, int]:
+    """Gaps of the tracker's beats of 1.7-2.3 times the median of the 8 intervals before
+    them (a beat let pass), and how many have an annotated beat within 70 ms of their
+    middle."""
+    gaps = hits = 0
+    for i in range(8, len(tracked) - 1):
+        P = float(np.median(np.diff(tracked[i - 8:i + 1])))
+        if 1.7 * P <= tracked[i + 1] - tracked[i] <= 2.3 * P:
+            gaps += 1
+            mid = 0.5 * (tracked[i] + tracked[i + 1])
+            hits += bool(len(ref)) and float(np.min(np.abs(ref - mid))) <= 0.07
+    return gaps, hits
 
 
 def offline(model, path: Path, ref: np.ndarray, read_ahead: float, block: int,
@@ -173,6 +189,7 @@ def main() -> int:
               f"   tracker: {'|err| med':>9s}{'p95':>7s}{'F':>7s}"
               f"   floor: {'|err| med':>9s}{'p95':>7s}")
         allm, allt, fm, ft, allf = [], [], [], [], []
+        n_gaps = n_hits = 0
         for st in a.styles:
             errs, terrs, fs, tfs, floors = [], [], [], [], []
             for p in sorted((root / "music" / st).glob("*.mp3")):
@@ -182,6 +199,8 @@ def main() -> int:
                 ref, _ = read_beats(bp)
                 sent, tracked, dur = offline(model, p, ref, ra, a.block, lock)
                 m, t = score(sent, ref, dur), score(tracked, ref, dur)
+                g, h = missed(tracked, ref)
+                n_gaps, n_hits = n_gaps + g, n_hits + h
                 errs.append(m["err"])
                 terrs.append(t["err"])
                 floors.append(annotation_floor(ref, dur))
@@ -209,6 +228,10 @@ def main() -> int:
               f"   {1e3 * np.median(np.abs(fe)):14.1f}{1e3 * np.percentile(np.abs(fe), 95):7.0f}")
         print(f"messages/tracker |err| median ratio: "
               f"{np.median(np.abs(e)) / max(np.median(np.abs(te)), 1e-9):.2f}")
+        print(f"mean accent F of the {len(fm)} songs: {np.mean(fm):.2f} (the tracker's "
+              f"{np.mean(ft):.2f}); gaps of about two beats in the tracker's beats (1.7-2.3 "
+              f"times the 8 intervals before): {n_gaps}, {n_hits} with an annotated beat at "
+              f"their middle")
     for song in a.realtime:
         st, pid = song.split("/")
         ref, _ = read_beats(root / "beats" / st / f"{pid}.beats")
