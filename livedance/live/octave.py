@@ -31,11 +31,11 @@ predicted before the next one is heard; it is not done: such a dance stays on th
 beats.
 
 **A missed beat is filled in.**  The online tracker sometimes lets one beat pass unreported
-(a quiet beat; 66 gaps of about two periods in the 29 corpus songs, 40 of them with an
-annotated beat in the middle).  The dance counts beats: without the missing one its clock
-ran a beat ahead and held still for a beat when the next came, and every later figure and
-bar line of the dance fell a beat off the music's bars.  So, every tracked beat being danced
-(stride 1) and the last :data:`FILL_FIT` danced intervals steady (within
+(a quiet beat; 67 gaps of about two periods in the 29 corpus songs, 40 of them with an
+annotated beat in the middle: ``bench/accents.py``).  The dance counts beats: without the
+missing one its clock ran a beat ahead and held still for a beat when the next came, and
+every later figure and bar line of the dance fell a beat off the music's bars.  So, every
+tracked beat being danced (stride 1) and the last :data:`FILL_FIT` danced intervals steady (within
 :attr:`DancedBeats.STEADY` of their median ``P``), when no tracked beat has come by
 ``FILL_LATE P`` after the beat expected at ``last + P`` (at most :data:`FILL_LATE_S`), that
 beat is danced there, with the next place in the bar.  It is known only then
