@@ -10,9 +10,16 @@ from __future__ import annotations
 import errno
 import os
 import re
+import signal
 import stat
 import warnings
 from pathlib import Path
+
+#: The signals that stop a command cleanly (Ctrl-C, ``kill``, a closed terminal): the CLI's
+#: handler (:mod:`livedance.cli.signals`) and the worker pool, which holds them while it forks
+#: (:func:`livedance.pool.held_signals`), read this one tuple.
+STOP_SIGNALS = tuple(getattr(signal, n) for n in ("SIGINT", "SIGTERM", "SIGHUP")
+                     if hasattr(signal, n))
 
 
 class LivedanceError(Exception):

@@ -34,9 +34,7 @@ from collections.abc import Callable, Iterable, Iterator
 from contextlib import contextmanager
 from multiprocessing.connection import wait
 
-#: The signals held while a worker is forked (those a command stops on).
-HELD_SIGNALS = tuple(getattr(signal, n) for n in ("SIGINT", "SIGTERM", "SIGHUP")
-                     if hasattr(signal, n))
+from livedance.errors import STOP_SIGNALS
 
 
 def worker_init() -> None:
@@ -49,12 +47,12 @@ def worker_init() -> None:
         signal.signal(signal.SIGHUP, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, _exit_on_term)
     if hasattr(signal, "pthread_sigmask"):
-        signal.pthread_sigmask(signal.SIG_UNBLOCK, HELD_SIGNALS)
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, STOP_SIGNALS)
 
 
 @contextmanager
 def held_signals():
-    """Hold :data:`HELD_SIGNALS` for the block (a fork): none of their Python handlers runs
+    """Hold :data:`STOP_SIGNALS` for the block (a fork): none of their Python handlers runs
     inside it, and one that arrived meanwhile is acted on as the block ends, by the handler
     that was in place before.
 
@@ -70,12 +68,12 @@ def held_signals():
     noted: list[int] = []
     before: dict = {}
     try:
-        for s in HELD_SIGNALS:
+        for s in STOP_SIGNALS:
             h = signal.getsignal(s)
             if callable(h):
                 before[s] = h
                 signal.signal(s, lambda signum, frame: noted.append(signum))
-        mask = signal.pthread_sigmask(signal.SIG_BLOCK, HELD_SIGNALS)
+        mask = signal.pthread_sigmask(signal.SIG_BLOCK, STOP_SIGNALS)
         try:
             yield
         finally:

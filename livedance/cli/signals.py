@@ -20,9 +20,7 @@ import os
 import signal
 import threading
 
-#: The signals that stop a command cleanly.
-STOP_SIGNALS = tuple(getattr(signal, n) for n in ("SIGINT", "SIGTERM", "SIGHUP")
-                     if hasattr(signal, n))
+from livedance.errors import STOP_SIGNALS
 
 
 class Stopped(KeyboardInterrupt):
