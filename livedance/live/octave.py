@@ -172,13 +172,13 @@ class DancedBeats:
         """Fill in the next beat if it is missed by stream time ``until`` (s): the next
         tracked beat is later than that, or not reported by then (see the module docstring).
         ``out`` and ``heard`` are the beats being passed on (appended to)."""
-        if self._fill is not None:
-            return  # never two in a row
         times, start = self.log.times.snapshot()
         new = [e.time for e in out]
         n = len(times) + len(new)
+        # the period comes from tracked beats alone (a fill would sustain itself), so never
+        # two in a row either
         if n < FILL_FIT + 1 or start + n - self._filled_at <= FILL_FIT + 1:
-            return  # the period comes from tracked beats alone (a fill would sustain itself)
+            return
         last = np.concatenate([times[max(0, len(times) - FILL_FIT - 1):], new])[-FILL_FIT - 1:]
         d = np.diff(last)
         P = float(np.median(d))
