@@ -102,10 +102,10 @@ def missed(tracked: np.ndarray, ref: np.ndarray) -> tuple[int, int]:
     return gaps, hits
 
 
-def offline(model, path: Path, ref: np.ndarray, read_ahead: float, block: int,
-            lock: tuple | None = DEFAULT_LOCK) -> tuple:
-    """Beat-message arrival times (the frame times that carry a beat start) and the tracker's
-    beats for one song played as live."""
+def played(model, path: Path, read_ahead: float = 0.0, block: int = 512,
+           lock: tuple | None = DEFAULT_LOCK) -> tuple[list, np.ndarray, np.ndarray]:
+    """One song played as live (style classified, 60 fps, ``block``-sample blocks): its
+    frames, the tracker's beats (s) and the audio at :data:`SR`."""
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         y, _ = load_audio(path, sr=SR, allow_truncated=True)
@@ -114,8 +114,18 @@ def offline(model, path: Path, ref: np.ndarray, read_ahead: float, block: int,
     for i in range(0, len(y), block):
         frames += eng.process_online(y[i:i + block])
     frames += eng.finish()
+    tracked = np.asarray(eng.beats).copy()
+    eng.close()
+    return frames, tracked, y
+
+
+def offline(model, path: Path, ref: np.ndarray, read_ahead: float, block: int,
+            lock: tuple | None = DEFAULT_LOCK) -> tuple:
+    """Beat-message arrival times (the frame times that carry a beat start) and the tracker's
+    beats for one song played as live."""
+    frames, tracked, y = played(model, path, read_ahead, block, lock)
     sent = np.array([f.time_s for f in frames if f.beat_start is not None])
-    return sent, np.asarray(eng.beats).copy(), len(y) / SR
+    return sent, tracked, len(y) / SR
 
 
 def realtime(model, path: Path, ref: np.ndarray) -> dict:

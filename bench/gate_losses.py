@@ -37,7 +37,6 @@ from __future__ import annotations
 import argparse
 import os
 import sys
-import warnings
 from pathlib import Path
 
 for _v in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
@@ -50,15 +49,14 @@ sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "bench"))
 
 import mir_eval  # noqa: E402
+from accents import LOCKED_S, played  # noqa: E402
 from music_gate import nonmusic  # noqa: E402
 
-from livedance.audio.io import load_audio  # noqa: E402
 from livedance.audio.musicgate import MusicGate  # noqa: E402
 from livedance.data.beatfile import read_beats  # noqa: E402
 from livedance.learn.modelfile import default_model_path, load_model  # noqa: E402
-from livedance.live.engine import SR, LiveEngine  # noqa: E402
+from livedance.live.engine import SR  # noqa: E402
 
-LOCKED_S = 10.0
 WINDOWS_S = (3.0, 6.0, 9.0)
 FPS = 50
 
@@ -93,18 +91,9 @@ def inside(t: np.ndarray, spans: list) -> np.ndarray:
 
 
 def song(model, mp3: Path, ref: np.ndarray) -> dict:
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        y, _ = load_audio(mp3, sr=SR, allow_truncated=True)
-    eng = LiveEngine(model, fps=60.0, read_ahead=0.0)
-    frames = []
-    for i in range(0, len(y), 512):
-        frames += eng.process_online(y[i:i + 512])
-    frames += eng.finish()
+    frames, tracked, y = played(model, mp3)  # as bench/accents.py plays it
     dur = len(y) / SR
     sent = np.array([f.time_s for f in frames if f.beat_start is not None])
-    tracked = np.asarray(eng.beats).copy()
-    eng.close()
     spans = closed_spans(frames, dur)
     r = ref[(ref >= LOCKED_S) & (ref < dur)]
     rc = inside(r, spans)
