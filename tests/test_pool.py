@@ -86,10 +86,14 @@ def test_held_signals_defer_a_signal_to_the_end_of_the_block():
         signal.signal(signal.SIGTERM, old)
 
 
+def _env() -> dict:
+    """The environment of a child Python that imports this checkout's package."""
+    return dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
+
+
 def _run_child(code: str, timeout: float = 60.0) -> subprocess.CompletedProcess:
-    env = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
     return subprocess.run([sys.executable, "-c", textwrap.dedent(code)], capture_output=True,
-                          text=True, timeout=timeout, env=env)
+                          text=True, timeout=timeout, env=_env())
 
 
 def test_a_stop_signal_that_lands_inside_a_fork_stops_the_pool():
@@ -150,8 +154,7 @@ def test_an_idle_worker_exits_when_its_parent_is_killed(tmp_path):
 
         for v in imap(job, [0.05, 30.0], 2, ordered=False):
             print("done", v, flush=True)
-        """)], stdout=subprocess.PIPE, text=True,
-        env=dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", "")))
+        """)], stdout=subprocess.PIPE, text=True, env=_env())
     try:
         assert parent.stdout.readline().strip() == "done 0.05"
         workers = {int(p.name): float(p.read_text()) for p in pids.iterdir()}
